@@ -1,0 +1,68 @@
+"""Service settings: one pydantic model, read from the environment on demand.
+
+Nothing is read at import time; :func:`get_settings` builds the settings once
+(cached) and is injected with ``Depends`` so tests override it with
+``app.dependency_overrides[get_settings] = lambda: Settings(...)``.
+"""
+
+from __future__ import annotations
+
+import os
+from functools import lru_cache
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+ENV_PREFIX = "IMPACTLAB_"
+
+
+class Settings(BaseModel):
+    """Settings of the HTTP service and its trial store."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    data_dir: Path = Field(
+        default=Path("impactlab-data"),
+        description="Directory holding index.sqlite and trials/ (IMPACTLAB_DATA_DIR).",
+    )
+    max_upload_bytes: int = Field(
+        default=2 * 1024**3,
+        gt=0,
+        description="Largest accepted recording upload [bytes] (IMPACTLAB_MAX_UPLOAD_BYTES).",
+    )
+    open_mode: bool = Field(
+        default=False,
+        description="Accept writes without an API key (IMPACTLAB_OPEN_MODE); logged loudly.",
+    )
+    require_key_for_reads: bool = Field(
+        default=False,
+        description="Require a key with scope 'read' for reads too (IMPACTLAB_REQUIRE_KEY_FOR_READS).",
+    )
+    job_workers: int = Field(
+        default=1, ge=1, le=64, description="Worker processes for jobs (IMPACTLAB_JOB_WORKERS)."
+    )
+    job_executor: Literal["process", "thread"] = Field(
+        default="process",
+        description="Run jobs in a process pool (default) or a thread pool (tests).",
+    )
+    max_acquisition_frames: int = Field(
+        default=20000, gt=0, description="Largest acquisition run [frames]."
+    )
+
+    @classmethod
+    def from_env(cls, environ: dict[str, str] | None = None) -> "Settings":
+        """Build settings from ``IMPACTLAB_*`` environment variables."""
+        env = os.environ if environ is None else environ
+        values: dict[str, object] = {}
+        for name in cls.model_fields:
+            key = ENV_PREFIX + name.upper()
+            if key in env:
+                values[name] = env[key]
+        return cls.model_validate(values)
+
+
+@lru_cache
+def get_settings() -> Settings:
+    """Return the process-wide settings, read from the environment once."""
+    return Settings.from_env()

@@ -7,4 +7,31 @@ The public names are listed in ``__all__``; code lives in private modules.
 G_CM_S2 = 980.0
 """Gravitational acceleration used by default everywhere [cm/s^2] (the paper's value)."""
 
-__all__ = ["G_CM_S2"]
+from ._depth import final_depth, speed_at_depth  # noqa: E402
+from ._errors import ImpactNotFound, NoRealDepth  # noqa: E402
+from ._materials import (  # noqa: E402
+    MEDIA,
+    PROJECTILES,
+    Medium,
+    Projectile,
+    empirical_depth,
+    predict_depth,
+    predict_drag,
+)
+from ._trajectory import impact_trajectory  # noqa: E402
+
+__all__ = [
+    "G_CM_S2",
+    "final_depth",
+    "speed_at_depth",
+    "impact_trajectory",
+    "NoRealDepth",
+    "ImpactNotFound",
+    "Projectile",
+    "Medium",
+    "PROJECTILES",
+    "MEDIA",
+    "predict_drag",
+    "empirical_depth",
+    "predict_depth",
+]

@@ -1,0 +1,284 @@
+"""Exact solution of the force law: final depth and speed versus depth.
+
+The equation of motion (paper Eq. 1) in depth ``s = -z >= 0`` and speed
+``u = -v >= 0`` reads ``m du/dt = m G - m u^2/d1 - k s`` with ``G = g - f0/m``.
+With ``w = u^2`` and ``c = 1/d1`` it is linear in ``s`` and gives Eq. 2,
+written here cancellation-free with ``y = 2 c s``::
+
+    w(s) = v0^2 e^{-y} + 2 G s (1 - e^{-y})/y - 2 (k/m) s^2 (y - 1 + e^{-y})/y^2
+
+which at ``c = 0`` (``d1 = inf``) is the harmonic ``v0^2 + 2 G s - (k/m) s^2``.
+
+The final depth (Eq. 3) is ``x = 2d/d1 = 1 + b + W0(X)`` with
+``a = 2 v0^2/(k d1^2/m)``, ``b = 2 m G/(k d1)`` and ``X = (a-1-b) e^{-(1+b)}``.
+Instead of evaluating that literally we solve the same defining equation in
+one of two well-scaled forms, both by Newton's method from a start that is
+accurate or bracketing:
+
+* **near-harmonic** (``x_h = 2 c l < 1``, ``l`` the harmonic depth): with
+  ``s = l sigma`` the root of
+  ``P(sigma) = sigma^2 psi2(y sigma) - beta sigma psi1(y sigma) - alpha``,
+  ``psi1(u) = expm1(u)/u``, ``psi2(u) = (u e^u - expm1(u))/u^2``; ``P`` is
+  convex and increasing above the root and ``sigma = 1`` (the harmonic depth,
+  an upper bound because inertial drag only slows the projectile) starts a
+  monotone Newton sequence. This covers the Lambert-W branch point, d1 -> inf,
+  v0 -> 0 and tiny k continuously, with every term of one sign;
+* **strongly damped** (``x_h >= 1``): ``W0`` from ``scipy.special.lambertw``, or
+  from ``w + ln w = ln X`` when ``X`` over- or underflows, then Newton on
+  ``x - (1+b)(1-e^{-x}) - a e^{-x} = 0`` with ``a e^{-x}`` evaluated in logs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import lambertw
+
+from ._checks import check_finite, check_nonnegative, check_positive
+from ._series import decay_gap_over_sq, expm1_over, one_minus_exp_over, phi_over_sq
+
+__all__ = ["final_depth", "speed_at_depth", "force_law_params"]
+
+_MAX_NEWTON = 60
+
+
+def force_law_params(v0, m, k, d1, g, f0):
+    """Check the force-law arguments; broadcast ``(v0, kappa=k/m, c=1/d1, G)``."""
+    v0 = check_nonnegative(v0, "v0")
+    m = check_positive(m, "m")
+    k = check_nonnegative(k, "k")
+    d1 = check_positive(d1, "d1", allow_inf=True)
+    g = check_finite(g, "g")
+    f0 = check_finite(f0, "f0")
+    v0, m, k, d1, g, f0 = np.broadcast_arrays(v0, m, k, d1, g, f0)
+    return v0, k / m, 1.0 / d1, _effective_gravity(m, g, f0)
+
+
+def _split(a: np.ndarray):
+    """Dekker split of a float64 into two 26-bit halves (a = hi + lo exactly)."""
+    t = 134217729.0 * a
+    hi = t - (t - a)
+    return hi, a - hi
+
+
+def _effective_gravity(m: np.ndarray, g: np.ndarray, f0: np.ndarray) -> np.ndarray:
+    """``G = g - f0/m`` accurate to rounding even when ``f0`` is close to ``m g``.
+
+    ``m g`` is formed exactly as ``p + e`` (Dekker's two-product), so
+    ``(p - f0) + e`` has no cancellation error (Sterbenz) before dividing by m.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        p = m * g
+        m_hi, m_lo = _split(m)
+        g_hi, g_lo = _split(g)
+        e = ((m_hi * g_hi - p) + m_hi * g_lo + m_lo * g_hi) + m_lo * g_lo
+        grav = ((p - f0) + e) / m
+    return np.where(np.isfinite(grav), grav, g - f0 / m)
+
+
+def _solve_near_harmonic(y: np.ndarray, beta: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """Root sigma in (beta, 1] of P(sigma) (module docstring); monotone Newton."""
+    sigma = np.ones_like(y)
+    active = np.arange(y.size)
+    for _ in range(_MAX_NEWTON):
+        if active.size == 0:
+            break
+        s, yy, bb = sigma[active], y[active], beta[active]
+        u = yy * s
+        residual = s * s * phi_over_sq(u) - bb * s * expm1_over(u) - alpha[active]
+        step = residual / ((s - bb) * np.exp(u))
+        new = s - step
+        sigma[active] = new
+        active = active[~(np.abs(step) <= 1e-16 * np.abs(new))]
+    return sigma
+
+
+def _lambert_w0_from_log(log_x: np.ndarray, sign: np.ndarray) -> np.ndarray:
+    """W0(X) for X = sign * exp(log_x), without forming X when it over/underflows."""
+    w = np.zeros_like(log_x)
+    tiny = log_x < -30.0
+    x_tiny = sign[tiny] * np.exp(log_x[tiny])
+    w[tiny] = x_tiny * (1.0 - x_tiny)
+    mid = ~tiny & (log_x <= 700.0)
+    arg = sign[mid] * np.exp(log_x[mid])
+    w[mid] = lambertw(np.maximum(arg, -np.exp(-1.0)), 0).real
+    huge = ~tiny & ~mid  # only X > 0 gets here
+    if huge.any():
+        lx = log_x[huge]
+        wh = lx - np.log(lx)
+        for _ in range(6):
+            wh = wh - (wh + np.log(wh) - lx) / (1.0 + 1.0 / wh)
+        w[huge] = wh
+    return w
+
+
+def _solve_damped(log_a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Root x = 2 d/d1 of x - (1+b)(1-e^-x) - a e^-x for x_h >= 1."""
+    with np.errstate(over="ignore"):
+        a = np.exp(log_a)
+    q = a - 1.0 - b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_q = np.where(np.isfinite(q), np.log(np.abs(q)), log_a)
+    w = _lambert_w0_from_log(log_q - (1.0 + b), np.sign(q))
+    x = 1.0 + b + w
+    active = np.arange(x.size)
+    for _ in range(_MAX_NEWTON):
+        if active.size == 0:
+            break
+        xx, bb = x[active], b[active]
+        a_exp = np.exp(log_a[active] - xx)
+        residual = xx + (1.0 + bb) * np.expm1(-xx) - a_exp
+        slope = 1.0 - (1.0 + bb) * np.exp(-xx) + a_exp
+        step = residual / slope
+        x[active] = xx - step
+        active = active[~(np.abs(step) <= 1e-16 * np.abs(x[active]))]
+    return x
+
+
+def _depth_core(v0: np.ndarray, kappa: np.ndarray, c: np.ndarray, grav: np.ndarray) -> np.ndarray:
+    """Final depth for 1-d arrays of speed, k/m, 1/d1 and effective gravity G."""
+    depth = np.empty_like(v0)
+    at_rest = (v0 == 0) & (grav <= 0)
+    depth[at_rest] = 0.0
+
+    no_spring = (kappa == 0) & ~at_rest
+    if no_spring.any():
+        vv, cc, gg = v0[no_spring], c[no_spring], grav[no_spring]
+        out = np.full_like(vv, np.inf)
+        brakes = gg < 0
+        z = cc[brakes] * vv[brakes] ** 2 / -gg[brakes]
+        log_ratio = np.ones_like(z)
+        nz = z != 0
+        log_ratio[nz] = np.log1p(z[nz]) / z[nz]
+        out[brakes] = vv[brakes] ** 2 / (-2.0 * gg[brakes]) * log_ratio
+        depth[no_spring] = out
+
+    spring = (kappa > 0) & ~at_rest
+    if spring.any():
+        vv, kk, cc, gg = v0[spring], kappa[spring], c[spring], grav[spring]
+        disc = np.sqrt(gg * gg + kk * vv * vv)
+        up = gg > 0
+        # k l = G + disc, cancellation-free for either sign of G
+        kl = np.where(up, gg + disc, kk * vv * vv / np.where(up, 1.0, disc - gg))
+        ell = kl / kk
+        beta = gg / kl
+        alpha = kk * vv * vv / (2.0 * kl * kl)
+        x_h = 2.0 * cc * ell
+        out = np.empty_like(vv)
+        near = x_h < 1.0
+        out[near] = ell[near] * _solve_near_harmonic(x_h[near], beta[near], alpha[near])
+        far = ~near
+        if far.any():
+            with np.errstate(divide="ignore"):
+                log_a = np.log(2.0) + 2.0 * np.log(vv[far]) + 2.0 * np.log(cc[far]) - np.log(kk[far])
+            b = 2.0 * gg[far] * cc[far] / kk[far]
+            out[far] = _solve_damped(log_a, b) / (2.0 * cc[far])
+        depth[spring] = out
+    return depth
+
+
+def final_depth(v0, *, m, k, d1, g=980.0, f0=0.0):
+    """Final penetration depth of the force law (paper Eq. 3).
+
+    Parameters
+    ----------
+    v0 : float or ndarray, cm/s
+        Impact speed at the surface, >= 0.
+    m : float or ndarray, g
+        Projectile mass (including rod), > 0.
+    k : float or ndarray, g/s^2
+        Frictional drag coefficient, >= 0 (0: no depth-proportional force).
+    d1 : float or ndarray, cm
+        Inertial drag length, > 0; ``inf`` for no inertial drag.
+    g : float or ndarray, cm/s^2
+        Gravitational acceleration (default 980).
+    f0 : float or ndarray, dyn
+        Constant stopping force (enters as ``g -> g - f0/m``).
+
+    Returns
+    -------
+    depth_cm : float or ndarray, cm
+        Depth where the speed first reaches 0, broadcast over all arguments;
+        ``inf`` where the projectile never stops (``k = 0`` and ``f0 <= m g``),
+        0 where it never moves (``v0 = 0`` and ``f0 >= m g``).
+
+    Raises
+    ------
+    ValueError
+        For NaN, negative ``v0``/``k``, non-positive ``m``/``d1``, non-finite ``g``/``f0``.
+
+    Notes
+    -----
+    Eq. 3: ``2d/d1 = 1 + 2mG/(k d1) + W0((2 m v0^2 - 2 m G d1 - k d1^2) /
+    (k d1^2 e^{1 + 2mG/(k d1)}))``, ``G = g - f0/m``, on the principal branch
+    (W-1 gives the trivial root at v0 = 0 or a negative depth). It is solved
+    in well-scaled variables (see the module docstring), agreeing with a
+    50-digit evaluation to about 1e-15 relative at every extreme, including
+    the branch point, ``d1 -> inf`` (harmonic limit
+    ``d = (G + sqrt(G^2 + k v0^2/m)) m/k``) and overflowing exponentials.
+
+    Examples
+    --------
+    >>> d = final_depth(200.0, m=50.0, k=4.0e5, d1=5.0)
+    >>> bool(abs(speed_at_depth(0.999999 * d, 200.0, m=50.0, k=4.0e5, d1=5.0)) < 1.0)
+    True
+    """
+    v0, kappa, c, grav = force_law_params(v0, m, k, d1, g, f0)
+    shape = v0.shape
+    depth = _depth_core(v0.ravel(), kappa.ravel(), c.ravel(), grav.ravel())
+    return depth.reshape(shape)[()]
+
+
+def _speed_sq(depth: np.ndarray, v0, kappa, c, grav) -> np.ndarray:
+    """w(s) = u^2 of Eq. 2 in the cancellation-free form (module docstring)."""
+    y = 2.0 * c * depth
+    return (
+        v0 * v0 * np.exp(-y)
+        + 2.0 * grav * depth * one_minus_exp_over(y)
+        - 2.0 * kappa * depth * depth * decay_gap_over_sq(y)
+    )
+
+
+def speed_at_depth(depth, v0, *, m, k, d1, g=980.0, f0=0.0):
+    """Speed of the projectile at a given depth (paper Eq. 2).
+
+    Parameters
+    ----------
+    depth : float or ndarray, cm
+        Depth below the surface, >= 0.
+    v0, m, k, d1, g, f0
+        As in :func:`final_depth` (cm/s, g, g/s^2, cm, cm/s^2, dyn).
+
+    Returns
+    -------
+    speed_cm_s : float or ndarray, cm/s
+        ``|v|`` at that depth, broadcast over all arguments; 0 at and beyond
+        the final depth (the projectile rests once stopped).
+
+    Raises
+    ------
+    ValueError
+        For negative or NaN depth and the argument errors of :func:`final_depth`.
+
+    Notes
+    -----
+    Eq. 2 with ``z`` the depth (not the negative coordinate):
+    ``v^2/v0^2 = e^{-2z/d1} - k d1 z/(m v0^2) + (g d1/v0^2 + k d1^2/(2 m v0^2))
+    (1 - e^{-2z/d1})``, evaluated without cancellation at small ``z/d1``
+    (``-expm1`` and series), so it reaches the harmonic form at ``d1 = inf``.
+
+    Examples
+    --------
+    >>> float(speed_at_depth(0.0, 123.0, m=10.0, k=1.0e5, d1=3.0))
+    123.0
+    """
+    depth = check_nonnegative(depth, "depth", allow_inf=True)
+    v0, kappa, c, grav = force_law_params(v0, m, k, d1, g, f0)
+    depth, v0, kappa, c, grav = np.broadcast_arrays(depth, v0, kappa, c, grav)
+    shape = depth.shape
+    depth, v0, kappa, c, grav = (a.ravel() for a in (depth, v0, kappa, c, grav))
+    stop = _depth_core(v0, kappa, c, grav)
+    moving = depth < stop
+    speed = np.zeros_like(depth)
+    w = _speed_sq(depth[moving], v0[moving], kappa[moving], c[moving], grav[moving])
+    speed[moving] = np.sqrt(np.maximum(w, 0.0))
+    return speed.reshape(shape)[()]

@@ -1,0 +1,61 @@
+"""Cancellation-free auxiliary functions of the exact solution (vectorised).
+
+All take and return float64 arrays; where a closed form loses digits to
+cancellation (small arguments) a Taylor series with 18 terms is used, which
+is exact to rounding for ``|u| < 0.5``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["expm1_over", "phi_over_sq", "decay_gap_over_sq", "one_minus_exp_over"]
+
+_N_TERMS = 18
+# (u e^u - expm1(u)) / u^2 = sum_n (n + 1) u^n / (n + 2)!
+_PHI_COEF = np.array([(n + 1) / math.factorial(n + 2) for n in range(_N_TERMS)])
+# (y - 1 + e^-y) / y^2 = sum_n (-1)^n y^n / (n + 2)!
+_GAP_COEF = np.array([(-1) ** n / math.factorial(n + 2) for n in range(_N_TERMS)])
+_SERIES_LIMIT = 0.5
+
+
+def _horner(coef: np.ndarray, u: np.ndarray) -> np.ndarray:
+    out = np.full_like(u, coef[-1])
+    for value in coef[-2::-1]:
+        out = out * u + value
+    return out
+
+
+def expm1_over(u: np.ndarray) -> np.ndarray:
+    """``expm1(u) / u`` with the limit 1 at ``u = 0``."""
+    out = np.ones_like(u)
+    nonzero = u != 0
+    out[nonzero] = np.expm1(u[nonzero]) / u[nonzero]
+    return out
+
+
+def one_minus_exp_over(y: np.ndarray) -> np.ndarray:
+    """``(1 - exp(-y)) / y`` with the limit 1 at ``y = 0`` (``y >= 0``)."""
+    return expm1_over(-y)
+
+
+def phi_over_sq(u: np.ndarray) -> np.ndarray:
+    """``(u e^u - expm1(u)) / u^2``, the limit 1/2 at ``u = 0`` (``u < 700``)."""
+    out = np.empty_like(u)
+    small = np.abs(u) < _SERIES_LIMIT
+    out[small] = _horner(_PHI_COEF, u[small])
+    big = u[~small]
+    out[~small] = (np.exp(big) * (big - 1.0) + 1.0) / big**2
+    return out
+
+
+def decay_gap_over_sq(y: np.ndarray) -> np.ndarray:
+    """``(y - 1 + exp(-y)) / y^2``, the limit 1/2 at ``y = 0`` (``y >= 0``)."""
+    out = np.empty_like(y)
+    small = np.abs(y) < _SERIES_LIMIT
+    out[small] = _horner(_GAP_COEF, y[small])
+    big = y[~small]
+    out[~small] = (big + np.expm1(-big)) / big**2
+    return out

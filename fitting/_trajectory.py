@@ -1,0 +1,108 @@
+"""Depth and speed versus time since contact (integration of paper Eq. 1)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ._checks import check_nonnegative
+from ._depth import _depth_core, force_law_params
+
+__all__ = ["impact_trajectory"]
+
+
+def _one_trajectory(t_s: np.ndarray, v0: float, kappa: float, c: float, grav: float):
+    """Depth and speed at sorted times ``t_s`` for one parameter set."""
+    depth = np.zeros_like(t_s)
+    speed = np.zeros_like(t_s)
+    stop = float(_depth_core(*(np.array([x]) for x in (v0, kappa, c, grav)))[0])
+    if stop == 0.0 or t_s.size == 0:
+        return depth, speed
+    t_max = float(t_s[-1])
+    if t_max == 0.0:
+        speed[:] = v0
+        return depth, speed
+    length = stop if np.isfinite(stop) else v0 * t_max + abs(grav) * t_max**2
+    velocity = max(v0, np.sqrt(abs(grav) * length), np.sqrt(kappa) * length, length / t_max)
+    length = max(length, velocity * t_max * 1e-300)
+
+    def rhs(_t, state):
+        s, u = state
+        return (u, grav - c * u * u - kappa * s)
+
+    def stopped(_t, state):
+        return state[1]
+
+    stopped.terminal = True
+    stopped.direction = -1
+    solution = solve_ivp(
+        rhs, (0.0, t_max), (0.0, v0), method="DOP853", rtol=1e-12,
+        atol=(1e-14 * length, 1e-14 * velocity), dense_output=True, events=stopped,
+        first_step=None,
+    )
+    t_stop = solution.t_events[0][0] if solution.t_events[0].size else np.inf
+    moving = t_s < t_stop
+    states = solution.sol(t_s[moving])
+    depth[moving] = np.clip(states[0], 0.0, stop)
+    speed[moving] = np.maximum(states[1], 0.0)
+    depth[~moving] = stop
+    return depth, speed
+
+
+def impact_trajectory(t_s, v0, *, m, k, d1, g=980.0, f0=0.0):
+    """Depth and speed of the projectile at times since contact.
+
+    Parameters
+    ----------
+    t_s : float or ndarray, s
+        Times since contact, >= 0.
+    v0, m, k, d1, g, f0
+        As in :func:`fitting.final_depth` (cm/s, g, g/s^2, cm, cm/s^2, dyn).
+
+    Returns
+    -------
+    depth_cm : float or ndarray, cm
+        Depth below the surface, broadcast over all arguments.
+    speed_cm_s : float or ndarray, cm/s
+        Downward speed ``-v``; 0 once the projectile has stopped.
+
+    Raises
+    ------
+    ValueError
+        For negative or NaN times and the argument errors of ``final_depth``.
+
+    Notes
+    -----
+    Integrates ``ds/dt = u``, ``du/dt = G - u^2/d1 - (k/m) s`` (paper Eq. 1 with
+    ``G = g - f0/m``) with DOP853 at rtol 1e-12 up to the first ``u = 0`` (in
+    time the stop is a regular point: ``u`` reaches 0 linearly, the
+    ``sqrt(d - s)`` singularity is only in the depth domain). After the stop
+    the projectile rests at the final depth (``k d >= m G`` there); when it
+    never stops (``k = 0``, ``f0 <= m g``) it keeps moving. Each distinct
+    parameter set is integrated once.
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 0.2, 5)
+    >>> depth, speed = impact_trajectory(t, 150.0, m=60.0, k=5.0e5, d1=4.0)
+    >>> bool(np.isclose(depth[-1], final_depth(150.0, m=60.0, k=5.0e5, d1=4.0)))
+    True
+    """
+    t_s = check_nonnegative(t_s, "t_s")
+    v0, kappa, c, grav = force_law_params(v0, m, k, d1, g, f0)
+    t_s, v0, kappa, c, grav = np.broadcast_arrays(t_s, v0, kappa, c, grav)
+    shape = t_s.shape
+    t_flat = t_s.ravel()
+    params = np.stack([a.ravel() for a in (v0, kappa, c, grav)], axis=1)
+    depth = np.empty_like(t_flat)
+    speed = np.empty_like(t_flat)
+    unique, inverse = np.unique(params, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    for index, row in enumerate(unique):
+        members = np.flatnonzero(inverse == index)
+        order = np.argsort(t_flat[members], kind="stable")
+        chosen = members[order]
+        d_part, u_part = _one_trajectory(t_flat[chosen], *map(float, row))
+        depth[chosen] = d_part
+        speed[chosen] = u_part
+    return depth.reshape(shape)[()], speed.reshape(shape)[()]

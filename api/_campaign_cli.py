@@ -1,0 +1,60 @@
+"""Arguments shared by the workflow commands (data dir, track settings, output)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def add_data_dir(parser: argparse.ArgumentParser, default_help: str | None = None) -> None:
+    parser.add_argument(
+        "--data-dir", type=Path, default=None,
+        help=default_help or "trial store directory (default: $IMPACTLAB_DATA_DIR or ./impactlab-data)",
+    )
+
+
+def data_dir(args: argparse.Namespace) -> Path:
+    """``--data-dir``, else the service setting (IMPACTLAB_DATA_DIR, ./impactlab-data)."""
+    if args.data_dir is not None:
+        return Path(args.data_dir)
+    from ._settings import Settings
+
+    return Path(Settings.from_env().data_dir)
+
+
+def add_track_settings(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--preset", default=None,
+        help="velocimetry preset (fast, balanced, accurate; default: velocimetry's)",
+    )
+    parser.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+        help="a velocimetry.track setting, field by field (repeatable; JSON values)",
+    )
+
+
+def track_settings(args: argparse.Namespace) -> dict:
+    """``{"preset": ..., **overrides}`` from ``--preset`` and ``--set`` (ValueError if bad)."""
+    from ._reprocess import parse_overrides
+
+    settings = {}
+    if args.preset is not None:
+        import velocimetry
+
+        presets = getattr(velocimetry, "PRESETS", None)
+        if presets is not None and args.preset not in presets:
+            raise ValueError(f"unknown --preset {args.preset!r}; one of {sorted(presets)}")
+        settings["preset"] = args.preset
+    settings.update(parse_overrides(args.overrides))
+    return settings
+
+
+def add_json(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="print JSON (for scripts)")
+
+
+def fail(command: str, message: str, code: int = 2) -> int:
+    """Print ``impactlab <command>: error: <message>`` to stderr; return ``code``."""
+    print(f"impactlab {command}: error: {message}", file=sys.stderr)
+    return code

@@ -1,0 +1,98 @@
+"""``impactlab predict``: depth, v(depth) and trajectory from parameters or materials."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import fitting
+from api import _cli
+
+
+def _json(capsys, argv):
+    assert _cli.main(["predict", *argv, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_parameters_give_the_force_law_depth(capsys):
+    out = _json(capsys, ["--m", "70.5", "--k", "61056", "--d1", "8.08", "--v0", "99",
+                         "--profile", "5"])
+    expected = fitting.final_depth(99.0, m=70.5, k=61056.0, d1=8.08)
+    assert out["depth_cm"] == pytest.approx(expected, rel=1e-12)
+    profile = out["profile"]
+    assert [row["depth_cm"] for row in profile] == pytest.approx(np.linspace(0, expected, 5))
+    assert profile[0]["speed_cm_s"] == pytest.approx(99.0)
+    assert profile[-1]["speed_cm_s"] == pytest.approx(0.0, abs=1e-6)
+    # the speed at each depth solves Eq. 2 (substituted back)
+    for row in profile[1:-1]:
+        assert row["speed_cm_s"] == pytest.approx(
+            float(fitting.speed_at_depth(row["depth_cm"], 99.0, m=70.5, k=61056.0, d1=8.08)))
+
+
+def test_f0_deepens_nothing_when_zero_and_shortens_when_positive(capsys):
+    base = _json(capsys, ["--m", "10", "--k", "2000", "--d1", "3", "--v0", "150"])["depth_cm"]
+    braked = _json(capsys, ["--m", "10", "--k", "2000", "--d1", "3", "--v0", "150",
+                            "--f0", "5000"])["depth_cm"]
+    assert braked < base
+    assert braked == pytest.approx(
+        fitting.final_depth(150.0, m=10.0, k=2000.0, d1=3.0, f0=5000.0), rel=1e-12)
+
+
+def test_trajectory_ends_at_rest_at_the_final_depth(capsys):
+    out = _json(capsys, ["--m", "70.5", "--k", "61056", "--d1", "8.08", "--v0", "99",
+                         "--trajectory", "40"])
+    rows = out["trajectory"]
+    assert rows[0] == {"t_s": 0.0, "depth_cm": 0.0, "speed_cm_s": pytest.approx(99.0)}
+    assert rows[-1]["speed_cm_s"] == 0.0
+    assert rows[-1]["depth_cm"] == pytest.approx(out["depth_cm"], rel=1e-9)
+    depths = [row["depth_cm"] for row in rows]
+    assert all(b >= a for a, b in zip(depths, depths[1:]))
+
+
+def test_materials_use_the_scaling_laws(capsys):
+    out = _json(capsys, ["--projectile", "steel_ball_2p54cm", "--medium", "glass_beads",
+                         "--drop-height", "20"])
+    projectile = fitting.PROJECTILES["steel_ball_2p54cm"]
+    medium = fitting.MEDIA["glass_beads"]
+    k, d1 = fitting.predict_drag(projectile, medium)
+    assert out["k"] == pytest.approx(k) and out["d1"] == pytest.approx(d1)
+    assert out["v0_cm_s"] == pytest.approx(math.sqrt(2 * 980.0 * 20.0))
+    assert out["depth_cm"] == pytest.approx(
+        fitting.predict_depth(projectile, medium, free_fall_cm=20.0), rel=1e-9)
+    assert out["m_g"] == pytest.approx(projectile.mass_g)
+
+
+def test_text_output_names_the_depth(capsys):
+    assert _cli.main(["predict", "--m", "70.5", "--k", "61056", "--d1", "8.08", "--v0", "99"]) == 0
+    text = capsys.readouterr().out
+    expected = float(fitting.final_depth(99.0, m=70.5, k=61056.0, d1=8.08))
+    assert f"final depth d = {expected:.6g} cm" in text
+
+
+def test_list_shows_the_catalogue(capsys):
+    assert _cli.main(["predict", "--list"]) == 0
+    text = capsys.readouterr().out
+    for slug in list(fitting.PROJECTILES) + list(fitting.MEDIA):
+        assert slug in text
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--m", "1", "--projectile", "steel_ball_2p54cm"], "not both"),
+        (["--m", "1", "--k", "2"], "give --m, --k, --d1 and --v0"),
+        (["--projectile", "nope", "--medium", "glass_beads", "--drop-height", "1"], "unknown --projectile 'nope'"),
+        (["--projectile", "delrin_ball", "--medium", "mud", "--drop-height", "1"], "unknown --medium 'mud'"),
+        (["--projectile", "delrin_ball", "--medium", "sugar"], "go together"),
+        (["--projectile", "delrin_ball", "--medium", "sugar", "--drop-height", "-1"], "must be >= 0"),
+        (["--m", "1", "--k", "0", "--d1", "inf", "--v0", "10", "--profile", "3"], "never stops"),
+    ],
+)
+def test_bad_input_is_a_clear_error(capsys, argv, message):
+    assert _cli.main(["predict", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("impactlab predict: error:")
+    assert message in err

@@ -1,0 +1,59 @@
+"""The fast estimator: the phase of the stripes' fundamental, and unwrapping."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def fundamental(profiles: np.ndarray, pitch_px: float, window: np.ndarray) -> np.ndarray:
+    """Windowed DFT of each profile at the stripe frequency (one complex per frame).
+
+    The phase origin is the centre of the profile, so that a small pitch error
+    does not couple into the position.
+    """
+    length = profiles.shape[1]
+    x = np.arange(length) - (length - 1) / 2.0
+    basis = window * np.exp(-2j * np.pi * x / pitch_px)
+    return profiles @ basis
+
+
+def wrapped_shift_px(phasors: np.ndarray, pitch_px: float) -> np.ndarray:
+    """Pattern shift toward larger rows, modulo one pitch, from its phasors.
+
+    A pattern s(x - d) has fundamental phasor proportional to exp(-2 pi i d/p).
+    """
+    return -np.angle(phasors) * (pitch_px / (2.0 * np.pi))
+
+
+def unwrap_by_prediction(
+    wrapped_px: np.ndarray, t_s: np.ndarray, valid: np.ndarray, pitch_px: float, *, lag: int = 4
+) -> np.ndarray:
+    """Resolve the one-pitch ambiguity frame by frame with a motion predictor.
+
+    Each valid frame's shift is taken as the wrapped value plus the multiple of
+    the pitch nearest a constant-velocity extrapolation of the previous valid
+    frames (velocity over up to ``lag`` frames, in time, so dropped frames and
+    invalid frames are bridged). The first valid frame is kept as it is and
+    the motion is assumed to start slowly (under half a pitch per frame).
+
+    Returns the unwrapped shifts (NaN where ``valid`` is False).
+    """
+    out = np.full(wrapped_px.shape, np.nan)
+    index = np.flatnonzero(valid)
+    if index.size == 0:
+        return out
+    w = wrapped_px[index].tolist()
+    t = t_s[index].tolist()
+    d = [0.0] * len(w)
+    p = float(pitch_px)
+    d[0] = w[0]
+    for k in range(1, len(w)):
+        if k == 1:
+            pred = d[0]
+        else:
+            j = max(0, k - 1 - lag)
+            v = (d[k - 1] - d[j]) / (t[k - 1] - t[j])
+            pred = d[k - 1] + v * (t[k] - t[k - 1])
+        d[k] = w[k] + p * round((pred - w[k]) / p)
+    out[index] = d
+    return out

@@ -1,0 +1,119 @@
+"""Presets: named bundles of every setting of :func:`track`, each overridable."""
+
+from __future__ import annotations
+
+import numbers
+from types import MappingProxyType
+
+_COMMON = {
+    "pitch_px": None,  # fixed stripe pitch in px; None = estimate
+    "pitch_frames": 64,  # frames used to estimate the pitch
+    "rod_threshold": 0.5,  # find_rod threshold
+    "predictor_lag": 4,  # frames over which the unwrapping predictor takes velocity
+    "blank_fraction": 0.25,  # frames with stripe amplitude below this x median are invalid
+    "outlier_sigma": 6.0,  # isolated spikes beyond this many sigma are invalid
+    "outlier_floor_px": 0.02,  # ... and beyond outlier_sigma * this (px), so curvature is no spike
+    "low_snr": 3.0,  # warn below this per-pixel SNR (peak-to-peak / noise sigma)
+    "taper_px": None,  # cosine taper (px) at the profile ends (template); None = none
+    "illumination_order": 2,  # Legendre degree of the fitted offset and gain along the rod
+}
+
+PRESETS = MappingProxyType(
+    {
+        "fast": MappingProxyType(
+            {
+                **_COMMON,
+                "estimator": "phase",
+                "flatten": False,
+                "harmonic_cutoff": 1.0,
+                "passes": 1,
+                "gn_steps": 2,
+                "template_frames": 32,
+                "sg_window": 15,
+                "sg_order": 2,
+            }
+        ),
+        "balanced": MappingProxyType(
+            {
+                **_COMMON,
+                "estimator": "template",
+                "flatten": False,
+                "harmonic_cutoff": 1.0,
+                "passes": 2,
+                "gn_steps": 2,
+                "template_frames": 64,
+                "sg_window": 21,
+                "sg_order": 2,
+            }
+        ),
+        "accurate": MappingProxyType(
+            {
+                **_COMMON,
+                "estimator": "template",
+                "flatten": False,
+                "harmonic_cutoff": 2.0,
+                "passes": 3,
+                "gn_steps": 3,
+                "template_frames": 256,
+                "sg_window": 31,
+                "sg_order": 2,
+            }
+        ),
+    }
+)
+"""Settings of the presets "fast", "balanced" and "accurate".
+
+estimator : "phase" (phase of the stripe fundamental, Hann window) or
+    "template" (maximum-likelihood fit of a periodic template).
+flatten : ("phase") divide out the illumination envelope (two one-pitch boxcars).
+illumination_order : ("template") Legendre degree of the per-frame offset and
+    gain fitted with the template (uneven light, flicker).
+harmonic_cutoff : template harmonics up to this many cycles/px (h / pitch).
+passes, gn_steps : template passes (coarse to fine) and Gauss-Newton steps.
+template_frames : frames used to build the template.
+sg_window, sg_order : samples and degree of the local polynomial for v, a.
+"""
+
+_INT_MIN = {"pitch_frames": 1, "predictor_lag": 1, "passes": 1, "gn_steps": 1,
+            "template_frames": 1, "sg_window": 3, "sg_order": 1,
+            "illumination_order": 0}
+_FLOAT_RANGE = {"rod_threshold": (0.0, 1.0), "blank_fraction": (0.0, 1.0),
+                "outlier_sigma": (0.0, float("inf")), "outlier_floor_px": (0.0, float("inf")), "low_snr": (0.0, float("inf")),
+                "harmonic_cutoff": (0.0, float("inf"))}
+
+
+def resolve_settings(preset: str, overrides: dict) -> dict:
+    """The preset's settings with ``overrides`` applied and checked."""
+    if not isinstance(preset, str) or preset not in PRESETS:
+        raise ValueError(f"`preset` must be one of {sorted(PRESETS)}, got {preset!r}")
+    settings = dict(PRESETS[preset])
+    unknown = sorted(set(overrides) - set(settings))
+    if unknown:
+        raise TypeError(f"unknown setting(s) {unknown}; known settings: {sorted(settings)}")
+    settings.update(overrides)
+    for name, low in _INT_MIN.items():
+        value = settings[name]
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
+            raise ValueError(f"`{name}` must be an integer >= {low}, got {value!r}")
+        settings[name] = int(value)
+    for name, (low, high) in _FLOAT_RANGE.items():
+        value = settings[name]
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not low < value < high:
+            raise ValueError(f"`{name}` must be a number in ({low}, {high}), got {value!r}")
+        settings[name] = float(value)
+    if settings["estimator"] not in ("phase", "template"):
+        raise ValueError(f"`estimator` must be 'phase' or 'template', got {settings['estimator']!r}")
+    if not isinstance(settings["flatten"], bool):
+        raise TypeError(f"`flatten` must be a bool, got {settings['flatten']!r}")
+    for name in ("pitch_px", "taper_px"):
+        value = settings[name]
+        if value is not None:
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not value > 0:
+                raise ValueError(f"`{name}` must be None or a number > 0, got {value!r}")
+            settings[name] = float(value)
+    if settings["sg_order"] >= settings["sg_window"]:
+        raise ValueError(
+            f"`sg_order` ({settings['sg_order']}) must be < `sg_window` ({settings['sg_window']})"
+        )
+    settings["preset"] = preset
+    return settings

@@ -1,0 +1,269 @@
+"""``track``: frames of the striped rod to z(t), v(t), a(t) with errors."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._checks import check_calibration, check_frames, check_roi, check_times
+from ._derivatives import local_polynomial
+from ._measure import measure
+from ._presets import resolve_settings
+
+
+@dataclass(frozen=True)
+class Track:
+    """The rod's track, one sample per input frame (CGS units).
+
+    Attributes
+    ----------
+    t_s : (n,) ndarray, s
+        The input timestamps (or ``i * frame_interval_s``).
+    z_cm : (n,) ndarray, cm
+        Displacement, up positive, since the reference (first valid) frame;
+        NaN only where ``valid`` is False.
+    v_cm_s, a_cm_s2 : (n,) ndarray, cm/s and cm/s^2
+        Local-polynomial derivatives of z (settings ``sg_window``, ``sg_order``).
+    z_err_cm, v_err_cm_s, a_err_cm_s2 : (n,) ndarray
+        1-sigma errors propagated from the per-frame position noise; z_err
+        includes the reference frame's own noise (0 at the reference).
+    valid : (n,) ndarray of bool
+        Frames that were measured (not blank, saturated or outliers).
+    quality : dict
+        JSON-safe: snr (see snr_definition), position_noise_px, pitch_px,
+        blank_frames, saturated_frames, outliers, dropped_frames, warnings...
+    settings : dict
+        JSON-safe: every setting used, with preset, roi, pitch_px, cm_per_px.
+    cm_per_px : float
+        The scale used.
+    """
+
+    t_s: np.ndarray
+    z_cm: np.ndarray
+    v_cm_s: np.ndarray
+    a_cm_s2: np.ndarray
+    z_err_cm: np.ndarray
+    v_err_cm_s: np.ndarray
+    a_err_cm_s2: np.ndarray
+    valid: np.ndarray
+    quality: dict
+    settings: dict
+    cm_per_px: float
+
+    def to_dict(self) -> dict:
+        """JSON-safe dict: arrays as lists, NaN and inf as None."""
+
+        def clean(values):
+            return [None if not math.isfinite(v) else v for v in np.asarray(values, dtype=float).tolist()]
+
+        out = {
+            name: clean(getattr(self, name))
+            for name in ("t_s", "z_cm", "v_cm_s", "a_cm_s2", "z_err_cm", "v_err_cm_s", "a_err_cm_s2")
+        }
+        out["valid"] = [bool(v) for v in self.valid]
+        out["quality"] = _json_safe(self.quality)
+        out["settings"] = _json_safe(self.settings)
+        out["cm_per_px"] = float(self.cm_per_px)
+        return out
+
+
+def _json_safe(value):
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
+def _dropped_frames(t_s: np.ndarray) -> int:
+    """Frames missing from the timestamps (gaps over 1.5 median intervals)."""
+    if t_s.size < 3:
+        return 0
+    dt = np.diff(t_s)
+    step = np.median(dt)
+    gaps = dt > 1.5 * step
+    return int(np.sum(np.rint(dt[gaps] / step) - 1))
+
+
+def _prepare(frames, frame_interval_s, timestamps_s, roi, preset, overrides):
+    frames = check_frames(frames)
+    t_s = check_times(frames.shape[0], frame_interval_s, timestamps_s)
+    roi = None if roi is None else check_roi(roi, frames.shape[1:])
+    settings = resolve_settings(preset, overrides)
+    return frames, t_s, roi, settings
+
+
+def displacements_px(
+    frames, *, frame_interval_s=None, timestamps_s=None, roi=None, preset="balanced", pairwise=False, **overrides
+):
+    """Pattern shift of every frame toward larger rows, in px, with its error.
+
+    Each frame is measured against a fixed reference (the stripe template on
+    the image grid), not by summing pairwise shifts, so errors do not
+    accumulate; ``pairwise=True`` returns differences of consecutive frames
+    of those same positions.
+
+    Parameters
+    ----------
+    frames : (n, rows, cols) ndarray, integer or float
+    frame_interval_s, timestamps_s : exactly one, s
+        Times for the motion predictor that resolves the one-pitch ambiguity.
+    roi, preset, **overrides
+        As for :func:`track`.
+    pairwise : bool
+        Return the (n - 1,) consecutive differences instead.
+
+    Returns
+    -------
+    shift_px, shift_err_px : ndarray, px
+        Shift since the first valid frame (NaN where not measured) and its
+        independent per-frame 1-sigma error (for ``pairwise``, the two
+        frames' errors combined).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.arange(256)[None, :, None] - 0.3 * np.arange(5)[:, None, None]
+    >>> frames = np.broadcast_to(100 + 60 * np.cos(2 * np.pi * x / 7.3), (5, 256, 4))
+    >>> shift, err = displacements_px(frames, frame_interval_s=1e-5)
+    >>> bool(np.allclose(shift, 0.3 * np.arange(5), atol=1e-6))
+    True
+    """
+    frames, t_s, roi, settings = _prepare(frames, frame_interval_s, timestamps_s, roi, preset, overrides)
+    result = measure(frames, t_s, roi, settings)
+    shift, err = result.shift_px, result.shift_err_px
+    if pairwise:
+        return np.diff(shift), np.hypot(err[1:], err[:-1])
+    return shift, err
+
+
+def track(
+    frames,
+    *,
+    frame_interval_s=None,
+    timestamps_s=None,
+    cm_per_px=None,
+    stripe_pitch_cm=None,
+    preset="balanced",
+    roi=None,
+    **overrides,
+) -> Track:
+    """Track the striped rod: z(t), v(t), a(t) with per-sample errors.
+
+    The rod's columns are found (or ``roi`` used) and averaged into one
+    profile per frame; the illumination envelope is divided out; the stripe
+    pitch is estimated; every frame's shift is measured against a fixed
+    reference (the fundamental's phase for "fast", a maximum-likelihood
+    stripe template for "balanced"/"accurate"), with the one-pitch ambiguity
+    resolved by a constant-velocity predictor on the timestamps. v and a come
+    from local polynomials (Savitzky-Golay on the true times), with errors
+    propagated through the filter weights.
+
+    Parameters
+    ----------
+    frames : (n, rows, cols) ndarray, integer or float dtype
+        n >= 2 frames, the rod along rows, row 0 at the top (a falling rod
+        moves toward larger rows).
+    frame_interval_s : float, s, optional
+        Constant frame interval; or give ``timestamps_s``.
+    timestamps_s : (n,) array_like of float, s, optional
+        Mid-exposure times, strictly increasing (gaps = dropped frames).
+    cm_per_px : float, cm/px, optional
+        Image scale; or give ``stripe_pitch_cm`` to measure it from the stripes.
+    stripe_pitch_cm : float, cm, optional
+        The printed stripe period; then ``cm_per_px = stripe_pitch_cm / pitch_px``.
+    preset : {"fast", "balanced", "accurate"}
+        See :data:`PRESETS`.
+    roi : (row_start, row_stop, col_start, col_stop) or (col_start, col_stop), optional
+        Region of the rod; found automatically (:func:`find_rod`) if omitted.
+    **overrides
+        Any field of the preset (e.g. ``sg_window=41``, ``pitch_px=8.0``).
+
+    Returns
+    -------
+    Track
+
+    Raises
+    ------
+    ValueError
+        Bad shapes, non-finite pixels, fewer than 2 frames, missing or
+        conflicting times or calibration, unknown preset.
+    TypeError
+        Non-numeric frames, unknown settings.
+    NoStripes
+        Fewer than two frames show the stripes.
+
+    Warns
+    -----
+    RuntimeWarning
+        Blank/saturated frames, outliers, very low SNR (also in ``quality``).
+
+    Notes
+    -----
+    z is the paper's axis (Eq. 1): up positive, so ``z = -shift_px * cm_per_px``.
+    The SNR in ``quality`` is the peak-to-peak stripe contrast over the
+    per-pixel noise sigma of one frame.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> d = 0.05 * np.arange(40) ** 2 / 40  # px, falling
+    >>> x = np.arange(256)[None, :, None] - d[:, None, None]
+    >>> frames = np.broadcast_to(100 + 60 * np.cos(2 * np.pi * x / 7.3), (40, 256, 4))
+    >>> tr = track(frames, frame_interval_s=1e-4, cm_per_px=0.01)
+    >>> bool(np.allclose(tr.z_cm, -0.01 * d, atol=1e-7))
+    True
+    """
+    frames, t_s, roi, settings = _prepare(frames, frame_interval_s, timestamps_s, roi, preset, overrides)
+    cm_per_px, stripe_pitch_cm = check_calibration(cm_per_px, stripe_pitch_cm)
+    result = measure(frames, t_s, roi, settings)
+    if cm_per_px is None:
+        cm_per_px = stripe_pitch_cm / result.pitch_px
+    n = frames.shape[0]
+    valid = result.valid
+    index = np.flatnonzero(valid)
+    z_px = -result.shift_px
+    err_px = result.shift_err_px
+    v = np.full(n, np.nan)
+    a = np.full(n, np.nan)
+    v_err = np.full(n, np.nan)
+    a_err = np.full(n, np.nan)
+    _, dz, d2z, _, dz_err, d2z_err = local_polynomial(
+        t_s[index], z_px[index], err_px[index], window=settings["sg_window"], order=settings["sg_order"]
+    )
+    v[index], a[index] = dz * cm_per_px, d2z * cm_per_px
+    v_err[index], a_err[index] = dz_err * cm_per_px, d2z_err * cm_per_px
+    z_err_px = np.hypot(err_px, err_px[result.reference_index])
+    z_err_px[result.reference_index] = 0.0
+    quality = dict(result.quality)
+    quality["dropped_frames"] = _dropped_frames(t_s)
+    used = dict(settings)
+    used.update(
+        roi=list(result.roi),
+        pitch_px=result.pitch_px,
+        harmonics=result.harmonics,
+        cm_per_px=float(cm_per_px),
+        stripe_pitch_cm=stripe_pitch_cm,
+        calibration="cm_per_px" if stripe_pitch_cm is None else "stripe_pitch_cm",
+    )
+    return Track(
+        t_s=t_s,
+        z_cm=z_px * cm_per_px,
+        v_cm_s=v,
+        a_cm_s2=a,
+        z_err_cm=z_err_px * cm_per_px,
+        v_err_cm_s=v_err,
+        a_err_cm_s2=a_err,
+        valid=valid.copy(),
+        quality=_json_safe(quality),
+        settings=_json_safe(used),
+        cm_per_px=float(cm_per_px),
+    )

@@ -18,7 +18,7 @@ from pathlib import Path
 from ._errors import Conflict
 
 TEMP_PREFIX = ".tmp-"
-_TEMP_RE = re.compile(r"^\.tmp-(\d+)-[0-9a-f]+-")
+_TEMP_RE = re.compile(r"\.tmp-(\d+)-[0-9a-f]+-")
 
 
 def fsync_path(path: Path) -> None:
@@ -87,10 +87,14 @@ def _pid_alive(pid: int) -> bool:
 
 
 def remove_stale_temporaries(root: Path) -> list[Path]:
-    """Delete temporaries under ``root`` whose writer process no longer runs."""
+    """Delete temporaries under ``root`` whose writer process no longer runs.
+
+    Also catches a writer's own temporaries derived from ours (for example
+    ``..tmp-<pid>-<token>-recording.h5.<x>.tmp`` made by ``Recording.save``).
+    """
     removed = []
-    for path in root.rglob(f"{TEMP_PREFIX}*"):
-        match = _TEMP_RE.match(path.name)
+    for path in root.rglob(f"*{TEMP_PREFIX}*"):
+        match = _TEMP_RE.search(path.name)
         if match is None or path.is_dir():
             continue
         if int(match.group(1)) != os.getpid() and not _pid_alive(int(match.group(1))):

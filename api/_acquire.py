@@ -1,0 +1,50 @@
+"""Acquisition runs into a trial: the synthetic camera or a configured camera."""
+
+from __future__ import annotations
+
+import acquisition
+
+from ._errors import InvalidInput
+from ._materials import fitting_medium, fitting_projectile, sample_meta
+
+
+def acquire_into_trial(store, trial_id: str, *, source: str = "synthetic", n_frames: int = 200,
+                       frame_rate_hz: float = 5000.0, seed: int = 0, rows: int | None = None,
+                       cols: int | None = None, progress=None) -> dict:
+    """Record ``n_frames`` into a trial that has no recording; return its summary.
+
+    ``source="synthetic"`` drops the trial's projectile into its medium from
+    its ``free_fall_cm`` with ``acquisition.synthetic_recording``; any other
+    source goes through ``acquisition.open_camera(source)``.
+    """
+    meta = store.read_trial(trial_id)["meta"]
+    if progress is not None:
+        progress(0.05)
+    if source == "synthetic":
+        if meta.get("free_fall_cm") is None:
+            raise InvalidInput("the trial has no `free_fall_cm`; the synthetic camera needs it")
+        recording = acquisition.synthetic_recording(
+            fitting_projectile(meta["projectile"]), fitting_medium(meta["medium"]),
+            free_fall_cm=float(meta["free_fall_cm"]), n_frames=int(n_frames),
+            frame_rate_hz=float(frame_rate_hz), seed=int(seed),
+            progress=None if progress is None else (
+                lambda done, total: progress(0.05 + 0.75 * done / max(total, 1))),
+            **{name: int(value) for name, value in (("rows", rows), ("cols", cols))
+               if value is not None},
+        )
+    else:
+        if not hasattr(acquisition, "open_camera"):
+            raise acquisition.CameraUnavailable(f"no camera backend for source {source!r}")
+        with acquisition.open_camera(source) as camera:
+            recording = camera.record(int(n_frames))
+    if progress is not None:
+        progress(0.8)
+    rec_meta = dict(recording.meta)
+    camera_meta = meta.get("camera") or {}
+    for key in ("cm_per_px", "stripe_pitch_cm"):
+        if rec_meta.get(key) is None and camera_meta.get(key) is not None:
+            rec_meta[key] = camera_meta[key]
+    rec_meta["sample"] = {**sample_meta(meta), **(rec_meta.get("sample") or {})}
+    recording = acquisition.Recording(recording.frames, recording.timestamps_s,
+                                      recording.frame_ids, rec_meta)
+    return store.put_recording(trial_id, recording)

@@ -1,0 +1,25 @@
+"""OpenAPI documentation of the error answers each route can give."""
+
+from __future__ import annotations
+
+from ._schemas import ErrorBody
+
+_DESCRIPTIONS = {
+    401: "Missing or invalid API key (Authorization: Bearer <key>).",
+    403: "The API key's scope does not allow this.",
+    404: "Unknown trial, version or job.",
+    409: "Conflicts with the current state.",
+    413: "Upload larger than the configured limit.",
+    415: "Unsupported Content-Type.",
+    422: "Invalid value; the detail names the field.",
+    503: "Camera unavailable.",
+}
+
+
+def errors(*codes: int) -> dict:
+    """``responses=`` entries for the given error status codes."""
+    return {code: {"model": ErrorBody, "description": _DESCRIPTIONS[code]} for code in codes}
+
+
+READ = errors(401, 422)
+WRITE = errors(401, 403, 422)

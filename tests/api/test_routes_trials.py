@@ -1,0 +1,161 @@
+"""Health, materials and trials CRUD: status codes and full bodies."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+import fitting
+from api import software_version
+from tests.api.conftest import BEADS, STEEL, TRIAL_BODY
+
+STEEL_BALL = fitting.PROJECTILES[STEEL]
+GLASS = fitting.MEDIA[BEADS]
+
+
+def expected_meta() -> dict:
+    return {
+        "projectile": {
+            "slug": STEEL, "name": STEEL_BALL.name, "shape": "sphere",
+            "diameter_cm": STEEL_BALL.diameter_cm, "length_cm": None,
+            "density_g_cm3": STEEL_BALL.density_g_cm3, "mass_g": STEEL_BALL.mass_g,
+            "effective_diameter_cm": STEEL_BALL.effective_diameter_cm,
+        },
+        "medium": {
+            "slug": BEADS, "name": GLASS.name, "density_g_cm3": GLASS.density_g_cm3,
+            "mu": GLASS.mu, "repose_angle_deg": GLASS.repose_angle_deg,
+            "grain_size_mm": list(GLASS.grain_size_mm),
+        },
+        "free_fall_cm": 5.0, "total_drop_cm": None,
+        "camera": {"cm_per_px": 0.0035, "stripe_pitch_cm": 0.03, "frame_rate_hz": 5000.0,
+                   "exposure_s": None},
+        "g_cm_s2": 980.0, "notes": "test",
+    }
+
+
+def test_health(client):
+    response = client.get("/api/v1/health")
+    assert response.status_code == 200
+    body = response.json()
+    assert body == {"status": "ok", "version": software_version(), "time": body["time"],
+                    "data_dir_writable": True}
+
+
+def test_materials_lists_the_catalogue(client):
+    response = client.get("/api/v1/materials")
+    assert response.status_code == 200
+    body = response.json()
+    assert [p["slug"] for p in body["projectiles"]] == sorted(fitting.PROJECTILES)
+    assert [m["slug"] for m in body["media"]] == sorted(fitting.MEDIA)
+    steel = next(p for p in body["projectiles"] if p["slug"] == STEEL)
+    assert steel == expected_meta()["projectile"]
+
+
+def test_create_read_list_delete(client, auth):
+    response = client.post("/api/v1/trials", json=TRIAL_BODY, headers=auth)
+    assert response.status_code == 201
+    created = response.json()
+    assert created == {"trial_id": created["trial_id"], "created": created["created"],
+                       "meta": expected_meta(), "recording": None, "tracks": [], "fits": [],
+                       "latest_fit": None}
+    trial_id = created["trial_id"]
+    assert client.get(f"/api/v1/trials/{trial_id}").json() == created
+    listing = client.get("/api/v1/trials", params={"projectile": STEEL, "limit": 10})
+    assert listing.status_code == 200
+    assert listing.json() == {"data": [created], "count": 1, "limit": 10, "offset": 0}
+    assert client.get("/api/v1/trials", params={"medium": "rice"}).json()["count"] == 0
+    response = client.delete(f"/api/v1/trials/{trial_id}", headers=auth)
+    assert response.status_code == 204 and response.content == b""
+    response = client.get(f"/api/v1/trials/{trial_id}")
+    assert response.status_code == 404
+    assert response.json() == {"detail": f"unknown trial '{trial_id}'"}
+
+
+def test_list_filters_and_pagination(client, auth):
+    ids = []
+    for height in (1.0, 5.0, 20.0):
+        body = {**TRIAL_BODY, "free_fall_cm": height}
+        ids.append(client.post("/api/v1/trials", json=body, headers=auth).json()["trial_id"])
+    page = client.get("/api/v1/trials", params={"limit": 2, "offset": 1}).json()
+    assert [t["trial_id"] for t in page["data"]] == ids[1:]
+    assert page["count"] == 3
+    window = client.get("/api/v1/trials",
+                        params={"free_fall_min_cm": 2, "free_fall_max_cm": 10}).json()
+    assert [t["trial_id"] for t in window["data"]] == [ids[1]]
+    later = client.get("/api/v1/trials", params={"created_after": "2999-01-01T00:00:00Z"}).json()
+    assert later == {"data": [], "count": 0, "limit": 100, "offset": 0}
+    assert client.get("/api/v1/trials", params={"has_recording": True}).json()["count"] == 0
+
+
+def test_explicit_properties_resolve_mass(client, auth):
+    body = {"projectile": {"shape": "cylinder", "diameter_cm": 1.0, "length_cm": 2.0,
+                           "mass_g": 10.0},
+            "medium": {"density_g_cm3": 1.5, "mu": 1.0}, "total_drop_cm": 30.0}
+    response = client.post("/api/v1/trials", json=body, headers=auth)
+    assert response.status_code == 201
+    meta = response.json()["meta"]
+    assert meta["projectile"] == {"slug": None, "name": None, "shape": "cylinder",
+                                  "diameter_cm": 1.0, "length_cm": 2.0,
+                                  "density_g_cm3": pytest.approx(10.0 / (math.pi / 2)),
+                                  "mass_g": 10.0}
+    assert meta["medium"] == {"slug": None, "name": None, "density_g_cm3": 1.5, "mu": 1.0,
+                              "repose_angle_deg": pytest.approx(45.0), "grain_size_mm": None}
+
+
+@pytest.mark.parametrize(
+    ("change", "loc", "msg"),
+    [
+        ({"projectile": "no_such_ball"}, ["body", "projectile"], "unknown projectile 'no_such_ball'"),
+        ({"free_fall_cm": -1.0}, ["body", "free_fall_cm"], "greater than or equal to 0"),
+        ({"camera": {"cm_per_px": 0}}, ["body", "camera", "cm_per_px"], "greater than 0"),
+        ({"g_cm_s2": "NaN"}, ["body", "g_cm_s2"], "finite number"),
+        ({"colour": "red"}, ["body", "colour"], "Extra inputs are not permitted"),
+    ],
+)
+def test_invalid_trial_is_422_naming_the_field(client, auth, change, loc, msg):
+    response = client.post("/api/v1/trials", json={**TRIAL_BODY, **change}, headers=auth)
+    assert response.status_code == 422
+    issues = response.json()["detail"]
+    assert any(issue["loc"] == loc and msg in issue["msg"] for issue in issues), issues
+
+
+def test_nan_in_raw_json_is_422(client, auth):
+    text = '{"projectile": "steel_ball_2p54cm", "medium": "glass_beads", "free_fall_cm": NaN}'
+    response = client.post("/api/v1/trials", content=text, headers={
+        **auth, "Content-Type": "application/json"})
+    assert response.status_code == 422
+    assert response.json() == {"detail": [{"loc": ["body", "free_fall_cm"],
+                                           "msg": "Input should be a finite number",
+                                           "type": "finite_number"}]}
+
+
+def test_negative_mass_names_the_field(client, auth):
+    body = {**TRIAL_BODY, "projectile": {"shape": "sphere", "diameter_cm": 1.0, "mass_g": -3}}
+    response = client.post("/api/v1/trials", json=body, headers=auth)
+    assert response.status_code == 422
+    assert response.json() == {"detail": [{"loc": ["body", "projectile", "mass_g"],
+                                           "msg": "Input should be greater than 0",
+                                           "type": "greater_than"}]}
+
+
+@pytest.mark.parametrize("path", [
+    "/api/v1/trials/..%2F..%2Fetc%2Fpasswd",
+    "/api/v1/trials/../../index.sqlite",
+    "/api/v1/trials/%2e%2e/recording",
+    "/api/v1/trials/0123456789ABCDEF",
+    "/api/v1/trials/0123456789abcdef0",
+])
+def test_path_traversal_never_reaches_files(client, path):
+    response = client.get(path)
+    assert response.status_code in (404, 422)
+    assert "root:" not in response.text and "SQLite" not in response.text
+
+
+def test_malformed_id_is_422_and_unknown_is_404(client, auth):
+    response = client.get("/api/v1/trials/not-an-id")
+    assert response.status_code == 422
+    assert response.json()["detail"][0]["loc"] == ["path", "trial_id"]
+    response = client.delete("/api/v1/trials/0123456789abcdef", headers=auth)
+    assert response.status_code == 404
+    assert response.json() == {"detail": "unknown trial '0123456789abcdef'"}

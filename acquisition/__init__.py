@@ -20,7 +20,10 @@ CameraUnavailable, RecordingFormatError, TriggerTimeout
 from ._camera import Camera
 from ._dropped import DroppedFrames, detect_dropped_frames
 from ._errors import CameraUnavailable, RecordingFormatError, TriggerTimeout
+from ._files import FileCamera
 from ._hdf5 import read_recording, write_recording
+from ._opencv import OpenCVCamera
+from ._open import open_camera
 from ._optics import Optics
 from ._recording import Recording
 from ._scene import DropScene
@@ -32,7 +35,10 @@ __all__ = [
     "read_recording",
     "write_recording",
     "Camera",
+    "open_camera",
     "SyntheticCamera",
+    "OpenCVCamera",
+    "FileCamera",
     "synthetic_recording",
     "Optics",
     "DropScene",

@@ -77,6 +77,7 @@ class Camera(abc.ABC):
         self._software_fired = False
         self._pending = None
         self.notes: list[str] = []
+        self.extra_meta: dict = {}
 
     # life cycle -----------------------------------------------------------
     @property
@@ -295,6 +296,7 @@ class Camera(abc.ABC):
         meta["dropped_frames"] = dropped.count
         meta["dropped_frame_gaps"] = dropped.to_dict()
         meta.update(self._recording_meta(frame_ids, timestamps))
+        meta.update(self.extra_meta)
         return Recording(stack, timestamps, frame_ids, meta)
 
     def _timestamps(self, raw: np.ndarray, frame_ids: np.ndarray):

@@ -1,0 +1,184 @@
+"""The trial store: versions, atomic writes, crash recovery (killed writers)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from api import Conflict, NotFound, TrialStore
+from api._store import TRIAL_ID_RE
+from tests.api.conftest import tiny_recording
+
+ROOT = Path(__file__).resolve().parents[2]
+META = {"projectile": {"slug": "steel_ball_2p54cm", "mass_g": 66.0}, "medium": {"slug": "rice"},
+        "free_fall_cm": 10.0}
+
+
+def a_track(n=5, shift=0.0):
+    return {"t_s": np.arange(n) * 1e-3, "z_cm": -np.arange(n) * 0.1 + shift,
+            "v_cm_s": np.full(n, -100.0), "a_cm_s2": np.zeros(n), "z_err_cm": np.full(n, 1e-3),
+            "v_err_cm_s": np.full(n, 0.5), "a_err_cm_s2": np.full(n, np.nan),
+            "valid": np.ones(n, bool), "settings": {"preset": "fast"}, "quality": {"snr": 9.0},
+            "cm_per_px": 0.01}
+
+
+def test_trial_ids_are_safe_tokens(store):
+    ids = {store.create_trial(META) for _ in range(20)}
+    assert len(ids) == 20 and all(TRIAL_ID_RE.fullmatch(i) for i in ids)
+    for bad in ("../x", "..", "/etc/passwd", "0123456789ABCDEF", "", None, 5):
+        with pytest.raises(NotFound):
+            store.read_trial(bad)
+        with pytest.raises(NotFound):
+            store.trial_dir(bad)
+
+
+def test_tracks_and_fits_are_versioned(store):
+    trial_id = store.create_trial(META)
+    assert store.add_track(trial_id, a_track(), {"run": 1}) == 1
+    assert store.add_track(trial_id, a_track(shift=1.0), {"run": 2}) == 2
+    assert store.list_tracks(trial_id) == [1, 2]
+    latest, first = store.read_track(trial_id), store.read_track(trial_id, 1)
+    assert (latest["version"], first["version"]) == (2, 1)
+    np.testing.assert_array_equal(first["z_cm"], a_track()["z_cm"])
+    np.testing.assert_array_equal(latest["z_cm"], a_track(shift=1.0)["z_cm"])
+    assert first["settings"] == {"preset": "fast"} and first["provenance"] == {"run": 1}
+    assert np.isnan(first["a_err_cm_s2"]).all() and first["cm_per_px"] == 0.01
+    assert store.add_fit(trial_id, {"k": 1.0, "d1": np.inf, "v0": 2.0, "f0": 0.0,
+                                    "model": "inertial+friction"}, {"p": 1}) == 1
+    fit = store.read_fit(trial_id)
+    assert fit == {"k": 1.0, "d1": None, "v0": 2.0, "f0": 0.0, "model": "inertial+friction",
+                   "version": 1, "created": fit["created"], "trial_id": trial_id,
+                   "software_version": fit["software_version"], "provenance": {"p": 1}}
+    with pytest.raises(NotFound, match="no track version 3"):
+        store.read_track(trial_id, 3)
+    other = store.create_trial(META)
+    with pytest.raises(NotFound, match="has no fits"):
+        store.read_fit(other)
+    assert store.check() == []
+
+
+def test_track_file_is_nexus_with_units(store):
+    import h5py
+
+    trial_id = store.create_trial(META)
+    store.add_track(trial_id, a_track(), {})
+    with h5py.File(store.trial_dir(trial_id) / "track-1.h5") as handle:
+        assert handle["entry"].attrs["NX_class"] == "NXentry"
+        process = handle["entry/process"]
+        assert process.attrs["NX_class"] == "NXprocess"
+        assert {name: process[name].attrs["units"] for name in "tzva"} == {
+            "t": "s", "z": "cm", "v": "cm/s", "a": "cm/s^2"}
+        assert process["errors/v"].attrs["units"] == "cm/s"
+
+
+def test_recording_is_immutable(store):
+    trial_id = store.create_trial(META)
+    store.put_recording(trial_id, tiny_recording(seed=3))
+    with pytest.raises(Conflict, match="already has a recording"):
+        store.put_recording(trial_id, tiny_recording(seed=4))
+    np.testing.assert_array_equal(store.read_recording(trial_id).frames,
+                                  tiny_recording(seed=3).frames)
+
+
+def test_bad_track_shape_is_rejected_and_leaves_nothing(store):
+    trial_id = store.create_trial(META)
+    bad = a_track()
+    bad["z_cm"] = np.zeros(3)
+    with pytest.raises(ValueError, match=r"`track.z_cm` must have shape \(5,\)"):
+        store.add_track(trial_id, bad, {})
+    assert store.list_tracks(trial_id) == [] and store.check() == []
+    assert store.add_track(trial_id, a_track(), {}) == 1
+
+
+def test_delete_removes_files_and_rows(store):
+    trial_id = store.create_trial(META)
+    store.add_track(trial_id, a_track(), {})
+    store.delete_trial(trial_id)
+    assert not store.trial_dir(trial_id).exists()
+    assert store.list_trials() == [] and store.check() == []
+    with pytest.raises(NotFound):
+        store.delete_trial(trial_id)
+
+
+def test_recover_indexes_published_files_and_drops_orphans(store):
+    trial_id = store.create_trial(META)
+    store.add_track(trial_id, a_track(), {})
+    with store.transaction() as conn:  # as if the writer died after the rename
+        conn.execute("DELETE FROM tracks")
+    (store.trials_dir / "fedcba9876543210").mkdir()
+    assert store.check() == [f"directory without index row: fedcba9876543210",
+                             f"trial {trial_id}: tracks version 1 not indexed"]
+    actions = store.recover()
+    assert actions == ["removed orphan directory fedcba9876543210",
+                       f"indexed track 1 of {trial_id}"]
+    assert store.check() == [] and store.list_tracks(trial_id) == [1]
+    assert store.add_track(trial_id, a_track(), {}) == 2
+
+
+WRITER = textwrap.dedent("""
+    import sys, numpy as np, acquisition
+    from api import TrialStore
+    store = TrialStore(sys.argv[1])
+    frames = np.random.default_rng(0).integers(0, 65535, (300, 192, 192), dtype=np.uint16)
+    recording = acquisition.Recording(frames, np.arange(300) * 1e-4, np.arange(300),
+                                      {"source": "test", "cm_per_px": 0.01})
+    print("writing", flush=True)
+    if sys.argv[3] == "recording":
+        store.put_recording(sys.argv[2], recording)
+    else:
+        track = {"t_s": np.arange(50000) * 1e-4, "z_cm": np.zeros(50000), "v_cm_s": np.zeros(50000)}
+        while True:
+            store.add_track(sys.argv[2], track, {})
+            store.add_fit(sys.argv[2], {"k": 1.0}, {})
+""")
+
+
+def _kill_writer(store: TrialStore, trial_id: str, what: str, wait_for) -> None:
+    process = subprocess.Popen([sys.executable, "-c", WRITER, str(store.data_dir), trial_id, what],
+                               cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    try:
+        assert process.stdout.readline().strip() == "writing"
+        deadline = time.monotonic() + 60
+        while not wait_for() and time.monotonic() < deadline:
+            time.sleep(0.002)
+        assert wait_for(), "the writer never got to the write"
+    finally:
+        os.kill(process.pid, signal.SIGKILL)
+        process.wait()
+    assert process.returncode == -signal.SIGKILL
+
+
+def test_killed_recording_writer_leaves_no_torn_file(store):
+    trial_id = store.create_trial(META)
+    directory = store.trial_dir(trial_id)
+    _kill_writer(store, trial_id, "recording",
+                 lambda: any(".tmp-" in p.name for p in directory.iterdir()))
+    visible = [p.name for p in directory.iterdir() if not p.name.startswith(".")]
+    assert visible == []
+    assert store.read_trial(trial_id)["recording"] is None
+    assert all("leftover" in problem for problem in store.check())
+    store.recover()
+    assert store.check() == [] and list(directory.iterdir()) == []
+    store.put_recording(trial_id, tiny_recording())  # the trial is usable again
+    assert store.check() == []
+
+
+def test_killed_version_writer_leaves_a_consistent_index(store):
+    trial_id = store.create_trial(META)
+    _kill_writer(store, trial_id, "versions", lambda: len(store.list_fits(trial_id)) >= 3)
+    store.recover()
+    assert store.check() == []
+    tracks, fits = store.list_tracks(trial_id), store.list_fits(trial_id)
+    assert tracks == list(range(1, len(tracks) + 1)) and fits == list(range(1, len(fits) + 1))
+    for version in tracks:
+        assert store.read_track(trial_id, version)["t_s"].shape == (50000,)
+    for version in fits:
+        assert store.read_fit(trial_id, version)["k"] == 1.0

@@ -9,6 +9,7 @@ G_CM_S2 = 980.0
 
 from ._depth import final_depth, speed_at_depth  # noqa: E402
 from ._errors import ImpactNotFound, NoRealDepth  # noqa: E402
+from ._impact import Impact, locate_impact  # noqa: E402
 from ._materials import (  # noqa: E402
     MEDIA,
     PROJECTILES,
@@ -25,6 +26,8 @@ __all__ = [
     "final_depth",
     "speed_at_depth",
     "impact_trajectory",
+    "Impact",
+    "locate_impact",
     "NoRealDepth",
     "ImpactNotFound",
     "Projectile",

@@ -11,7 +11,8 @@ from ._depth import _depth_core, force_law_params
 __all__ = ["impact_trajectory"]
 
 
-def _one_trajectory(t_s: np.ndarray, v0: float, kappa: float, c: float, grav: float):
+def _one_trajectory(t_s: np.ndarray, v0: float, kappa: float, c: float, grav: float,
+                    rtol: float = 1e-12):
     """Depth and speed at sorted times ``t_s`` for one parameter set."""
     depth = np.zeros_like(t_s)
     speed = np.zeros_like(t_s)
@@ -36,9 +37,8 @@ def _one_trajectory(t_s: np.ndarray, v0: float, kappa: float, c: float, grav: fl
     stopped.terminal = True
     stopped.direction = -1
     solution = solve_ivp(
-        rhs, (0.0, t_max), (0.0, v0), method="DOP853", rtol=1e-12,
-        atol=(1e-14 * length, 1e-14 * velocity), dense_output=True, events=stopped,
-        first_step=None,
+        rhs, (0.0, t_max), (0.0, v0), method="DOP853", rtol=rtol,
+        atol=(1e-2 * rtol * length, 1e-2 * rtol * velocity), dense_output=True, events=stopped,
     )
     t_stop = solution.t_events[0][0] if solution.t_events[0].size else np.inf
     moving = t_s < t_stop

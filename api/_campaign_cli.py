@@ -50,6 +50,16 @@ def track_settings(args: argparse.Namespace) -> dict:
     return settings
 
 
+def add_targets(parser: argparse.ArgumentParser) -> None:
+    """TARGET... (recording files or trial ids), --data-dir, track settings, --cm-per-px."""
+    parser.add_argument("targets", nargs="+", metavar="TARGET",
+                        help="recording file (HDF5, TIFF, ...) or trial id in --data-dir")
+    add_data_dir(parser)
+    add_track_settings(parser)
+    parser.add_argument("--cm-per-px", type=float, default=None,
+                        help="files: scale for recordings without calibration [cm/px]")
+
+
 def add_json(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print JSON (for scripts)")
 

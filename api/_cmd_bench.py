@@ -1,0 +1,63 @@
+"""``impactlab bench``: run the velocimetry and fitting benchmarks, print their tables.
+
+Each benchmark is a script in the repository's ``benchmarks/`` directory run
+in a subprocess (so a slow or failing one cannot take the command down);
+``--quick`` is passed through for a short run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HELP = "run the velocimetry and fitting benchmarks and print their speed/accuracy tables"
+
+BENCHMARKS = ("bench_velocimetry.py", "bench_fitting.py")
+
+
+def default_benchmarks_dir() -> Path:
+    """``benchmarks/`` next to the ``api`` package (a source checkout)."""
+    return Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--quick", action="store_true", help="short runs (passed to each script)")
+    parser.add_argument("--only", choices=[name.removesuffix(".py").removeprefix("bench_")
+                                           for name in BENCHMARKS],
+                        action="append", default=[], help="only this benchmark (repeatable)")
+    parser.add_argument("--benchmarks-dir", type=Path, default=None,
+                        help="directory of the benchmark scripts (default: the checkout's benchmarks/)")
+
+
+def run_benchmark(script: Path, *, quick: bool) -> tuple[int, str, float]:
+    """Run one benchmark script; return (exit code, its stdout+stderr, seconds)."""
+    command = [sys.executable, str(script)] + (["--quick"] if quick else [])
+    start = time.monotonic()
+    result = subprocess.run(command, capture_output=True, text=True, cwd=script.parent.parent,
+                            check=False)
+    output = result.stdout + (f"\n[stderr]\n{result.stderr}" if result.returncode and result.stderr else "")
+    return result.returncode, output, time.monotonic() - start
+
+
+def run(args: argparse.Namespace) -> int:
+    directory = args.benchmarks_dir or default_benchmarks_dir()
+    names = [n for n in BENCHMARKS
+             if not args.only or n.removesuffix(".py").removeprefix("bench_") in args.only]
+    status = 0
+    for name in names:
+        script = directory / name
+        print(f"== {name}{' (quick)' if args.quick else ''}")
+        if not script.is_file():
+            print(f"impactlab bench: error: {script} not found (benchmarks ship with the source"
+                  " checkout)", file=sys.stderr)
+            status = 1
+            continue
+        code, output, seconds = run_benchmark(script, quick=args.quick)
+        print(output.rstrip())
+        print(f"-- {name}: exit {code}, {seconds:.1f} s\n")
+        status = status or (1 if code else 0)
+    sys.stdout.flush()
+    return status

@@ -1,0 +1,55 @@
+"""``impactlab bench``: runs each benchmark script, passes --quick, prints its table."""
+
+from __future__ import annotations
+
+from api import _cli
+from api._cmd_bench import BENCHMARKS, default_benchmarks_dir
+
+FAKE = """import sys
+print("| case | quick |")
+print("| {name} | %s |" % ("--quick" in sys.argv[1:]))
+sys.exit({code})
+"""
+
+
+def _fake_benchmarks(tmp_path, codes=(0, 0)):
+    directory = tmp_path / "benchmarks"
+    directory.mkdir()
+    for name, code in zip(BENCHMARKS, codes):
+        (directory / name).write_text(FAKE.format(name=name, code=code))
+    return directory
+
+
+def test_runs_every_benchmark_with_quick(tmp_path, capsys):
+    directory = _fake_benchmarks(tmp_path)
+    assert _cli.main(["bench", "--quick", "--benchmarks-dir", str(directory)]) == 0
+    out = capsys.readouterr().out
+    for name in BENCHMARKS:
+        assert f"== {name} (quick)" in out
+        assert f"| {name} | True |" in out
+        assert f"-- {name}: exit 0" in out
+
+
+def test_only_selects_one(tmp_path, capsys):
+    directory = _fake_benchmarks(tmp_path)
+    assert _cli.main(["bench", "--only", "fitting", "--benchmarks-dir", str(directory)]) == 0
+    out = capsys.readouterr().out
+    assert "| bench_fitting.py | False |" in out
+    assert "bench_velocimetry.py" not in out
+
+
+def test_failing_benchmark_sets_the_exit_code(tmp_path, capsys):
+    directory = _fake_benchmarks(tmp_path, codes=(0, 3))
+    assert _cli.main(["bench", "--benchmarks-dir", str(directory)]) == 1
+    assert "-- bench_fitting.py: exit 3" in capsys.readouterr().out
+
+
+def test_missing_scripts_are_reported(tmp_path, capsys):
+    assert _cli.main(["bench", "--benchmarks-dir", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert "bench_velocimetry.py not found" in err
+
+
+def test_default_directory_is_the_checkout():
+    assert default_benchmarks_dir().name == "benchmarks"
+    assert (default_benchmarks_dir().parent / "api" / "_cli.py").is_file()

@@ -30,17 +30,20 @@ def column_profiles(frames: np.ndarray, roi: tuple[int, int, int, int]) -> np.nd
     ncols = c1 - c0
     out = np.empty((n, r1 - r0), dtype=float)
     use_cv2 = cv2 is not None and frames.dtype.type in _CV2_DTYPES
+    rows, cols = frames.shape[1:]
     for start in range(0, n, _CHUNK):
-        block = frames[start : start + _CHUNK, r0:r1, c0:c1]
+        chunk = frames[start : start + _CHUNK]
+        m = chunk.shape[0]
         if use_cv2:
-            m = block.shape[0]
-            flat = block.reshape(m * (r1 - r0), ncols) if block.flags.c_contiguous else None
-            if flat is None:
-                flat = np.ascontiguousarray(block).reshape(m * (r1 - r0), ncols)
-            sums = cv2.reduce(flat, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)
-            out[start : start + m] = sums.reshape(m, r1 - r0)
+            if not chunk.flags.c_contiguous:
+                chunk = np.ascontiguousarray(chunk)
+            # a strided 2-D view of whole rows: no copy, cv2 sums the columns
+            flat = chunk.reshape(m * rows, cols)[:, c0:c1]
+            depth = cv2.CV_32S if frames.dtype == np.uint8 else cv2.CV_64F
+            sums = cv2.reduce(flat, 1, cv2.REDUCE_SUM, dtype=depth).reshape(m, rows)
+            out[start : start + m] = sums[:, r0:r1]
         else:
-            out[start : start + block.shape[0]] = block.sum(axis=2, dtype=float)
+            out[start : start + m] = chunk[:, r0:r1, c0:c1].sum(axis=2, dtype=float)
     out /= ncols
     return out
 

@@ -88,7 +88,11 @@ class Camera(abc.ABC):
     def open(self) -> "Camera":
         """Connect to the source; raises `CameraUnavailable` if it does not answer."""
         if not self._is_open:
-            self._open()
+            try:
+                self._open()
+            except BaseException:
+                self._close()  # release whatever the failed open acquired
+                raise
             self._is_open = True
         return self
 
@@ -264,8 +268,8 @@ class Camera(abc.ABC):
     def _read_cropped(self, n: int):
         pending = self._pending
         if pending and pending[0]:
-            self._pending = None
-            return pending
+            self._pending = tuple(part[n:] for part in pending)
+            return tuple(part[:n] for part in pending)
         frames, times, ids = self._read_block(n)
         if self.roi is not None and len(frames):
             r0, r1, c0, c1 = self.roi

@@ -125,7 +125,9 @@ class FileCamera(Camera):
         except Exception as error:
             raise RecordingFormatError(f"cannot read TIFF {str(self.path)!r}: {error}") from error
         if n_pages == 0:
-            raise RecordingFormatError(f"TIFF {str(self.path)!r} has no pages")
+            raise RecordingFormatError(
+                f"cannot read TIFF {str(self.path)!r}: no readable pages (corrupt or empty)"
+            )
         self.kind, self._n_pages = "tiff", n_pages
 
     def _open_video(self) -> None:

@@ -9,10 +9,12 @@ class MotionTrigger:
     """Fire on the first frame that differs from the resting scene.
 
     The first `baseline_frames` frames after arming define the reference
-    (their mean) and the noise of the statistic ``mean(|frame - reference|)``
-    [counts]. Later frames fire the trigger when the statistic exceeds the
-    level: `threshold` if given, else ``max(1.25 * mean, mean + n_sigma * std,
-    min_level)`` of the baseline statistics.
+    (their mean) and the noise of the statistic: the mean absolute residual
+    [counts] of the frame after the best affine fit ``a * reference + b``
+    (which removes lamp flicker and exposure changes: only a change of the
+    pattern, i.e. motion, remains). Later frames fire the trigger when the
+    statistic exceeds the level: `threshold` if given, else ``max(1.25 *
+    mean, mean + n_sigma * std, min_level)`` of the baseline statistics.
 
     Parameters
     ----------
@@ -62,7 +64,7 @@ class MotionTrigger:
             if len(self._baseline) == self.baseline_frames:
                 stack = np.stack(self._baseline)
                 self._reference = stack.mean(axis=0)
-                stats = np.abs(stack - self._reference).mean(axis=(1, 2))
+                stats = np.array([self._residual(frame) for frame in stack])
                 stats *= np.sqrt(self.baseline_frames / (self.baseline_frames - 1.0))
                 if self.threshold is not None:
                     self.level = float(self.threshold)
@@ -71,8 +73,16 @@ class MotionTrigger:
                     self.level = max(1.25 * mean, mean + self.n_sigma * std, self.min_level)
                 self._baseline = []
             return False
-        self.statistic = float(np.abs(frame - self._reference).mean())
+        self.statistic = self._residual(frame)
         return self.statistic > self.level
+
+    def _residual(self, frame: np.ndarray) -> float:
+        """Mean |frame - (a * reference + b)| with a, b fitted by least squares."""
+        reference = self._reference - self._reference.mean()
+        centred = frame - frame.mean()
+        power = float(np.sum(reference * reference))
+        gain = float(np.sum(centred * reference)) / power if power > 0 else 0.0
+        return float(np.abs(centred - gain * reference).mean())
 
     def to_dict(self) -> dict:
         """JSON-safe settings and the level used."""

@@ -1,0 +1,80 @@
+"""The ``impactlab acquire`` command."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from acquisition import read_recording
+from api._cli import main
+
+SMALL = ["--rows", "32", "--cols", "8", "--no-progress"]
+
+
+def test_synthetic_to_hdf5(tmp_path, capsys):
+    out = tmp_path / "drop.h5"
+    code = main(["acquire", "--camera", "synthetic", "--projectile", "hollow_pp_ball",
+                 "--medium", "rice", "--drop-height", "4", "--frames", "50", "--frame-rate",
+                 "10000", "--bit-depth", "8", "--seed", "3", "--output", str(out), "--json",
+                 *SMALL])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    recording = read_recording(out)
+    assert len(recording) == summary["n_frames"] == 50
+    assert recording.frames.dtype == np.uint8 and recording.frames.shape[1:] == (32, 8)
+    assert recording.meta["frame_rate_hz"] == 10000.0
+    assert recording.meta["sample"]["projectile"] == "hollow_pp_ball"
+    assert recording.meta["truth"]["v0_cm_s"] == pytest.approx(np.sqrt(2 * 980.0 * 4))
+    assert summary["truth"]["v0_cm_s"] == pytest.approx(recording.meta["truth"]["v0_cm_s"])
+
+
+def test_auto_warns_on_stderr(tmp_path, capsys, monkeypatch):
+    import acquisition._open as opener
+
+    monkeypatch.setattr(opener, "_open_auto", _auto_without_devices(opener._open_auto))
+    code = main(["acquire", "--drop-height", "2", "--frames", "5", "--output",
+                 str(tmp_path / "a.h5"), *SMALL])
+    assert code == 0
+    captured = capsys.readouterr()
+    assert "warning: no real camera available" in captured.err
+    assert "from synthetic" in captured.out
+    assert read_recording(tmp_path / "a.h5").meta["fallback"]["requested"] == "auto"
+
+
+def _auto_without_devices(open_auto):
+    def patched(options):
+        return open_auto({**options, "devices": ()})
+    return patched
+
+
+def test_file_camera_into_a_store(tmp_path, capsys):
+    pytest.importorskip("api._store")
+    source = tmp_path / "src.h5"
+    assert main(["acquire", "--camera", "synthetic", "--frames", "20", "--output", str(source),
+                 *SMALL]) == 0
+    capsys.readouterr()
+    store_dir = tmp_path / "store"
+    code = main(["acquire", "--camera", f"file:{source}", "--store", str(store_dir), "--json",
+                 "--no-progress"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    from api._store import TrialStore
+
+    stored = TrialStore(store_dir).read_recording(summary["trial_id"])
+    np.testing.assert_array_equal(stored.frames, read_recording(source).frames)
+
+
+def test_errors(tmp_path, capsys):
+    assert main(["acquire", "--camera", "synthetic", *SMALL]) == 2
+    assert "give --output FILE and/or --store DIR" in capsys.readouterr().err
+    assert main(["acquire", "--camera", f"file:{tmp_path / 'none'}", "--output",
+                 str(tmp_path / "x.h5"), "--no-progress"]) == 2
+    assert "no such file or directory" in capsys.readouterr().err
+    assert main(["acquire", "--camera", "synthetic", "--projectile", "granite", "--output",
+                 str(tmp_path / "x.h5"), *SMALL]) == 2
+    assert "unknown projectile 'granite'" in capsys.readouterr().err
+    assert main(["acquire", "--camera", "nikon", "--output", str(tmp_path / "x.h5")]) == 2
+    assert "unknown camera source 'nikon'" in capsys.readouterr().err
+    assert not (tmp_path / "x.h5").exists()

@@ -13,30 +13,38 @@ from ._jsonsafe import json_safe
 
 def stop_time_s(v0: float, *, m: float, k: float, d1: float, g: float, f0: float,
                 depth_cm: float) -> float | None:
-    """Time from contact to rest [s] (None when the projectile never stops)."""
+    """Time from contact to rest [s] (None when the projectile never stops).
+
+    Brackets the stop on a grid of ``_GRID`` times (doubling the span until the
+    projectile rests), then refines inside the bracket on a second grid: a few
+    calls of ``impact_trajectory`` instead of a bisection.
+    """
     if not math.isfinite(depth_cm):
         return None
 
-    def moving(t: float) -> bool:
-        _, speed = fitting.impact_trajectory(np.array([t]), v0, m=m, k=k, d1=d1, g=g, f0=f0)
-        return bool(np.asarray(speed)[0] > 0)
+    def first_rest(times: np.ndarray) -> int | None:
+        _, speed = fitting.impact_trajectory(times, v0, m=m, k=k, d1=d1, g=g, f0=f0)
+        resting = np.flatnonzero(np.asarray(speed) <= 0)
+        resting = resting[resting > 0]
+        return int(resting[0]) if resting.size else None
 
     scale = depth_cm / v0 if v0 > 0 else math.sqrt(max(depth_cm, 1e-12) / g)
-    high = max(4.0 * scale, 1e-9)
-    for _ in range(60):
-        if not moving(high):
+    span = max(4.0 * scale, 1e-9)
+    for _ in range(40):
+        times = np.linspace(0.0, span, _GRID)
+        index = first_rest(times)
+        if index is not None:
             break
-        high *= 2.0
+        span *= 4.0
     else:
         return None
-    low = 0.0
-    for _ in range(50):
-        mid = 0.5 * (low + high)
-        if moving(mid):
-            low = mid
-        else:
-            high = mid
-    return high
+    low, high = times[index - 1], times[index]
+    fine = np.concatenate(([0.0], np.linspace(low, high, _GRID)))
+    index = first_rest(fine)
+    return float(fine[index]) if index is not None else float(high)
+
+
+_GRID = 512
 
 
 def predict_from_parameters(*, mass_g: float, k_g_s2: float, d1_cm: float | None,

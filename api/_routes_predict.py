@@ -11,7 +11,7 @@ from ._deps import Reader
 from ._materials import fitting_medium, fitting_projectile, resolve_medium, resolve_projectile
 from ._predict import predict_from_materials, predict_from_parameters
 from ._responses import READ
-from ._schemas import MediumRef, ProjectileRef, StrictModel, TrialCreate
+from ._schemas import MaterialRefs, StrictModel
 
 router = APIRouter(prefix="/api/v1/predictions", tags=["predictions"])
 
@@ -39,19 +39,14 @@ class ParametersPrediction(StrictModel):
         return self
 
 
-class MaterialsPrediction(StrictModel):
+class MaterialsPrediction(MaterialRefs):
     """Projectile, medium and one drop height (paper Eqs. 9-12)."""
 
-    projectile: ProjectileRef
-    medium: MediumRef
     free_fall_cm: float | None = Field(None, ge=0, le=1e5, description="Free-fall height h [cm].")
     total_drop_cm: float | None = Field(None, gt=0, le=1e5, description="Total drop H [cm].")
     g_cm_s2: float = Field(fitting.G_CM_S2, gt=0, le=1e5, description="Gravity [cm/s^2].")
     n_points: int = Field(100, ge=2, le=5000)
     depth_cm: list[float] = _DEPTHS
-
-    _known_projectile = TrialCreate._known_projectile
-    _known_medium = TrialCreate._known_medium
 
     @model_validator(mode="after")
     def _one_height(self):

@@ -84,19 +84,12 @@ class CameraMeta(StrictModel):
     exposure_s: float | None = Field(None, gt=0, le=10, description="Exposure time [s].")
 
 
-class TrialCreate(StrictModel):
-    """A new trial: projectile, medium, drop height and camera metadata."""
+class MaterialRefs(StrictModel):
+    """A projectile and a medium, each a catalogue slug or explicit properties."""
 
     projectile: ProjectileRef = Field(
         description="Catalogue slug (GET /api/v1/materials) or explicit properties.")
     medium: MediumRef = Field(description="Catalogue slug or explicit properties.")
-    free_fall_cm: float | None = Field(
-        None, ge=0, le=1e5, description="Free-fall height of the tip above the surface [cm].")
-    total_drop_cm: float | None = Field(
-        None, gt=0, le=1e5, description="Total drop distance H = free fall + depth [cm].")
-    camera: CameraMeta = Field(default_factory=CameraMeta)
-    g_cm_s2: float = Field(fitting.G_CM_S2, gt=0, le=1e5, description="Gravity [cm/s^2].")
-    notes: str = Field("", max_length=10000, description="Free text.")
 
     @field_validator("projectile")
     @classmethod
@@ -107,6 +100,18 @@ class TrialCreate(StrictModel):
     @classmethod
     def _known_medium(cls, value):
         return _check_slug(value, getattr(fitting, "MEDIA", {}), "medium")
+
+
+class TrialCreate(MaterialRefs):
+    """A new trial: projectile, medium, drop height and camera metadata."""
+
+    free_fall_cm: float | None = Field(
+        None, ge=0, le=1e5, description="Free-fall height of the tip above the surface [cm].")
+    total_drop_cm: float | None = Field(
+        None, gt=0, le=1e5, description="Total drop distance H = free fall + depth [cm].")
+    camera: CameraMeta = Field(default_factory=CameraMeta)
+    g_cm_s2: float = Field(fitting.G_CM_S2, gt=0, le=1e5, description="Gravity [cm/s^2].")
+    notes: str = Field("", max_length=10000, description="Free text.")
 
 
 class RecordingSummary(BaseModel):

@@ -138,7 +138,7 @@ def _attr_value(value):
     return value
 
 
-def _write_file(recording: Recording, handle, compression: str) -> None:
+def _write_file(recording: Recording, handle, compression: str, level: int = 4) -> None:
     meta = recording.meta
     frames = recording.frames
     with h5py.File(handle, "w") as h5:
@@ -159,7 +159,7 @@ def _write_file(recording: Recording, handle, compression: str) -> None:
         if frames.size:
             options["chunks"] = (1,) + frames.shape[1:]
             if compression == "gzip":
-                options.update(compression="gzip", compression_opts=4, shuffle=True)
+                options.update(compression="gzip", compression_opts=level, shuffle=True)
             else:
                 options.update(compression="lzf", shuffle=True)
         data = camera.create_dataset("data", data=frames, **options)
@@ -182,7 +182,8 @@ def _write_file(recording: Recording, handle, compression: str) -> None:
             _write_mapping(truth, dict(meta["truth"]))
 
 
-def write_recording(recording: Recording, path, *, compression: str = "gzip") -> None:
+def write_recording(recording: Recording, path, *, compression: str = "gzip",
+                    compression_level: int = 4) -> None:
     """Write a `Recording` to an HDF5 file in the layout of design.md.
 
     Parameters
@@ -192,7 +193,9 @@ def write_recording(recording: Recording, path, *, compression: str = "gzip") ->
         A path is written atomically (temporary file in the same directory,
         flushed, fsynced, renamed into place).
     compression : {"gzip", "lzf"}
-        Frame compression; gzip (level 4, shuffled) is readable everywhere.
+        Frame compression; gzip (shuffled) is readable everywhere.
+    compression_level : int
+        gzip level, 0-9 (default 4: fast, within a few % of level 9 on noise).
 
     Raises
     ------
@@ -205,15 +208,17 @@ def write_recording(recording: Recording, path, *, compression: str = "gzip") ->
         raise TypeError(f"`recording` must be a Recording, got {type(recording).__name__}")
     if compression not in ("gzip", "lzf"):
         raise ValueError(f"`compression` must be 'gzip' or 'lzf', got {compression!r}")
+    if compression_level not in range(10):
+        raise ValueError(f"`compression_level` must be an integer 0-9, got {compression_level!r}")
     if not isinstance(path, (str, os.PathLike)):
-        _write_file(recording, path, compression)
+        _write_file(recording, path, compression, compression_level)
         return
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
         with os.fdopen(fd, "r+b") as handle:
-            _write_file(recording, handle, compression)
+            _write_file(recording, handle, compression, compression_level)
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp_name, target)

@@ -123,11 +123,11 @@ class Recording:
         steps = np.diff(self.timestamps_s) / np.diff(self.frame_ids)
         return float(np.median(steps))
 
-    def save(self, path, *, compression: str = "gzip") -> None:
+    def save(self, path, *, compression: str = "gzip", compression_level: int = 4) -> None:
         """Write the recording to HDF5 (see `acquisition.write_recording`)."""
         from ._hdf5 import write_recording
 
-        write_recording(self, path, compression=compression)
+        write_recording(self, path, compression=compression, compression_level=compression_level)
 
     def __repr__(self) -> str:
         return (

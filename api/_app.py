@@ -90,7 +90,9 @@ def install_exception_handlers(app: FastAPI) -> None:
         return _error(422, validation_issues(exc.errors()))
 
     async def http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
-        return _error(exc.status_code, exc.detail, getattr(exc, "headers", None))
+        # FastAPI answers an unparsable body with 400; here every bad input is 422
+        status_code = 422 if exc.status_code == 400 else exc.status_code
+        return _error(status_code, exc.detail, getattr(exc, "headers", None))
 
     app.add_exception_handler(RequestValidationError, validation)
     app.add_exception_handler(StarletteHTTPException, http)
@@ -146,4 +148,23 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             log.warning("router %s not loaded: %s", name, error)
             continue
         app.include_router(module.router)
+    app.openapi = lambda: _openapi(app)
     return app
+
+
+def _openapi(app: FastAPI) -> dict:
+    """The OpenAPI document, with the API key marked optional on read operations.
+
+    Read operations are those that cannot answer 403 (``_responses.READ``).
+    """
+    if app.openapi_schema is None:
+        from fastapi.openapi.utils import get_openapi
+
+        schema = get_openapi(title=app.title, version=app.version, summary=app.summary,
+                             description=app.description, routes=app.routes)
+        for path in schema.get("paths", {}).values():
+            for operation in path.values():
+                if operation.get("security") and "403" not in operation.get("responses", {}):
+                    operation["security"] = [{}, *operation["security"]]
+        app.openapi_schema = schema
+    return app.openapi_schema

@@ -61,8 +61,10 @@ def _unauthorized(detail: str) -> HTTPException:
                          headers={"WWW-Authenticate": "Bearer"})
 
 
-def _principal(store: TrialStore, settings: Settings,
+def _principal(request: Request, store: TrialStore, settings: Settings,
                credentials: HTTPAuthorizationCredentials | None, needed: str) -> Principal:
+    if credentials is None and request.headers.get("authorization") is not None:
+        raise _unauthorized("malformed Authorization header; send `Authorization: Bearer <key>`")
     if settings.open_mode and needed == "write":
         return Principal(key_id=None, scope="open")
     if credentials is None:
@@ -82,21 +84,23 @@ def _principal(store: TrialStore, settings: Settings,
 
 
 def require_read(
+    request: Request,
     store: Annotated[TrialStore, Depends(get_store)],
     settings: Annotated[Settings, Depends(get_settings)],
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
 ) -> Principal:
     """Reads: open unless require_key_for_reads; a key given must be valid."""
-    return _principal(store, settings, credentials, "read")
+    return _principal(request, store, settings, credentials, "read")
 
 
 def require_write(
+    request: Request,
     store: Annotated[TrialStore, Depends(get_store)],
     settings: Annotated[Settings, Depends(get_settings)],
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
 ) -> Principal:
     """Writes: a key with scope write (or the server's open mode)."""
-    return _principal(store, settings, credentials, "write")
+    return _principal(request, store, settings, credentials, "write")
 
 
 Store = Annotated[TrialStore, Depends(get_store)]

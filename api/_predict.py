@@ -8,6 +8,7 @@ import numpy as np
 
 import fitting
 
+from ._errors import InvalidInput
 from ._jsonsafe import json_safe
 
 
@@ -47,6 +48,22 @@ def stop_time_s(v0: float, *, m: float, k: float, d1: float, g: float, f0: float
 _GRID = 512
 
 
+def _solver_guard(compute):
+    """Run a prediction; a numerical failure of the solver becomes InvalidInput (422)."""
+
+    def guarded(*args, **kwargs):
+        try:
+            return compute(*args, **kwargs)
+        except (IndexError, ArithmeticError) as error:
+            raise InvalidInput(
+                f"no numerical answer for these parameters ({type(error).__name__}: {error})"
+            ) from None
+
+    guarded.__doc__, guarded.__name__ = compute.__doc__, compute.__name__
+    return guarded
+
+
+@_solver_guard
 def predict_from_parameters(*, mass_g: float, k_g_s2: float, d1_cm: float | None,
                             v0_cm_s: float, f0_dyn: float = 0.0, g_cm_s2: float = fitting.G_CM_S2,
                             n_points: int = 100, depth_cm: list[float] | None = None) -> dict:
@@ -74,6 +91,7 @@ def predict_from_parameters(*, mass_g: float, k_g_s2: float, d1_cm: float | None
     })
 
 
+@_solver_guard
 def predict_from_materials(projectile, medium, *, free_fall_cm: float | None,
                            total_drop_cm: float | None, g_cm_s2: float = fitting.G_CM_S2,
                            n_points: int = 100, depth_cm: list[float] | None = None) -> dict:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Annotated
+
 from fastapi import APIRouter
 from pydantic import BaseModel, Field, model_validator
 
@@ -15,6 +17,7 @@ from ._schemas import MaterialRefs, StrictModel
 
 router = APIRouter(prefix="/api/v1/predictions", tags=["predictions"])
 
+Depth = Annotated[float, Field(ge=0, le=1e9)]
 _DEPTHS = Field(default_factory=list, max_length=10000,
                 description="Depths at which to give v(depth) [cm].")
 
@@ -22,21 +25,14 @@ _DEPTHS = Field(default_factory=list, max_length=10000,
 class ParametersPrediction(StrictModel):
     """Force-law parameters and impact speed (paper Eq. 1)."""
 
-    mass_g: float = Field(gt=0, le=1e7, description="Projectile mass m [g].")
+    mass_g: float = Field(ge=1e-6, le=1e7, description="Projectile mass m [g].")
     k_g_s2: float = Field(ge=0, le=1e12, description="Friction coefficient k [g/s^2].")
-    d1_cm: float | None = Field(gt=0, le=1e9, description="Inertial length d1 [cm]; null = inf.")
+    d1_cm: float | None = Field(ge=1e-6, le=1e9, description="Inertial length d1 [cm]; null = inf.")
     v0_cm_s: float = Field(ge=0, le=1e6, description="Impact speed v0 [cm/s].")
     f0_dyn: float = Field(0.0, ge=0, le=1e12, description="Constant force f0 [dyn].")
     g_cm_s2: float = Field(fitting.G_CM_S2, gt=0, le=1e5, description="Gravity [cm/s^2].")
     n_points: int = Field(100, ge=2, le=5000, description="Trajectory samples.")
-    depth_cm: list[float] = _DEPTHS
-
-    @model_validator(mode="after")
-    def _depths(self):
-        for value in self.depth_cm:
-            if not 0 <= value <= 1e9:
-                raise ValueError("`depth_cm` values must be in [0, 1e9]")
-        return self
+    depth_cm: list[Depth] = _DEPTHS
 
 
 class MaterialsPrediction(MaterialRefs):
@@ -46,15 +42,12 @@ class MaterialsPrediction(MaterialRefs):
     total_drop_cm: float | None = Field(None, gt=0, le=1e5, description="Total drop H [cm].")
     g_cm_s2: float = Field(fitting.G_CM_S2, gt=0, le=1e5, description="Gravity [cm/s^2].")
     n_points: int = Field(100, ge=2, le=5000)
-    depth_cm: list[float] = _DEPTHS
+    depth_cm: list[Depth] = _DEPTHS
 
     @model_validator(mode="after")
     def _one_height(self):
         if (self.free_fall_cm is None) == (self.total_drop_cm is None):
             raise ValueError("give exactly one of `free_fall_cm` and `total_drop_cm`")
-        for value in self.depth_cm:
-            if not 0 <= value <= 1e9:
-                raise ValueError("`depth_cm` values must be in [0, 1e9]")
         return self
 
 

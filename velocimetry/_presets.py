@@ -38,10 +38,10 @@ PRESETS = MappingProxyType(
                 **_COMMON,
                 "estimator": "template",
                 "flatten": False,
-                "harmonic_cutoff": 1.0,
+                "harmonic_cutoff": 1.5,
                 "passes": 2,
                 "gn_steps": 2,
-                "template_frames": 64,
+                "template_frames": 128,
                 "sg_window": 21,
                 "sg_order": 2,
             }

@@ -98,6 +98,31 @@ def _model(template: Template, shift_px: np.ndarray, basis: np.ndarray):
     return model, slope
 
 
+def _normal(model, tilt, w, legendre, pairs):
+    """J^T diag(w) J per frame for J = [P_a, P_a * model, tilt], by matrix products."""
+    m = model.shape[0]
+    q = legendre.shape[0]
+    npar = 2 * q + 1
+    out = np.empty((m, npar, npar))
+    out[:, :q, :q] = (pairs @ w).reshape(q, q)[None]
+    pm = ((model * w) @ pairs.T).reshape(m, q, q)
+    out[:, :q, q : 2 * q] = pm
+    out[:, q : 2 * q, :q] = pm
+    out[:, q : 2 * q, q : 2 * q] = ((model * model * w) @ pairs.T).reshape(m, q, q)
+    ps = (tilt * w) @ legendre.T
+    pms = (model * tilt * w) @ legendre.T
+    out[:, :q, -1] = out[:, -1, :q] = ps
+    out[:, q : 2 * q, -1] = out[:, -1, q : 2 * q] = pms
+    out[:, -1, -1] = (tilt * tilt) @ w
+    return out
+
+
+def _gradient(model, tilt, resid, w, legendre):
+    """J^T diag(w) r per frame."""
+    rw = resid * w
+    return np.concatenate([rw @ legendre.T, (rw * model) @ legendre.T, np.sum(rw * tilt, axis=1)[:, None]], axis=1)
+
+
 def refine(
     data: np.ndarray,
     shift_px: np.ndarray,
@@ -136,6 +161,7 @@ def refine(
     else:
         out_offset, out_gain = start.offset.copy(), start.gain.copy()
     ridge = 1e-12 * np.eye(npar)
+    pairs = (legendre[:, None, :] * legendre[None, :, :]).reshape(q * q, length)
     for first in range(0, n, _CHUNK):
         sl = slice(first, min(first + _CHUNK, n))
         profile = data[sl]
@@ -143,28 +169,19 @@ def refine(
         offset, gain = out_offset[sl], out_gain[sl]
         for step_no in range(steps + 1):
             model, slope = _model(template, d, basis)
-            gain_x = gain @ legendre
-            resid = profile - offset @ legendre - gain_x * model
-            jac = np.concatenate(
-                [
-                    np.broadcast_to(legendre.T, model.shape + (q,)),
-                    legendre.T[None, :, :] * model[..., None],
-                    (gain_x * slope)[..., None],
-                ],
-                axis=-1,
-            )
-            jw = jac * w[None, :, None]
-            normal = np.einsum("mlk,mlj->mkj", jw, jac) + ridge
+            tilt = (gain @ legendre) * slope
+            resid = profile - offset @ legendre - (gain @ legendre) * model
+            normal = _normal(model, tilt, w, legendre, pairs) + ridge
             if step_no == steps:
                 break
-            grad = np.einsum("mlk,ml->mk", jw, resid)
+            grad = _gradient(model, tilt, resid, w, legendre)
             step = np.linalg.solve(normal, grad[..., None])[..., 0]
             offset = offset + step[:, :q]
             gain = gain + step[:, q : 2 * q]
             d += np.clip(step[:, -1], -max_step, max_step)
-        meat = np.einsum("mlk,mlj->mkj", jw * w[None, :, None], jac)
+        meat = _normal(model, tilt, w**2, legendre, pairs)
         inv = np.linalg.inv(normal)
-        sigma2 = np.einsum("l,ml->m", w, resid**2) / (sum_w * (1.0 - npar / eff))
+        sigma2 = (resid**2) @ w / (sum_w * (1.0 - npar / eff))
         cov_dd = np.einsum("mi,mij,mj->m", inv[:, -1, :], meat, inv[:, -1, :])
         out_d[sl] = d
         out_err[sl] = np.sqrt(np.maximum(cov_dd * sigma2, 0.0))

@@ -23,6 +23,7 @@ from scipy.special import ndtr
 
 _TABLE_BITS = 16  # printing errors repeat every 65536 stripes (~5 m of rod)
 _INV_SQRT_2PI = 1.0 / np.sqrt(2.0 * np.pi)
+POISSON_EXACT_BELOW_E = 100.0  # shot noise is drawn exactly below this mean [electrons]
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,11 @@ class Optics:
     motion_blur : bool
         Integrate the pattern over the exposure (False: snapshot at mid-exposure).
     shot_noise : bool
-        Poisson photo-electron noise.
+        Poisson photo-electron noise (see `sense`).
+    exact_poisson : bool
+        Draw every pixel's shot noise from the Poisson law itself (slower);
+        by default only means below 100 e are, the rest by the normal law
+        with the same mean and variance.
     full_well_e : float, electrons
         Signal that maps to full scale.
     read_noise_e : float, electrons
@@ -98,6 +103,7 @@ class Optics:
     flicker_rms: float = 0.005
     motion_blur: bool = True
     shot_noise: bool = True
+    exact_poisson: bool = False
     full_well_e: float = 16000.0
     read_noise_e: float = 12.0
     bit_depth: int | None = 12
@@ -260,17 +266,35 @@ def expected_signal(optics: Optics, bright_fraction: np.ndarray, lamp: np.ndarra
 
 
 def sense(optics: Optics, signal: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Photo-electrons with shot and read noise, converted to quantised counts."""
-    electrons = signal * optics.full_well_e
-    if optics.shot_noise:
-        electrons = rng.poisson(np.maximum(electrons, 0.0)).astype(np.float64)
-    if optics.read_noise_e:
-        electrons += optics.read_noise_e * rng.standard_normal(electrons.shape)
+    """Photo-electrons with shot and read noise, converted to quantised counts.
+
+    Shot noise is Poisson: drawn exactly where the mean is below
+    `POISSON_EXACT_BELOW_E` electrons (or everywhere with
+    ``optics.exact_poisson``), and elsewhere by its normal approximation with
+    the same mean and variance (skewness below 10 %), drawn together with the
+    read noise, which makes the sensor model several times faster.
+    """
+    electrons = np.maximum(signal * optics.full_well_e, 0.0)
+    read_variance = optics.read_noise_e**2
+    if optics.shot_noise and optics.exact_poisson:
+        electrons = rng.poisson(electrons).astype(np.float64)
+        sigma = optics.read_noise_e
+    elif optics.shot_noise:
+        low = electrons < POISSON_EXACT_BELOW_E
+        sigma = np.sqrt(np.where(low, 0.0, electrons) + read_variance)
+        if low.any():
+            electrons[low] = rng.poisson(electrons[low])
+    else:
+        sigma = optics.read_noise_e
+    if np.any(sigma):
+        electrons += sigma * rng.standard_normal(electrons.shape)
     counts = electrons * (optics.full_scale / optics.full_well_e)
     if optics.bit_depth is None:
         return counts
     dtype = np.uint8 if optics.bit_depth == 8 else np.uint16
-    return np.clip(np.rint(counts), 0, optics.full_scale).astype(dtype)
+    np.rint(counts, out=counts)
+    np.clip(counts, 0, optics.full_scale, out=counts)
+    return counts.astype(dtype)
 
 
 def stripe_snr(optics: Optics) -> float:

@@ -126,10 +126,12 @@ def test_quantisation_and_clipping(bits, dtype):
     assert recording.frames.min() > 0
 
 
-def test_shot_and_read_noise_match_the_sensor_model():
+@pytest.mark.parametrize("exact", [False, True])
+def test_shot_and_read_noise_match_the_sensor_model(exact):
     # rod held still (released long after the recording), flicker off
     optics = Optics(**SMALL, flicker_amplitude=0.0, flicker_rms=0.0, bit_depth=16,
-                    illumination_rows=0.0, illumination_cols=0.0)
+                    illumination_rows=0.0, illumination_cols=0.0, exact_poisson=exact,
+                    background=0.002)  # 32 e: drawn from the Poisson law itself
     recording = synthetic_recording(STEEL, BEADS, free_fall_cm=20.0, n_frames=400,
                                     optics=optics, t_start_s=-1.0, seed=5)
     assert np.all(recording.meta["truth"]["v_cm_s"] == 0)
@@ -139,7 +141,8 @@ def test_shot_and_read_noise_match_the_sensor_model():
     var = frames.var(axis=0, ddof=1)
     expected = (mean * gain_e + optics.read_noise_e**2) / gain_e**2 + 1 / 12
     ratio = var / expected
-    assert ratio.mean() == pytest.approx(1.0, abs=0.03)
+    assert ratio[:, 6:10].mean() == pytest.approx(1.0, abs=0.03)  # rod
+    assert ratio[:, :2].mean() == pytest.approx(1.0, abs=0.03)  # dark background
 
 
 def test_flicker_and_illumination_profiles():

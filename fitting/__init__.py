@@ -9,6 +9,7 @@ G_CM_S2 = 980.0
 
 from ._depth import final_depth, speed_at_depth  # noqa: E402
 from ._errors import ImpactNotFound, NoRealDepth  # noqa: E402
+from ._fit import fit_trial, fit_trials  # noqa: E402
 from ._impact import Impact, locate_impact  # noqa: E402
 from ._materials import (  # noqa: E402
     MEDIA,
@@ -19,13 +20,19 @@ from ._materials import (  # noqa: E402
     predict_depth,
     predict_drag,
 )
-from ._trajectory import impact_trajectory  # noqa: E402
+from ._results import DragFit, JointDragFit  # noqa: E402
+from ._trajectory import impact_trajectory, time_to_stop  # noqa: E402
 
 __all__ = [
     "G_CM_S2",
     "final_depth",
     "speed_at_depth",
     "impact_trajectory",
+    "time_to_stop",
+    "fit_trial",
+    "fit_trials",
+    "DragFit",
+    "JointDragFit",
     "Impact",
     "locate_impact",
     "NoRealDepth",

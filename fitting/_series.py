@@ -11,7 +11,10 @@ import math
 
 import numpy as np
 
-__all__ = ["expm1_over", "phi_over_sq", "decay_gap_over_sq", "one_minus_exp_over"]
+__all__ = [
+    "expm1_over", "phi_over_sq", "decay_gap_over_sq", "one_minus_exp_over",
+    "one_minus_exp_over_slope", "decay_gap_over_sq_slope",
+]
 
 _N_TERMS = 18
 # (u e^u - expm1(u)) / u^2 = sum_n (n + 1) u^n / (n + 2)!
@@ -58,4 +61,30 @@ def decay_gap_over_sq(y: np.ndarray) -> np.ndarray:
     out[small] = _horner(_GAP_COEF, y[small])
     big = y[~small]
     out[~small] = (big + np.expm1(-big)) / big**2
+    return out
+
+
+# d/dy of (1 - e^-y)/y = sum_{n>=1} (-1)^n n y^(n-1) / (n+1)!
+_CHI1_D_COEF = np.array([(-1) ** n * n / math.factorial(n + 1) for n in range(1, _N_TERMS + 1)])
+# d/dy of (y - 1 + e^-y)/y^2 = sum_{n>=1} (-1)^n n y^(n-1) / (n+2)!
+_CHI2_D_COEF = np.array([(-1) ** n * n / math.factorial(n + 2) for n in range(1, _N_TERMS + 1)])
+
+
+def one_minus_exp_over_slope(y: np.ndarray) -> np.ndarray:
+    """d/dy of ``(1 - exp(-y))/y`` (any sign of y, |y| < 700)."""
+    out = np.empty_like(y)
+    small = np.abs(y) < _SERIES_LIMIT
+    out[small] = _horner(_CHI1_D_COEF, y[small])
+    big = y[~small]
+    out[~small] = ((1.0 + big) * np.exp(-big) - 1.0) / big**2
+    return out
+
+
+def decay_gap_over_sq_slope(y: np.ndarray) -> np.ndarray:
+    """d/dy of ``(y - 1 + exp(-y))/y^2`` (any sign of y, |y| < 700)."""
+    out = np.empty_like(y)
+    small = np.abs(y) < _SERIES_LIMIT
+    out[small] = _horner(_CHI2_D_COEF, y[small])
+    big = y[~small]
+    out[~small] = -np.expm1(-big) / big**2 - 2.0 * (big + np.expm1(-big)) / big**3
     return out

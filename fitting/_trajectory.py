@@ -8,21 +8,21 @@ from scipy.integrate import solve_ivp
 from ._checks import check_nonnegative
 from ._depth import _depth_core, force_law_params
 
-__all__ = ["impact_trajectory"]
+__all__ = ["impact_trajectory", "time_to_stop"]
 
 
 def _one_trajectory(t_s: np.ndarray, v0: float, kappa: float, c: float, grav: float,
-                    rtol: float = 1e-12):
-    """Depth and speed at sorted times ``t_s`` for one parameter set."""
+                    rtol: float = 1e-12, *, with_stop: bool = False):
+    """Depth and speed at sorted times ``t_s`` for one parameter set (and the stop time)."""
     depth = np.zeros_like(t_s)
     speed = np.zeros_like(t_s)
     stop = float(_depth_core(*(np.array([x]) for x in (v0, kappa, c, grav)))[0])
     if stop == 0.0 or t_s.size == 0:
-        return depth, speed
+        return (depth, speed, 0.0 if stop == 0.0 else np.nan) if with_stop else (depth, speed)
     t_max = float(t_s[-1])
     if t_max == 0.0:
         speed[:] = v0
-        return depth, speed
+        return (depth, speed, np.nan) if with_stop else (depth, speed)
     length = stop if np.isfinite(stop) else v0 * t_max + abs(grav) * t_max**2
     velocity = max(v0, np.sqrt(abs(grav) * length), np.sqrt(kappa) * length, length / t_max)
     length = max(length, velocity * t_max * 1e-300)
@@ -46,7 +46,45 @@ def _one_trajectory(t_s: np.ndarray, v0: float, kappa: float, c: float, grav: fl
     depth[moving] = np.clip(states[0], 0.0, stop)
     speed[moving] = np.maximum(states[1], 0.0)
     depth[~moving] = stop
+    if with_stop:
+        return depth, speed, t_stop
     return depth, speed
+
+
+def time_to_stop(v0, *, m, k, d1, g=980.0, f0=0.0):
+    """Time from contact until the projectile stops [s] (inf if it never does).
+
+    Parameters and broadcasting as in :func:`fitting.final_depth`; the stop is
+    the first zero of the speed found by integrating Eq. 1 (DOP853, rtol 1e-12).
+
+    Examples
+    --------
+    >>> import math
+    >>> w = math.sqrt(2e4 / 2.0)  # d1 = inf, v0 = 0: half a period of the oscillator
+    >>> bool(abs(time_to_stop(0.0, m=2.0, k=2e4, d1=math.inf) - math.pi / w) < 1e-9)
+    True
+    """
+    v0, kappa, c, grav = force_law_params(v0, m, k, d1, g, f0)
+    shape = v0.shape
+    flat = [a.ravel() for a in (v0, kappa, c, grav)]
+    out = np.empty(flat[0].size)
+    for i, row in enumerate(zip(*flat)):
+        v, kk, cc, gg = map(float, row)
+        stop = float(_depth_core(*(np.array([x]) for x in row))[0])
+        if stop == 0.0:
+            out[i] = 0.0
+            continue
+        if not np.isfinite(stop):
+            out[i] = np.inf
+            continue
+        horizon = 1.0
+        while True:
+            *_, t_stop = _one_trajectory(np.array([0.0, horizon]), v, kk, cc, gg, with_stop=True)
+            if np.isfinite(t_stop):
+                out[i] = t_stop
+                break
+            horizon *= 4.0
+    return out.reshape(shape)[()]
 
 
 def impact_trajectory(t_s, v0, *, m, k, d1, g=980.0, f0=0.0):

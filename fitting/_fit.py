@@ -1,0 +1,341 @@
+"""fit_trial and fit_trials: k, d1 (and f0) from speed versus depth (Eq. 2)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.stats import chi2 as chi2_dist
+
+from ._checks import check_finite, check_positive
+from ._fit_core import STOP_SIGMAS, Problem, Trial, noise_estimate, solve_problem
+from ._results import DragFit, JointDragFit
+
+__all__ = ["fit_trial", "fit_trials"]
+
+_SINGLE_MODELS = ("auto", "inertial+friction", "friction")
+_JOINT_MODELS = _SINGLE_MODELS + ("inertial+friction+f0", "friction+f0")
+_MIN_SAMPLES = 5
+_IDENTIFIABLE_SIGMAS = 2.0
+_LOWER_BOUND_Z = 1.6448536269514722  # one-sided 95%
+
+
+def _as_trial(depth_cm, speed_cm_s, speed_err_cm_s, index: int | None) -> tuple[Trial, np.ndarray]:
+    where = "" if index is None else f" of trial {index}"
+    depth = check_finite(depth_cm, "depth_cm")
+    speed = check_finite(speed_cm_s, "speed_cm_s")
+    if depth.ndim != 1 or speed.shape != depth.shape:
+        raise ValueError(f"`depth_cm` and `speed_cm_s`{where} must be 1-d of equal length, "
+                         f"got {depth.shape} and {speed.shape}")
+    if depth.size < _MIN_SAMPLES:
+        raise ValueError(f"`depth_cm`{where} must have at least {_MIN_SAMPLES} samples, got {depth.size}")
+    if speed_err_cm_s is None:
+        err = np.full(depth.size, noise_estimate(speed))
+        given = False
+    else:
+        err = np.broadcast_to(check_positive(speed_err_cm_s, "speed_err_cm_s"), depth.shape).astype(float)
+        given = True
+    return Trial(depth, speed, err, given), speed > STOP_SIGMAS * err
+
+
+def _initial_guess(problem: Problem, trials: list[Trial], masks, m: float, g: float, c0: float):
+    """Harmonic (c = 0) linear least squares per trial: u^2 - 2 g s = v0^2 - kappa s^2."""
+    ps, kappas = [], []
+    for trial, mask in zip(trials, masks):
+        s, u = trial.depth[mask], trial.speed[mask]
+        if s.size >= 2:
+            design = np.column_stack([np.ones_like(s), -s * s])
+            (p, kappa), *_ = np.linalg.lstsq(design, u * u - 2.0 * g * s, rcond=None)
+        else:
+            p, kappa = float(np.max(trial.speed)) ** 2, 0.0
+        depth = max(float(np.max(trial.depth)), 1e-6)
+        if not kappa > 0:
+            kappa = (2.0 * g * depth + max(p, 0.0)) / depth**2
+        ps.append(p)
+        kappas.append(kappa)
+    x = [math.log(float(np.median(kappas)))]
+    if problem.inertial:
+        x.append(c0)
+    if problem.with_f0:
+        x.append(0.0)
+    return np.array(x + ps, dtype=float)
+
+
+def _model_masks(problem: Problem, trials: list[Trial], x: np.ndarray, m: float, g: float):
+    """Keep samples whose model speed exceeds STOP_SIGMAS errors (fixed cut in depth)."""
+    from ._fit_core import _w_and_grad
+
+    ln_kappa, c, f0, ps = problem.unpack(x)
+    masks = []
+    for i, trial in enumerate(trials):
+        w = _w_and_grad(trial.depth, ps[i], math.exp(ln_kappa), c, g - f0 / m, m)[0]
+        masks.append(np.sqrt(np.maximum(w, 0.0)) > STOP_SIGMAS * trial.err)
+    return masks
+
+
+class _Solution:
+    """A solved variant on fixed masks, with chi2, covariance and information criteria."""
+
+    def __init__(self, problem, trials, masks, result, m, g):
+        self.problem, self.masks, self.result = problem, masks, result
+        self.x = result.x
+        self.chisqr = float(2.0 * result.cost)
+        self.ndata = int(sum(int(mk.sum()) for mk in masks))
+        self.nvarys = len(self.x)
+        dof = max(self.ndata - self.nvarys, 1)
+        self.redchi = self.chisqr / dof
+        jac = result.jac
+        try:
+            cov = np.linalg.inv(jac.T @ jac)
+        except np.linalg.LinAlgError:
+            cov = np.linalg.pinv(jac.T @ jac)
+        self.estimated = not all(t.err_given for t in trials)
+        if self.estimated:
+            cov = cov * max(self.redchi, 1.0)
+        self.covar = cov
+        self.aic = self.chisqr + 2.0 * self.nvarys
+        self.bic = self.chisqr + self.nvarys * math.log(max(self.ndata, 1))
+
+
+def _solve_variant(problem, trials, masks, m, g, *, recut: bool, x_start=None):
+    """Fit one variant; with ``recut`` the stop cut is re-derived from the first fit."""
+    length = max(max(float(np.max(t.depth)) for t in trials), 1e-6)
+    starts = [x_start] if x_start is not None else [
+        _initial_guess(problem, trials, masks, m, g, c0) for c0 in ((0.0, 1.0 / length) if problem.inertial else (0.0,))
+    ]
+    best = None
+    for x0 in starts:
+        result, _ = solve_problem(problem, trials, masks, x0, m, g)
+        if best is None or result.cost < best.cost:
+            best = result
+    if recut:
+        masks = _model_masks(problem, trials, best.x, m, g)
+        masks = [mk if mk.sum() >= _MIN_SAMPLES - 2 else old for mk, old in zip(masks, masks)]
+        best, _ = solve_problem(problem, trials, masks, best.x, m, g)
+    return _Solution(problem, trials, masks, best, m, g)
+
+
+def _errors(sol: _Solution, m: float) -> dict:
+    """stderr dict from the covariance of (ln kappa, c, f0, p_i)."""
+    names = sol.problem.names
+    var = dict(zip(names, np.sqrt(np.maximum(np.diag(sol.covar), 0.0))))
+    ln_kappa, c, f0, ps = sol.problem.unpack(sol.x)
+    k = math.exp(ln_kappa) * m
+    out = {"ln_k": float(var["ln_kappa"]), "k": float(k * var["ln_kappa"])}
+    if sol.problem.inertial:
+        out["c"] = float(var["c"])
+        out["d1"] = float(var["c"] / c**2) if c > 0 else math.inf
+    else:
+        out["c"] = 0.0
+        out["d1"] = math.nan
+    out["f0"] = float(var["f0"]) if sol.problem.with_f0 else 0.0
+    v0_err, v0_sq_err = [], []
+    for i, p in enumerate(ps):
+        sp = float(var[f"p{i}"])
+        v0_sq_err.append(sp)
+        v0_err.append(sp / (2.0 * math.sqrt(p)) if p > sp**2 * 1e-4 and p > 0 else math.sqrt(sp))
+    out["v0"], out["v0_sq"] = v0_err, v0_sq_err
+    return out
+
+
+def _summary(sol: _Solution, inertial_sol: _Solution | None, m: float):
+    """Common fields of DragFit/JointDragFit from a chosen solution."""
+    ln_kappa, c, f0, ps = sol.problem.unpack(sol.x)
+    stderr = _errors(sol, m)
+    ref = inertial_sol if inertial_sol is not None else sol
+    c_ref = float(ref.problem.unpack(ref.x)[1]) if ref.problem.inertial else 0.0
+    c_err = _errors(ref, m)["c"] if ref.problem.inertial else math.inf
+    identifiable = bool(sol.problem.inertial and c_ref > _IDENTIFIABLE_SIGMAS * c_err)
+    bound = max(c_ref, 0.0) + _LOWER_BOUND_Z * c_err
+    d1_lower = 1.0 / bound if bound > 0 else math.inf
+    d1 = 1.0 / c if (sol.problem.inertial and c > 0) else math.inf
+    v0 = [math.sqrt(max(p, 0.0)) for p in ps]
+    return dict(
+        k=float(math.exp(ln_kappa) * m), d1=float(d1), f0=float(f0), c=float(c), v0=v0,
+        stderr=stderr, covar=sol.covar, var_names=sol.problem.names, chisqr=sol.chisqr,
+        redchi=sol.redchi, aic=sol.aic, bic=sol.bic, model=sol.problem.label,
+        identifiable=identifiable, d1_lower=float(d1_lower),
+        success=bool(sol.result.success), message=str(sol.result.message),
+        nfev=int(sol.result.nfev), ndata=sol.ndata, nvarys=sol.nvarys,
+    )
+
+
+def _choose(solutions: dict) -> str:
+    return min(solutions, key=lambda key: solutions[key].bic)
+
+
+def _check_model(model, allowed, where):
+    if not isinstance(model, str) or model not in allowed:
+        if isinstance(model, str) and model.endswith("f0") and where == "fit_trial":
+            raise ValueError("`model` cannot include f0 for a single trial (f0 is degenerate with "
+                             "d1 there); use fit_trials over several impact speeds")
+        raise ValueError(f"`model` must be one of {list(allowed)}, got {model!r}")
+
+
+def _single_fit(trial: Trial, first_mask, model: str, m: float, g: float) -> DragFit:
+    full = _solve_variant(Problem(True, False, 1), [trial], [first_mask], m, g, recut=True)
+    solutions = {"inertial+friction": full}
+    if model in ("auto", "friction"):
+        solutions["friction"] = _solve_variant(Problem(False, False, 1), [trial], full.masks, m, g,
+                                               recut=False)
+    chosen = _choose(solutions) if model == "auto" else model
+    sol = solutions[chosen]
+    info = _summary(sol, full, m)
+    if chosen == "inertial+friction" and model == "auto" and not info["identifiable"]:
+        pass
+    stderr = dict(info["stderr"])
+    stderr["v0"], stderr["v0_sq"] = stderr["v0"][0], stderr["v0_sq"][0]
+    info["stderr"] = stderr
+    info["v0"] = info["v0"][0]
+    used = sol.masks[0]
+    return DragFit(**info, n_excluded=int(used.size - used.sum()),
+                   speed_err_estimated=not trial.err_given,
+                   candidates={key: s.bic for key, s in solutions.items()}, used=used)
+
+
+def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=980.0) -> DragFit:
+    """Fit k, d1 and v0 of Eq. 2 to one trial's speed versus depth.
+
+    Parameters
+    ----------
+    depth_cm : (n,) ndarray of float, cm
+        Depth below the contact point (``z_contact - z``).
+    speed_cm_s : (n,) ndarray of float, cm/s
+        Downward speed ``-v`` at those depths.
+    m : float, g
+        Projectile mass including rod.
+    speed_err_cm_s : float or (n,) ndarray of float, cm/s, optional
+        1-sigma speed errors; estimated from the data (second differences)
+        when omitted, and the covariance is then scaled by max(redchi, 1).
+    model : {"auto", "inertial+friction", "friction"}
+        "friction" fixes d1 = inf; "auto" picks the lower BIC.
+    g : float, cm/s^2
+
+    Returns
+    -------
+    DragFit
+
+    Raises
+    ------
+    ValueError
+        For mismatched, too short (< 5), NaN or infinite input, bad errors or
+        mass, an unknown model, or a model with f0 (degenerate with d1 in one
+        trial: use :func:`fit_trials`).
+
+    Notes
+    -----
+    Weighted least squares in speed on the parameters ``ln(k/m)``,
+    ``c = 1/d1`` (unbounded, so the Gaussian error stays honest near c = 0)
+    and ``v0^2``. Samples whose model speed is below 5 errors (the
+    ``sqrt(d - s)`` stop, where linearised errors fail) are excluded by a cut
+    in depth. ``stderr["d1"]`` is the delta-method value; use
+    ``DragFit.interval("d1")`` for the interval mapped from c. When c is
+    consistent with 0 (``identifiable`` False) "auto" reports d1 = inf and
+    ``d1_lower`` bounds it from below.
+
+    Examples
+    --------
+    >>> s = np.linspace(0.0, 0.9 * final_depth(200.0, m=70.0, k=6e4, d1=8.0), 200)
+    >>> u = speed_at_depth(s, 200.0, m=70.0, k=6e4, d1=8.0)
+    >>> fit = fit_trial(s, u, m=70.0, speed_err_cm_s=0.1)
+    >>> bool(np.isclose(fit.k, 6e4, rtol=1e-6) and np.isclose(fit.d1, 8.0, rtol=1e-6))
+    True
+    """
+    m = float(check_positive(m, "m"))
+    g = float(check_positive(g, "g"))
+    _check_model(model, _SINGLE_MODELS, "fit_trial")
+    trial, first_mask = _as_trial(depth_cm, speed_cm_s, speed_err_cm_s, None)
+    if first_mask.sum() < _MIN_SAMPLES - 2:
+        first_mask = np.ones_like(first_mask)
+    return _single_fit(trial, first_mask, model, m, g)
+
+
+def fit_trials(trials, *, m, model="auto", g=980.0) -> JointDragFit:
+    """Joint fit over trials of one projectile and medium: k, d1 shared, v0 per trial.
+
+    Parameters
+    ----------
+    trials : sequence of (depth_cm, speed_cm_s, speed_err_cm_s or None)
+        Each as in :func:`fit_trial` (cm, cm/s, cm/s).
+    m : float, g
+    model : {"auto", "inertial+friction", "friction", "inertial+friction+f0", "friction+f0"}
+        "auto" chooses by BIC; f0 enters only when BIC prefers it.
+    g : float, cm/s^2
+
+    Returns
+    -------
+    JointDragFit
+        Shared parameters, per-trial fits and the consistency test.
+
+    Raises
+    ------
+    ValueError
+        For an empty sequence, malformed trials (message names the trial) or
+        an unknown model.
+
+    Notes
+    -----
+    For one trial the joint fit equals :func:`fit_trial` (f0 is then not
+    allowed). The per-trial fits use "inertial+friction" (or "friction" when
+    the joint model has no inertial term) on the joint fit's samples, so the
+    likelihood-ratio consistency test compares like with like.
+    """
+    m = float(check_positive(m, "m"))
+    g = float(check_positive(g, "g"))
+    _check_model(model, _JOINT_MODELS, "fit_trials")
+    try:
+        items = list(trials)
+    except TypeError:
+        raise TypeError("`trials` must be a sequence of (depth_cm, speed_cm_s, speed_err_cm_s)") from None
+    if not items:
+        raise ValueError("`trials` must hold at least one trial")
+    parsed, masks = [], []
+    for i, item in enumerate(items):
+        if len(item) != 3:
+            raise ValueError(f"trial {i} of `trials` must be (depth_cm, speed_cm_s, speed_err_cm_s or None)")
+        trial, mask = _as_trial(*item, i)
+        parsed.append(trial)
+        masks.append(mask if mask.sum() >= _MIN_SAMPLES - 2 else np.ones_like(mask))
+    n = len(parsed)
+    if n == 1 and "f0" in model:
+        raise ValueError("`model` cannot include f0 for a single trial (f0 is degenerate with d1)")
+    if model == "auto":
+        variants = [(True, False), (False, False)] + ([(True, True), (False, True)] if n > 1 else [])
+    else:
+        variants = [("inertial" in model, model.endswith("f0"))]
+    full = _solve_variant(Problem(True, False, n), parsed, masks, m, g, recut=True)
+    solutions = {full.problem.label: full}
+    for inertial, with_f0 in variants:
+        problem = Problem(inertial, with_f0, n)
+        if problem.label not in solutions:
+            solutions[problem.label] = _solve_variant(problem, parsed, full.masks, m, g, recut=False)
+    chosen = _choose({key: solutions[Problem(a, b, n).label] for key, (a, b) in
+                      ((Problem(a, b, n).label, (a, b)) for a, b in variants)})
+    sol = solutions[chosen]
+    info = _summary(sol, full, m)
+    # per-trial fits (no f0: degenerate with d1 in one trial) on the same samples
+    per_trial, chi_sum, n_per_trial_params = [], 0.0, 0
+    for i, trial in enumerate(parsed):
+        problem = Problem(sol.problem.inertial, False, 1)
+        x0 = np.concatenate([sol.x[: 1 + int(problem.inertial)], sol.x[-n + i:][:1]])
+        single = _solve_variant(problem, [trial], [full.masks[i]], m, g, recut=False, x_start=x0)
+        chi_sum += single.chisqr
+        n_per_trial_params += single.nvarys
+        fit_info = _summary(single, single if problem.inertial else None, m)
+        stderr = dict(fit_info["stderr"])
+        stderr["v0"], stderr["v0_sq"] = stderr["v0"][0], stderr["v0_sq"][0]
+        fit_info["stderr"], fit_info["v0"] = stderr, fit_info["v0"][0]
+        used = full.masks[i]
+        per_trial.append(DragFit(**fit_info, n_excluded=int(used.size - used.sum()),
+                                 speed_err_estimated=not trial.err_given, used=used))
+    # likelihood ratio: shared (chosen) model against independent per-trial fits
+    dof = max(n_per_trial_params - sol.nvarys, 0)
+    stat = max(sol.chisqr - chi_sum, 0.0)
+    pvalue = float(chi2_dist.sf(stat, dof)) if dof > 0 else 1.0
+    info["v0"] = tuple(info["v0"])
+    info["stderr"]["v0"] = tuple(info["stderr"]["v0"])
+    info["stderr"]["v0_sq"] = tuple(info["stderr"]["v0_sq"])
+    return JointDragFit(**info, per_trial=per_trial, consistent=bool(pvalue >= 0.05),
+                        consistency_chisqr=float(stat), consistency_dof=int(dof),
+                        consistency_pvalue=pvalue,
+                        candidates={key: s.bic for key, s in solutions.items()})

@@ -1,0 +1,173 @@
+"""Weighted least squares of Eq. 2 for one or several trials (shared k, d1, f0).
+
+Parameters, well posed at every boundary: ``ln(k/m)``, ``c = 1/d1`` (1/cm,
+unbounded, so ``c -> 0`` and the estimator's Gaussian error at c = 0 stay
+honest), optionally ``f0`` (dyn), and one ``p = v0^2`` per trial (cm^2/s^2,
+unbounded, smooth through v0 = 0). Residuals are ``(u_model - u)/sigma`` in
+speed; the analytic Jacobian is ``dw/dtheta / (2 u)``.
+
+Near the stop ``u ~ sqrt(d - s)`` makes that Jacobian (and a naive error bar)
+blow up; samples where the *model* speed is below ``STOP_SIGMAS`` times their
+error are left out (a cut in depth fixed by the model, so no truncation bias
+in speed), in a second pass after a first fit that used the measured speeds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ._series import (
+    decay_gap_over_sq,
+    decay_gap_over_sq_slope,
+    one_minus_exp_over,
+    one_minus_exp_over_slope,
+)
+
+__all__ = ["Trial", "Problem", "solve_problem", "noise_estimate", "STOP_SIGMAS"]
+
+STOP_SIGMAS = 5.0
+"""Samples whose model speed is below this many speed errors are not fitted."""
+
+
+@dataclass
+class Trial:
+    """One trial's data: depth [cm], speed [cm/s], speed errors [cm/s]."""
+
+    depth: np.ndarray
+    speed: np.ndarray
+    err: np.ndarray
+    err_given: bool
+
+
+def noise_estimate(speed: np.ndarray) -> float:
+    """Robust white-noise sigma of a densely sampled speed from 2nd differences."""
+    if speed.size < 6:
+        return float(np.std(speed)) or 1.0
+    second = np.diff(speed, 2)
+    mad = np.median(np.abs(second - np.median(second)))
+    return float(1.4826 * mad / math.sqrt(6.0)) or float(1e-9 * max(np.max(np.abs(speed)), 1.0))
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Which parameters are free: inertial drag (c) and the constant force f0."""
+
+    inertial: bool
+    with_f0: bool
+    n_trials: int
+
+    @property
+    def names(self) -> list[str]:
+        names = ["ln_kappa"]
+        if self.inertial:
+            names.append("c")
+        if self.with_f0:
+            names.append("f0")
+        names += [f"p{i}" for i in range(self.n_trials)]
+        return names
+
+    @property
+    def label(self) -> str:
+        terms = (["inertial"] if self.inertial else []) + ["friction"] + (["f0"] if self.with_f0 else [])
+        return "+".join(terms)
+
+    def unpack(self, x: np.ndarray):
+        i = 0
+        ln_kappa = x[i]
+        i += 1
+        c = 0.0
+        if self.inertial:
+            c = x[i]
+            i += 1
+        f0 = 0.0
+        if self.with_f0:
+            f0 = x[i]
+            i += 1
+        return ln_kappa, c, f0, x[i:]
+
+
+def _w_and_grad(s, p, kappa, c, grav, m):
+    """w = u^2 of Eq. 2 (any sign of c) and its derivatives (p, ln kappa, c, f0)."""
+    y = 2.0 * c * s
+    e = np.exp(-y)
+    chi1 = one_minus_exp_over(y)
+    chi2 = decay_gap_over_sq(y)
+    w = p * e + 2.0 * grav * s * chi1 - 2.0 * kappa * s * s * chi2
+    d_p = e
+    d_lnk = -2.0 * kappa * s * s * chi2
+    d_c = (-p * e + 2.0 * grav * s * one_minus_exp_over_slope(y)
+           - 2.0 * kappa * s * s * decay_gap_over_sq_slope(y)) * 2.0 * s
+    d_f0 = -2.0 * s * chi1 / m
+    return w, d_p, d_lnk, d_c, d_f0
+
+
+def solve_problem(problem: Problem, trials: list[Trial], masks: list[np.ndarray], x0: np.ndarray,
+                  m: float, g: float):
+    """Least squares on the masked samples; returns (result, per-trial residual arrays)."""
+    depth = [tr.depth[mk] for tr, mk in zip(trials, masks)]
+    speed = [tr.speed[mk] for tr, mk in zip(trials, masks)]
+    inv_err = [1.0 / tr.err[mk] for tr, mk in zip(trials, masks)]
+    n_par = len(x0)
+    sizes = [d.size for d in depth]
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+
+    def model(x):
+        ln_kappa, c, f0, ps = problem.unpack(x)
+        kappa, grav = math.exp(ln_kappa), g - f0 / m
+        res = np.empty(offsets[-1])
+        jac = np.zeros((offsets[-1], n_par))
+        for i, (s, u, iw) in enumerate(zip(depth, speed, inv_err)):
+            w, d_p, d_lnk, d_c, d_f0 = _w_and_grad(s, ps[i], kappa, c, grav, m)
+            um = np.sqrt(np.maximum(w, 0.0))
+            rows = slice(offsets[i], offsets[i + 1])
+            res[rows] = (um - u) * iw
+            with np.errstate(divide="ignore", invalid="ignore"):
+                factor = np.where(um > 0, iw / (2.0 * um), 0.0)
+            col = 0
+            jac[rows, col] = d_lnk * factor
+            col += 1
+            if problem.inertial:
+                jac[rows, col] = d_c * factor
+                col += 1
+            if problem.with_f0:
+                jac[rows, col] = d_f0 * factor
+                col += 1
+            jac[rows, col + i] = d_p * factor
+        return res, jac
+
+    cache = {}
+
+    def fun(x):
+        key = x.tobytes()
+        if key not in cache:
+            cache.clear()
+            cache[key] = model(x)
+        return cache[key][0]
+
+    def jac(x):
+        key = x.tobytes()
+        if key not in cache:
+            cache.clear()
+            cache[key] = model(x)
+        return cache[key][1]
+
+    scale = _x_scale(problem, trials, m, g)
+    result = least_squares(fun, x0, jac=jac, x_scale=scale, method="lm", xtol=1e-12,
+                           ftol=1e-12, gtol=1e-12, max_nfev=2000)
+    return result, sizes
+
+
+def _x_scale(problem: Problem, trials: list[Trial], m: float, g: float) -> np.ndarray:
+    length = max(max(float(np.max(np.abs(t.depth))) for t in trials), 1e-6)
+    scale = [1.0]
+    if problem.inertial:
+        scale.append(1.0 / length)
+    if problem.with_f0:
+        scale.append(m * g)
+    for t in trials:
+        scale.append(max(float(np.max(t.speed)) ** 2, g * length))
+    return np.array(scale)

@@ -1,0 +1,194 @@
+"""Fit results as data: DragFit (one trial) and JointDragFit (shared k, d1)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+__all__ = ["DragFit", "JointDragFit", "json_safe"]
+
+
+def json_safe(value):
+    """Plain JSON types: arrays to lists, inf/NaN to None, numpy scalars to Python."""
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    if hasattr(value, "to_dict"):
+        return value.to_dict()
+    return value
+
+
+def _c_interval_to_d1(c: float, c_err: float, nsigma: float):
+    lo_c, hi_c = c - nsigma * c_err, c + nsigma * c_err
+    lo = 1.0 / hi_c if hi_c > 0 else math.inf
+    hi = 1.0 / lo_c if lo_c > 0 else math.inf
+    return lo, hi
+
+
+class _Intervals:
+    """Shared interval logic: k symmetric in k, d1 mapped from the interval in c = 1/d1."""
+
+    def interval(self, name: str, nsigma: float = 1.0) -> tuple[float, float]:
+        """``nsigma`` confidence interval of ``"k"``, ``"d1"``, ``"c"`` or ``"f0"``.
+
+        For d1 it is the image of ``c +/- nsigma stderr["c"]`` under 1/c (upper
+        end inf when the interval in c reaches 0): the estimator is Gaussian
+        in c, not in d1, so this keeps the stated coverage at c -> 0.
+        """
+        if name == "d1":
+            if not self._has_inertial():
+                return (self.d1_lower, math.inf)
+            return _c_interval_to_d1(self.c, self.stderr["c"], nsigma)
+        value = {"k": self.k, "c": self.c, "f0": self.f0}[name]
+        err = self.stderr[name]
+        return (value - nsigma * err, value + nsigma * err)
+
+    def _has_inertial(self) -> bool:
+        return self.model.startswith("inertial")
+
+
+@dataclass(frozen=True)
+class DragFit(_Intervals):
+    """Force-law fit of one trial (paper Eq. 2).
+
+    Attributes
+    ----------
+    k : float, g/s^2
+    d1 : float, cm
+        ``1/c``; inf when the model has no inertial term or c <= 0.
+    v0 : float, cm/s
+    f0 : float, dyn
+        0.0 (never fitted from one trial: degenerate with d1).
+    c : float, 1/cm
+        Fitted ``1/d1`` (may be slightly negative: the unbiased estimate).
+    stderr : dict
+        1-sigma errors: ``k`` (from ln k), ``ln_k``, ``c``, ``d1`` (delta
+        method ``stderr_c / c^2``; use :meth:`interval` for honest d1 ranges),
+        ``v0``, ``v0_sq``, ``f0`` (0.0 when fixed). NaN where undefined.
+    covar : (nvarys, nvarys) ndarray
+        Covariance of the fit parameters ``var_names`` (ln_kappa = ln(k/m),
+        c [1/cm], p0 = v0^2 [cm^2/s^2]).
+    chisqr, redchi, aic, bic : float
+        ``aic = chisqr + 2 nvarys``, ``bic = chisqr + nvarys ln ndata``
+        (speed errors given or estimated once, the same for every variant).
+    model : str
+        "inertial+friction" or "friction".
+    identifiable : bool
+        Whether the data support a finite d1 (BIC prefers the inertial term
+        and ``c > 2 stderr_c``).
+    d1_lower : float, cm
+        One-sided 95% lower bound on d1 (``1 / (max(c, 0) + 1.645 stderr_c)``).
+    success : bool
+    message : str
+    nfev, ndata, nvarys, n_excluded : int
+        ``n_excluded`` samples were left out near the stop (model speed below
+        5 speed errors) or as non-finite.
+    speed_err_estimated : bool
+        True when speed errors were estimated from the data (then covar is
+        scaled by max(redchi, 1), as lmfit does).
+    candidates : dict
+        BIC of each variant considered (``model="auto"``).
+    used : (n,) ndarray of bool
+        Samples used in the fit.
+    """
+
+    k: float
+    d1: float
+    v0: float
+    f0: float
+    c: float
+    stderr: dict
+    covar: np.ndarray
+    var_names: list
+    chisqr: float
+    redchi: float
+    aic: float
+    bic: float
+    model: str
+    identifiable: bool
+    d1_lower: float
+    success: bool
+    message: str
+    nfev: int
+    ndata: int
+    nvarys: int
+    n_excluded: int
+    speed_err_estimated: bool
+    candidates: dict = field(default_factory=dict)
+    used: np.ndarray = field(default=None, repr=False)
+
+    def to_dict(self) -> dict:
+        """JSON-safe dict: inf and NaN become None (e.g. d1 = inf -> None); ``used`` omitted."""
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "used"}
+        return json_safe(out)
+
+
+@dataclass(frozen=True)
+class JointDragFit(_Intervals):
+    """Joint fit over trials of one projectile and medium: k, d1 (and f0) shared.
+
+    Attributes
+    ----------
+    k, d1, f0, c : float
+        Shared parameters (units as in :class:`DragFit`).
+    v0 : tuple of float
+        Impact speed of each trial [cm/s].
+    stderr : dict
+        As in DragFit, with ``v0`` a tuple.
+    covar, var_names, chisqr, redchi, aic, bic, model, identifiable, d1_lower,
+    success, message, nfev, ndata, nvarys
+        As in DragFit; model may end in "+f0" (included only when BIC prefers it).
+    per_trial : list of DragFit
+        Each trial fitted alone (same variant without f0).
+    consistent : bool
+        Per-trial k, d1 agree with the shared ones: likelihood-ratio test
+        ``consistency_chisqr = chi2(shared) - sum chi2(per trial)`` on the
+        same samples, ~ chi2 with ``consistency_dof = n_shared (T - 1)`` under
+        the null; consistent when ``consistency_pvalue >= 0.05`` (the paper's
+        Fig. 2 circles versus crosses).
+    """
+
+    k: float
+    d1: float
+    f0: float
+    c: float
+    v0: tuple
+    stderr: dict
+    covar: np.ndarray
+    var_names: list
+    chisqr: float
+    redchi: float
+    aic: float
+    bic: float
+    model: str
+    identifiable: bool
+    d1_lower: float
+    success: bool
+    message: str
+    nfev: int
+    ndata: int
+    nvarys: int
+    per_trial: list
+    consistent: bool
+    consistency_chisqr: float
+    consistency_dof: int
+    consistency_pvalue: float
+    candidates: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """JSON-safe dict (inf/NaN -> None, per_trial as DragFit.to_dict())."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["per_trial"] = [fit.to_dict() for fit in self.per_trial]
+        return json_safe(out)

@@ -1,0 +1,158 @@
+"""fit_trial / fit_trials: known answers, model selection, consistency, coverage."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fitting import DragFit, JointDragFit, final_depth, fit_trial, fit_trials, speed_at_depth
+from tests.fitting.synth import random_case, synthetic_trial
+
+M, K, D1 = 70.5, 6.1e4, 8.08
+
+
+@pytest.mark.parametrize(("v0", "m", "k", "d1"), [
+    (200.0, M, K, D1), (0.0, M, K, D1), (400.0, 4.4, 1.5e4, 0.5), (50.0, 546.0, 2.4e5, 15.7),
+])
+def test_noise_free_data_give_back_the_parameters(v0, m, k, d1):
+    depth = np.linspace(0.0, 0.97 * final_depth(v0, m=m, k=k, d1=d1), 300)
+    speed = speed_at_depth(depth, v0, m=m, k=k, d1=d1)
+    fit = fit_trial(depth, speed, m=m, speed_err_cm_s=0.1, model="inertial+friction")
+    assert isinstance(fit, DragFit) and fit.success
+    assert fit.k == pytest.approx(k, rel=1e-6)
+    assert fit.d1 == pytest.approx(d1, rel=1e-6)
+    assert fit.v0 == pytest.approx(v0, abs=1e-6 * max(v0, 1.0))
+    assert fit.f0 == 0.0 and fit.chisqr < 1e-6
+    # the model at the fitted parameters reproduces the data
+    used = fit.used
+    model = speed_at_depth(depth[used], fit.v0, m=m, k=fit.k, d1=fit.d1)
+    np.testing.assert_allclose(model, speed[used], atol=1e-5)
+
+
+@settings(max_examples=12)
+@given(v0=st.floats(20.0, 400.0), log_k=st.floats(9.0, 12.0), d1=st.floats(0.5, 30.0))
+def test_fit_of_simulation_recovers_parameters(v0, log_k, d1):
+    k = math.exp(log_k)
+    depth = np.linspace(0.0, 0.95 * final_depth(v0, m=M, k=k, d1=d1), 200)
+    speed = speed_at_depth(depth, v0, m=M, k=k, d1=d1)
+    fit = fit_trial(depth, speed, m=M, speed_err_cm_s=0.01, model="inertial+friction")
+    assert fit.k == pytest.approx(k, rel=1e-5)
+    assert fit.d1 == pytest.approx(d1, rel=1e-4)
+
+
+def test_no_inertial_term_gives_infinite_d1_with_lower_bound():
+    rng = np.random.default_rng(0)  # one seeded instance (c within 1 sigma of 0)
+    depth, speed = synthetic_trial(rng, 150.0, m=M, k=K, d1=math.inf, noise_cm_s=0.5, n_samples=600)
+    fit = fit_trial(depth, speed, m=M, speed_err_cm_s=0.5)
+    assert fit.model == "friction" and fit.d1 == math.inf and not fit.identifiable
+    assert fit.candidates["friction"] < fit.candidates["inertial+friction"]
+    assert 10.0 < fit.d1_lower < math.inf
+    assert fit.interval("d1") == (fit.d1_lower, math.inf)
+    assert fit.k == pytest.approx(K, rel=5 * fit.stderr["k"] / K)
+    out = fit.to_dict()
+    assert out["d1"] is None and out["model"] == "friction"
+    json.dumps(out, allow_nan=False)
+
+
+def test_estimated_errors_and_to_dict(rng):
+    depth, speed = synthetic_trial(rng, 250.0, m=M, k=K, d1=D1, noise_cm_s=0.3, n_samples=800)
+    fit = fit_trial(depth, speed, m=M)
+    assert fit.speed_err_estimated and fit.model == "inertial+friction" and fit.identifiable
+    assert abs(fit.k - K) < 4 * fit.stderr["k"] and abs(fit.d1 - D1) < 4 * fit.stderr["d1"]
+    assert 0.8 < fit.redchi < 1.2
+    out = json.loads(json.dumps(fit.to_dict(), allow_nan=False))
+    assert set(out) >= {"k", "d1", "v0", "f0", "stderr", "covar", "chisqr", "redchi", "aic", "bic",
+                        "model", "identifiable", "success", "message"}
+    assert np.array(out["covar"]).shape == (3, 3) and out["var_names"] == ["ln_kappa", "c", "p0"]
+
+
+def test_joint_fit_shares_parameters_and_tests_consistency(rng):
+    trials = []
+    for v0 in (50.0, 200.0, 380.0):
+        depth, speed = synthetic_trial(rng, v0, m=M, k=K, d1=D1, noise_cm_s=0.5, n_samples=400)
+        trials.append((depth, speed, 0.5))
+    joint = fit_trials(trials, m=M)
+    assert isinstance(joint, JointDragFit) and joint.model == "inertial+friction"
+    assert abs(joint.k - K) < 4 * joint.stderr["k"] and abs(joint.d1 - D1) < 4 * joint.stderr["d1"]
+    assert len(joint.v0) == 3 and len(joint.per_trial) == 3
+    assert joint.consistent and joint.consistency_dof == 4
+    assert joint.stderr["k"] < min(f.stderr["k"] for f in joint.per_trial)
+    json.dumps(joint.to_dict(), allow_nan=False)
+
+
+def test_joint_fit_flags_inconsistent_trials(rng):
+    trials = [(*synthetic_trial(rng, v0, m=M, k=k, d1=D1, noise_cm_s=0.3, n_samples=400), None)
+              for v0, k in ((100.0, 5e4), (300.0, 7e4))]
+    joint = fit_trials(trials, m=M, model="inertial+friction")
+    assert not joint.consistent and joint.consistency_pvalue < 1e-6
+
+
+def test_joint_fit_includes_f0_only_when_bic_prefers_it(rng):
+    f0 = 0.3 * M * 980.0
+    trials = [(*synthetic_trial(rng, v0, m=M, k=K, d1=D1, noise_cm_s=0.3, n_samples=400, f0=f0), 0.3)
+              for v0 in (60.0, 200.0, 350.0)]
+    joint = fit_trials(trials, m=M)
+    assert joint.model == "inertial+friction+f0"
+    assert abs(joint.f0 - f0) < 4 * joint.stderr["f0"]
+
+
+def test_joint_of_one_trial_equals_fit_trial(rng):
+    depth, speed = synthetic_trial(rng, 220.0, m=M, k=K, d1=D1, noise_cm_s=0.4, n_samples=400)
+    single = fit_trial(depth, speed, m=M, speed_err_cm_s=0.4)
+    joint = fit_trials([(depth, speed, 0.4)], m=M)
+    assert joint.model == single.model
+    assert joint.k == pytest.approx(single.k, rel=1e-9)
+    assert joint.d1 == pytest.approx(single.d1, rel=1e-9)
+    assert joint.v0[0] == pytest.approx(single.v0, rel=1e-9)
+    assert joint.consistency_dof == 0 and joint.consistent
+
+
+def test_uncertainty_coverage_is_honest():
+    """1-sigma intervals of k and d1 cover the truth 68% (binomial 3-sigma tolerance).
+
+    120 seeded trials (speed noise 0.1-1 cm/s, v0 0-400 cm/s, light and
+    dense projectiles, 400 samples): 3 sigma of a binomial proportion at
+    p = 0.683 is 0.128. The benchmark runs >= 300 trials.
+    """
+    rng = np.random.default_rng(20261213)
+    n, hit_k, hit_d1 = 120, 0, 0
+    for _ in range(n):
+        v0, m, k, d1, noise = random_case(rng)
+        depth, speed = synthetic_trial(rng, v0, m=m, k=k, d1=d1, noise_cm_s=noise, n_samples=400)
+        fit = fit_trial(depth, speed, m=m, speed_err_cm_s=noise, model="inertial+friction")
+        lo, hi = fit.interval("k")
+        hit_k += lo <= k <= hi
+        lo, hi = fit.interval("d1")
+        hit_d1 += lo <= d1 <= hi
+    tolerance = 3 * math.sqrt(0.683 * 0.317 / n)
+    assert abs(hit_k / n - 0.683) <= tolerance
+    assert abs(hit_d1 / n - 0.683) <= tolerance
+
+
+@pytest.mark.parametrize(("kwargs", "error", "match"), [
+    (dict(depth_cm=np.ones(3), speed_cm_s=np.ones(3)), ValueError, "at least 5 samples"),
+    (dict(depth_cm=np.ones(6), speed_cm_s=np.ones(5)), ValueError, "1-d of equal length"),
+    (dict(depth_cm=np.r_[np.ones(5), np.nan], speed_cm_s=np.ones(6)), ValueError, "`depth_cm` must not contain NaN"),
+    (dict(depth_cm=np.ones(6), speed_cm_s=np.ones(6), m=-1.0), ValueError, "`m` must be > 0"),
+    (dict(depth_cm=np.ones(6), speed_cm_s=np.ones(6), speed_err_cm_s=0.0), ValueError, "`speed_err_cm_s` must be > 0"),
+    (dict(depth_cm=np.ones(6), speed_cm_s=np.ones(6), model="inertial+friction+f0"), ValueError, "cannot include f0"),
+    (dict(depth_cm=np.ones(6), speed_cm_s=np.ones(6), model="quadratic"), ValueError, "`model` must be one of"),
+])
+def test_bad_input(kwargs, error, match):
+    kwargs.setdefault("m", 1.0)
+    with pytest.raises(error, match=match):
+        fit_trial(kwargs.pop("depth_cm"), kwargs.pop("speed_cm_s"), **kwargs)
+
+
+def test_bad_joint_input():
+    with pytest.raises(ValueError, match="at least one trial"):
+        fit_trials([], m=1.0)
+    with pytest.raises(ValueError, match="of trial 1"):
+        fit_trials([(np.arange(6.0), np.ones(6), None), (np.arange(3.0), np.ones(3), None)], m=1.0)
+    with pytest.raises(ValueError, match="cannot include f0"):
+        fit_trials([(np.arange(6.0), np.ones(6), None)], m=1.0, model="friction+f0")

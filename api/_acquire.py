@@ -8,8 +8,8 @@ from ._errors import InvalidInput
 from ._materials import fitting_medium, fitting_projectile, sample_meta
 
 
-def acquire_into_trial(store, trial_id: str, *, source: str = "synthetic", n_frames: int = 200,
-                       frame_rate_hz: float = 5000.0, seed: int = 0, rows: int | None = None,
+def acquire_into_trial(store, trial_id: str, *, source: str = "synthetic",
+                       n_frames: int | None = None, frame_rate_hz: float = 20000.0, seed: int = 0, rows: int | None = None,
                        cols: int | None = None, progress=None) -> dict:
     """Record ``n_frames`` into a trial that has no recording; return its summary.
 
@@ -25,7 +25,8 @@ def acquire_into_trial(store, trial_id: str, *, source: str = "synthetic", n_fra
             raise InvalidInput("the trial has no `free_fall_cm`; the synthetic camera needs it")
         recording = acquisition.synthetic_recording(
             fitting_projectile(meta["projectile"]), fitting_medium(meta["medium"]),
-            free_fall_cm=float(meta["free_fall_cm"]), n_frames=int(n_frames),
+            free_fall_cm=float(meta["free_fall_cm"]),
+            n_frames=None if n_frames is None else int(n_frames),
             frame_rate_hz=float(frame_rate_hz), seed=int(seed),
             progress=None if progress is None else (
                 lambda done, total: progress(0.05 + 0.75 * done / max(total, 1))),
@@ -36,7 +37,7 @@ def acquire_into_trial(store, trial_id: str, *, source: str = "synthetic", n_fra
         if not hasattr(acquisition, "open_camera"):
             raise acquisition.CameraUnavailable(f"no camera backend for source {source!r}")
         with acquisition.open_camera(source) as camera:
-            recording = camera.record(int(n_frames))
+            recording = camera.record(200 if n_frames is None else int(n_frames))
     if progress is not None:
         progress(0.8)
     rec_meta = dict(recording.meta)

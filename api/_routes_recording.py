@@ -99,7 +99,7 @@ def create_acquisition(trial_id: TrialId, body: AcquisitionCreate, store: Store,
                        settings: Annotated[Settings, Depends(get_settings)]) -> dict:
     """Record into a trial with no recording yet (synthetic or a camera); 202 + job."""
     _check_no_recording(store, trial_id)
-    if body.n_frames > settings.max_acquisition_frames:
+    if body.n_frames is not None and body.n_frames > settings.max_acquisition_frames:
         raise ValueError(f"`n_frames` must be <= {settings.max_acquisition_frames}, "
                          f"got {body.n_frames}")
     return runner.submit("acquire", trial_id, body.model_dump())

@@ -210,8 +210,9 @@ class AcquisitionCreate(StrictModel):
 
     source: str = Field("synthetic", max_length=300, pattern=r"^(synthetic|auto|opencv:[^/]+)$",
                         description="Camera source (synthetic, auto, opencv:<index>).")
-    n_frames: int = Field(200, ge=2, le=100000, description="Frames to record.")
-    frame_rate_hz: float = Field(5000.0, gt=0, le=1e7, description="Frame rate [Hz].")
+    n_frames: int | None = Field(None, ge=2, le=100000, description=(
+        "Frames to record (synthetic default: until the projectile rests, plus a margin)."))
+    frame_rate_hz: float = Field(20000.0, gt=0, le=1e7, description="Frame rate [Hz].")
     seed: int = Field(0, ge=0, le=2**32 - 1, description="Seed of the synthetic camera.")
     rows: int | None = Field(None, ge=8, le=4096, description="Synthetic image rows [px].")
     cols: int | None = Field(None, ge=4, le=4096, description="Synthetic image columns [px].")

@@ -71,13 +71,13 @@ def tiny_recording(n_frames: int = 6, rows: int = 12, cols: int = 5, seed: int =
 def drop_recording(free_fall_cm: float = 5.0, seed: int = 1):
     """A small physics-true synthetic drop (steel ball into glass beads)."""
     return acquisition.synthetic_recording(STEEL, BEADS, free_fall_cm=free_fall_cm, rows=64,
-                                           cols=16, frame_rate_hz=5000.0, seed=seed)
+                                           cols=16, frame_rate_hz=20000.0, seed=seed)
 
 
 TRIAL_BODY = {
     "projectile": STEEL,
     "medium": BEADS,
     "free_fall_cm": 5.0,
-    "camera": {"cm_per_px": 0.0035, "stripe_pitch_cm": 0.03, "frame_rate_hz": 5000.0},
+    "camera": {"cm_per_px": 0.0035, "stripe_pitch_cm": 0.03, "frame_rate_hz": 20000.0},
     "notes": "test",
 }

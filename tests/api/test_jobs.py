@@ -26,12 +26,12 @@ def wait_job(client, job_id: str, timeout_s: float = 120.0) -> dict:
 
 def acquired_trial(client, auth, **acquisition) -> str:
     trial_id = client.post(f"{PREFIX}/trials", json=TRIAL_BODY, headers=auth).json()["trial_id"]
-    body = {"source": "synthetic", "n_frames": 300, "frame_rate_hz": 5000.0, "seed": 1,
+    body = {"source": "synthetic", "frame_rate_hz": 20000.0, "seed": 1,
             "rows": 64, "cols": 16, **acquisition}
     response = client.post(f"{PREFIX}/trials/{trial_id}/acquisitions", json=body, headers=auth)
     assert response.status_code == 202
     job = wait_job(client, response.json()["job_id"])
-    assert job["status"] == "succeeded", job
+    assert job["status"] == "succeeded", job["error"]
     return trial_id
 
 
@@ -66,23 +66,25 @@ def test_process_then_fit_recovers_the_drag(client, auth, store):
                            headers=auth)
     assert response.status_code == 202
     job = wait_job(client, response.json()["job_id"])
-    assert job["status"] == "succeeded", job
+    assert job["status"] == "succeeded", job["error"]
     assert job["result_url"] == f"{PREFIX}/trials/{trial_id}/tracks/1"
     track = client.get(job["result_url"]).json()
-    assert track["version"] == 1 and track["every"] == 1 and len(track["t_s"]) == 300
+    n = store.read_trial(trial_id)["recording"]["n_frames"]
+    assert track["version"] == 1 and track["every"] == 1 and len(track["t_s"]) == n
     assert track["settings"]["preset"] == "fast"
     decimated = client.get(job["result_url"], params={"max_points": 100}).json()
-    assert decimated["every"] == 3 and decimated["t_s"] == track["t_s"][::3]
+    every = -(-n // 100)
+    assert decimated["every"] == every and decimated["t_s"] == track["t_s"][::every]
     csv = client.get(job["result_url"], params={"format": "csv", "every": 100})
     assert csv.headers["content-type"].startswith("text/csv")
     lines = csv.text.strip().split("\n")
     assert lines[0] == "t_s,z_cm,v_cm_s,a_cm_s2,z_err_cm,v_err_cm_s,a_err_cm_s2,valid"
-    assert len(lines) == 4 and float(lines[2].split(",")[0]) == pytest.approx(track["t_s"][100])
+    assert len(lines) == 1 + -(-n // 100) and float(lines[2].split(",")[0]) == pytest.approx(track["t_s"][100])
 
     response = client.post(f"{PREFIX}/trials/{trial_id}/fits", json={}, headers=auth)
     assert response.status_code == 202
     job = wait_job(client, response.json()["job_id"])
-    assert job["status"] == "succeeded", job
+    assert job["status"] == "succeeded", job["error"]
     fit = client.get(job["result_url"]).json()
     truth = store.read_recording(trial_id).meta["truth"]
     assert fit["version"] == 1 and fit["track_version"] == 1

@@ -21,6 +21,7 @@ from ._materials import (  # noqa: E402
     predict_drag,
 )
 from ._results import DragFit, JointDragFit  # noqa: E402
+from ._scaling import ScalingFit, scaling_exponents, scaling_record  # noqa: E402
 from ._trajectory import impact_trajectory, time_to_stop  # noqa: E402
 
 __all__ = [
@@ -44,4 +45,7 @@ __all__ = [
     "predict_drag",
     "empirical_depth",
     "predict_depth",
+    "ScalingFit",
+    "scaling_exponents",
+    "scaling_record",
 ]

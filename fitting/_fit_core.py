@@ -141,19 +141,18 @@ def solve_problem(problem: Problem, trials: list[Trial], masks: list[np.ndarray]
 
     cache = {}
 
-    def fun(x):
+    def evaluate(x, part: int):
         key = x.tobytes()
         if key not in cache:
             cache.clear()
             cache[key] = model(x)
-        return cache[key][0]
+        return cache[key][part]
+
+    def fun(x):
+        return evaluate(x, 0)
 
     def jac(x):
-        key = x.tobytes()
-        if key not in cache:
-            cache.clear()
-            cache[key] = model(x)
-        return cache[key][1]
+        return evaluate(x, 1)
 
     scale = _x_scale(problem, trials, m, g)
     result = least_squares(fun, x0, jac=jac, x_scale=scale, method="lm", xtol=1e-12,

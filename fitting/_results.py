@@ -60,7 +60,32 @@ class _Intervals:
 
 
 @dataclass(frozen=True)
-class DragFit(_Intervals):
+class _FitResult(_Intervals):
+    """Fields shared by DragFit and JointDragFit (documented there)."""
+
+    k: float
+    d1: float
+    f0: float
+    c: float
+    stderr: dict
+    covar: np.ndarray
+    var_names: list
+    chisqr: float
+    redchi: float
+    aic: float
+    bic: float
+    model: str
+    identifiable: bool
+    d1_lower: float
+    success: bool
+    message: str
+    nfev: int
+    ndata: int
+    nvarys: int
+
+
+@dataclass(frozen=True)
+class DragFit(_FitResult):
     """Force-law fit of one trial (paper Eq. 2).
 
     Attributes
@@ -104,26 +129,7 @@ class DragFit(_Intervals):
         Samples used in the fit.
     """
 
-    k: float
-    d1: float
     v0: float
-    f0: float
-    c: float
-    stderr: dict
-    covar: np.ndarray
-    var_names: list
-    chisqr: float
-    redchi: float
-    aic: float
-    bic: float
-    model: str
-    identifiable: bool
-    d1_lower: float
-    success: bool
-    message: str
-    nfev: int
-    ndata: int
-    nvarys: int
     n_excluded: int
     speed_err_estimated: bool
     candidates: dict = field(default_factory=dict)
@@ -136,7 +142,7 @@ class DragFit(_Intervals):
 
 
 @dataclass(frozen=True)
-class JointDragFit(_Intervals):
+class JointDragFit(_FitResult):
     """Joint fit over trials of one projectile and medium: k, d1 (and f0) shared.
 
     Attributes
@@ -155,31 +161,12 @@ class JointDragFit(_Intervals):
     consistent : bool
         Per-trial k, d1 agree with the shared ones: likelihood-ratio test
         ``consistency_chisqr = chi2(shared) - sum chi2(per trial)`` on the
-        same samples, ~ chi2 with ``consistency_dof = n_shared (T - 1)`` under
-        the null; consistent when ``consistency_pvalue >= 0.05`` (the paper's
+        same samples, ~ chi2 with ``consistency_dof`` = (per-trial parameters)
+        - (joint parameters) under the null; consistent when ``consistency_pvalue >= 0.05`` (the paper's
         Fig. 2 circles versus crosses).
     """
 
-    k: float
-    d1: float
-    f0: float
-    c: float
     v0: tuple
-    stderr: dict
-    covar: np.ndarray
-    var_names: list
-    chisqr: float
-    redchi: float
-    aic: float
-    bic: float
-    model: str
-    identifiable: bool
-    d1_lower: float
-    success: bool
-    message: str
-    nfev: int
-    ndata: int
-    nvarys: int
     per_trial: list
     consistent: bool
     consistency_chisqr: float

@@ -113,7 +113,7 @@ def _write_mapping(group: h5py.Group, mapping: dict) -> None:
             dataset.attrs["units"] = units_for(name)
         elif isinstance(value, str):
             group.attrs[name] = value
-    group.attrs["meta_json"] = json.dumps(_jsonable(rest))
+    group.attrs["meta_json"] = json.dumps(_jsonable(rest), default=str)
 
 
 def _read_mapping(group: h5py.Group) -> dict:
@@ -175,7 +175,7 @@ def _write_file(recording: Recording, handle, compression: str, level: int = 4) 
             if value is not None:
                 camera.attrs[name] = value
         camera_meta = {k: v for k, v in meta.items() if k not in ("sample", "truth")}
-        camera.attrs["meta_json"] = json.dumps(_jsonable(camera_meta))
+        camera.attrs["meta_json"] = json.dumps(_jsonable(camera_meta), default=str)
         if meta.get("truth"):
             truth = entry.create_group("truth")
             truth.attrs["NX_class"] = "NXcollection"

@@ -14,6 +14,8 @@ from ._recording import Recording
 from ._scene import DropScene
 
 _MAX_SUBSAMPLES = 64
+DEFAULT_PROJECTILE = "steel_ball_2p54cm"  # the paper's reference projectile ...
+DEFAULT_MEDIUM = "glass_beads"  # ... and medium
 _SUBSAMPLE_PX = 0.2  # motion-blur sub-sample spacing [px]
 
 
@@ -84,11 +86,12 @@ class SyntheticCamera(Camera):
 
     Parameters
     ----------
-    projectile : str or fitting.Projectile, optional
-        Key of `fitting.PROJECTILES` (or an object). Needed unless `mass_g`,
-        `k` and `d1` are all given.
-    medium : str or fitting.Medium, optional
-        Key of `fitting.MEDIA` (or an object); needed unless `k`, `d1` given.
+    projectile : str or fitting.Projectile or None
+        Key of `fitting.PROJECTILES` (or an object); default the 2.54 cm
+        steel ball. None needs `mass_g`, `k` and `d1`.
+    medium : str or fitting.Medium or None
+        Key of `fitting.MEDIA` (or an object); default glass beads. None
+        needs `k` and `d1`.
     free_fall_cm : float, cm
         Free-fall height h; the impact speed is sqrt(2 g h).
     mass_g, k, d1, f0 : float, optional
@@ -118,7 +121,8 @@ class SyntheticCamera(Camera):
 
     source = "synthetic"
 
-    def __init__(self, projectile=None, medium=None, *, free_fall_cm: float = 10.0,
+    def __init__(self, projectile=DEFAULT_PROJECTILE, medium=DEFAULT_MEDIUM, *,
+                 free_fall_cm: float = 10.0,
                  mass_g=None, k=None, d1=None, f0: float = 0.0, g: float = fitting.G_CM_S2,
                  frame_rate_hz: float = 20_000.0, exposure_s=None, t_start_s=None,
                  optics: Optics | None = None, seed: int = 0, **optics_fields):

@@ -263,3 +263,13 @@ def test_auto_uses_a_real_camera_when_one_opens(monkeypatch, video_path):
         recording = camera.record(3)
     assert recording.meta["source"].startswith("opencv:") and "fallback" not in recording.meta
     assert recording.meta["sample"]["medium"] == "glass_beads"
+
+
+def test_auto_with_no_options_records_the_reference_drop():
+    with pytest.warns(RuntimeWarning, match="falling back"):
+        camera = open_camera("auto", devices=())
+    with camera:
+        recording = camera.record(2)
+    assert recording.frames.shape == (2, 512, 48) and recording.frames.dtype == np.uint16
+    assert recording.meta["sample"]["projectile"] == "steel_ball_2p54cm"
+    assert recording.meta["fallback"]["reason"] == "no devices to try"

@@ -1,0 +1,165 @@
+"""Benchmark of the fitting package: depth solver, fits, uncertainty coverage.
+
+Run from the repository root:  python benchmarks/bench_fitting.py [--quick]
+
+Prints three tables side by side with their baselines:
+1. final depth: evaluations per second (1e6 points, vectorised) and accuracy
+   against the 50-digit mpmath table of the tests, for fitting.final_depth and
+   a literal scipy.special.lambertw transcription of Eq. 3;
+2. fits of one trial (5,000 samples): time and parameter error, fit_trial
+   versus a plain scipy.optimize.curve_fit of Eq. 2;
+3. coverage of the 1-sigma intervals of k and d1 over >= 300 seeded trials.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import curve_fit
+from scipy.special import lambertw
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from fitting import MEDIA, PROJECTILES, final_depth, fit_trial, predict_drag  # noqa: E402
+from tests.fitting.reference import reference_depth  # noqa: E402
+from tests.fitting.synth import DENSE, LIGHT, random_case, synthetic_trial  # noqa: E402
+from tests.fitting.test_depth import CASES  # noqa: E402
+
+G = 980.0
+
+
+def literal_depth(v0, *, m, k, d1, g=G, f0=0.0):
+    """Eq. 3 exactly as printed, with scipy's lambertw (the baseline)."""
+    grav = g - f0 / m
+    with np.errstate(all="ignore"):
+        b = 2 * m * grav / (k * d1)
+        arg = (2 * m * v0**2 - 2 * m * grav * d1 - k * d1**2) / (k * d1**2 * np.exp(1 + b))
+        return d1 / 2 * (1 + b + lambertw(arg, 0).real)
+
+
+def literal_speed(s, v0, k, d1, *, m):
+    """Eq. 2 as printed (for curve_fit)."""
+    with np.errstate(all="ignore"):
+        e = np.exp(-2 * s / d1)
+        w = v0**2 * e - k * d1 * s / m + (G * d1 + k * d1**2 / (2 * m)) * (1 - e)
+    return np.sqrt(np.maximum(w, 0.0))
+
+
+def _material_points(n, rng):
+    params = []
+    for p in PROJECTILES.values():
+        for med in MEDIA.values():
+            k, d1 = predict_drag(p, med)
+            params.append((p.mass_g, k, d1))
+    params = np.array(params)
+    pick = params[rng.integers(len(params), size=n)]
+    return rng.uniform(0, 400, n), pick[:, 0], pick[:, 1], pick[:, 2]
+
+
+def depth_table(n_points):
+    rng = np.random.default_rng(1)
+    v0, m, k, d1 = _material_points(n_points, rng)
+    rows = []
+    for name, func in (("fitting.final_depth", final_depth), ("literal lambertw Eq. 3", literal_depth)):
+        func(v0[:1000], m=m[:1000], k=k[:1000], d1=d1[:1000])
+        t0 = time.perf_counter()
+        func(v0, m=m, k=k, d1=d1)
+        rate = n_points / (time.perf_counter() - t0)
+        rows.append([name, rate])
+    # accuracy on the mpmath table (finite positive depths with k > 0, d1 finite
+    # for the literal form; every case for ours)
+    ref = np.array([reference_depth(v, m=mm, k=kk, d1=dd, f0=ff) for v, mm, kk, dd, ff in CASES])
+    par = np.array(CASES)
+    ok = np.isfinite(ref) & (ref > 0)
+    for row, func in zip(rows, (final_depth, literal_depth)):
+        got = func(par[:, 0], m=par[:, 1], k=par[:, 2], d1=par[:, 3], f0=par[:, 4])
+        rel = np.abs(got[ok] - ref[ok]) / ref[ok]
+        bad = ~np.isfinite(rel)
+        row += [float(np.nanmax(np.where(bad, np.nan, rel))), int(bad.sum()),
+                int((rel > 1e-13).sum()), int(ok.sum())]
+    print(f"\n1. Final depth: {n_points:.0e} vectorised evaluations (material-like parameters),"
+          f" accuracy on the {len(CASES)}-case mpmath table ({int(ok.sum())} finite > 0 depths)")
+    print(f"{'implementation':26s} {'evals/s':>12s} {'max rel err':>12s} {'NaN/inf':>8s} {'>1e-13':>8s}")
+    for name, rate, err, nbad, nover, _ in rows:
+        print(f"{name:26s} {rate:12.3e} {err:12.2e} {nbad:8d} {nover:8d}")
+
+
+def fit_table(n_trials, n_samples):
+    rng = np.random.default_rng(2)
+    ours, plain = [], []
+    for _ in range(n_trials):
+        v0, m, k, d1, noise = random_case(rng)
+        depth, speed = synthetic_trial(rng, v0, m=m, k=k, d1=d1, noise_cm_s=noise, n_samples=n_samples)
+        t0 = time.perf_counter()
+        fit = fit_trial(depth, speed, m=m, speed_err_cm_s=noise, model="inertial+friction")
+        ours.append((time.perf_counter() - t0, abs(fit.k / k - 1), abs(fit.d1 / d1 - 1), fit.success))
+        # plain curve_fit of Eq. 2 from a rough guess (true values scaled by 1.5 / 0.7)
+        t0 = time.perf_counter()
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                popt, _ = curve_fit(lambda s, a, b, c: literal_speed(s, a, b, c, m=m), depth, speed,
+                                    p0=(max(v0, 1.0) * 1.1, 1.5 * k, 0.7 * d1), sigma=np.full(depth.size, noise),
+                                    absolute_sigma=True, maxfev=5000)
+            ok = bool(np.all(np.isfinite(popt)))
+            plain.append((time.perf_counter() - t0, abs(popt[1] / k - 1), abs(popt[2] / d1 - 1), ok))
+        except (RuntimeError, ValueError):
+            plain.append((time.perf_counter() - t0, math.nan, math.nan, False))
+    print(f"\n2. One-trial fits: {n_trials} seeded trials, {n_samples} samples each "
+          "(v0 0-400 cm/s, noise 0.1-1 cm/s, light and dense projectiles)")
+    print(f"{'method':28s} {'ms/trial':>9s} {'med |dk/k|':>11s} {'max |dk/k|':>11s}"
+          f" {'med |dd1/d1|':>13s} {'max |dd1/d1|':>13s} {'failed':>7s}")
+    for name, rows in (("fitting.fit_trial", ours), ("curve_fit of Eq. 2", plain)):
+        arr = np.array([r[:3] for r in rows], dtype=float)
+        failed = sum(1 for r in rows if not r[3] or not np.isfinite(r[1]))
+        print(f"{name:28s} {1e3 * np.median(arr[:, 0]):9.1f} {np.nanmedian(arr[:, 1]):11.2e} "
+              f"{np.nanmax(arr[:, 1]):11.2e} {np.nanmedian(arr[:, 2]):13.2e} {np.nanmax(arr[:, 2]):13.2e} {failed:7d}")
+
+
+def coverage_table(n_trials, n_samples):
+    rng = np.random.default_rng(3)
+    records = []
+    for _ in range(n_trials):
+        v0, m, k, d1, noise = random_case(rng)
+        depth, speed = synthetic_trial(rng, v0, m=m, k=k, d1=d1, noise_cm_s=noise, n_samples=n_samples)
+        dense = m / (math.pi / 6 * 2.54**3) > 5.0
+        for model in ("inertial+friction", "auto"):
+            fit = fit_trial(depth, speed, m=m, speed_err_cm_s=noise, model=model)
+            lo_k, hi_k = fit.interval("k")
+            lo_d, hi_d = fit.interval("d1")
+            records.append((model, dense, noise > 0.3162, lo_k <= k <= hi_k, lo_d <= d1 <= hi_d,
+                            abs(fit.v0 - v0) <= fit.stderr["v0"], fit.identifiable))
+    print(f"\n3. Coverage of 1-sigma intervals over {n_trials} seeded synthetic trials "
+          f"({n_samples} samples; binomial 1-sigma of a proportion at 300 trials: 0.027)")
+    print(f"{'model':18s} {'subset':22s} {'n':>5s} {'k':>7s} {'d1':>7s} {'v0':>7s} {'d1 ident.':>10s}")
+    for model in ("inertial+friction", "auto"):
+        rows = [r for r in records if r[0] == model]
+        subsets = [("all", rows), ("light projectiles", [r for r in rows if not r[1]]),
+                   ("dense projectiles", [r for r in rows if r[1]]),
+                   ("noise 0.1-0.32 cm/s", [r for r in rows if not r[2]]),
+                   ("noise 0.32-1 cm/s", [r for r in rows if r[2]])]
+        for label, sub in subsets:
+            if not sub:
+                continue
+            cols = np.array([r[3:] for r in sub], dtype=float).mean(axis=0)
+            print(f"{model:18s} {label:22s} {len(sub):5d} {cols[0]:7.3f} {cols[1]:7.3f} {cols[2]:7.3f} {cols[3]:10.3f}")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="smaller sizes (smoke run)")
+    args = parser.parse_args(argv)
+    print(f"light: {', '.join(LIGHT)}; dense: {', '.join(DENSE)}")
+    depth_table(10**5 if args.quick else 10**6)
+    fit_table(5 if args.quick else 30, 5000)
+    coverage_table(30 if args.quick else 300, 1000)
+
+
+if __name__ == "__main__":
+    main()

@@ -66,6 +66,8 @@ def _effective_gravity(m: np.ndarray, g: np.ndarray, f0: np.ndarray) -> np.ndarr
     ``m g`` is formed exactly as ``p + e`` (Dekker's two-product), so
     ``(p - f0) + e`` has no cancellation error (Sterbenz) before dividing by m.
     """
+    if not f0.any():
+        return np.array(g, dtype=float)
     with np.errstate(over="ignore", invalid="ignore"):
         p = m * g
         m_hi, m_lo = _split(m)
@@ -88,7 +90,7 @@ def _solve_near_harmonic(y: np.ndarray, beta: np.ndarray, alpha: np.ndarray) -> 
         step = residual / ((s - bb) * np.exp(u))
         new = s - step
         sigma[active] = new
-        active = active[~(np.abs(step) <= 1e-16 * np.abs(new))]
+        active = active[~(np.abs(step) <= 4e-16 * np.abs(new))]
     return sigma
 
 
@@ -130,7 +132,7 @@ def _solve_damped(log_a: np.ndarray, b: np.ndarray) -> np.ndarray:
         slope = 1.0 - (1.0 + bb) * np.exp(-xx) + a_exp
         step = residual / slope
         x[active] = xx - step
-        active = active[~(np.abs(step) <= 1e-16 * np.abs(x[active]))]
+        active = active[~(np.abs(step) <= 4e-16 * np.abs(x[active]))]
     return x
 
 

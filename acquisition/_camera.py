@@ -246,8 +246,9 @@ class Camera(abc.ABC):
                     if progress is not None:
                         progress(1, total)
                     meta = trigger.to_dict() if trigger != "software" else {"mode": "software"}
-                    meta.update(frame_id=int(i), timestamp_s=float(t),
+                    meta.update(frame_id=int(i), timestamp_s=None if t is None else float(t),
                                 pre_trigger_frames=self._pre_trigger_frames)
+                    self._software_fired = False
                     self._push_back(block, block_t, block_ids, after=i)
                     return list(ring), meta
                 if seen >= self._timeout_frames:

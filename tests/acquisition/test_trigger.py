@@ -86,3 +86,22 @@ def test_bad_trigger_arguments():
         MotionTrigger(threshold=0.0)
     with pytest.raises(RuntimeError, match="camera is not open"):
         camera.record(3)
+
+
+def test_motion_trigger_on_an_image_sequence(tmp_path, stripe_frames):
+    import cv2
+
+    from acquisition import open_camera
+
+    shifts = np.concatenate([np.zeros(30), 0.02 * np.arange(30) ** 2])  # starts moving at 30
+    frames = stripe_frames(shifts, rows=64, cols=16, noise_sigma=1.0, rng=np.random.default_rng(1))
+    for index, frame in enumerate(frames):
+        cv2.imwrite(str(tmp_path / f"f{index:03d}.png"), frame)
+    with open_camera(f"file:{tmp_path}", frame_rate_hz=1000.0) as camera:
+        camera.arm(trigger="motion", pre_trigger_frames=10)
+        recording = camera.record(5)
+    trigger = recording.meta["trigger"]
+    assert 30 < trigger["frame_id"] <= 36 and trigger["timestamp_s"] is None
+    np.testing.assert_array_equal(recording.frame_ids,
+                                  np.arange(trigger["frame_id"] - 10, trigger["frame_id"] + 5))
+    np.testing.assert_array_equal(recording.frames, frames[recording.frame_ids])

@@ -83,24 +83,24 @@ def _principal(request: Request, store: TrialStore, settings: Settings,
     return principal
 
 
-def require_read(
-    request: Request,
-    store: Annotated[TrialStore, Depends(get_store)],
-    settings: Annotated[Settings, Depends(get_settings)],
-    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
-) -> Principal:
-    """Reads: open unless require_key_for_reads; a key given must be valid."""
-    return _principal(request, store, settings, credentials, "read")
+def _requirement(needed: str, doc: str):
+    def dependency(
+        request: Request,
+        store: Annotated[TrialStore, Depends(get_store)],
+        settings: Annotated[Settings, Depends(get_settings)],
+        credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
+    ) -> Principal:
+        return _principal(request, store, settings, credentials, needed)
+
+    dependency.__name__ = dependency.__qualname__ = f"require_{needed}"
+    dependency.__doc__ = doc
+    return dependency
 
 
-def require_write(
-    request: Request,
-    store: Annotated[TrialStore, Depends(get_store)],
-    settings: Annotated[Settings, Depends(get_settings)],
-    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
-) -> Principal:
-    """Writes: a key with scope write (or the server's open mode)."""
-    return _principal(request, store, settings, credentials, "write")
+require_read = _requirement("read", "Reads: open unless require_key_for_reads; a key given "
+                                    "must be valid.")
+require_write = _requirement("write", "Writes: a key with scope write (or the server's open "
+                                      "mode).")
 
 
 Store = Annotated[TrialStore, Depends(get_store)]

@@ -175,3 +175,29 @@ def test_process_pool_runs_jobs_in_worker_processes(settings, store):
         runner.shutdown()
     assert done["status"] == "failed" and done["started"] is not None
     assert "preset" in done["error"]
+
+
+@pytest.mark.skipif(not FITS_LANDED, reason="fitting.fit_trials not landed yet")
+def test_joint_fit_over_two_trials(client, auth, store):
+    ids = []
+    for seed in (1, 2):
+        trial_id = acquired_trial(client, auth, seed=seed)
+        job = client.post(f"{PREFIX}/trials/{trial_id}/tracks", json={"preset": "fast"},
+                          headers=auth).json()
+        assert wait_job(client, job["job_id"])["status"] == "succeeded"
+        ids.append(trial_id)
+    response = client.post(f"{PREFIX}/joint-fits", json={"trial_ids": ids}, headers=auth)
+    assert response.status_code == 202
+    job = wait_job(client, response.json()["job_id"])
+    assert job["status"] == "succeeded", job["error"]
+    assert job["result_url"] == f"{PREFIX}/joint-fits/{job['job_id']}"
+    joint = client.get(job["result_url"]).json()
+    truth = store.read_recording(ids[0]).meta["truth"]
+    assert joint["trial_ids"] == ids and joint["track_versions"] == [1, 1]
+    assert len(joint["v0"]) == 2
+    assert joint["v0"][0] == pytest.approx(truth["v0_cm_s"], rel=0.05)
+    assert joint["k"] == pytest.approx(truth["k"], rel=0.3)
+    response = client.post(f"{PREFIX}/joint-fits", json={"trial_ids": [ids[0], ids[0]]},
+                           headers=auth)
+    assert response.status_code == 422
+    assert client.get(f"{PREFIX}/joint-fits/0123456789abcdef").status_code == 404

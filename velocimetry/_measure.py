@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from dataclasses import dataclass, field
 
@@ -101,6 +102,22 @@ def _fit_templates(profiles, index, shift, weights, pitch, harmonics, settings):
     return refined, template
 
 
+def _fit_square(profiles, index, shift, weights, pitch, harmonics, settings):
+    """Parametric square-wave template fitted on a subset, then every frame refined."""
+    order = settings["illumination_order"]
+    level = profiles[index].mean(axis=1, keepdims=True)
+    data = profiles[index] / np.where(level != 0, level, 1.0)
+    sub = _evenly(np.arange(index.size), min(settings["template_frames"], 32))
+    template, _, _ = _template.fit_square_template(
+        data[sub], shift[index][sub], weights, pitch, harmonics, illumination_order=order
+    )
+    # the phase estimate refers to the fundamental; the template is centred on it
+    refined = _template.refine(
+        data, shift[index], weights, template, steps=settings["gn_steps"] + 1, illumination_order=order
+    )
+    return refined, template
+
+
 def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measurement:
     """Run the displacement pipeline with resolved ``settings`` (see PRESETS)."""
     n = frames.shape[0]
@@ -143,25 +160,40 @@ def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measure
     weights = _template.tukey(length, 0.0 if settings["taper_px"] is None else settings["taper_px"])
     index = np.flatnonzero(valid)
     estimator = settings["estimator"]
-    if estimator == "template" and resolvable_harmonics(length, pitch) < 4:
-        estimator = "phase"
+    wanted = max(1, int(np.floor(settings["harmonic_cutoff"] * pitch)))
+    if estimator == "template" and harmonics < wanted:
+        estimator = "square-template"
         notes.append(
-            f"pitch {pitch:.4f} px is (near) integer: a learned template is degenerate "
-            "(peak locking), so the fundamental-phase estimator was used"
+            f"pitch {pitch:.4f} px is (near) integer: a learned template would be degenerate "
+            "(peak locking), so a printed-square-wave template (duty, soft edges) was fitted"
         )
-    if estimator == "template":
+    if estimator == "square-template":
+        many = int(min(max(wanted, 6 * pitch), 160))  # no degeneracy: resolve sharp edges
+        refined, template = _fit_square(profiles, index, shift, weights, pitch, many, settings)
+        shift[index] = refined.shift_px
+        err = np.full(n, np.nan)
+        err[index] = refined.shift_err_px
+    elif estimator == "template":
         refined, template = _fit_templates(profiles, index, shift, weights, pitch, harmonics, settings)
         shift[index] = refined.shift_px
         err = np.full(n, np.nan)
         err[index] = refined.shift_err_px
-    else:
+    if estimator != "phase" and settings["refine_pitch"] and refined.stretch[1] > 0:
+        # the frames' common stretch against the template = the pitch error
+        stretch = refined.stretch[0] / refined.stretch[1]
+        pitch *= 1.0 + stretch
+        shift[index] = refined.shift_px * (1.0 + stretch)
+        refined = dataclasses.replace(refined, shift_px=shift[index])
+    if estimator == "phase":
         # SNR from a small template fit on a few frames (same definition)
         sub = _evenly(index, settings["template_frames"])
-        quick = dict(settings, passes=1, gn_steps=2)
-        refined, template = _fit_templates(profiles, sub, shift.copy(), weights, pitch, min(3, harmonics), quick)
+        quick = dict(settings, passes=2, gn_steps=2)
+        refined, template = _fit_templates(profiles, sub, shift.copy(), weights, pitch, harmonics, quick)
+        # white noise from the track's third differences; the template
+        # residual also sees the print's irregularities (slow, systematic)
         sigma = _residual_noise_px(shift[index], t_s[index])
-        if not np.isfinite(sigma):
-            sigma = float(np.median(refined.shift_err_px))
+        systematic = float(np.median(refined.shift_err_px))
+        sigma = systematic if not np.isfinite(sigma) else max(sigma, systematic)
         err = np.full(n, np.nan)
         err[index] = sigma * reference_amp / amplitude[index]
     snr_frames = refined.gain[:, 0] * template.peak_to_peak() / (refined.noise * np.sqrt(ncols))

@@ -7,7 +7,6 @@ from types import MappingProxyType
 
 _COMMON = {
     "pitch_px": None,  # fixed stripe pitch in px; None = estimate
-    "pitch_frames": 64,  # frames used to estimate the pitch
     "rod_threshold": 0.5,  # find_rod threshold
     "predictor_lag": 4,  # frames over which the unwrapping predictor takes velocity
     "blank_fraction": 0.25,  # frames with stripe amplitude below this x median are invalid
@@ -15,6 +14,7 @@ _COMMON = {
     "outlier_floor_px": 0.02,  # ... and beyond outlier_sigma * this (px), so curvature is no spike
     "low_snr": 3.0,  # warn below this per-pixel SNR (peak-to-peak / noise sigma)
     "taper_px": None,  # cosine taper (px) at the profile ends (template); None = none
+    "refine_pitch": True,  # ("template") correct the pitch from all frames' stretch
     "illumination_order": 2,  # Legendre degree of the fitted offset and gain along the rod
 }
 
@@ -24,8 +24,9 @@ PRESETS = MappingProxyType(
             {
                 **_COMMON,
                 "estimator": "phase",
+                "pitch_frames": 256,  # frames used to estimate the pitch (its error scales v)
                 "flatten": False,
-                "harmonic_cutoff": 1.0,
+                "harmonic_cutoff": 2.0,
                 "passes": 1,
                 "gn_steps": 2,
                 "template_frames": 32,
@@ -37,6 +38,7 @@ PRESETS = MappingProxyType(
             {
                 **_COMMON,
                 "estimator": "template",
+                "pitch_frames": 2048,
                 "flatten": False,
                 "harmonic_cutoff": 1.5,
                 "passes": 2,
@@ -50,8 +52,9 @@ PRESETS = MappingProxyType(
             {
                 **_COMMON,
                 "estimator": "template",
+                "pitch_frames": 8192,
                 "flatten": False,
-                "harmonic_cutoff": 2.0,
+                "harmonic_cutoff": 3.5,
                 "passes": 3,
                 "gn_steps": 3,
                 "template_frames": 256,
@@ -103,8 +106,9 @@ def resolve_settings(preset: str, overrides: dict) -> dict:
         settings[name] = float(value)
     if settings["estimator"] not in ("phase", "template"):
         raise ValueError(f"`estimator` must be 'phase' or 'template', got {settings['estimator']!r}")
-    if not isinstance(settings["flatten"], bool):
-        raise TypeError(f"`flatten` must be a bool, got {settings['flatten']!r}")
+    for name in ("flatten", "refine_pitch"):
+        if not isinstance(settings[name], bool):
+            raise TypeError(f"`{name}` must be a bool, got {settings[name]!r}")
     for name in ("pitch_px", "taper_px"):
         value = settings[name]
         if value is not None:

@@ -80,6 +80,7 @@ class Refined:
     offset: np.ndarray  # (n, K+1) Legendre coefficients of the additive illumination
     gain: np.ndarray  # (n, K+1) Legendre coefficients of the stripe gain
     noise: np.ndarray  # (n,) residual rms of the profile
+    stretch: tuple = (0.0, 0.0)  # pooled (sum x*tilt*r, sum (x*tilt)^2): pitch error estimate
 
 
 def legendre_basis(length: int, order: int) -> np.ndarray:
@@ -162,6 +163,7 @@ def refine(
         out_offset, out_gain = start.offset.copy(), start.gain.copy()
     ridge = 1e-12 * np.eye(npar)
     pairs = (legendre[:, None, :] * legendre[None, :, :]).reshape(q * q, length)
+    stretch_num = stretch_den = 0.0
     for first in range(0, n, _CHUNK):
         sl = slice(first, min(first + _CHUNK, n))
         profile = data[sl]
@@ -179,6 +181,9 @@ def refine(
             offset = offset + step[:, :q]
             gain = gain + step[:, q : 2 * q]
             d += np.clip(step[:, -1], -max_step, max_step)
+        xt = tilt * (x * w)[None, :]
+        stretch_num += float(np.sum(xt * resid))
+        stretch_den += float(np.sum(xt * tilt * x[None, :]))
         meat = _normal(model, tilt, w**2, legendre, pairs)
         inv = np.linalg.inv(normal)
         sigma2 = (resid**2) @ w / (sum_w * (1.0 - npar / eff))
@@ -187,7 +192,7 @@ def refine(
         out_err[sl] = np.sqrt(np.maximum(cov_dd * sigma2, 0.0))
         out_offset[sl], out_gain[sl] = offset, gain
         out_noise[sl] = np.sqrt(sigma2)
-    return Refined(out_d, out_err, out_offset, out_gain, out_noise)
+    return Refined(out_d, out_err, out_offset, out_gain, out_noise, (stretch_num, stretch_den))
 
 
 def unlit(data: np.ndarray, offset: np.ndarray, gain: np.ndarray):
@@ -211,3 +216,36 @@ def tukey(length: int, taper_px: float) -> np.ndarray:
         w[:n_taper] = ramp
         w[length - n_taper :] = ramp[::-1]
     return w
+
+
+def square_template(pitch_px: float, harmonics: int, duty: float, edge_sigma_px: float) -> Template:
+    """Template of printed stripes: a square wave (white fraction ``duty``) with
+    Gaussian-soft edges (``edge_sigma_px``), integrated over the pixel.
+
+    Centred on the white stripe, so every coefficient is real and c_1 > 0.
+    Used when the pitch is (near) integer and a learned template would be
+    degenerate.
+    """
+    h = np.arange(harmonics + 1, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        square = np.where(h > 0, np.sin(np.pi * h * duty) / (np.pi * h), duty)
+    coefficients = 2.0 * square * np.sinc(h / pitch_px) * np.exp(-2.0 * (np.pi * edge_sigma_px * h / pitch_px) ** 2)
+    coefficients[0] = 0.0
+    return Template(coefficients.astype(complex), float(pitch_px))
+
+
+def fit_square_template(data, shift_px, weights, pitch_px, harmonics, *, steps=3, illumination_order=2):
+    """Duty and edge softness of :func:`square_template` by least squares over frames."""
+    from scipy import optimize
+
+    def cost(params):
+        duty = float(np.clip(params[0], 0.02, 0.98))
+        sigma = float(abs(params[1]))
+        template = square_template(pitch_px, harmonics, duty, sigma)
+        fit = refine(data, shift_px, weights, template, steps=steps, illumination_order=illumination_order)
+        return float(np.mean(fit.noise**2 / np.maximum(fit.gain[:, 0] ** 2, 1e-30)))
+
+    best = min(((cost((d0, s0)), (d0, s0)) for d0 in (0.3, 0.5, 0.7) for s0 in (0.1, 0.6)))[1]
+    result = optimize.minimize(cost, best, method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-12, "maxiter": 80})
+    duty = float(np.clip(result.x[0], 0.02, 0.98))
+    return square_template(pitch_px, harmonics, duty, float(abs(result.x[1]))), duty, float(abs(result.x[1]))

@@ -34,6 +34,16 @@ def _real_camera_options(options: dict, allowed: tuple[str, ...], source: str) -
     return real
 
 
+def _synthetic_options(options: dict) -> dict:
+    """Synthetic-camera keywords; a real camera's ``sample`` dict gives the scene."""
+    options = dict(options)
+    sample = options.pop("sample", None) or {}
+    for key in ("projectile", "medium", "free_fall_cm"):
+        if options.get(key) is None and sample.get(key) is not None:
+            options[key] = sample[key]
+    return {k: v for k, v in options.items() if v is not None}
+
+
 def open_camera(source: str = "auto", **options) -> Camera:
     """Open a camera by source string; the camera is returned open.
 
@@ -51,8 +61,10 @@ def open_camera(source: str = "auto", **options) -> Camera:
         medium, free_fall_cm, frame_rate_hz, seed, optics fields ...);
         real cameras take frame_rate_hz, cm_per_px, stripe_pitch_cm, sample
         (or projectile/medium/free_fall_cm, turned into ``sample``) and, for
-        files, dataset and timestamps_dataset. For "auto", ``devices`` is
-        the tuple of OpenCV indices to try (default (0,)).
+        files, dataset and timestamps_dataset. The synthetic camera takes
+        its projectile, medium and free_fall_cm from a ``sample`` dict when
+        they are not given. For "auto", ``devices`` is the tuple of OpenCV
+        indices to try (default (0,)).
 
     Returns
     -------
@@ -73,7 +85,7 @@ def open_camera(source: str = "auto", **options) -> Camera:
     kind, _, target = source.partition(":")
     kind = kind.strip().lower()
     if kind == "synthetic" and not target:
-        return SyntheticCamera(**options).open()
+        return SyntheticCamera(**_synthetic_options(options)).open()
     if kind == "opencv" and target:
         return OpenCVCamera(target, **_real_camera_options(options, _REAL_OPTIONS, source)).open()
     if kind == "file" and target:
@@ -101,7 +113,7 @@ def _open_auto(options: dict) -> Camera:
     message = f"no real camera available ({reason}): falling back to the synthetic camera"
     warnings.warn(message, RuntimeWarning, stacklevel=3)
     logger.warning(message)
-    camera = SyntheticCamera(**options)
+    camera = SyntheticCamera(**_synthetic_options(options))
     camera.notes.append("auto: " + message)
     camera.extra_meta["fallback"] = {"requested": "auto", "reason": reason}
     return camera.open()

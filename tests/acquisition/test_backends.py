@@ -273,3 +273,17 @@ def test_auto_with_no_options_records_the_reference_drop():
     assert recording.frames.shape == (2, 512, 48) and recording.frames.dtype == np.uint16
     assert recording.meta["sample"]["projectile"] == "steel_ball_2p54cm"
     assert recording.meta["fallback"]["reason"] == "no devices to try"
+
+
+def test_auto_fallback_takes_the_scene_from_a_sample_dict():
+    sample = {"projectile": "hollow_pp_ball", "medium": "rice", "free_fall_cm": 3.0,
+              "mass_g": 4.4}
+    with pytest.warns(RuntimeWarning, match="falling back"):
+        camera = open_camera("auto", devices=(), sample=sample, frame_rate_hz=5000.0,
+                             cm_per_px=0.004, rows=32, cols=8, rod_width_px=4.0)
+    with camera:
+        recording = camera.record(3)
+    assert recording.meta["sample"]["projectile"] == "hollow_pp_ball"
+    assert recording.meta["sample"]["medium"] == "rice"
+    assert recording.meta["truth"]["v0_cm_s"] == pytest.approx(np.sqrt(2 * 980.0 * 3.0))
+    assert recording.meta["cm_per_px"] == 0.004 and recording.meta["frame_rate_hz"] == 5000.0

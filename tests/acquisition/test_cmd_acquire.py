@@ -78,3 +78,21 @@ def test_errors(tmp_path, capsys):
     assert main(["acquire", "--camera", "nikon", "--output", str(tmp_path / "x.h5")]) == 2
     assert "unknown camera source 'nikon'" in capsys.readouterr().err
     assert not (tmp_path / "x.h5").exists()
+
+
+def test_motion_trigger_on_a_recorded_file(tmp_path, capsys):
+    from acquisition import SyntheticCamera
+
+    probe = SyntheticCamera(free_fall_cm=1.0)
+    with SyntheticCamera(free_fall_cm=1.0, t_start_s=probe.scene.t_release_s - 40 / 20_000.0,
+                         rows=64, cols=16, rod_width_px=8.0, seed=2) as camera:
+        camera.record(200).save(tmp_path / "held.h5")
+    out = tmp_path / "cut.h5"
+    code = main(["acquire", "--camera", f"file:{tmp_path / 'held.h5'}", "--trigger", "motion",
+                 "--pre-trigger", "5", "--frames", "10", "--output", str(out), "--no-progress"])
+    assert code == 0
+    recording = read_recording(out)
+    trigger = recording.meta["trigger"]
+    assert len(recording) == 15 and trigger["index"] == 5
+    assert 40 < trigger["frame_id"] < 80
+    assert recording.meta["truth"]["v_cm_s"][0] == 0.0  # the pre-trigger frames saw it at rest

@@ -8,6 +8,29 @@ from ._errors import InvalidInput
 from ._materials import fitting_medium, fitting_projectile, sample_meta
 
 
+def camera_options(meta: dict, frame_rate_hz: float) -> dict:
+    """Keywords of ``acquisition.open_camera`` for a real (or "auto") camera."""
+    camera = meta.get("camera") or {}
+    options: dict = {"frame_rate_hz": float(frame_rate_hz)}
+    try:  # the materials let "auto" fall back to a physics-true synthetic drop
+        options["projectile"] = fitting_projectile(meta["projectile"])
+        options["medium"] = fitting_medium(meta["medium"])
+        options["free_fall_cm"] = float(meta["free_fall_cm"])
+    except (KeyError, TypeError, ValueError):
+        options = {"frame_rate_hz": float(frame_rate_hz), "sample": sample_meta(meta)}
+    for key in ("cm_per_px", "stripe_pitch_cm"):
+        if camera.get(key) is not None:
+            options[key] = float(camera[key])
+    return options
+
+
+def probe_camera(source: str, meta: dict, frame_rate_hz: float) -> None:
+    """Open and close a real camera now, so a missing one is a 503 before any job."""
+    if source.startswith("opencv:"):
+        with acquisition.open_camera(source, **camera_options(meta, frame_rate_hz)):
+            pass
+
+
 def acquire_into_trial(store, trial_id: str, *, source: str = "synthetic",
                        n_frames: int | None = None, frame_rate_hz: float = 20000.0, seed: int = 0, rows: int | None = None,
                        cols: int | None = None, progress=None) -> dict:
@@ -34,9 +57,7 @@ def acquire_into_trial(store, trial_id: str, *, source: str = "synthetic",
                if value is not None},
         )
     else:
-        if not hasattr(acquisition, "open_camera"):
-            raise acquisition.CameraUnavailable(f"no camera backend for source {source!r}")
-        with acquisition.open_camera(source) as camera:
+        with acquisition.open_camera(source, **camera_options(meta, frame_rate_hz)) as camera:
             recording = camera.record(200 if n_frames is None else int(n_frames))
     if progress is not None:
         progress(0.8)

@@ -8,6 +8,7 @@ from fastapi import APIRouter, Depends, Query, Request, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 
+from ._acquire import probe_camera
 from ._deps import Reader, Runner, Store, Writer
 from ._errors import Conflict, PayloadTooLarge
 from ._responses import READ, WRITE, errors
@@ -92,13 +93,18 @@ def download_recording(trial_id: TrialId, store: Store, principal: Reader) -> Fi
     "/{trial_id}/acquisitions",
     status_code=status.HTTP_202_ACCEPTED,
     response_model=JobPublic,
-    responses={**WRITE, **errors(404, 409)},
+    responses={**WRITE, **errors(404, 409, 503)},
 )
 def create_acquisition(trial_id: TrialId, body: AcquisitionCreate, store: Store,
                        runner: Runner, principal: Writer,
                        settings: Annotated[Settings, Depends(get_settings)]) -> dict:
-    """Record into a trial with no recording yet (synthetic or a camera); 202 + job."""
-    _check_no_recording(store, trial_id)
+    """Record into a trial with no recording yet (synthetic or a camera); 202 + job.
+
+    A camera source that does not answer is a 503 at once ("auto" falls back to
+    the synthetic camera and says so in the recording's metadata).
+    """
+    trial = _check_no_recording(store, trial_id)
+    probe_camera(body.source, trial["meta"], body.frame_rate_hz)
     if body.n_frames is not None and body.n_frames > settings.max_acquisition_frames:
         raise ValueError(f"`n_frames` must be <= {settings.max_acquisition_frames}, "
                          f"got {body.n_frames}")

@@ -208,7 +208,7 @@ class JointFitCreate(StrictModel):
 class AcquisitionCreate(StrictModel):
     """An acquisition run into a trial that has no recording yet."""
 
-    source: str = Field("synthetic", max_length=300, pattern=r"^(synthetic|auto|opencv:[^/]+)$",
+    source: str = Field("synthetic", max_length=300, pattern=r"^(synthetic|auto|opencv:[0-9]{1,2})$",
                         description="Camera source (synthetic, auto, opencv:<index>).")
     n_frames: int | None = Field(None, ge=2, le=100000, description=(
         "Frames to record (synthetic default: until the projectile rests, plus a margin)."))

@@ -201,3 +201,25 @@ def test_joint_fit_over_two_trials(client, auth, store):
                            headers=auth)
     assert response.status_code == 422
     assert client.get(f"{PREFIX}/joint-fits/0123456789abcdef").status_code == 404
+
+
+def test_missing_camera_is_503(client, auth):
+    trial_id = client.post(f"{PREFIX}/trials", json=TRIAL_BODY, headers=auth).json()["trial_id"]
+    response = client.post(f"{PREFIX}/trials/{trial_id}/acquisitions", headers=auth,
+                           json={"source": "opencv:97", "n_frames": 10})
+    assert response.status_code == 503
+    assert response.json() == {"detail": "no camera answers at OpenCV index 97"}
+    assert client.get(f"{PREFIX}/jobs", params={"trial_id": trial_id}).json() == {"data": []}
+
+
+def test_auto_source_falls_back_to_synthetic_and_says_so(client, auth, store):
+    trial_id = client.post(f"{PREFIX}/trials", json=TRIAL_BODY, headers=auth).json()["trial_id"]
+    response = client.post(f"{PREFIX}/trials/{trial_id}/acquisitions", headers=auth,
+                           json={"source": "auto", "n_frames": 20})
+    assert response.status_code == 202
+    job = wait_job(client, response.json()["job_id"])
+    assert job["status"] == "succeeded", job["error"]
+    recording = store.read_recording(trial_id)
+    assert recording.meta["source"] == "synthetic"
+    assert recording.meta["fallback"]["requested"] == "auto"
+    assert recording.frames.shape[0] == 20

@@ -89,10 +89,10 @@ def test_motion_trigger_on_a_recorded_file(tmp_path, capsys):
         camera.record(200).save(tmp_path / "held.h5")
     out = tmp_path / "cut.h5"
     code = main(["acquire", "--camera", f"file:{tmp_path / 'held.h5'}", "--trigger", "motion",
-                 "--pre-trigger", "5", "--frames", "10", "--output", str(out), "--no-progress"])
+                 "--pre-trigger", "30", "--frames", "10", "--output", str(out), "--no-progress"])
     assert code == 0
     recording = read_recording(out)
     trigger = recording.meta["trigger"]
-    assert len(recording) == 15 and trigger["index"] == 5
+    assert len(recording) == 40 and trigger["index"] == 30
     assert 40 < trigger["frame_id"] < 80
     assert recording.meta["truth"]["v_cm_s"][0] == 0.0  # the pre-trigger frames saw it at rest

@@ -51,7 +51,7 @@ class Camera(abc.ABC):
 
     Use as a context manager::
 
-        with open_camera("synthetic", projectile="steel_2.54", ...) as camera:
+        with open_camera("synthetic", projectile="steel_ball_2p54cm", ...) as camera:
             camera.configure(frame_rate_hz=20_000)
             camera.arm(trigger=MotionTrigger(), pre_trigger_frames=200)
             recording = camera.record(2_000)

@@ -313,9 +313,11 @@ def synthetic_recording(projectile, medium, *, free_fall_cm: float, n_frames=Non
 
     Examples
     --------
-    >>> rec = synthetic_recording("steel_2.54", "glass_beads", free_fall_cm=5.0,
-    ...                           rows=64, cols=16, rod_width_px=8)  # doctest: +SKIP
-    >>> rec.meta["truth"]["v0_cm_s"] ** 2 / (2 * 980.0)  # doctest: +SKIP
+    >>> rec = synthetic_recording("steel_ball_2p54cm", "glass_beads", free_fall_cm=5.0,
+    ...                           n_frames=4, rows=32, cols=8, rod_width_px=4.0)
+    >>> rec.frames.shape, rec.frames.dtype.name
+    ((4, 32, 8), 'uint16')
+    >>> round(rec.meta["truth"]["v0_cm_s"] ** 2 / (2 * 980.0), 9)  # v0^2 = 2 g h
     5.0
     """
     with SyntheticCamera(projectile, medium, free_fall_cm=free_fall_cm,

@@ -24,17 +24,18 @@ import shutil
 import sqlite3
 from collections.abc import Iterator
 from contextlib import contextmanager
-from datetime import datetime, timezone
+from datetime import datetime
 from pathlib import Path
 
 import acquisition
 import h5py
 
-from ._atomic import atomic_path, fsync_path, write_json_atomic
+from ._atomic import atomic_path, fsync_path
+from ._clock import utc_now
 from ._errors import Conflict, InvalidInput, NotFound
 from ._jsonsafe import json_safe
-from ._recovery import VERSIONED_RE, check_store, recording_summary, recover_store
-from ._trackfile import read_track_file, write_track_file
+from ._recovery import check_store, recording_summary, recover_store
+from ._store_versions import VersionedResults
 from ._version import software_version
 
 TRIAL_ID_RE = re.compile(r"^[0-9a-f]{16}$")
@@ -92,11 +93,6 @@ CREATE TABLE IF NOT EXISTS api_keys (
 ACTIVE_JOB_STATES = ("queued", "running")
 
 
-def utc_now() -> str:
-    """The current UTC time as ISO 8601 with microseconds."""
-    return datetime.now(timezone.utc).isoformat(timespec="microseconds")
-
-
 def check_trial_id(trial_id: object) -> str:
     """Return ``trial_id`` if it is a well-formed id, else raise :class:`NotFound`."""
     if not isinstance(trial_id, str) or TRIAL_ID_RE.fullmatch(trial_id) is None:
@@ -104,7 +100,7 @@ def check_trial_id(trial_id: object) -> str:
     return trial_id
 
 
-class TrialStore:
+class TrialStore(VersionedResults):
     """Trials, recordings, versioned tracks and fits under one data directory.
 
     Safe to use from several threads and processes at once: each call opens
@@ -313,117 +309,6 @@ class TrialStore:
     def read_recording(self, trial_id: str):
         """A trial's ``acquisition.Recording``."""
         return acquisition.read_recording(self.recording_path(trial_id))
-
-    # -- versioned results ----------------------------------------------------
-    def _next_version(self, conn: sqlite3.Connection, table: str, trial_id: str) -> int:
-        indexed = conn.execute(
-            f"SELECT COALESCE(MAX(version), 0) FROM {table} WHERE trial_id = ?", (trial_id,)
-        ).fetchone()[0]
-        kind = "track" if table == "tracks" else "fit"
-        on_disk = [0]
-        for path in self.trial_dir(trial_id).iterdir():
-            match = VERSIONED_RE.match(path.name)
-            if match and match.group(1) == kind:
-                on_disk.append(int(match.group(2)))
-        return max(int(indexed), max(on_disk)) + 1
-
-    def _header(self, trial_id: str, version_key: str, version: int) -> dict:
-        return {
-            "trial_id": trial_id,
-            "created": utc_now(),
-            "software_version": software_version(),
-            version_key: version,
-        }
-
-    def add_track(self, trial_id: str, track, provenance: dict) -> int:
-        """Store a new processing run of a trial; return its version (1, 2, ...)."""
-        with self.transaction() as conn:
-            self._require_trial(conn, trial_id)
-            version = self._next_version(conn, "tracks", trial_id)
-            header = self._header(trial_id, "track_version", version)
-            final = self.trial_dir(trial_id) / f"track-{version}.h5"
-            with atomic_path(final) as tmp:
-                summary = write_track_file(tmp, track, header=header, provenance=provenance)
-            conn.execute(
-                "INSERT INTO tracks (trial_id, version, created, summary) VALUES (?, ?, ?, ?)",
-                (trial_id, version, header["created"], json.dumps(summary, allow_nan=False)),
-            )
-        return version
-
-    def _resolve_version(self, table: str, trial_id: str, version: int | None) -> int:
-        with self.connect() as conn:
-            self._require_trial(conn, trial_id)
-            if version is None:
-                row = conn.execute(
-                    f"SELECT MAX(version) FROM {table} WHERE trial_id = ?", (trial_id,)
-                ).fetchone()
-            else:
-                row = conn.execute(
-                    f"SELECT version FROM {table} WHERE trial_id = ? AND version = ?",
-                    (trial_id, int(version)),
-                ).fetchone()
-        kind = "track" if table == "tracks" else "fit"
-        if row is None or row[0] is None:
-            which = "any" if version is None else f"{kind} version {version}"
-            raise NotFound(f"trial {trial_id!r} has no {which if version else kind + 's'}")
-        return int(row[0])
-
-    def list_tracks(self, trial_id: str) -> list[int]:
-        """Versions of a trial's tracks, ascending."""
-        return self.read_trial(trial_id)["tracks"]
-
-    def track_summaries(self, trial_id: str, table: str = "tracks") -> list[dict]:
-        """Index summaries of a trial's tracks (or fits), each with version and created."""
-        with self.connect() as conn:
-            self._require_trial(conn, trial_id)
-            rows = conn.execute(
-                f"SELECT version, created, summary FROM {table} WHERE trial_id = ?"
-                " ORDER BY version",
-                (trial_id,),
-            ).fetchall()
-        return [
-            {"version": r["version"], "created": r["created"], **json.loads(r["summary"])}
-            for r in rows
-        ]
-
-    def read_track(self, trial_id: str, version: int | None = None) -> dict:
-        """A track (latest if ``version`` is None): arrays t_s, z_cm, v_cm_s,
-        a_cm_s2, z_err_cm, v_err_cm_s, a_err_cm_s2, valid, plus settings,
-        quality, provenance, cm_per_px, version, created, trial_id."""
-        version = self._resolve_version("tracks", trial_id, version)
-        return read_track_file(self.trial_dir(trial_id) / f"track-{version}.h5")
-
-    def add_fit(self, trial_id: str, fit: dict, provenance: dict) -> int:
-        """Store a new fit of a trial (a JSON-safe dict); return its version."""
-        fit = json_safe(fit)
-        if not isinstance(fit, dict):
-            raise InvalidInput("`fit` must be a dict")
-        with self.transaction() as conn:
-            self._require_trial(conn, trial_id)
-            version = self._next_version(conn, "fits", trial_id)
-            header = self._header(trial_id, "fit_version", version)
-            document = {**fit, "version": version, "created": header["created"],
-                        "trial_id": trial_id, "software_version": header["software_version"],
-                        "provenance": json_safe(provenance)}
-            write_json_atomic(self.trial_dir(trial_id) / f"fit-{version}.json", document)
-            summary = {key: fit.get(key) for key in ("k", "d1", "v0", "f0", "model", "success")}
-            summary["version"] = version
-            conn.execute(
-                "INSERT INTO fits (trial_id, version, created, summary) VALUES (?, ?, ?, ?)",
-                (trial_id, version, header["created"], json.dumps(summary, allow_nan=False)),
-            )
-        return version
-
-    def list_fits(self, trial_id: str) -> list[int]:
-        """Versions of a trial's fits, ascending."""
-        return self.read_trial(trial_id)["fits"]
-
-    def read_fit(self, trial_id: str, version: int | None = None) -> dict:
-        """A fit (latest if ``version`` is None): the fit's own keys (k, d1, v0,
-        f0, stderr, model, ...) plus version, created, trial_id, provenance."""
-        version = self._resolve_version("fits", trial_id, version)
-        path = self.trial_dir(trial_id) / f"fit-{version}.json"
-        return json.loads(path.read_text(encoding="utf-8"))
 
     # -- crash recovery -------------------------------------------------------
     def check(self) -> list[str]:

@@ -22,6 +22,11 @@ def to_mono(frame: np.ndarray) -> tuple[np.ndarray, bool]:
         return frame, False
     if frame.ndim == 3 and frame.shape[2] == 1:
         return frame[:, :, 0], False
+    if frame.ndim == 3 and frame.shape[2] == 2:
+        # raw YUYV/UYVY from V4L with CONVERT_RGB off: luma is the byte that
+        # varies (chroma of a grey scene stays near 128)
+        luma = int(np.argmax([frame[:, :, 0].var(), frame[:, :, 1].var()]))
+        return np.ascontiguousarray(frame[:, :, luma]), True
     if frame.ndim == 3 and frame.shape[2] in (3, 4):
         channels = frame[:, :, :3]
         if np.array_equal(channels[:, :, 0], channels[:, :, 1]) and np.array_equal(

@@ -287,3 +287,18 @@ def test_auto_fallback_takes_the_scene_from_a_sample_dict():
     assert recording.meta["sample"]["medium"] == "rice"
     assert recording.meta["truth"]["v0_cm_s"] == pytest.approx(np.sqrt(2 * 980.0 * 3.0))
     assert recording.meta["cm_per_px"] == 0.004 and recording.meta["frame_rate_hz"] == 5000.0
+
+
+def test_to_mono_handles_grey_colour_and_raw_yuyv(striped):
+    from acquisition._opencv import to_mono
+
+    frame = striped[3]
+    mono, converted = to_mono(frame)
+    assert mono is frame and not converted
+    grey, converted = to_mono(np.dstack([frame, frame, frame]))
+    assert converted and np.array_equal(grey, frame)
+    yuyv = np.dstack([frame, np.full_like(frame, 128)])
+    uyvy = np.dstack([np.full_like(frame, 128), frame])
+    assert np.array_equal(to_mono(yuyv)[0], frame) and np.array_equal(to_mono(uyvy)[0], frame)
+    with pytest.raises(RecordingFormatError, match="unsupported frame shape"):
+        to_mono(np.zeros((2, 2, 5), np.uint8))

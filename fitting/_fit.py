@@ -90,11 +90,63 @@ class _Solution:
         except np.linalg.LinAlgError:
             cov = np.linalg.pinv(jac.T @ jac)
         self.estimated = not all(t.err_given for t in trials)
-        if self.estimated:
-            cov = cov * max(self.redchi, 1.0)
-        self.covar = cov
-        self.aic = self.chisqr + 2.0 * self.nvarys
-        self.bic = self.chisqr + self.nvarys * math.log(max(self.ndata, 1))
+        sizes = [int(mk.sum()) for mk in masks]
+        edges = np.concatenate([[0], np.cumsum(sizes)])
+        taus = [integrated_autocorrelation(result.fun[a:b]) for a, b in zip(edges[:-1], edges[1:])]
+        self.tau = float(np.average(taus, weights=np.maximum(sizes, 1)))
+        self.inflation = _noise_inflation(self.redchi, dof, self.tau, self.estimated)
+        self.covar = cov * self.inflation
+        self.set_reference(self.inflation)
+
+    def set_reference(self, inflation: float) -> None:
+        """Information criteria with chi2 divided by a common noise inflation."""
+        scaled = self.chisqr / inflation
+        self.aic = scaled + 2.0 * self.nvarys
+        self.bic = scaled + self.nvarys * math.log(max(self.ndata, 1))
+
+
+_TAU_THRESHOLD = 1.3
+
+
+def integrated_autocorrelation(residual: np.ndarray) -> float:
+    """Integrated autocorrelation time (Geyer's initial positive sequence), >= 1 typ.
+
+    ``1 + 2 sum_k rho_k`` of the residual sequence in sample order: the factor
+    by which correlated noise (smoothed velocimetry speeds) inflates the
+    variance of a fitted parameter over the white-noise Jacobian estimate.
+    """
+    n = residual.size
+    if n < 16:
+        return 1.0
+    r = residual - residual.mean()
+    spectrum = np.fft.rfft(r, 2 * n)
+    acf = np.fft.irfft(spectrum * np.conj(spectrum))[:n]
+    if not acf[0] > 0:
+        return 1.0
+    acf = acf / acf[0]
+    half = (n - 1) // 2
+    pairs = acf[0:2 * half:2] + acf[1:2 * half:2]
+    stop = np.flatnonzero(pairs <= 0)
+    total = pairs[: stop[0] if stop.size else pairs.size].sum()
+    return float(max(-1.0 + 2.0 * total, 1e-3))
+
+
+def _noise_inflation(redchi: float, dof: int, tau: float, estimated: bool) -> float:
+    """Covariance scale: redchi (if given errors look too small, or estimated) times tau.
+
+    With errors given, redchi enters only when significantly above 1
+    (3 sigma of a chi2/dof); tau only above 1.3 (clearly correlated
+    residuals), so white noise with correct errors keeps the plain Jacobian
+    covariance and its 68% coverage.
+    """
+    scale = 1.0
+    if estimated:
+        scale = max(redchi, 1.0)
+    elif redchi > 1.0 + 3.0 * math.sqrt(2.0 / max(dof, 1)):
+        scale = redchi
+    if tau > _TAU_THRESHOLD:
+        scale *= tau
+    return scale
 
 
 def _solve_variant(problem, trials, masks, m, g, *, recut: bool, x_start=None):
@@ -157,10 +209,15 @@ def _summary(sol: _Solution, inertial_sol: _Solution | None, m: float):
         identifiable=identifiable, d1_lower=float(d1_lower),
         success=bool(sol.result.success), message=str(sol.result.message),
         nfev=int(sol.result.nfev), ndata=sol.ndata, nvarys=sol.nvarys,
+        noise_inflation=float(sol.inflation), autocorrelation_time=float(sol.tau),
     )
 
 
 def _choose(solutions: dict) -> str:
+    """Lowest BIC, every chi2 scaled by the noise inflation of the fullest variant."""
+    fullest = max(solutions.values(), key=lambda sol: sol.nvarys)
+    for sol in solutions.values():
+        sol.set_reference(fullest.inflation)
     return min(solutions, key=lambda key: solutions[key].bic)
 
 
@@ -206,7 +263,10 @@ def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=9
         Projectile mass including rod.
     speed_err_cm_s : float or (n,) ndarray of float, cm/s, optional
         1-sigma speed errors; estimated from the data (second differences)
-        when omitted, and the covariance is then scaled by max(redchi, 1).
+        when omitted. The covariance is scaled by ``noise_inflation``:
+        redchi (always when errors are estimated; when given, only if
+        significantly > 1) times the residuals' integrated autocorrelation
+        time when it exceeds 1.3 (smoothed, correlated speeds).
     model : {"auto", "inertial+friction", "friction"}
         "friction" fixes d1 = inf; "auto" picks the lower BIC.
     g : float, cm/s^2
@@ -314,13 +374,14 @@ def fit_trials(trials, *, m, model="auto", g=980.0) -> JointDragFit:
     sol = solutions[chosen]
     info = _summary(sol, full, m)
     # per-trial fits (no f0: degenerate with d1 in one trial) on the same samples
-    per_trial, chi_sum, n_per_trial_params = [], 0.0, 0
+    per_trial, chi_sum, n_per_trial_params, inflations = [], 0.0, 0, []
     for i, trial in enumerate(parsed):
         problem = Problem(sol.problem.inertial, False, 1)
         x0 = np.concatenate([sol.x[: 1 + int(problem.inertial)], sol.x[-n + i:][:1]])
         single = _solve_variant(problem, [trial], [full.masks[i]], m, g, recut=False, x_start=x0)
         chi_sum += single.chisqr
         n_per_trial_params += single.nvarys
+        inflations.append((single.inflation, single.ndata))
         fit_info = _summary(single, single if problem.inertial else None, m)
         stderr = dict(fit_info["stderr"])
         stderr["v0"], stderr["v0_sq"] = stderr["v0"][0], stderr["v0_sq"][0]
@@ -330,7 +391,9 @@ def fit_trials(trials, *, m, model="auto", g=980.0) -> JointDragFit:
                                  speed_err_estimated=not trial.err_given, used=used))
     # likelihood ratio: shared (chosen) model against independent per-trial fits
     dof = max(n_per_trial_params - sol.nvarys, 0)
-    stat = max(sol.chisqr - chi_sum, 0.0)
+    # F-test style: the noise scale comes from the unrestricted (per-trial) fits
+    alt_inflation = float(np.average([a for a, _ in inflations], weights=[max(b, 1) for _, b in inflations]))
+    stat = max(sol.chisqr - chi_sum, 0.0) / alt_inflation
     pvalue = float(chi2_dist.sf(stat, dof)) if dof > 0 else 1.0
     info["v0"] = tuple(info["v0"])
     info["stderr"]["v0"] = tuple(info["stderr"]["v0"])

@@ -82,6 +82,8 @@ class _FitResult(_Intervals):
     nfev: int
     ndata: int
     nvarys: int
+    noise_inflation: float
+    autocorrelation_time: float
 
 
 @dataclass(frozen=True)
@@ -106,8 +108,16 @@ class DragFit(_FitResult):
         Covariance of the fit parameters ``var_names`` (ln_kappa = ln(k/m),
         c [1/cm], p0 = v0^2 [cm^2/s^2]).
     chisqr, redchi, aic, bic : float
-        ``aic = chisqr + 2 nvarys``, ``bic = chisqr + nvarys ln ndata``
-        (speed errors given or estimated once, the same for every variant).
+        ``aic = chisqr/s + 2 nvarys``, ``bic = chisqr/s + nvarys ln ndata``
+        with ``s`` the noise inflation of the fullest variant compared (so
+        correlated or underestimated errors do not favour extra terms).
+    noise_inflation : float
+        Factor applied to the Jacobian covariance: redchi (always when errors
+        are estimated; if given, only when significantly above 1) times
+        ``autocorrelation_time`` when that exceeds 1.3.
+    autocorrelation_time : float
+        Integrated autocorrelation time of the normalised residuals in sample
+        order (Geyer's initial positive sequence; 1 for white noise).
     model : str
         "inertial+friction" or "friction".
     identifiable : bool
@@ -121,8 +131,7 @@ class DragFit(_FitResult):
         ``n_excluded`` samples were left out near the stop (model speed below
         5 speed errors) or as non-finite.
     speed_err_estimated : bool
-        True when speed errors were estimated from the data (then covar is
-        scaled by max(redchi, 1), as lmfit does).
+        True when speed errors were estimated from the data (second differences).
     candidates : dict
         BIC of each variant considered (``model="auto"``).
     used : (n,) ndarray of bool

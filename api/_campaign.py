@@ -35,17 +35,20 @@ class TrialSpec:
 DENSITY_MEDIUM = "glass_beads"
 FRICTION_PROJECTILE = "steel_ball_2p54cm"
 DEMO_DENSITY_PROJECTILES = (
-    "wood_ball", "delrin_ball", "ptfe_ball", "steel_ball_2p54cm", "tungsten_carbide_ball",
-    "aluminum_cylinder_1p27x5p08cm",
+    "wood_ball", "delrin_ball", "ptfe_ball", "steel_ball_1p27cm", "steel_ball_2p54cm",
+    "steel_ball_5p08cm", "tungsten_carbide_ball", "aluminum_cylinder_1p27x5p08cm",
 )
 DEMO_FRICTION_MEDIA = ("rice", "beach_sand", "sugar")
-DEMO_HEIGHTS_CM = (5.0, 15.0, 40.0)
+DEMO_HEIGHTS_CM = (3.0, 15.0, 50.0)
 QUICK_PROJECTILES = ("delrin_ball", "steel_ball_2p54cm")
 QUICK_MEDIA = ("sugar",)
 QUICK_HEIGHTS_CM = (5.0, 20.0)
 
-DEFAULT_RECORDING_OPTIONS = {"rows": 64, "cols": 16, "rod_width_px": 8.0}
-"""Small frames keep the demo to a few minutes on two cores."""
+DEFAULT_RECORDING_OPTIONS = {"rows": 64, "cols": 16, "rod_width_px": 8.0, "frame_rate_hz": 50_000.0}
+"""Small frames keep the demo to a few minutes on two cores; 50 kHz (the paper's
+20 us) keeps the stripe shift per frame below half a pitch up to ~4 m/s."""
+QUICK_RECORDING_OPTIONS = {**DEFAULT_RECORDING_OPTIONS, "frame_rate_hz": 20_000.0}
+"""The quick campaign's drops are slow (<= 2 m/s): 20 kHz suffices."""
 
 
 def campaign_specs(*, quick: bool = False, seed: int = 0) -> list[TrialSpec]:
@@ -208,13 +211,15 @@ def run_campaign(
 
     store = TrialStore(data_dir)
     specs = campaign_specs(quick=quick)
+    defaults = QUICK_RECORDING_OPTIONS if quick else DEFAULT_RECORDING_OPTIONS
     trial_ids = record_campaign(
-        store, specs, campaign=campaign, recording_options=recording_options,
+        store, specs, campaign=campaign,
+        recording_options={**defaults, **(recording_options or {})},
         n_workers=n_workers, progress=progress,
     )
     report = run_reprocess(store, trial_ids, settings or {}, n_workers=n_workers, progress=progress)
     fitted = [o.trial_id for o in report.outcomes if o.status != "failed"]
-    analysis = analyse_store(store, trial_ids=fitted)
+    analysis = analyse_store(store, trial_ids=fitted, n_workers=n_workers)
     paths = {}
     if figures and analysis.trials:
         from ._figures import write_figures

@@ -9,31 +9,19 @@ scaled drag parameters are fitted with power laws against rho_p/rho_g and mu
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-PAPER_EXPONENTS = {
-    "d1_vs_density": 1.0,
-    "k_vs_density": -0.5,
-    "d1_vs_mu": -1.0,
-    "k_vs_mu": 1.0,
-}
-"""The paper's power-law exponents (Eqs. 9 and 10)."""
-
-SCALING_LABELS = {
-    "d1_vs_density": "d1/Dp' vs rho_p/rho_g",
-    "k_vs_density": "k Dp'/(m g) vs rho_p/rho_g",
-    "d1_vs_mu": "(d1/Dp')(rho_g/rho_p) vs mu",
-    "k_vs_mu": "(k Dp'/(m g))(rho_p/rho_g)^1/2 vs mu",
-}
-
-DENSITY_SERIES_MEDIUM = "glass_beads"
-"""Medium in which the projectile density is varied (Fig. 3)."""
-
+from ._campaign_scaling import (  # noqa: F401  (re-exported for the figures and demo)
+    DENSITY_SERIES_MEDIUM,
+    PAPER_EXPONENTS,
+    SCALING_LABELS,
+    ScalingPanel,
+    scaling_fits,
+)
 
 @dataclass(frozen=True)
 class TrialResult:
@@ -121,27 +109,13 @@ class GroupResult:
 
 
 @dataclass(frozen=True)
-class ScalingFit:
-    """A power law y = prefactor * x**exponent fitted to groups' scaled parameters."""
-
-    name: str
-    exponent: float
-    exponent_err: float
-    prefactor: float
-    paper_exponent: float
-    x: np.ndarray
-    y: np.ndarray
-    y_err: np.ndarray
-    labels: tuple[str, ...]
-
-
-@dataclass(frozen=True)
 class CampaignAnalysis:
     """Everything the demo table and the figures show."""
 
     trials: tuple[TrialResult, ...]
     groups: tuple[GroupResult, ...]
-    scalings: dict[str, ScalingFit] = field(default_factory=dict)
+    scalings: dict[str, ScalingPanel] = field(default_factory=dict)
+    skipped: tuple[tuple[str, str], ...] = ()
 
     def group(self, projectile: str, medium: str) -> GroupResult:
         for group in self.groups:
@@ -250,17 +224,19 @@ def _materials(trial: TrialResult):
     return None
 
 
-def group_result(store, trials: list[TrialResult], *, model: str = "auto") -> GroupResult:
-    """Joint fit (k, d1 shared; v0 per trial) of one projectile into one medium."""
+def group_result(trials: list[TrialResult], *, model: str = "auto") -> GroupResult:
+    """Joint fit (k, d1 shared; v0 per trial) of one projectile into one medium.
+
+    Uses the trials' impact segments already located (no second
+    ``locate_impact``), in the way ``api._pipeline.fit_stored_trials`` does.
+    """
     import fitting
 
-    from ._pipeline import fit_stored_trials
-
     first = trials[0]
-    joint = fit_stored_trials(
-        store, [t.trial_id for t in trials],
-        track_versions={t.trial_id: t.track_version for t in trials}, model=model,
-    )
+    segments = [(t.segment_depth_cm, t.segment_speed_cm_s, t.segment_speed_err_cm_s)
+                for t in trials]
+    joint = fitting.fit_trials(segments, m=first.mass_g, model=model).to_dict()
+    joint["trial_ids"] = [t.trial_id for t in trials]
     materials = _materials(first)
     if materials is not None:
         predicted_k, predicted_d1 = (float(v) for v in fitting.predict_drag(*materials))
@@ -279,109 +255,61 @@ def group_result(store, trials: list[TrialResult], *, model: str = "auto") -> Gr
     )
 
 
-def fit_power_law(x, y, y_err=None) -> tuple[float, float, float]:
-    """Weighted least squares of log y = log A + b log x; returns (b, stderr of b, A).
+def _trial_result_or_reason(data_dir: str, trial_id: str):
+    """Worker: the TrialResult, None (not fitted) or the reason it cannot be shown."""
+    from ._store import TrialStore
 
-    Errors of y (absolute, same unit as y) weight the points as
-    sigma_log = y_err / y; without them the scatter sets the error (NaN for
-    two points).
+    try:
+        return trial_result(TrialStore(data_dir), trial_id)
+    except ValueError as error:
+        return f"{type(error).__name__}: {error}"
+
+
+def _trial_results(store, trial_ids: list[str], n_workers: int):
+    """(trial_id, result) for each trial, on ``n_workers`` processes when > 1."""
+    if n_workers <= 1 or len(trial_ids) < 2:
+        return [(tid, _trial_result_or_reason(str(store.data_dir), tid)) for tid in trial_ids]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=n_workers,
+                             mp_context=multiprocessing.get_context("spawn")) as pool:
+        results = pool.map(_trial_result_or_reason, [str(store.data_dir)] * len(trial_ids),
+                           trial_ids)
+        return list(zip(trial_ids, results))
+
+
+def analyse_store(store, *, trial_ids=None, model: str = "auto", n_workers: int = 1) -> CampaignAnalysis:
+    """Read every fitted trial of ``store`` and build the campaign analysis.
+
+    Trials whose stored track cannot be segmented again, and groups whose
+    joint fit has no answer, are left out and listed in ``skipped`` (with the
+    reason) instead of failing the whole analysis. ``n_workers`` > 1 reads
+    and segments the trials on that many local processes.
     """
-    x = np.asarray(x, dtype=float)
-    y = np.asarray(y, dtype=float)
-    if x.shape != y.shape or x.ndim != 1 or x.size < 2:
-        raise ValueError(f"`x` and `y` must be 1-d of equal length >= 2, got {x.shape}, {y.shape}")
-    if np.any(x <= 0) or np.any(y <= 0):
-        raise ValueError("`x` and `y` must be > 0 for a power law")
-    log_x, log_y = np.log(x), np.log(y)
-    weighted = y_err is not None
-    sigma = np.asarray(y_err, dtype=float) / y if weighted else np.ones_like(y)
-    weights = 1.0 / sigma**2
-    design = np.array([
-        [weights.sum(), (weights * log_x).sum()],
-        [(weights * log_x).sum(), (weights * log_x**2).sum()],
-    ])
-    covar = np.linalg.inv(design)
-    intercept, exponent = covar @ np.array([(weights * log_y).sum(),
-                                            (weights * log_x * log_y).sum()])
-    if not weighted:
-        dof = x.size - 2
-        residual = log_y - intercept - exponent * log_x
-        covar = covar * (float(residual @ residual) / dof if dof > 0 else math.nan)
-    return float(exponent), float(math.sqrt(covar[1, 1])), float(math.exp(intercept))
-
-
-def _power_law(name: str, groups: list[GroupResult], x, y, y_err) -> ScalingFit | None:
-    x = np.asarray(x, dtype=float)
-    y = np.asarray(y, dtype=float)
-    y_err = np.asarray(y_err, dtype=float)
-    keep = np.isfinite(x) & np.isfinite(y) & (x > 0) & (y > 0)
-    if np.unique(x[keep]).size < 2:
-        return None
-    errors = y_err[keep]
-    usable = bool(np.all(np.isfinite(errors) & (errors > 0)))
-    exponent, exponent_err, prefactor = fit_power_law(
-        x[keep], y[keep], errors if usable else None)
-    return ScalingFit(
-        name=name,
-        exponent=exponent,
-        exponent_err=exponent_err,
-        prefactor=prefactor,
-        paper_exponent=PAPER_EXPONENTS[name],
-        x=x[keep],
-        y=y[keep],
-        y_err=errors,
-        labels=tuple(f"{g.projectile}/{g.medium}" for g, k in zip(groups, keep) if k),
-    )
-
-
-def scaling_fits(groups: list[GroupResult]) -> dict[str, ScalingFit]:
-    """The four power laws of Figs. 3 and 4 from the groups' joint fits.
-
-    Density series: groups in glass beads, d1/Dp' and k Dp'/(m g) against
-    rho_p/rho_g. Friction series: one projectile in every medium (the one
-    found in the most media), scaled parameters against mu.
-    """
-    fits: dict[str, ScalingFit] = {}
-    usable = [g for g in groups if math.isfinite(g.d1) and g.k > 0]
-    beads = [g for g in usable if g.medium == DENSITY_SERIES_MEDIUM]
-    if beads:
-        x = [g.density_ratio for g in beads]
-        for name, values, errors in (
-            ("d1_vs_density", [g.d1_scaled for g in beads],
-             [g.d1_err / g.first.effective_diameter_cm for g in beads]),
-            ("k_vs_density", [g.k_scaled for g in beads],
-             [g.k_scaled * g.k_err / g.k for g in beads]),
-        ):
-            fit = _power_law(name, beads, x, values, errors)
-            if fit is not None:
-                fits[name] = fit
-    by_projectile: dict[str | None, list[GroupResult]] = {}
-    for g in usable:
-        by_projectile.setdefault(g.projectile, []).append(g)
-    if by_projectile:
-        series = max(by_projectile.values(), key=lambda gs: len({g.medium for g in gs}))
-        x = [g.first.mu for g in series]
-        d1_mu = [g.d1_scaled / g.density_ratio for g in series]
-        k_mu = [g.k_scaled * math.sqrt(g.density_ratio) for g in series]
-        for name, values, errors in (
-            ("d1_vs_mu", d1_mu, [v * g.d1_err / g.d1 for v, g in zip(d1_mu, series)]),
-            ("k_vs_mu", k_mu, [v * g.k_err / g.k for v, g in zip(k_mu, series)]),
-        ):
-            fit = _power_law(name, series, x, values, errors)
-            if fit is not None:
-                fits[name] = fit
-    return fits
-
-
-def analyse_store(store, *, trial_ids=None, model: str = "auto") -> CampaignAnalysis:
-    """Read every fitted trial of ``store`` and build the campaign analysis."""
     if trial_ids is None:
         from ._reprocess import select_trials
 
         trial_ids = select_trials(store)
-    trials = [t for t in (trial_result(store, tid) for tid in trial_ids) if t is not None]
+    trials, skipped = [], []
+    for trial_id, result in _trial_results(store, list(trial_ids), n_workers):
+        if isinstance(result, str):  # no segment to show (InvalidInput, ImpactNotFound)
+            skipped.append((trial_id, result))
+        elif result is not None:
+            trials.append(result)
     grouped: dict[tuple, list[TrialResult]] = {}
     for t in trials:
-        grouped.setdefault((t.projectile, t.medium), []).append(t)
-    groups = [group_result(store, members, model=model) for members in grouped.values()]
-    return CampaignAnalysis(trials=tuple(trials), groups=tuple(groups), scalings=scaling_fits(groups))
+        grouped.setdefault((t.projectile, t.medium, round(t.mass_g, 6)), []).append(t)
+    groups = []
+    for members in grouped.values():
+        try:
+            groups.append(group_result(members, model=model))
+        except ValueError as error:
+            skipped.extend((t.trial_id, f"joint fit: {error}") for t in members)
+    kept = {t.trial_id for g in groups for t in g.trials}
+    return CampaignAnalysis(
+        trials=tuple(t for t in trials if t.trial_id in kept),
+        groups=tuple(groups),
+        scalings=scaling_fits(groups),
+        skipped=tuple(skipped),
+    )

@@ -18,6 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         choices=["fig1", "fig2", "fig3", "fig4", "fig5"],
                         help="only this figure (repeatable)")
     parser.add_argument("--model", default="auto", help="joint-fit model (default auto)")
+    parser.add_argument("--workers", type=int, default=2,
+                        help="processes reading the trials (default 2; 1 in this process)")
     add_json(parser)
 
 
@@ -30,7 +32,9 @@ def run(args: argparse.Namespace) -> int:
     directory = data_dir(args)
     if not (directory / "index.sqlite").is_file():
         return fail("figures", f"no trial store at {directory}")
-    analysis = analyse_store(TrialStore(directory), model=args.model)
+    if args.workers < 1:
+        return fail("figures", f"`--workers` must be >= 1, got {args.workers}")
+    analysis = analyse_store(TrialStore(directory), model=args.model, n_workers=args.workers)
     if not analysis.trials:
         return fail("figures", f"no fitted trials in {directory}; run `impactlab reprocess` first", 1)
     out = args.out if args.out is not None else directory / "figures"

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from . import _figures_data as data
-from ._campaign_analysis import SCALING_LABELS, CampaignAnalysis
+from ._campaign_analysis import CampaignAnalysis
 
 MEDIUM_COLORS = {
     "glass_beads": "tab:blue",
@@ -40,6 +40,18 @@ def _png(figure) -> bytes:
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png")
     return buffer.getvalue()
+
+
+def _log_axes(axes) -> None:
+    """Log-log axes with plain numbers at the decades and unlabelled minor ticks."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    axes.set_xscale("log")
+    axes.set_yscale("log")
+    for axis in (axes.xaxis, axes.yaxis):
+        axis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+        axis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+        axis.set_minor_formatter(NullFormatter())
 
 
 def _medium_color(medium) -> str:
@@ -76,13 +88,11 @@ def draw_figure2(analysis: CampaignAnalysis) -> bytes:
         for consistent, marker in ((True, "o"), (False, "x")):
             sel = mask & (numbers["consistent"] == consistent)
             if sel.any():
-                axes.scatter(
-                    numbers["x"][sel], numbers["y"][sel], marker=marker,
-                    facecolors="none" if consistent else _medium_color(medium),
-                    edgecolors=_medium_color(medium), label=f"{medium}" + ("" if consistent else " (k, d1 vary)"),
-                )
-    axes.set_xscale("log")
-    axes.set_yscale("log")
+                style = ({"facecolors": "none", "edgecolors": _medium_color(medium)} if consistent
+                         else {"color": _medium_color(medium)})
+                axes.scatter(numbers["x"][sel], numbers["y"][sel], marker=marker,
+                             label=f"{medium}" + ("" if consistent else " (k, d1 vary)"), **style)
+    _log_axes(axes)
     axes.set_xlabel("ρp / ρg")
     axes.set_ylabel("d / Dp")
     axes.legend(fontsize=6)
@@ -101,8 +111,7 @@ def _scaling_axes(axes, panel: dict, *, x_factor: float = 1.0, label: str, xlabe
                   label=f"slope {panel['exponent']:.2f} ± {panel['exponent_err']:.2f} "
                         f"(paper {panel['paper_exponent']:+g})")
         axes.legend(fontsize=6)
-    axes.set_xscale("log")
-    axes.set_yscale("log")
+    _log_axes(axes)
     axes.set_xlabel(xlabel)
     axes.set_ylabel(label)
 
@@ -148,8 +157,7 @@ def draw_figure5(analysis: CampaignAnalysis) -> bytes:
     line = np.geomspace(every_x.min(), every_x.max(), 20)
     axes.plot(line, numbers["empirical_prefactor"] * line, ":", color="k",
               label=f"d = {numbers['empirical_prefactor']} x")
-    axes.set_xscale("log")
-    axes.set_yscale("log")
+    _log_axes(axes)
     axes.set_xlabel("μ⁻¹ (ρp/ρg)^½ Dp'^⅔ H^⅓ [cm]")
     axes.set_ylabel("d [cm]")
     axes.legend(fontsize=5)
@@ -193,4 +201,4 @@ def write_figures(analysis: CampaignAnalysis, out_dir: Path, names=None) -> dict
     return written
 
 
-__all__ = ["FIGURES", "SCALING_LABELS", "figure_png", "write_figures"]
+__all__ = ["FIGURES", "figure_png", "write_figures"]

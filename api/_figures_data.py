@@ -197,7 +197,7 @@ def _predicted_depth(H, Dp, rho_p, rho_g, mu) -> float:
 VARIABLES = ("H", "Dp", "rho_p", "rho_g", "mu")
 
 
-def figure5_data(analysis: CampaignAnalysis, n_points: int = 25) -> dict:
+def figure5_data(analysis: CampaignAnalysis, n_points: int = 15) -> dict:
     """All trials' depths against the empirical abscissa, with force-law curves (Fig. 5).
 
     The curves vary each of H, Dp, rho_p, rho_g, mu over the campaign's range

@@ -4,13 +4,14 @@ Each trial gets a new track version (and a fit of it) made with the given
 settings; raw recordings are never touched. Work runs serially, on local
 processes, or on an existing Dask distributed cluster. A run is resumable:
 
-- the run's identity is the hash of its settings (:func:`settings_hash`);
+- the run's identity is the hash of its settings and fit model
+  (:func:`settings_hash`);
 - a journal ``<data>/reprocess/<hash>.json`` (written atomically after every
   finished trial) records each finished trial's track and fit versions;
-- a trial is finished when a track whose provenance carries the same settings
-  hash exists (checked in the store itself, so a trial whose track was
-  written just before a crash is not processed twice) and a fit of that track
-  exists.
+- a trial is finished when a track whose provenance (the settings
+  ``process_trial`` recorded) hashes to the same settings exists, checked in
+  the store itself, so a trial whose track was written just before a crash
+  is not processed twice, and a fit of that track exists.
 """
 
 from __future__ import annotations
@@ -195,7 +196,10 @@ def _dask_client(address: str):
         raise RuntimeError(
             "`--scheduler` needs the optional dask extra: pip install 'impactlab[dask]'"
         ) from error
-    return Client(address, set_as_default=False)
+    try:
+        return Client(address, set_as_default=False, timeout="10s")
+    except (OSError, TimeoutError) as error:
+        raise RuntimeError(f"cannot reach the Dask scheduler at {address!r}: {error}") from error
 
 
 def _run_local(tasks, n_workers, on_result):
@@ -230,8 +234,9 @@ def _run_dask(tasks, address, on_result):
         for task in tasks:
             future = client.submit(*task, pure=False)
             futures[future.key] = (future, task)
-        for future in as_completed([f for f, _ in futures.values()]):
-            on_result(futures[future.key][1], future)
+        with client.as_current():  # as_completed looks the client up
+            for future in as_completed([f for f, _ in futures.values()]):
+                on_result(futures[future.key][1], future)
     finally:
         client.close()
 

@@ -1,0 +1,90 @@
+"""``impactlab demo``: the synthetic campaign recovers the truth and the paper's exponents."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from api import _cli
+from api._campaign import QUICK_HEIGHTS_CM, campaign_specs
+from api._store import TrialStore
+from tests.api.test_workflow_support import quick_campaign  # noqa: F401  (fixture)
+
+
+def _close(value, truth, error, *, n_sigma=4.0, rtol=0.05):
+    tolerance = max(rtol * abs(truth), n_sigma * (error or 0.0))
+    return abs(value - truth) <= tolerance
+
+
+def test_quick_campaign_covers_the_planned_drops(quick_campaign):
+    data_dir, output = quick_campaign
+    specs = campaign_specs(quick=True)
+    groups = {(g["projectile"], g["medium"]): g for g in output["groups"]}
+    assert set(groups) == {(s.projectile, s.medium) for s in specs}
+    for group in groups.values():
+        assert group["n_trials"] == len(QUICK_HEIGHTS_CM)
+        assert sorted(t["free_fall_cm"] for t in group["trials"]) == list(QUICK_HEIGHTS_CM)
+    store = TrialStore(data_dir)
+    assert store.count_trials() == len(specs)
+    assert output["reprocess"]["failed"] == 0
+
+
+def test_joint_fits_recover_the_true_k_and_d1(quick_campaign):
+    _, output = quick_campaign
+    for group in output["groups"]:
+        # the synthetic camera moves the rod with the scaling-law parameters
+        assert group["k_truth"] == pytest.approx(group["k_scaling"], rel=1e-9)
+        assert group["d1_truth"] == pytest.approx(group["d1_scaling"], rel=1e-9)
+        assert _close(group["k"], group["k_truth"], group["k_err"]), group
+        assert _close(group["d1"], group["d1_truth"], group["d1_err"]), group
+        assert group["k_err"] > 0 and group["d1_err"] > 0
+
+
+def test_recovered_exponents_match_the_paper(quick_campaign):
+    _, output = quick_campaign
+    exponents = {e["name"]: e for e in output["exponents"]}
+    assert {name: e["paper"] for name, e in exponents.items()} == {
+        "d1_vs_density": 1.0, "k_vs_density": -0.5, "d1_vs_mu": -1.0, "k_vs_mu": 1.0}
+    for e in exponents.values():
+        assert e["n_points"] == (2 if e["name"].endswith("density") else 3)
+        tolerance = max(0.1, 4.0 * (e["exponent_err"] or 0.0))
+        assert abs(e["exponent"] - e["paper"]) <= tolerance, e
+
+
+def test_figures_are_written_as_pngs(quick_campaign):
+    data_dir, output = quick_campaign
+    assert sorted(output["figures"]) == ["fig1", "fig2", "fig3", "fig4", "fig5"]
+    for path in output["figures"].values():
+        copied = data_dir / "figures" / path.rsplit("/", 1)[-1]
+        head = copied.read_bytes()[:8]
+        assert head == b"\x89PNG\r\n\x1a\n"
+        assert copied.stat().st_size > 5_000
+
+
+def test_rerun_reuses_every_trial(quick_campaign, capsys):
+    data_dir, _ = quick_campaign
+    n = len(campaign_specs(quick=True))
+    assert _cli.main(["demo", "--quick", "--no-progress", "--no-figures", "--workers", "1",
+                      "--data-dir", str(data_dir)]) == 0
+    text = capsys.readouterr().out
+    assert f"trials: {n} (0 processed now, {n} reused, 0 failed)" in text
+    assert "Joint fits" in text and "Scaling exponents" in text
+    for law in ("d1/Dp' vs rho_p/rho_g", "k Dp'/(m g) vs rho_p/rho_g"):
+        assert law in text
+    assert TrialStore(data_dir).count_trials() == n
+
+
+def test_bad_worker_count_is_refused(tmp_path, capsys):
+    assert _cli.main(["demo", "--workers", "0", "--data-dir", str(tmp_path)]) == 2
+    assert "`--workers` must be >= 1, got 0" in capsys.readouterr().err
+    assert not (tmp_path / "index.sqlite").exists()
+
+
+def test_within_tolerance_helper():
+    from api._campaign import within
+
+    assert within(1.04, 1.0, None)
+    assert not within(1.2, 1.0, 0.01)
+    assert within(1.2, 1.0, 0.1)
+    assert not within(math.inf, 1.0, 0.1)

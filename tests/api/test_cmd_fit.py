@@ -1,0 +1,102 @@
+"""``impactlab fit``: k and d1 from recording files and stored trials, per trial and jointly."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import acquisition
+from api import _cli
+from api._store import TrialStore
+from tests.api.test_workflow_support import quick_campaign  # noqa: F401  (fixture)
+
+SAMPLE_FILES = sorted((Path(__file__).resolve().parents[2] / "sample_frames").glob("*.h5"))
+
+
+def _close(value, truth, error, *, n_sigma=4.0, rtol=0.05):
+    return abs(value - truth) <= max(rtol * abs(truth), n_sigma * (error or 0.0))
+
+
+def _record(path: Path, height: float, seed: int) -> Path:
+    acquisition.synthetic_recording(
+        "steel_ball_2p54cm", "glass_beads", free_fall_cm=height, seed=seed,
+        rows=64, cols=16, rod_width_px=8.0).save(path)
+    return path
+
+
+def _run_json(capsys, *argv):
+    code = _cli.main(["fit", *argv, "--json"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    return json.loads(captured.out)
+
+
+def test_file_fit_recovers_the_truth(tmp_path, capsys):
+    path = _record(tmp_path / "drop.h5", 20.0, 1)
+    out = _run_json(capsys, str(path))
+    fit, truth = out["fit"], out["truth"]
+    assert _close(fit["k"], truth["k"], fit["stderr"]["k"])
+    assert _close(fit["d1"], truth["d1"], fit["stderr"]["d1"])
+    assert fit["v0"] == pytest.approx(truth["v0_cm_s"], rel=0.01)
+    assert fit["impact"]["depth_cm"] == pytest.approx(truth["final_depth_cm"], rel=0.03)
+
+
+def test_joint_fit_of_files(tmp_path, capsys):
+    paths = [str(_record(tmp_path / f"drop{i}.h5", h, i)) for i, h in enumerate((5.0, 30.0))]
+    out = _run_json(capsys, *paths, "--joint")
+    assert [f["target"] for f in out["fits"]] == paths
+    joint, truth = out["joint"], out["fits"][0]["truth"]
+    assert _close(joint["k"], truth["k"], joint["stderr"]["k"])
+    assert _close(joint["d1"], truth["d1"], joint["stderr"]["d1"])
+    assert len(joint["v0"]) == 2
+
+
+def test_stored_trials_are_fitted_and_joined(quick_campaign, capsys):
+    data_dir, _ = quick_campaign
+    store = TrialStore(data_dir)
+    trials = [t for t in store.list_trials() if t["meta"]["projectile"]["slug"] == "delrin_ball"]
+    ids = [t["trial_id"] for t in trials]
+    out = _run_json(capsys, *ids, "--data-dir", str(data_dir), "--joint")
+    assert [f["fit_version"] for f in out["fits"]] == [2, 2]
+    for tid in ids:
+        assert store.list_fits(tid) == [1, 2]
+    truth = trials[0]["meta"]["truth"]
+    assert _close(out["joint"]["k"], truth["k"], out["joint"]["stderr"]["k"])
+    assert out["joint"]["trial_ids"] == ids
+
+
+def test_text_output_lists_fit_and_truth(tmp_path, capsys):
+    path = _record(tmp_path / "drop.h5", 10.0, 2)
+    assert _cli.main(["fit", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "k [g/s^2]" in out and "d1 truth" in out
+    truth = acquisition.read_recording(path).meta["truth"]
+    assert f"{truth['k']:.4g}" in out
+
+
+def test_missing_mass_needs_the_option(tmp_path, capsys):
+    recording = acquisition.synthetic_recording(
+        "delrin_ball", "glass_beads", free_fall_cm=5.0, rows=64, cols=16, rod_width_px=8.0)
+    meta = {key: value for key, value in recording.meta.items() if key != "sample"}
+    bare = acquisition.Recording(recording.frames, recording.timestamps_s, recording.frame_ids, meta)
+    bare.save(tmp_path / "bare.h5")
+    assert _cli.main(["fit", str(tmp_path / "bare.h5")]) == 1
+    assert "no projectile mass; give --mass-g" in capsys.readouterr().err
+    out = _run_json(capsys, str(tmp_path / "bare.h5"), "--mass-g",
+                    str(recording.meta["sample"]["mass_g"]))
+    assert _close(out["fit"]["k"], recording.meta["truth"]["k"], out["fit"]["stderr"]["k"])
+
+
+@pytest.mark.skipif(not SAMPLE_FILES, reason="sample_frames/ holds no recordings yet")
+@pytest.mark.parametrize("path", SAMPLE_FILES, ids=[p.name for p in SAMPLE_FILES])
+def test_sample_frames_fit_their_truth(path, capsys):
+    recording = acquisition.read_recording(path)
+    truth = recording.meta.get("truth") or {}
+    if "k" not in truth or not recording.meta.get("sample", {}).get("mass_g"):
+        pytest.skip(f"{path.name} carries no true k or mass")
+    out = _run_json(capsys, str(path))
+    assert np.isfinite(out["fit"]["k"])
+    assert _close(out["fit"]["k"], truth["k"], out["fit"]["stderr"]["k"], rtol=0.1)

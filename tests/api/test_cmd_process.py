@@ -1,0 +1,95 @@
+"""``impactlab process``: tracks recording files and stored trials."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import acquisition
+from api import _cli
+from api._store import TrialStore
+from tests.api.test_workflow_support import quick_campaign  # noqa: F401  (fixture)
+
+SAMPLE_FILES = sorted((Path(__file__).resolve().parents[2] / "sample_frames").glob("*.h5"))
+
+
+@pytest.fixture
+def recording_file(tmp_path) -> Path:
+    recording = acquisition.synthetic_recording(
+        "steel_ball_2p54cm", "glass_beads", free_fall_cm=10.0, seed=3,
+        rows=64, cols=16, rod_width_px=8.0)
+    path = tmp_path / "drop.h5"
+    recording.save(path)
+    return path
+
+
+def _run_json(capsys, *argv):
+    code = _cli.main(["process", *argv, "--json"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    return json.loads(captured.out)
+
+
+def test_file_track_follows_the_true_motion(recording_file, capsys):
+    out = _run_json(capsys, str(recording_file))
+    recording = acquisition.read_recording(recording_file)
+    truth = recording.meta["truth"]
+    assert out["kind"] == "file" and out["summary"]["n_frames"] == len(recording)
+    z = np.array([np.nan if v is None else v for v in out["track"]["z_cm"]], dtype=float)
+    true_z = np.asarray(truth["z_cm"]) - np.asarray(truth["z_cm"])[0]
+    assert np.nanmax(np.abs(z - true_z)) < 0.02  # cm, over a ~6 cm drop
+    assert out["summary"]["max_speed_cm_s"] == pytest.approx(
+        np.max(np.abs(truth["v_cm_s"])), rel=0.03)
+
+
+def test_preset_and_overrides_reach_velocimetry(recording_file, capsys):
+    out = _run_json(capsys, str(recording_file), "--preset", "fast", "--set", "sg_window=9")
+    assert out["track"]["settings"]["estimator"] == "phase"  # the fast preset
+    assert out["track"]["settings"]["sg_window"] == 9
+
+
+def test_text_output_is_a_table(recording_file, capsys):
+    assert _cli.main(["process", str(recording_file)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split()[:4] == ["target", "version", "frames", "valid"]
+    assert lines[2].startswith(str(recording_file))
+
+
+def test_stored_trial_gets_a_new_track_version(quick_campaign, capsys):
+    data_dir, _ = quick_campaign
+    store = TrialStore(data_dir)
+    trial_id = store.list_trials()[0]["trial_id"]
+    out = _run_json(capsys, trial_id, "--data-dir", str(data_dir), "--preset", "fast")
+    assert out["kind"] == "trial" and out["track_version"] == 2
+    assert store.list_tracks(trial_id) == [1, 2]
+    assert store.read_track(trial_id, 2)["provenance"]["requested_settings"] == {"preset": "fast"}
+    assert out["summary"]["n_valid"] == int(np.sum(store.read_track(trial_id, 2)["valid"]))
+
+
+@pytest.mark.skipif(not SAMPLE_FILES, reason="sample_frames/ holds no recordings yet")
+@pytest.mark.parametrize("path", SAMPLE_FILES, ids=[p.name for p in SAMPLE_FILES])
+def test_sample_frames_are_tracked(path, capsys):
+    out = _run_json(capsys, str(path))
+    recording = acquisition.read_recording(path)
+    assert out["summary"]["n_frames"] == len(recording)
+    assert out["summary"]["n_valid"] >= 0.9 * len(recording)
+    truth = recording.meta.get("truth") or {}
+    if "z_cm" in truth:
+        z = np.array([np.nan if v is None else v for v in out["track"]["z_cm"]], dtype=float)
+        true_z = np.asarray(truth["z_cm"]) - np.asarray(truth["z_cm"])[0]
+        assert np.nanmedian(np.abs(z - true_z)) < 0.01
+
+
+def test_unknown_target_without_store(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert _cli.main(["process", "missing.h5", "--data-dir", str(tmp_path / "none")]) == 2
+    assert "'missing.h5' is not a file and there is no trial store at" in capsys.readouterr().err
+
+
+def test_unknown_trial_id(quick_campaign, capsys):
+    data_dir, _ = quick_campaign
+    assert _cli.main(["process", "ffffffffffffffff", "--data-dir", str(data_dir)]) == 1
+    assert "unknown trial 'ffffffffffffffff'" in capsys.readouterr().err

@@ -53,15 +53,22 @@ def _operations(app):
     return [result.ok() for result in schema.get_all_operations()]
 
 
-def _exercise(operation, headers, mode) -> None:
-    @given(case=operation.as_strategy(generation_mode=mode))
+def _exercise(operation, headers, mode, known: dict, statuses: dict) -> None:
+    @given(case=operation.as_strategy(generation_mode=mode), use_known=st.sampled_from([True, True, False]))
     @settings(max_examples=MAX_EXAMPLES, deadline=None, derandomize=True, database=None,
               suppress_health_check=list(HealthCheck))
-    def run(case):
+    def run(case, use_known):
+        # most cases address an existing trial/job, so the deeper code runs too
+        if use_known and mode is GenerationMode.POSITIVE and case.path_parameters:
+            for name, value in known.items():
+                if name in case.path_parameters:
+                    case.path_parameters[name] = value
         # positive_data_acceptance is left out: some rules (exactly one drop
         # height, a cylinder's length) are cross-field checks that JSON Schema
         # does not express, so schema-valid bodies may rightly get 422.
-        case.call_and_validate(headers=headers, excluded_checks=[positive_data_acceptance])
+        response = case.call_and_validate(headers=headers,
+                                          excluded_checks=[positive_data_acceptance])
+        statuses.setdefault(operation.label, set()).add(response.status_code)
 
     try:
         run()
@@ -78,12 +85,44 @@ def test_schema_holds_for_every_operation(tmp_path, authenticated):
     headers = {}
     if authenticated:
         headers = {"Authorization": f"Bearer {create_key(store, 'write')[1]}"}
+    known = _populate(store)
     app = create_app(settings_)
-    operations = _operations(app)
+    # DELETE last: it removes the known trial the other operations use
+    operations = sorted(_operations(app), key=lambda op: op.method.upper() == "DELETE")
     assert len(operations) >= 18
+    statuses: dict[str, set[int]] = {}
     for operation in operations:
         for mode in (GenerationMode.POSITIVE, GenerationMode.NEGATIVE):
-            _exercise(operation, headers, mode)
+            _exercise(operation, headers, mode, known, statuses)
+    assert all(code < 500 for codes in statuses.values() for code in codes)
+    # the known trial was reached, not only 404s
+    assert 200 in statuses["GET /api/v1/trials/{trial_id}"]
+    assert 200 in statuses["GET /api/v1/trials/{trial_id}/fits/{version}"]
+    if authenticated:
+        assert 409 in statuses["PUT /api/v1/trials/{trial_id}/recording"]
+
+
+def _populate(store: TrialStore) -> dict:
+    """A trial with a recording, a track and a fit, and a finished job."""
+    import acquisition
+
+    trial_id = store.create_trial({"projectile": {"slug": "steel_ball_2p54cm", "mass_g": 66.0},
+                                   "medium": {"slug": "glass_beads"}, "free_fall_cm": 5.0,
+                                   "camera": {"cm_per_px": 0.01}})
+    store.put_recording(trial_id, acquisition.Recording(
+        _FRAMES, np.arange(3) * 1e-3, np.arange(3), {"source": "test", "cm_per_px": 0.01}))
+    n = 3
+    store.add_track(trial_id, {"t_s": np.arange(n) * 1e-3, "z_cm": np.array([0.0, -0.1, np.nan]),
+                               "v_cm_s": np.full(n, -100.0), "valid": np.array([1, 1, 0], bool)},
+                    {"test": True})
+    store.add_fit(trial_id, {"k": 1.0e5, "d1": None, "v0": 99.0, "f0": 0.0,
+                             "stderr": {"k": 10.0, "d1": None}, "model": "friction"}, {})
+    job_id = "00000000000000ee"
+    with store.transaction() as conn:
+        conn.execute("INSERT INTO jobs (job_id, kind, trial_id, status, progress, params, created,"
+                     " result_url) VALUES (?, 'fit', ?, 'succeeded', 1, '{}', '2026-01-01', ?)",
+                     (job_id, trial_id, f"/api/v1/trials/{trial_id}/fits/1"))
+    return {"trial_id": trial_id, "job_id": job_id, "version": 1}
 
 
 def test_openapi_documents_errors_upload_and_security():

@@ -36,6 +36,28 @@ def _evenly(index: np.ndarray, count: int) -> np.ndarray:
     return index[np.unique(np.linspace(0, index.size - 1, count).round().astype(int))]
 
 
+def _pixel_noise(frames, roi, picks) -> float:
+    """Per-pixel noise sigma from differences of neighbouring rod columns.
+
+    Stripes run across the rod, so neighbouring columns see the same profile
+    up to a gain and offset (uneven light); what the profile does not
+    explain in their difference is pixel noise (times sqrt 2). Print
+    irregularities, common to all columns, do not count as noise.
+    """
+    r0, r1, c0, c1 = roi
+    if c1 - c0 < 2:
+        return float("nan")
+    block = frames[picks, r0:r1, c0:c1].astype(float)
+    profile = block.mean(axis=2)
+    diff = np.diff(block, axis=2)  # (m, rows, ncols-1)
+    p = profile - profile.mean(axis=1, keepdims=True)
+    d = diff - diff.mean(axis=1, keepdims=True)
+    slope = np.einsum("mr,mrc->mc", p, d) / np.maximum(np.einsum("mr,mr->m", p, p)[:, None], 1e-300)
+    resid = d - slope[:, None, :] * p[:, :, None]
+    dof = max(resid.shape[1] - 2, 1)
+    return float(np.sqrt(np.sum(resid**2) / (resid.shape[0] * resid.shape[2] * dof) / 2.0))
+
+
 def _residual_noise_px(shift_px: np.ndarray, t_s: np.ndarray) -> float:
     """Robust white-noise level of a smooth track from its third differences."""
     if shift_px.size < 8:
@@ -196,7 +218,13 @@ def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measure
         sigma = systematic if not np.isfinite(sigma) else max(sigma, systematic)
         err = np.full(n, np.nan)
         err[index] = sigma * reference_amp / amplitude[index]
-    snr_frames = refined.gain[:, 0] * template.peak_to_peak() / (refined.noise * np.sqrt(ncols))
+    frames_used = index if estimator != "phase" else sub
+    level = float(np.median(profiles[frames_used].mean(axis=1)))
+    contrast = np.abs(refined.gain[:, 0]) * template.peak_to_peak() * level  # grey levels
+    sigma_pixel = _pixel_noise(frames, roi, _evenly(frames_used, 16))
+    if not np.isfinite(sigma_pixel) or sigma_pixel <= 0:
+        sigma_pixel = float(np.median(refined.noise)) * level * np.sqrt(ncols)
+    snr_frames = contrast / sigma_pixel
 
     # isolated spikes (glitches, gross errors) become invalid
     index = np.flatnonzero(valid)
@@ -221,6 +249,7 @@ def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measure
         "snr_definition": _SNR_DEFINITION,
         "low_snr": bool(low_snr),
         "position_noise_px": float(np.nanmedian(err)),
+        "pixel_noise": float(sigma_pixel),
         "pitch_px": pitch,
         "n_frames": int(n),
         "n_valid": int(valid.sum()),

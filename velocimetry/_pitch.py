@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage, optimize
+from scipy import optimize
 
 from ._checks import check_frames, check_roi
 from ._errors import NoStripes
@@ -39,10 +39,15 @@ def _as_profiles(profile_or_frames, roi) -> np.ndarray:
 
 
 def _detrended(profiles: np.ndarray, max_px: float) -> np.ndarray:
-    """Remove the slow illumination trend (wider than the longest pitch)."""
-    trend = ndimage.gaussian_filter1d(profiles, sigma=max_px, axis=1, mode="reflect")
-    trend = np.where(np.abs(trend) > 1e-12, trend, 1.0)
-    return profiles / trend - 1.0 if (trend > 0).all() else profiles - trend
+    """Remove the slow illumination trend (a low-order polynomial along the rod)."""
+    length = profiles.shape[1]
+    degree = int(np.clip(length / (2.0 * max_px), 1, 6))
+    basis = np.polynomial.legendre.legvander(np.linspace(-1, 1, length), degree)
+    coef, *_ = np.linalg.lstsq(basis, profiles.T, rcond=None)
+    trend = (basis @ coef).T
+    if (trend > 0).all():
+        return profiles / trend - 1.0
+    return profiles - trend
 
 
 def stripe_power(profiles: np.ndarray, freq: float, window: np.ndarray, x: np.ndarray) -> float:

@@ -221,3 +221,28 @@ def test_bad_input(rng):
         track(frames, timestamps_s=np.zeros(10), cm_per_px=1.0)
     with pytest.raises(ValueError, match="`roi`"):
         track(frames, roi=(0, 999, 0, 4), **ok)
+
+
+def test_integer_pitch_sharp_stripes_no_peak_locking(rng):
+    """Pitch exactly 8 px: a learned template is degenerate; the square-wave one is not."""
+    n = 400
+    shifts = np.linspace(0.0, 3.0, n)
+    frames = _frames(shifts, rng, pitch=8.0, snr=20.0, dtype=np.float32)
+    with pytest.warns(RuntimeWarning, match="near\\) integer"):
+        shift, _ = displacements_px(frames, frame_interval_s=1e-5, preset="accurate", pitch_px=8.0)
+    err = shift - shifts
+    err -= err.mean()
+    assert np.std(err) < 2.0 * _bound(8.0, 20.0)
+    phase = np.mod(shifts, 1.0)
+    for lo in (0.0, 0.25, 0.5, 0.75):
+        sel = (phase >= lo) & (phase < lo + 0.25)
+        assert abs(err[sel].mean()) < 0.002
+
+
+def test_pitch_error_is_corrected_from_the_frames(rng):
+    n = 600
+    shifts = 0.6 * np.arange(n)  # 360 px of travel: a pitch error would scale it
+    frames = _frames(shifts, rng, pitch=8.37, snr=20.0, dtype=np.float32)
+    tr = track(frames, frame_interval_s=1e-5, cm_per_px=1.0, pitch_px=8.3712)  # 1.4e-4 too long
+    assert tr.settings["pitch_px"] == pytest.approx(8.37, rel=1e-5)
+    assert abs(tr.z_cm[-1] + shifts[-1]) < 0.01

@@ -1,0 +1,43 @@
+"""track() on acquisition's physics-true synthetic recordings (tests may import any package)."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+acquisition = pytest.importorskip("acquisition")
+from velocimetry import track  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def recording():
+    if not hasattr(acquisition, "synthetic_recording"):
+        pytest.skip("acquisition.synthetic_recording not available")
+    return acquisition.synthetic_recording(
+        "steel_ball_2p54cm", "glass_beads", free_fall_cm=5.0, n_frames=600, rows=256, cols=24, seed=3
+    )
+
+
+@pytest.mark.parametrize("preset", ["fast", "accurate"])
+def test_synthetic_drop_is_tracked(recording, preset):
+    truth = recording.meta["truth"]
+    z_true = np.asarray(truth["z_cm"])
+    v_true = np.asarray(truth["v_cm_s"])
+    contact = int(truth["contact_index"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a clean recording raises no warning
+        tr = track(
+            recording.frames, timestamps_s=recording.timestamps_s,
+            stripe_pitch_cm=recording.meta["stripe_pitch_cm"], preset=preset,
+        )
+    cm_per_px = recording.meta["cm_per_px"]
+    assert tr.cm_per_px == pytest.approx(cm_per_px, rel=2e-4)
+    assert tr.valid.all()
+    err_px = tr.z_cm / tr.cm_per_px - (z_true - z_true[0]) / cm_per_px
+    assert np.abs(err_px).max() < 0.06  # print irregularities bound the error
+    # free fall before contact: v to a fraction of a percent
+    sl = slice(20, contact - 20)
+    assert np.abs(tr.v_cm_s[sl] - v_true[sl]).max() < 0.002 * np.abs(v_true[sl]).max() + 0.1
+    assert tr.quality["snr"] == pytest.approx(truth["snr"], rel=0.5)

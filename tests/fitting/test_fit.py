@@ -156,3 +156,27 @@ def test_bad_joint_input():
         fit_trials([(np.arange(6.0), np.ones(6), None), (np.arange(3.0), np.ones(3), None)], m=1.0)
     with pytest.raises(ValueError, match="cannot include f0"):
         fit_trials([(np.arange(6.0), np.ones(6), None)], m=1.0, model="friction+f0")
+
+
+def test_integrated_autocorrelation_time_known_answers(rng):
+    from fitting._fit import integrated_autocorrelation
+
+    white = rng.normal(size=20000)
+    assert integrated_autocorrelation(white) == pytest.approx(1.0, abs=0.1)
+    window = 15  # moving average of 15 white samples: tau = 15
+    smooth = np.convolve(rng.normal(size=20000 + window), np.ones(window) / window, mode="valid")
+    assert integrated_autocorrelation(smooth) == pytest.approx(window, rel=0.15)
+
+
+def test_correlated_speed_noise_inflates_the_errors(rng):
+    """Smoothed (velocimetry-like) noise: errors grow by ~sqrt(tau) and stay honest."""
+    window, noise = 25, 0.5
+    depth, exact = synthetic_trial(rng, 250.0, m=M, k=K, d1=D1, noise_cm_s=0.0, n_samples=3000)
+    kernel = np.ones(window) / math.sqrt(window)
+    correlated = np.convolve(rng.normal(0, noise, 3000 + window - 1), kernel, mode="valid")
+    fit = fit_trial(depth, exact + correlated, m=M, speed_err_cm_s=noise)
+    white = fit_trial(depth, exact + rng.normal(0, noise, 3000), m=M, speed_err_cm_s=noise)
+    assert white.noise_inflation == 1.0
+    assert fit.autocorrelation_time > 10 and fit.noise_inflation > 10
+    assert fit.stderr["k"] > 3 * white.stderr["k"]
+    assert abs(fit.k - K) < 3 * fit.stderr["k"] and abs(fit.d1 - D1) < 3 * fit.stderr["d1"]

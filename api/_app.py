@@ -162,9 +162,15 @@ def _openapi(app: FastAPI) -> dict:
 
         schema = get_openapi(title=app.title, version=app.version, summary=app.summary,
                              description=app.description, routes=app.routes)
+        settings = app.dependency_overrides.get(get_settings, get_settings)()
         for path in schema.get("paths", {}).values():
             for operation in path.values():
                 if operation.get("security") and "403" not in operation.get("responses", {}):
                     operation["security"] = [{}, *operation["security"]]
+                body = operation.get("requestBody", {})
+                if any(media in body.get("content", {}) for media in ("application/x-npy",)):
+                    body["description"] += (f" This server's limit: {settings.max_upload_bytes}"
+                                            " bytes.")
+                    body["x-max-upload-bytes"] = settings.max_upload_bytes
         app.openapi_schema = schema
     return app.openapi_schema

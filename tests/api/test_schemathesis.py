@@ -126,7 +126,7 @@ def _populate(store: TrialStore) -> dict:
 
 
 def test_openapi_documents_errors_upload_and_security():
-    schema = create_app(Settings(data_dir="unused")).openapi()
+    schema = create_app(Settings(data_dir="unused", max_upload_bytes=12345)).openapi()
     assert schema["components"]["securitySchemes"]["HTTPBearer"] == {
         "type": "http", "scheme": "bearer",
         "description": "API key from `impactlab keys create --scope read|write`."}
@@ -134,6 +134,8 @@ def test_openapi_documents_errors_upload_and_security():
     assert set(upload["requestBody"]["content"]) == {"application/x-hdf5", "image/tiff",
                                                      "application/x-npy"}
     assert "size limit" in upload["requestBody"]["description"]
+    assert upload["requestBody"]["description"].endswith("This server's limit: 12345 bytes.")
+    assert upload["requestBody"]["x-max-upload-bytes"] == 12345
     assert {"201", "401", "403", "404", "409", "413", "415", "422"} <= set(upload["responses"])
     tracks = schema["paths"]["/api/v1/trials/{trial_id}/tracks"]["post"]
     assert {"202", "404", "409", "422"} <= set(tracks["responses"])

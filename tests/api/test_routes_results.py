@@ -1,0 +1,84 @@
+"""Tracks and fits as JSON and CSV (full bodies), from results stored directly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.api.conftest import TRIAL_BODY
+
+T = [0.0, 0.001, 0.002, 0.003]
+
+
+@pytest.fixture
+def stored(client, auth, store):
+    trial_id = client.post("/api/v1/trials", json=TRIAL_BODY, headers=auth).json()["trial_id"]
+    store.add_track(trial_id, {
+        "t_s": np.array(T), "z_cm": np.array([0.0, -0.1, np.nan, -0.3]),
+        "v_cm_s": np.array([-100.0, -100.0, np.nan, -100.0]), "a_cm_s2": np.zeros(4),
+        "z_err_cm": np.full(4, 0.001), "v_err_cm_s": np.full(4, 0.5),
+        "a_err_cm_s2": np.full(4, 2.0), "valid": np.array([1, 1, 0, 1], bool),
+        "settings": {"preset": "fast"}, "quality": {"snr": 9.5}, "cm_per_px": 0.0035,
+    }, {"step": "test"})
+    store.add_fit(trial_id, {"k": 1.0e5, "d1": np.inf, "v0": 99.0, "f0": 0.0,
+                             "stderr": {"k": 10.0, "d1": np.inf, "v0": 0.1, "f0": 0.0},
+                             "model": "friction"}, {"step": "test"})
+    return trial_id
+
+
+def test_track_versions_and_json(client, stored, store):
+    listing = client.get(f"/api/v1/trials/{stored}/tracks")
+    assert listing.status_code == 200
+    created = store.read_track(stored)["created"]
+    assert listing.json() == {"data": [{"version": 1, "created": created, "n_samples": 4,
+                                        "n_valid": 3, "t_start_s": 0.0, "t_end_s": 0.003,
+                                        "preset": "fast"}]}
+    response = client.get(f"/api/v1/trials/{stored}/tracks/1")
+    assert response.status_code == 200
+    assert response.json() == {
+        "trial_id": stored, "version": 1, "created": created, "every": 1, "t_s": T,
+        "z_cm": [0.0, -0.1, None, -0.3], "v_cm_s": [-100.0, -100.0, None, -100.0],
+        "a_cm_s2": [0.0] * 4, "z_err_cm": [0.001] * 4, "v_err_cm_s": [0.5] * 4,
+        "a_err_cm_s2": [2.0] * 4, "valid": [True, True, False, True], "cm_per_px": 0.0035,
+        "settings": {"preset": "fast"}, "quality": {"snr": 9.5}, "provenance": {"step": "test"}}
+    every = client.get(f"/api/v1/trials/{stored}/tracks/1", params={"every": 2}).json()
+    assert (every["every"], every["t_s"], every["valid"]) == (2, [0.0, 0.002], [True, False])
+
+
+def test_track_csv(client, stored):
+    response = client.get(f"/api/v1/trials/{stored}/tracks/1", params={"format": "csv",
+                                                                         "max_points": 2})
+    assert response.status_code == 200
+    assert response.headers["content-type"].startswith("text/csv")
+    assert response.text == ("t_s,z_cm,v_cm_s,a_cm_s2,z_err_cm,v_err_cm_s,a_err_cm_s2,valid\n"
+                             "0.0,0.0,-100.0,0.0,0.001,0.5,2.0,1\n"
+                             "0.002,,,0.0,0.001,0.5,2.0,0\n")
+
+
+def test_fit_json_and_csv(client, stored, store):
+    fit = store.read_fit(stored)
+    listing = client.get(f"/api/v1/trials/{stored}/fits").json()
+    assert listing == {"data": [{"version": 1, "created": fit["created"], "k": 1.0e5, "d1": None,
+                                 "v0": 99.0, "f0": 0.0, "model": "friction", "success": None}]}
+    response = client.get(f"/api/v1/trials/{stored}/fits/1")
+    assert response.status_code == 200
+    assert response.json() == {
+        "k": 1.0e5, "d1": None, "v0": 99.0, "f0": 0.0,
+        "stderr": {"k": 10.0, "d1": None, "v0": 0.1, "f0": 0.0}, "model": "friction",
+        "version": 1, "trial_id": stored, "created": fit["created"],
+        "software_version": fit["software_version"], "provenance": {"step": "test"}}
+    csv = client.get(f"/api/v1/trials/{stored}/fits/1", params={"format": "csv"}).text
+    assert csv == ("parameter,value,stderr,units\nk,100000.0,10.0,g/s^2\nd1,,,cm\n"
+                   "v0,99.0,0.1,cm/s\nf0,0.0,0.0,dyn\n")
+
+
+@pytest.mark.parametrize("path", ["tracks/2", "fits/2", "tracks/0", "fits/-1"])
+def test_missing_versions(client, stored, path):
+    response = client.get(f"/api/v1/trials/{stored}/{path}")
+    if path.endswith("/2"):
+        kind = path.split("/")[0][:-1]
+        assert response.status_code == 404
+        assert response.json() == {"detail": f"trial '{stored}' has no {kind} version 2"}
+    else:
+        assert response.status_code == 422
+        assert response.json()["detail"][0]["loc"] == ["path", "version"]

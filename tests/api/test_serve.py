@@ -1,0 +1,84 @@
+"""``impactlab serve`` over a real socket: keys, auth, streamed 413, open-mode warning."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+from api._cli import main
+from tests.api.conftest import TRIAL_BODY
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def _serve(data_dir: Path, *extra: str):
+    port = _free_port()
+    process = subprocess.Popen(
+        [sys.executable, "-m", "api", "serve", "--port", str(port), "--data-dir", str(data_dir),
+         "--max-upload-bytes", "100000", "--log-level", "warning", *extra],
+        cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    base = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            httpx.get(f"{base}/api/v1/health", timeout=1)
+            return process, base
+        except httpx.HTTPError:
+            time.sleep(0.1)
+    process.kill()
+    raise AssertionError(process.stderr.read())
+
+
+def _stop(process) -> str:
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=30)
+    return err
+
+
+def test_serve_with_keys(tmp_path, capsys):
+    data_dir = tmp_path / "data"
+    assert main(["keys", "--data-dir", str(data_dir), "create", "--scope", "write"]) == 0
+    key = capsys.readouterr().out.strip()
+    process, base = _serve(data_dir)
+    try:
+        assert httpx.get(f"{base}/api/v1/health").json()["status"] == "ok"
+        assert httpx.post(f"{base}/api/v1/trials", json=TRIAL_BODY).status_code == 401
+        auth = {"Authorization": f"Bearer {key}"}
+        created = httpx.post(f"{base}/api/v1/trials", json=TRIAL_BODY, headers=auth)
+        assert created.status_code == 201
+        trial_id = created.json()["trial_id"]
+
+        def chunks():
+            for _ in range(50):
+                yield b"\0" * 10000
+
+        response = httpx.put(f"{base}/api/v1/trials/{trial_id}/recording", content=chunks(),
+                             headers={**auth, "Content-Type": "application/x-npy"},
+                             params={"frame_interval_s": 0.001})
+        assert response.status_code == 413
+        assert response.json() == {"detail": "the upload exceeds the limit of 100000 bytes"}
+        assert httpx.get(f"{base}/api/v1/trials/{trial_id}").json()["recording"] is None
+    finally:
+        err = _stop(process)
+    assert "OPEN MODE" not in err
+
+
+def test_open_mode_is_loud(tmp_path):
+    process, base = _serve(tmp_path / "data", "--open")
+    try:
+        assert httpx.post(f"{base}/api/v1/trials", json=TRIAL_BODY).status_code == 201
+    finally:
+        err = _stop(process)
+    assert "OPEN MODE" in err and "WITHOUT an API key" in err

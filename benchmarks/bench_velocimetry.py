@@ -120,10 +120,11 @@ def ours(preset):
 
 
 def timed(fn, frames):
+    """Result, wall seconds and process CPU seconds (the machine is shared)."""
     fn(frames[: min(len(frames), 200)])  # warm up (imports, caches)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     result = fn(frames)
-    return result, time.perf_counter() - start
+    return result, time.perf_counter() - start, time.process_time() - cpu
 
 
 def main(argv=None) -> int:
@@ -161,30 +162,35 @@ def main(argv=None) -> int:
             is_piv = name.startswith("openpiv")
             frames = acc_frames[: args.openpiv_pairs + 1] if is_piv else acc_frames
             truth = np.diff(acc_shifts[: len(frames)])
-            result, seconds = timed(fn, frames)
+            result, seconds, cpu = timed(fn, frames)
             est = np.diff(result) if kind == "positions" else result
             err = est - truth
             bias, rms = float(np.nanmean(err)), float(np.sqrt(np.nanmean(err**2)))
-            rate = (len(frames) - (kind == "pairs")) / seconds
+            count = len(frames) - (kind == "pairs")
+            rate, cpu_rate = count / seconds, count / cpu
             if is_piv:
                 drift = float("nan")  # 10,000 OpenPIV pairs take minutes
             else:
-                dres, seconds = timed(fn, drift_frames)
-                rate = (len(drift_frames) - (kind == "pairs")) / seconds
+                dres, seconds, cpu = timed(fn, drift_frames)
+                count = len(drift_frames) - (kind == "pairs")
+                rate, cpu_rate = count / seconds, count / cpu
                 pos = dres if kind == "positions" else np.concatenate([[0.0], np.cumsum(dres)])
                 derr = pos - (drift_shifts - drift_shifts[0])
                 drift = float(np.nanmean(derr[-100:]) - np.nanmean(derr[:100]))
-            rows.append((snr, name, bias, rms, rms / bound_pair, rate, drift))
+            rows.append((snr, name, bias, rms, rms / bound_pair, rate, cpu_rate, drift))
             print(f"  SNR {snr:3d} {name:24s} done", file=sys.stderr)
 
-    header = f"{'SNR':>4} {'method':24s} {'bias px':>9} {'RMS px':>9} {'RMS/CRLB':>9} {'frames/s':>10} {'drift px':>10}"
+    header = (f"{'SNR':>4} {'method':24s} {'bias px':>9} {'RMS px':>9} {'RMS/CRLB':>9} "
+              f"{'frames/s':>10} {'per CPU s':>10} {'drift px':>10}")
     print(f"pitch {PITCH} px, {ROWS}x{COLS} uint8, rod {ROD[1] - ROD[0]} columns; pair errors; "
           f"drift over {args.drift_frames} frames (accelerating fall)")
     print(header)
     print("-" * len(header))
-    for snr, name, bias, rms, ratio, rate, drift in rows:
+    for snr, name, bias, rms, ratio, rate, cpu_rate, drift in rows:
         drift_txt = "n/a" if not np.isfinite(drift) else f"{drift:+10.4f}"
-        print(f"{snr:4d} {name:24s} {bias:+9.5f} {rms:9.5f} {ratio:9.2f} {rate:10.0f} {drift_txt:>10}")
+        print(f"{snr:4d} {name:24s} {bias:+9.5f} {rms:9.5f} {ratio:9.2f} {rate:10.0f} {cpu_rate:10.0f} {drift_txt:>10}")
+    print("frames/s: wall clock; per CPU s: frames per second of this process's CPU time "
+          "(the 2 cores are shared). drift: mean error of the last 100 frames minus the first 100.")
 
     import matplotlib
 
@@ -197,13 +203,13 @@ def main(argv=None) -> int:
     names = list(dict.fromkeys(r[1] for r in rows))
     for name in names:
         sel = [r for r in rows if r[1] == name]
-        ax.plot([r[5] for r in sel], [r[4] for r in sel], "o-", label=name)
+        ax.plot([r[6] for r in sel], [r[4] for r in sel], "o-", label=name)
         for r in sel:
-            ax.annotate(f"SNR {r[0]}", (r[5], r[4]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+            ax.annotate(f"SNR {r[0]}", (r[6], r[4]), fontsize=7, xytext=(3, 3), textcoords="offset points")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.axhline(1.0, color="k", lw=0.8, ls=":")
-    ax.set_xlabel("frames (pairs) per second")
+    ax.set_xlabel("frames (pairs) per CPU second")
     ax.set_ylabel("RMS / CRLB (pairs)")
     ax.set_title(f"stripe velocimetry, pitch {PITCH} px, 512x48 uint8")
     ax.legend(fontsize=8)

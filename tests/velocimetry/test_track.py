@@ -31,6 +31,14 @@ def _bound(pitch, snr, shift=0.3, **kw):
     return crlb_px(slope, 80.0 / snr, n_columns=ROD[1] - ROD[0])
 
 
+def _assert_no_phase_bias(err, shifts, limit=0.002):
+    """Mean error in each quarter of the sub-pixel phase is below ``limit`` px."""
+    phase = np.mod(shifts, 1.0)
+    for lo in (0.0, 0.25, 0.5, 0.75):
+        sel = (phase >= lo) & (phase < lo + 0.25)
+        assert abs(err[sel].mean()) < limit
+
+
 @pytest.mark.parametrize("preset", ["fast", "balanced", "accurate"])
 @pytest.mark.parametrize("pitch,edge", [(5.3, 0.5), (8.37, 0.0), (13.71, 1.0)])
 def test_recovers_falling_motion(preset, pitch, edge, rng):
@@ -58,10 +66,7 @@ def test_accurate_reaches_the_bound_without_phase_bias(rng):
     err -= err.mean()  # the reference frame's own error is common to all
     bound = _bound(pitch, snr)
     assert np.std(err) < 1.2 * bound
-    phase = np.mod(shifts, 1.0)
-    for lo in (0.0, 0.25, 0.5, 0.75):
-        sel = (phase >= lo) & (phase < lo + 0.25)
-        assert abs(err[sel].mean()) < 0.002
+    _assert_no_phase_bias(err, shifts)
 
 
 def test_no_sign_dependent_bias(rng):
@@ -233,10 +238,7 @@ def test_integer_pitch_sharp_stripes_no_peak_locking(rng):
     err = shift - shifts
     err -= err.mean()
     assert np.std(err) < 2.0 * _bound(8.0, 20.0)
-    phase = np.mod(shifts, 1.0)
-    for lo in (0.0, 0.25, 0.5, 0.75):
-        sel = (phase >= lo) & (phase < lo + 0.25)
-        assert abs(err[sel].mean()) < 0.002
+    _assert_no_phase_bias(err, shifts)
 
 
 def test_pitch_error_is_corrected_from_the_frames(rng):

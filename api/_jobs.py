@@ -16,6 +16,7 @@ import secrets
 import threading
 import time
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool as BrokenExecutor
 from pathlib import Path
 
 from ._errors import NotFound
@@ -139,7 +140,13 @@ class JobRunner:
                 (job_id, kind, trial_id, json.dumps(json_safe(params), allow_nan=False), utc_now()),
             )
         job = read_job(self.store, job_id)
-        future = self._pool().submit(run_job, str(self.store.data_dir), job_id)
+        try:
+            future = self._pool().submit(run_job, str(self.store.data_dir), job_id)
+        except BrokenExecutor:  # a worker died earlier: start a fresh pool, once
+            log.warning("job pool broken (a worker died); starting a new one")
+            with self._lock:
+                self._executor = None
+            future = self._pool().submit(run_job, str(self.store.data_dir), job_id)
         future.add_done_callback(lambda done, job_id=job_id: self._finished(done, job_id))
         return job
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import time
 
 import pytest
@@ -162,7 +164,7 @@ def test_delete_is_409_while_a_job_is_active(client, auth, store):
         "detail": f"trial '{trial_id}' has an active job '00000000000000dd'"}
 
 
-def test_process_pool_runs_jobs_in_worker_processes(settings, store):
+def test_process_pool_runs_jobs_in_worker_processes(settings, store, caplog):
     trial_id = store.create_trial({"projectile": {}, "medium": {}, "camera": {}})
     store.put_recording(trial_id, tiny_recording())
     runner = JobRunner(store, settings.model_copy(update={"job_executor": "process",
@@ -170,10 +172,18 @@ def test_process_pool_runs_jobs_in_worker_processes(settings, store):
     try:
         job = runner.submit("process", trial_id, {"settings": {"preset": "nonexistent"}})
         done = runner.wait(job["job_id"], timeout_s=120)
+        assert done["status"] == "failed" and done["started"] is not None
+        assert "preset" in done["error"]
+        # a worker that dies breaks the pool; the next job gets a fresh one
+        for pid in list(runner._executor._processes):
+            os.kill(pid, signal.SIGKILL)
+        time.sleep(0.5)
+        job = runner.submit("process", trial_id, {"settings": {"preset": "nonexistent"}})
+        again = runner.wait(job["job_id"], timeout_s=120)
     finally:
         runner.shutdown()
-    assert done["status"] == "failed" and done["started"] is not None
-    assert "preset" in done["error"]
+    assert again["status"] == "failed" and "preset" in again["error"]
+    assert any("job pool broken" in record.getMessage() for record in caplog.records)
 
 
 @pytest.mark.skipif(not FITS_LANDED, reason="fitting.fit_trials not landed yet")

@@ -256,7 +256,7 @@ class FitPublic(BaseModel):
     d1: float | None
     v0: float | None
     f0: float | None
-    stderr: dict[str, float | None]
+    stderr: dict[str, Any] = Field(description="Standard errors keyed by parameter name.")
     model: str
     version: int | None = None
     trial_id: str | None = None

@@ -287,15 +287,19 @@ class TrialStore(VersionedResults):
         if frames is None or getattr(frames, "ndim", 0) != 3:
             raise InvalidInput("`recording.frames` must be an (n, rows, cols) array")
         final = self.trial_dir(trial_id) / "recording.h5"
-        with atomic_path(final, exclusive=True) as tmp:
-            recording.save(tmp)
-            with h5py.File(tmp, "a") as handle:
-                entry = handle.require_group("entry")
-                entry.attrs["NX_class"] = "NXentry"
-                entry.attrs["trial_id"] = trial_id
-                entry.attrs["created"] = utc_now()
-                entry.attrs["software_version"] = software_version()
-            summary = recording_summary(recording, tmp.stat().st_size)
+        try:
+            with atomic_path(final, exclusive=True) as tmp:
+                recording.save(tmp)
+                with h5py.File(tmp, "a") as handle:
+                    entry = handle.require_group("entry")
+                    entry.attrs["NX_class"] = "NXentry"
+                    entry.attrs["trial_id"] = trial_id
+                    entry.attrs["created"] = utc_now()
+                    entry.attrs["software_version"] = software_version()
+                summary = recording_summary(recording, tmp.stat().st_size)
+        except FileNotFoundError:
+            self.read_trial(trial_id)  # deleted while we wrote: NotFound
+            raise
         # The file is published first (no-clobber link), then indexed: a crash
         # in between leaves a complete file that recover() indexes again.
         with self.transaction() as conn:

@@ -182,3 +182,18 @@ def test_killed_version_writer_leaves_a_consistent_index(store):
         assert store.read_track(trial_id, version)["t_s"].shape == (50000,)
     for version in fits:
         assert store.read_fit(trial_id, version)["k"] == 1.0
+
+
+def test_recording_of_a_trial_deleted_meanwhile_is_not_found(store, monkeypatch):
+    trial_id = store.create_trial(META)
+    recording = tiny_recording()
+    original_save = type(recording).save
+
+    def save_then_delete(self, path, **kwargs):
+        original_save(self, path, **kwargs)
+        store.delete_trial(trial_id)
+
+    monkeypatch.setattr(type(recording), "save", save_then_delete)
+    with pytest.raises(NotFound, match="unknown trial"):
+        store.put_recording(trial_id, recording)
+    assert store.check() == []

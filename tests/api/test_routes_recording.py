@@ -77,7 +77,7 @@ def test_stack_upload_with_frame_interval(client, auth, store, kind):
     frames = tiny_recording(n_frames=4).frames
     if kind == "image/tiff":
         buffer = io.BytesIO()
-        tifffile.imwrite(buffer, frames)
+        tifffile.imwrite(buffer, frames, photometric="minisblack")
         content = buffer.getvalue()
     else:
         content = npy_bytes(frames)

@@ -34,7 +34,7 @@ def _npy(frames) -> bytes:
 
 def _tiff(frames) -> bytes:
     buffer = io.BytesIO()
-    tifffile.imwrite(buffer, frames)
+    tifffile.imwrite(buffer, frames, photometric="minisblack")
     return buffer.getvalue()
 
 

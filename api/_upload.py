@@ -78,10 +78,18 @@ def _stack(path: Path, kind: str) -> np.ndarray:
     import tifffile
 
     try:
-        return tifffile.imread(path)
+        with tifffile.TiffFile(path) as tiff:
+            series = tiff.series[0]
+            if "S" in series.axes:
+                raise InvalidInput(f"body: colour TIFF (axes {series.axes!r}); frames must be "
+                                   "single-channel pages")
+            frames = series.asarray()
     except (ValueError, OSError, KeyError, IndexError, TypeError,
             tifffile.TiffFileError) as error:
+        if isinstance(error, InvalidInput):
+            raise
         raise InvalidInput(f"body: not a readable TIFF ({error})") from None
+    return frames[np.newaxis] if frames.ndim == 2 else frames
 
 
 def parse_upload(path: Path, kind: str, trial: dict, frame_interval_s: float | None):

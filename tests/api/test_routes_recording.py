@@ -167,3 +167,13 @@ def test_download_without_recording_is_404(client, auth):
     response = client.get(f"/api/v1/trials/{trial_id}/recording")
     assert response.status_code == 404
     assert response.json() == {"detail": f"trial '{trial_id}' has no recording"}
+
+
+def test_colour_tiff_is_422(client, auth):
+    trial_id = new_trial(client, auth)
+    buffer = io.BytesIO()
+    tifffile.imwrite(buffer, np.zeros((8, 6, 3), np.uint8), photometric="rgb")
+    response = put(client, trial_id, buffer.getvalue(), "image/tiff", auth, frame_interval_s=0.001)
+    assert response.status_code == 422
+    assert response.json() == {"detail": "body: colour TIFF (axes 'YXS'); frames must be "
+                                         "single-channel pages"}

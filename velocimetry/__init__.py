@@ -2,6 +2,19 @@
 
 Pure image math (numpy/scipy; cv2 only where much faster). Imports no other
 project package.
+
+The rod's columns are averaged into one profile per frame. "fast" takes the
+phase of the stripes' fundamental (Hann window, one DFT bin); "balanced" and
+"accurate" fit every frame by maximum likelihood to a periodic template
+learned from the frames (harmonics above Nyquist resolved through the
+non-integer pitch), with a polynomial offset and gain along the rod for
+uneven light and flicker; for a near-integer pitch, where a learned template
+is degenerate, a printed-square-wave template (duty, soft edges) is fitted
+instead. Every frame is measured against the same fixed reference, so errors
+do not accumulate; the pitch is refined from all frames' common stretch.
+The one-pitch ambiguity is resolved by a constant-velocity predictor on the
+timestamps. SNR (``Track.quality["snr"]``) is the peak-to-peak stripe
+contrast over the per-pixel noise sigma of a single frame.
 """
 
 from ._crlb import crlb_px

@@ -186,8 +186,9 @@ def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measure
     if estimator == "template" and harmonics < wanted:
         estimator = "square-template"
         notes.append(
-            f"pitch {pitch:.4f} px is (near) integer: a learned template would be degenerate "
-            "(peak locking), so a printed-square-wave template (duty, soft edges) was fitted"
+            f"pitch {pitch:.4f} px samples few phases of the period (near-integer or simple-fraction "
+            "pitch): a learned template would be degenerate (peak locking), so a printed-square-wave "
+            "template (duty, soft edges) was fitted"
         )
     if estimator == "square-template":
         many = int(min(max(wanted, 6 * pitch), 160))  # no degeneracy: resolve sharp edges
@@ -206,6 +207,10 @@ def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measure
         pitch *= 1.0 + stretch
         shift[index] = refined.shift_px * (1.0 + stretch)
         refined = dataclasses.replace(refined, shift_px=shift[index])
+    if estimator == "phase" and settings["refine_pitch"]:
+        stretch = _phase.pitch_correction(data[index], pitch)
+        pitch *= 1.0 + stretch
+        shift[index] *= 1.0 + stretch
     if estimator == "phase":
         # SNR from a small template fit on a few frames (same definition)
         sub = _evenly(index, settings["template_frames"])

@@ -19,6 +19,33 @@ def fundamental(profiles: np.ndarray, pitch_px: float, window: np.ndarray) -> np
     return parts[:, 0] - 1j * parts[:, 1]
 
 
+def pitch_correction(profiles: np.ndarray, pitch_px: float) -> float:
+    """Relative pitch error from the phase offset between the profiles' two halves.
+
+    With the right pitch, the fundamental's phase measured (against the same
+    global origin) on the upper and lower half of the window agrees; a pitch
+    error ``dp`` makes them differ by ``2 pi (L/2) dp / p^2``. Pooled over all
+    frames (circular mean), this gives ``p_true / p - 1``.
+    """
+    length = profiles.shape[1]
+    half = length // 2
+    x = np.arange(length) - (length - 1) / 2.0
+    theta = 2.0 * np.pi * x / pitch_px
+    hann = np.hanning(half)
+    basis = np.zeros((length, 4))
+    basis[:half, 0], basis[:half, 1] = hann * np.cos(theta[:half]), hann * np.sin(theta[:half])
+    basis[length - half :, 2] = hann * np.cos(theta[length - half :])
+    basis[length - half :, 3] = hann * np.sin(theta[length - half :])
+    parts = profiles @ basis
+    top = parts[:, 0] - 1j * parts[:, 1]
+    bottom = parts[:, 2] - 1j * parts[:, 3]
+    phase = np.angle(np.sum(bottom * np.conj(top)))
+    separation = float(length - half)  # distance between the halves' centres, px
+    # the lower half lies separation px further along: its phase leads by 2 pi sep (1/p_true - 1/p)
+    inv_true = 1.0 / pitch_px + phase / (2.0 * np.pi * separation)
+    return float(1.0 / (inv_true * pitch_px) - 1.0)
+
+
 def wrapped_shift_px(phasors: np.ndarray, pitch_px: float) -> np.ndarray:
     """Pattern shift toward larger rows, modulo one pitch, from its phasors.
 

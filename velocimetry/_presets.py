@@ -14,7 +14,7 @@ _COMMON = {
     "outlier_floor_px": 0.02,  # ... and beyond outlier_sigma * this (px), so curvature is no spike
     "low_snr": 3.0,  # warn below this per-pixel SNR (peak-to-peak / noise sigma)
     "taper_px": None,  # cosine taper (px) at the profile ends (template); None = none
-    "refine_pitch": True,  # ("template") correct the pitch from all frames' stretch
+    "refine_pitch": True,  # correct the pitch from all frames' stretch
     "illumination_order": 2,  # Legendre degree of the fitted offset and gain along the rod
 }
 
@@ -24,7 +24,7 @@ PRESETS = MappingProxyType(
             {
                 **_COMMON,
                 "estimator": "phase",
-                "pitch_frames": 256,  # frames used to estimate the pitch (its error scales v)
+                "pitch_frames": 64,  # frames for the first pitch estimate (then refined from all)
                 "flatten": False,
                 "harmonic_cutoff": 2.0,
                 "passes": 1,

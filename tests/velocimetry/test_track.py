@@ -7,6 +7,8 @@ import warnings
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from tests.stripes import render_stripes
 from velocimetry import PRESETS, crlb_px, displacements_px, track
@@ -135,7 +137,7 @@ def test_errors_are_honest(rng):
     pitch, n = 8.37, 101
     t_s = np.arange(n) * 2e-5
     shifts = 0.3 * np.arange(n) + 0.5 * 1e6 * t_s**2
-    zn, vn = [], []
+    zn, vn, an = [], [], []
     for _ in range(12):
         frames = _frames(shifts, rng, pitch=pitch, snr=10.0, dtype=np.float32)
         tr = track(frames, frame_interval_s=2e-5, cm_per_px=1.0, preset="balanced")
@@ -143,8 +145,10 @@ def test_errors_are_honest(rng):
         v_true = -(0.3 / 2e-5 + 1e6 * t_s)
         zn.extend((tr.z_cm - z_true)[1:] / tr.z_err_cm[1:])
         vn.extend(((tr.v_cm_s - v_true) / tr.v_err_cm_s)[::10])
+        an.extend(((tr.a_cm_s2 - (-1e6)) / tr.a_err_cm_s2)[::10])
     assert np.std(zn) == pytest.approx(1.0, abs=0.15)
     assert np.std(vn) == pytest.approx(1.0, abs=0.25)
+    assert np.std(an) == pytest.approx(1.0, abs=0.25)
 
 
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.int32, np.float32, np.float64])
@@ -233,7 +237,7 @@ def test_integer_pitch_sharp_stripes_no_peak_locking(rng):
     n = 400
     shifts = np.linspace(0.0, 3.0, n)
     frames = _frames(shifts, rng, pitch=8.0, snr=20.0, dtype=np.float32)
-    with pytest.warns(RuntimeWarning, match="near\\) integer"):
+    with pytest.warns(RuntimeWarning, match="few phases of the period"):
         shift, _ = displacements_px(frames, frame_interval_s=1e-5, preset="accurate", pitch_px=8.0)
     err = shift - shifts
     err -= err.mean()
@@ -241,10 +245,30 @@ def test_integer_pitch_sharp_stripes_no_peak_locking(rng):
     _assert_no_phase_bias(err, shifts)
 
 
-def test_pitch_error_is_corrected_from_the_frames(rng):
+@pytest.mark.parametrize("preset", ["fast", "balanced"])
+def test_pitch_error_is_corrected_from_the_frames(preset, rng):
     n = 600
     shifts = 0.6 * np.arange(n)  # 360 px of travel: a pitch error would scale it
     frames = _frames(shifts, rng, pitch=8.37, snr=20.0, dtype=np.float32)
-    tr = track(frames, frame_interval_s=1e-5, cm_per_px=1.0, pitch_px=8.3712)  # 1.4e-4 too long
+    tr = track(frames, frame_interval_s=1e-5, cm_per_px=1.0, pitch_px=8.3712, preset=preset)  # 1.4e-4 long
     assert tr.settings["pitch_px"] == pytest.approx(8.37, rel=1e-5)
     assert abs(tr.z_cm[-1] + shifts[-1]) < 0.01
+
+
+@pytest.mark.filterwarnings("ignore:pitch .* samples few phases")
+@settings(max_examples=12)
+@given(
+    offset=st.floats(-20.0, 20.0),
+    speed=st.floats(-1.2, 1.2),
+    pitch=st.floats(5.0, 20.0),
+)
+def test_shift_equivariance(offset, speed, pitch):
+    """Any start position, speed (either sign) and pitch: the motion comes back."""
+    rng = np.random.default_rng(7)
+    shifts = offset + speed * np.arange(24)
+    frames = render_stripes(
+        shifts, rows=160, cols=8, rod_cols=(2, 6), pitch_px=pitch, dark=80, bright=160,
+        edge_sigma_px=0.5, noise_sigma=2.0, rng=rng, dtype=np.float32,
+    )
+    shift, err = displacements_px(frames, frame_interval_s=1e-5, preset="balanced")
+    np.testing.assert_allclose(shift, shifts - shifts[0], atol=max(0.02, 8 * float(np.nanmax(err))))

@@ -41,3 +41,18 @@ def test_synthetic_drop_is_tracked(recording, preset):
     sl = slice(20, contact - 20)
     assert np.abs(tr.v_cm_s[sl] - v_true[sl]).max() < 0.002 * np.abs(v_true[sl]).max() + 0.1
     assert tr.quality["snr"] == pytest.approx(truth["snr"], rel=0.5)
+
+
+def test_synthetic_dropped_frames():
+    if not hasattr(acquisition, "synthetic_recording"):
+        pytest.skip("acquisition.synthetic_recording not available")
+    rec = acquisition.synthetic_recording(
+        "steel_ball_2p54cm", "glass_beads", free_fall_cm=5.0, n_frames=600, rows=256, cols=24,
+        seed=4, drop_probability=0.02,
+    )
+    truth = rec.meta["truth"]
+    z_true = np.asarray(truth["z_cm"])
+    tr = track(rec.frames, timestamps_s=rec.timestamps_s, cm_per_px=rec.meta["cm_per_px"])
+    assert tr.quality["dropped_frames"] == rec.meta["dropped_frames"] > 0
+    err_px = (tr.z_cm - (z_true - z_true[0])) / rec.meta["cm_per_px"]
+    assert np.abs(err_px).max() < 0.08

@@ -23,3 +23,9 @@ def errors(*codes: int) -> dict:
 
 READ = errors(401, 422)
 WRITE = errors(401, 403, 422)
+
+
+def accepted(response, job: dict) -> dict:
+    """A 202 answer for a new job: its fields, with ``Location`` pointing at its status."""
+    response.headers["Location"] = f"/api/v1/jobs/{job['job_id']}"
+    return job

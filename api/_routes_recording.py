@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Query, Request, status
+from fastapi import APIRouter, Depends, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 
 from ._acquire import probe_camera
 from ._deps import Reader, Runner, Store, Writer
 from ._errors import Conflict, PayloadTooLarge
-from ._responses import READ, WRITE, errors
+from ._responses import READ, WRITE, accepted, errors
 from ._routes_trials import TrialId
 from ._schemas import AcquisitionCreate, JobPublic, RecordingSummary
 from ._settings import Settings, get_settings
@@ -96,7 +96,7 @@ def download_recording(trial_id: TrialId, store: Store, principal: Reader) -> Fi
     responses={**WRITE, **errors(404, 409, 503)},
 )
 def create_acquisition(trial_id: TrialId, body: AcquisitionCreate, store: Store,
-                       runner: Runner, principal: Writer,
+                       runner: Runner, principal: Writer, response: Response,
                        settings: Annotated[Settings, Depends(get_settings)]) -> dict:
     """Record into a trial with no recording yet (synthetic or a camera); 202 + job.
 
@@ -108,4 +108,4 @@ def create_acquisition(trial_id: TrialId, body: AcquisitionCreate, store: Store,
     if body.n_frames is not None and body.n_frames > settings.max_acquisition_frames:
         raise ValueError(f"`n_frames` must be <= {settings.max_acquisition_frames}, "
                          f"got {body.n_frames}")
-    return runner.submit("acquire", trial_id, body.model_dump())
+    return accepted(response, runner.submit("acquire", trial_id, body.model_dump()))

@@ -12,7 +12,7 @@ from ._deps import Reader, Runner, Store, Writer
 from ._errors import Conflict, NotFound
 from ._jobs import JOB_ID_PATTERN, joint_fit_path, list_jobs, read_job
 from ._jsonsafe import json_safe
-from ._responses import READ, WRITE, errors
+from ._responses import READ, WRITE, accepted, errors
 from ._routes_trials import TrialId
 from ._schemas import (FitCreate, FitPublic, JobPublic, JobsPublic, JointFitCreate,
                        JointFitPublic, ProcessCreate, TrackPublic, VersionsPublic)
@@ -42,12 +42,13 @@ def _csv(header: list[str], rows) -> Response:
 @router.post("/trials/{trial_id}/tracks", status_code=status.HTTP_202_ACCEPTED,
              response_model=JobPublic, responses={**WRITE, **errors(404, 409)})
 def create_track(trial_id: TrialId, store: Store, runner: Runner, principal: Writer,
+                 response: Response,
                  body: ProcessCreate | None = None) -> dict:
     """Start a processing run (velocimetry) of the trial's recording; 202 + job."""
     if store.read_trial(trial_id)["recording"] is None:
         raise Conflict(f"trial {trial_id!r} has no recording yet; upload or acquire one first")
     settings = (body or ProcessCreate()).as_settings()
-    return runner.submit("process", trial_id, {"settings": settings})
+    return accepted(response, runner.submit("process", trial_id, {"settings": settings}))
 
 
 @router.get("/trials/{trial_id}/tracks", response_model=VersionsPublic,
@@ -87,6 +88,7 @@ def read_track(
 @router.post("/trials/{trial_id}/fits", status_code=status.HTTP_202_ACCEPTED,
              response_model=JobPublic, responses={**WRITE, **errors(404, 409)})
 def create_fit(trial_id: TrialId, store: Store, runner: Runner, principal: Writer,
+               response: Response,
                body: FitCreate | None = None) -> dict:
     """Start a force-law fit of the trial's track (latest by default); 202 + job."""
     body = body or FitCreate()
@@ -95,7 +97,7 @@ def create_fit(trial_id: TrialId, store: Store, runner: Runner, principal: Write
         raise NotFound(f"trial {trial_id!r} has no track version {body.track_version}")
     if not tracks:
         raise Conflict(f"trial {trial_id!r} has no track yet; POST .../tracks first")
-    return runner.submit("fit", trial_id, body.model_dump())
+    return accepted(response, runner.submit("fit", trial_id, body.model_dump()))
 
 
 @router.get("/trials/{trial_id}/fits", response_model=VersionsPublic,
@@ -140,12 +142,12 @@ def list_job_status(
 @router.post("/joint-fits", status_code=status.HTTP_202_ACCEPTED, response_model=JobPublic,
              responses={**WRITE, **errors(404, 409)})
 def create_joint_fit(body: JointFitCreate, store: Store, runner: Runner,
-                     principal: Writer) -> dict:
+                     principal: Writer, response: Response) -> dict:
     """Start a joint fit (shared k, d1; v0 per trial) over trials with tracks; 202 + job."""
     for trial_id in body.trial_ids:
         if not store.read_trial(trial_id)["tracks"]:
             raise Conflict(f"trial {trial_id!r} has no track yet")
-    return runner.submit("joint_fit", None, body.model_dump())
+    return accepted(response, runner.submit("joint_fit", None, body.model_dump()))
 
 
 @router.get("/joint-fits/{job_id}", response_model=JointFitPublic,

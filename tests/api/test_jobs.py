@@ -42,6 +42,7 @@ def test_acquisition_job_fills_the_recording(client, auth, store):
         "n_frames": 50, "rows": 32, "cols": 8, "seed": 2})
     assert response.status_code == 202
     queued = response.json()
+    assert response.headers["location"] == f"{PREFIX}/jobs/{queued['job_id']}"
     assert queued == {"job_id": queued["job_id"], "kind": "acquire", "trial_id": trial_id,
                       "status": "queued", "progress": 0.0, "created": queued["created"],
                       "started": None, "finished": None, "result_url": None, "error": None}

@@ -38,19 +38,21 @@ def force_law_refinement(t, z, w, g, t_c, z_c, v0, t_r, first, i_rest, z_end, *,
     dt = float(np.median(np.diff(tt)))
 
     def model(p):
-        tc, zc, third, log_kappa, cl = p
+        # untied: (t_c, z_c, v_c, ...); held: (t_r, z_r, delta, ...), the
+        # well-determined rest-to-fall onset plus the (maybe flat) fall time
+        first_time, first_z, third, log_kappa, cl = p
         if held:
             delta = third
-            vc, tr = -g * delta, tc - delta
+            tr, tc = first_time, first_time + delta
+            vc, zc = -g * delta, first_z - 0.5 * g * delta * delta
         else:
-            vc = third
+            tc, zc, vc = first_time, first_z, third
         out = np.empty_like(tt)
         pre = tt < tc
         tau = tt[pre] - tc
         out[pre] = zc + vc * tau - 0.5 * g * tau * tau
         if held:
-            rest = tt < tr
-            out[rest] = zc + 0.5 * g * delta * delta
+            out[tt < tr] = first_z
         post = ~pre
         if post.any():
             depth, _ = _one_trajectory(tt[post] - tc, -vc, math.exp(log_kappa), cl / length, g,
@@ -63,18 +65,23 @@ def force_law_refinement(t, z, w, g, t_c, z_c, v0, t_r, first, i_rest, z_end, *,
 
     if held:
         third0 = max(v0 / g, 0.0)
+        t_c, z_c = t_c - third0, z_c + 0.5 * g * third0 * third0  # -> (t_r, z_r)
         bounds = ([-np.inf, -np.inf, 0.0, -np.inf, 0.0], np.inf)
     else:
         third0 = -v0
         bounds = ([-np.inf, -np.inf, -np.inf, -np.inf, 0.0], [np.inf, np.inf, 0.0, np.inf, np.inf])
     best = None
-    for cl0 in (0.1, 2.0):
-        x0 = np.array([t_c, z_c, third0, math.log(kappa0), cl0])
+    x_scale = np.array([dt, 1e-3 * length, (dt if held else max(v0, 1.0) * 1e-2), 0.1, 0.1])
+    starts = [(t_c, third0, 0.1), (t_c, third0, 2.0)]
+    if held and third0 > 0:
+        # released at the surface (delta = 0) is a separate basin
+        starts.append((t_c, 0.0, 0.1))
+    for tc0, th0, cl0 in starts:
+        x0 = np.array([tc0, z_c, th0, math.log(kappa0), cl0])
         x0 = np.clip(x0, np.array(bounds[0]) + 0.0, np.array(bounds[1], dtype=float) + 0.0)
         try:
-            res = least_squares(residual, x0, bounds=bounds, x_scale=np.array(
-                [dt, 1e-3 * length, (dt if held else max(v0, 1.0) * 1e-2), 0.1, 0.1]),
-                diff_step=1e-7, max_nfev=200)
+            res = least_squares(residual, x0, bounds=bounds, x_scale=x_scale,
+                                diff_step=1e-7, max_nfev=200)
         except (ValueError, FloatingPointError):
             continue
         if best is None or res.cost < best.cost:
@@ -83,48 +90,70 @@ def force_law_refinement(t, z, w, g, t_c, z_c, v0, t_r, first, i_rest, z_end, *,
         return None
     chi2 = 2.0 * best.cost
     dof = max(tt.size - 5, 1)
+    # column-equilibrated inverse: (t_c, delta) are strongly correlated for a
+    # held rod and a plain pseudo-inverse would drop that flat direction
+    norms = np.linalg.norm(best.jac, axis=0)
+    norms[norms == 0] = 1.0
+    scaled = best.jac / norms
     try:
-        cov = np.linalg.pinv(best.jac.T @ best.jac)
+        cov = np.linalg.inv(scaled.T @ scaled) / np.outer(norms, norms)
     except np.linalg.LinAlgError:
         return None
     if estimated_noise:
         cov = cov * max(chi2 / dof, 1.0)
-    tc, zc, third = (float(x) for x in best.x[:3])
+    first_time, first_z, third = (float(x) for x in best.x[:3])
     if held:
-        v0_fit, v0_err = g * third, g * math.sqrt(max(cov[2, 2], 0.0))
-        if not third > 3.0 * math.sqrt(max(cov[2, 2], 0.0)):
-            # at the bound delta = 0 (release at the surface) chi2 grows like
-            # delta^4: quote the one-sided Delta chi2 = 1 step in delta instead
-            v0_err = g * _one_sided_step(lambda d: 2.0 * _cost_with(residual, best.x, 2, d),
-                                         chi2, third, dt)
-        tr = tc - third
+        tr, tc = first_time, first_time + third
+        zc = first_z - 0.5 * g * third * third
+        delta_err = math.sqrt(max(cov[2, 2], 0.0))
+        # the fall time can be nearly degenerate with the start of the
+        # penetration (slow, light projectiles) and chi2 is far from quadratic
+        # near delta = 0: use the profile likelihood (others re-fitted) instead
+        delta_err = max(delta_err if third > 3.0 * delta_err else 0.0,
+                        _profile_half_width(residual, best, bounds, x_scale, chi2, dt))
+        v0_fit, v0_err = g * third, g * delta_err
+        tc_err = math.sqrt(max(cov[0, 0], 0.0) + delta_err**2)
     else:
+        tc, zc = first_time, first_z
         v0_fit, v0_err = -third, math.sqrt(max(cov[2, 2], 0.0))
+        tc_err = math.sqrt(max(cov[0, 0], 0.0))
         tr = math.nan
-    return tc, zc, v0_fit, v0_err, math.sqrt(max(cov[0, 0], 0.0)), tr, chi2, tt.size
+    return tc, zc, v0_fit, v0_err, tc_err, tr, chi2, tt.size
 
 
-def _cost_with(residual, x, index, value):
-    """Half the chi-square with parameter ``index`` set to ``value``."""
-    p = np.array(x, dtype=float)
-    p[index] = value
-    r = residual(p)
-    return 0.5 * float(r @ r)
+def _profile_half_width(residual, best, bounds, x_scale, chi2_min: float, dt: float) -> float:
+    """Delta chi2 = 1 half-width in delta (parameter 2) of the profile chi2.
 
+    The other parameters are re-fitted at each trial delta (warm start);
+    steps grow geometrically from dt/4 and the crossing is interpolated in
+    sqrt(Delta chi2). Both sides are tried (down only above 0); their mean is
+    returned, or the upward side alone at the bound.
+    """
+    others = [0, 1, 3, 4]
+    lower = np.array(bounds[0], dtype=float)[others]
+    upper = np.broadcast_to(np.array(bounds[1], dtype=float), (5,))[others]
+    x_best = np.array(best.x, dtype=float)
+    widths = []
+    for sign in (1.0, -1.0):
+        h_prev, root_prev, start = 0.0, 0.0, x_best[others]
+        h = dt / 4.0
+        for _ in range(14):
+            delta = x_best[2] + sign * h
+            if delta < 0:
+                break
 
-def _one_sided_step(chi2_at, chi2_best: float, x_best: float, scale: float) -> float:
-    """Smallest h > 0 with chi2(x_best + h) >= chi2_best + 1 (bisection in log h)."""
-    lo, hi = 0.0, scale
-    for _ in range(40):
-        if chi2_at(x_best + hi) >= chi2_best + 1.0:
-            break
-        lo, hi = hi, hi * 2.0
-    for _ in range(30):
-        mid = 0.5 * (lo + hi)
-        if chi2_at(x_best + mid) >= chi2_best + 1.0:
-            hi = mid
-        else:
-            lo = mid
-    return hi
+            def reduced(y, delta=delta):
+                p = x_best.copy()
+                p[others] = y
+                p[2] = delta
+                return residual(p)
 
-
+            res = least_squares(reduced, np.clip(start, lower, upper), bounds=(lower, upper),
+                                x_scale=x_scale[others], diff_step=1e-7, max_nfev=60)
+            root = math.sqrt(max(2.0 * res.cost - chi2_min, 0.0))
+            if root >= 1.0:
+                widths.append(h_prev + (h - h_prev) * (1.0 - root_prev) / max(root - root_prev, 1e-12))
+                break
+            h_prev, root_prev, start = h, root, res.x
+            h *= 2.0
+    return float(np.mean(widths)) if widths else math.inf

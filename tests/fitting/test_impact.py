@@ -27,7 +27,9 @@ def test_contact_speed_and_depth_recovered(rng, free_fall_cm):
     t, z, v0, depth = synthetic_track(rng, free_fall_cm)
     impact = locate_impact(t, z)
     assert impact.v0_cm_s == pytest.approx(v0, abs=5 * impact.v0_err_cm_s + 1e-3)
-    assert impact.v0_err_cm_s < 0.5
+    # released at the surface, a ~1 ms fall before contact is nearly degenerate
+    # with the start of the penetration: the profile-likelihood error says so
+    assert impact.v0_err_cm_s < (3.0 if free_fall_cm == 0 else 0.5)
     assert abs(impact.t_contact_s) < 5e-4
     assert abs(impact.z_contact_cm) < 0.01
     assert impact.depth_cm == pytest.approx(depth, abs=0.01)

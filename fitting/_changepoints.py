@@ -104,7 +104,7 @@ def coarse_contact(t, y, w, first, i_rest, held) -> int:
         with np.errstate(divide="ignore", invalid="ignore"):
             b = (s0 * sty - st * sy) / det
             a = (sy - b * st) / s0
-        sse = syy - a * sy - b * sty
+            sse = syy - a * sy - b * sty
         dof = np.arange(1, tt.size + 1) - 2
     with np.errstate(divide="ignore", invalid="ignore"):
         excess = (sse - dof) / np.sqrt(2.0 * np.maximum(dof, 1))

@@ -220,8 +220,13 @@ def final_depth(v0, *, m, k, d1, g=980.0, f0=0.0):
 
     Examples
     --------
-    >>> d = final_depth(200.0, m=50.0, k=4.0e5, d1=5.0)
-    >>> bool(abs(speed_at_depth(0.999999 * d, 200.0, m=50.0, k=4.0e5, d1=5.0)) < 1.0)
+    Substituting back into Eq. 2 gives v^2(d) = 0:
+
+    >>> m, k, d1, v0 = 50.0, 4.0e5, 5.0, 200.0
+    >>> d = final_depth(v0, m=m, k=k, d1=d1)
+    >>> e = np.exp(-2 * d / d1)
+    >>> w = v0**2 * e - k * d1 * d / m + (980 * d1 + k * d1**2 / (2 * m)) * (1 - e)
+    >>> bool(abs(w) < 1e-10 * v0**2)
     True
     """
     v0, kappa, c, grav = force_law_params(v0, m, k, d1, g, f0)

@@ -295,6 +295,8 @@ def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=9
 
     Examples
     --------
+    >>> import numpy as np
+    >>> from fitting import final_depth, speed_at_depth
     >>> s = np.linspace(0.0, 0.9 * final_depth(200.0, m=70.0, k=6e4, d1=8.0), 200)
     >>> u = speed_at_depth(s, 200.0, m=70.0, k=6e4, d1=8.0)
     >>> fit = fit_trial(s, u, m=70.0, speed_err_cm_s=0.1)

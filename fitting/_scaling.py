@@ -145,6 +145,7 @@ def scaling_exponents(records, *, g=980.0) -> ScalingFit:
 
     Examples
     --------
+    >>> from fitting import predict_drag
     >>> recs = [scaling_record(p, med, k=k, d1=d1) for p in ("wood_ball", "steel_ball_2p54cm")
     ...         for med in ("glass_beads", "sugar") for k, d1 in [predict_drag(p, med)]]
     >>> fit = scaling_exponents(recs)

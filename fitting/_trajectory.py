@@ -121,6 +121,7 @@ def impact_trajectory(t_s, v0, *, m, k, d1, g=980.0, f0=0.0):
 
     Examples
     --------
+    >>> from fitting import final_depth
     >>> t = np.linspace(0.0, 0.2, 5)
     >>> depth, speed = impact_trajectory(t, 150.0, m=60.0, k=5.0e5, d1=4.0)
     >>> bool(np.isclose(depth[-1], final_depth(150.0, m=60.0, k=5.0e5, d1=4.0)))

@@ -16,6 +16,7 @@ __all__ = ["fit_trial", "fit_trials"]
 _SINGLE_MODELS = ("auto", "inertial+friction", "friction")
 _JOINT_MODELS = _SINGLE_MODELS + ("inertial+friction+f0", "friction+f0")
 _MIN_SAMPLES = 5
+_MIN_MOVING = 4  # samples above the stop cut: 3 parameters + 1 degree of freedom
 _IDENTIFIABLE_SIGMAS = 2.0
 _LOWER_BOUND_Z = 1.6448536269514722  # one-sided 95%
 
@@ -35,7 +36,11 @@ def _as_trial(depth_cm, speed_cm_s, speed_err_cm_s, index: int | None) -> tuple[
     else:
         err = np.broadcast_to(check_positive(speed_err_cm_s, "speed_err_cm_s"), depth.shape).astype(float)
         given = True
-    return Trial(depth, speed, err, given), speed > STOP_SIGMAS * err
+    moving = speed > STOP_SIGMAS * err
+    if moving.sum() < _MIN_MOVING:
+        raise ValueError(f"`speed_cm_s`{where} has {int(moving.sum())} samples above {STOP_SIGMAS:g} "
+                         f"speed errors; at least {_MIN_MOVING} are needed to fit the force law")
+    return Trial(depth, speed, err, given), moving
 
 
 def _initial_guess(problem: Problem, trials: list[Trial], masks, m: float, g: float, c0: float):
@@ -161,8 +166,8 @@ def _solve_variant(problem, trials, masks, m, g, *, recut: bool, x_start=None):
         if best is None or result.cost < best.cost:
             best = result
     if recut:
-        masks = _model_masks(problem, trials, best.x, m, g)
-        masks = [mk if mk.sum() >= _MIN_SAMPLES - 2 else old for mk, old in zip(masks, masks)]
+        new = _model_masks(problem, trials, best.x, m, g)
+        masks = [mk if mk.sum() >= _MIN_MOVING else old for mk, old in zip(new, masks)]
         best, _ = solve_problem(problem, trials, masks, best.x, m, g)
     return _Solution(problem, trials, masks, best, m, g)
 
@@ -307,8 +312,6 @@ def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=9
     g = float(check_positive(g, "g"))
     _check_model(model, _SINGLE_MODELS, "fit_trial")
     trial, first_mask = _as_trial(depth_cm, speed_cm_s, speed_err_cm_s, None)
-    if first_mask.sum() < _MIN_SAMPLES - 2:
-        first_mask = np.ones_like(first_mask)
     return _single_fit(trial, first_mask, model, m, g)
 
 
@@ -357,7 +360,7 @@ def fit_trials(trials, *, m, model="auto", g=980.0) -> JointDragFit:
             raise ValueError(f"trial {i} of `trials` must be (depth_cm, speed_cm_s, speed_err_cm_s or None)")
         trial, mask = _as_trial(*item, i)
         parsed.append(trial)
-        masks.append(mask if mask.sum() >= _MIN_SAMPLES - 2 else np.ones_like(mask))
+        masks.append(mask)
     n = len(parsed)
     if n == 1 and "f0" in model:
         raise ValueError("`model` cannot include f0 for a single trial (f0 is degenerate with d1)")

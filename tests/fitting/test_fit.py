@@ -180,3 +180,11 @@ def test_correlated_speed_noise_inflates_the_errors(rng):
     assert fit.autocorrelation_time > 10 and fit.noise_inflation > 10
     assert fit.stderr["k"] > 3 * white.stderr["k"]
     assert abs(fit.k - K) < 3 * fit.stderr["k"] and abs(fit.d1 - D1) < 3 * fit.stderr["d1"]
+
+
+def test_no_motion_raises():
+    depth = np.linspace(0.0, 1.0, 50)
+    with pytest.raises(ValueError, match="`speed_cm_s` has 0 samples above 5 speed errors"):
+        fit_trial(depth, np.zeros(50), m=70.0, speed_err_cm_s=0.5)
+    with pytest.raises(ValueError, match="`speed_cm_s` of trial 0 has 0 samples"):
+        fit_trials([(depth, np.zeros(50), 0.5)], m=70.0)

@@ -27,7 +27,8 @@ from scipy.special import lambertw
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from fitting import MEDIA, PROJECTILES, final_depth, fit_trial, predict_drag  # noqa: E402
-from tests.fitting.reference import reference_depth  # noqa: E402
+from fitting import speed_at_depth  # noqa: E402
+from tests.fitting.reference import reference_depth, reference_speed  # noqa: E402
 from tests.fitting.synth import DENSE, LIGHT, random_case, synthetic_trial  # noqa: E402
 from tests.fitting.test_depth import CASES  # noqa: E402
 
@@ -88,6 +89,28 @@ def depth_table(n_points):
     print(f"{'implementation':26s} {'evals/s':>12s} {'max rel err':>12s} {'NaN/inf':>8s} {'>1e-13':>8s}")
     for name, rate, err, nbad, nover, _ in rows:
         print(f"{name:26s} {rate:12.3e} {err:12.2e} {nbad:8d} {nover:8d}")
+    # speed at 0, 0.1, 0.5, 0.9, 0.99 of the reference depth
+    ours, literal = [], []
+    for (v, mm, kk, dd, ff), d in zip(CASES, ref):
+        if not (math.isfinite(d) and d > 0):
+            continue
+        for frac in (0.0, 0.1, 0.5, 0.9, 0.99):
+            s = frac * d
+            expected = reference_speed(s, v, m=mm, k=kk, d1=dd, f0=ff)
+            if expected == 0:
+                continue
+            got = speed_at_depth(s, v, m=mm, k=kk, d1=dd, f0=ff)
+            with np.errstate(all="ignore"):
+                grav = G - ff / mm
+                e = np.exp(-2 * s / dd)
+                w = v**2 * e - kk * dd * s / mm + (grav * dd + kk * dd**2 / (2 * mm)) * (1 - e)
+                lit = math.sqrt(w) if w >= 0 else math.nan
+            ours.append(abs(got - expected) / expected)
+            literal.append(abs(lit - expected) / expected)
+    print(f"speed at 0-0.99 d on the same table ({len(ours)} points): "
+          f"speed_at_depth max rel err {max(ours):.2e}; literal Eq. 2 max rel err "
+          f"{np.nanmax(literal):.2e}, {int(np.sum(~np.isfinite(literal)))} NaN, "
+          f"{int(np.sum(np.array(literal) > 1e-12))} above 1e-12")
 
 
 def fit_table(n_trials, n_samples):

@@ -99,7 +99,8 @@ class _Solution:
         edges = np.concatenate([[0], np.cumsum(sizes)])
         taus = [integrated_autocorrelation(result.fun[a:b]) for a, b in zip(edges[:-1], edges[1:])]
         self.tau = float(np.average(taus, weights=np.maximum(sizes, 1)))
-        self.inflation = _noise_inflation(self.redchi, dof, self.tau, self.estimated)
+        self.inflation = _noise_inflation(self.redchi, dof, self.tau, self.estimated,
+                                          min(sizes) if sizes else 1)
         self.covar = cov * self.inflation
         self.set_reference(self.inflation)
 
@@ -136,20 +137,21 @@ def integrated_autocorrelation(residual: np.ndarray) -> float:
     return float(max(-1.0 + 2.0 * total, 1e-3))
 
 
-def _noise_inflation(redchi: float, dof: int, tau: float, estimated: bool) -> float:
+def _noise_inflation(redchi: float, dof: int, tau: float, estimated: bool, n: int) -> float:
     """Covariance scale: redchi (if given errors look too small, or estimated) times tau.
 
     With errors given, redchi enters only when significantly above 1
-    (3 sigma of a chi2/dof); tau only above 1.3 (clearly correlated
-    residuals), so white noise with correct errors keeps the plain Jacobian
-    covariance and its 68% coverage.
+    (3 sigma of a chi2/dof); tau only when clearly above its white-noise
+    scatter (about 4.7/sqrt(n) for Geyer's estimator: threshold
+    max(1.3, 1 + 24/sqrt(n)), 5 sigma), so white noise with correct errors
+    keeps the plain Jacobian covariance and its 68% coverage.
     """
     scale = 1.0
     if estimated:
         scale = max(redchi, 1.0)
     elif redchi > 1.0 + 3.0 * math.sqrt(2.0 / max(dof, 1)):
         scale = redchi
-    if tau > _TAU_THRESHOLD:
+    if tau > max(_TAU_THRESHOLD, 1.0 + 24.0 / math.sqrt(max(n, 1))):
         scale *= tau
     return scale
 

@@ -44,9 +44,9 @@ QUICK_PROJECTILES = ("delrin_ball", "steel_ball_2p54cm")
 QUICK_MEDIA = ("sugar",)
 QUICK_HEIGHTS_CM = (5.0, 20.0)
 
-DEFAULT_RECORDING_OPTIONS = {"rows": 64, "cols": 16, "rod_width_px": 8.0, "frame_rate_hz": 50_000.0}
-"""Small frames keep the demo to a few minutes on two cores; 50 kHz (the paper's
-20 us) keeps the stripe shift per frame below half a pitch up to ~4 m/s."""
+DEFAULT_RECORDING_OPTIONS = {"rows": 64, "cols": 16, "rod_width_px": 8.0, "frame_rate_hz": 30_000.0}
+"""Small frames keep the demo to a few minutes on two cores; 30 kHz keeps the
+stripe shift per frame (0.03 cm pitch) below half a pitch up to 4.5 m/s."""
 QUICK_RECORDING_OPTIONS = {**DEFAULT_RECORDING_OPTIONS, "frame_rate_hz": 20_000.0}
 """The quick campaign's drops are slow (<= 2 m/s): 20 kHz suffices."""
 

@@ -100,7 +100,8 @@ def scaling_fits(groups: list) -> dict[str, ScalingPanel]:
             name=name, exponent=float(exponent), exponent_err=float(exponent_err),
             prefactor=float(prefactor), paper_exponent=PAPER_EXPONENTS[name],
             x=x, y=y, y_err=y_err,
-            labels=tuple(f"{g.projectile}/{g.medium}" for g in members),
+            labels=tuple(g.projectile if name.endswith("density") else g.medium
+                         for g in members),
         )
 
     def _times_mu(prefactor, mu_exponent, mu):

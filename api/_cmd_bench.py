@@ -2,7 +2,8 @@
 
 Each benchmark is a script in the repository's ``benchmarks/`` directory run
 in a subprocess (so a slow or failing one cannot take the command down);
-``--quick`` is passed through for a short run.
+``--quick`` asks each for a short run (its own ``--quick``, or smaller sizes
+for a script without one).
 """
 
 from __future__ import annotations
@@ -32,12 +33,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="directory of the benchmark scripts (default: the checkout's benchmarks/)")
 
 
+# Short-run options for scripts that have no --quick flag (option -> value).
+SHORT_RUN_OPTIONS = {"--pairs": "200", "--drift-frames": "2000", "--openpiv-pairs": "50"}
+
+
+def quick_arguments(script: Path) -> list[str]:
+    """``--quick`` if the script offers it (per its ``--help``), else its known size options."""
+    result = subprocess.run([sys.executable, str(script), "--help"], capture_output=True,
+                            text=True, cwd=script.parent.parent, check=False)
+    if "--quick" in result.stdout:
+        return ["--quick"]
+    args = []
+    for option, value in SHORT_RUN_OPTIONS.items():
+        if option in result.stdout:
+            args += [option, value]
+    return args
+
+
 def run_benchmark(script: Path, *, quick: bool) -> tuple[int, str, float]:
     """Run one benchmark script; return (exit code, its stdout+stderr, seconds)."""
-    command = [sys.executable, str(script)] + (["--quick"] if quick else [])
+    command = [sys.executable, str(script)] + (quick_arguments(script) if quick else [])
     start = time.monotonic()
-    result = subprocess.run(command, capture_output=True, text=True, cwd=script.parent.parent,
-                            check=False)
+    # in the caller's directory, so that files a benchmark writes land there
+    result = subprocess.run(command, capture_output=True, text=True, check=False)
     output = result.stdout + (f"\n[stderr]\n{result.stderr}" if result.returncode and result.stderr else "")
     return result.returncode, output, time.monotonic() - start
 

@@ -103,8 +103,12 @@ def _scaling_axes(axes, panel: dict, *, x_factor: float = 1.0, label: str, xlabe
     if panel["x"].size:
         axes.errorbar(panel["x"] * x_factor, panel["y"], yerr=panel["y_err"], fmt="o",
                       mfc="none", capsize=2)
+        shown = set()
         for x, y, text in zip(panel["x"] * x_factor, panel["y"], panel["labels"]):
-            axes.annotate(text.split("/")[0], (x, y), fontsize=5, xytext=(3, 3),
+            if (text, round(float(x), 6)) in shown:  # one label per medium and x
+                continue
+            shown.add((text, round(float(x), 6)))
+            axes.annotate(str(text), (x, y), fontsize=5, xytext=(3, 3),
                           textcoords="offset points")
     if panel["line_x"].size:
         axes.plot(panel["line_x"] * x_factor, panel["line_y"], "-", color="0.6",

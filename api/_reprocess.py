@@ -192,7 +192,7 @@ class _SerialExecutor:
 def _dask_client(address: str):
     try:
         from distributed import Client
-    except ImportError as error:  # pragma: no cover - depends on the install
+    except ImportError as error:
         raise RuntimeError(
             "`--scheduler` needs the optional dask extra: pip install 'impactlab[dask]'"
         ) from error
@@ -226,9 +226,9 @@ def _run_local(tasks, n_workers, on_result):
 
 
 def _run_dask(tasks, address, on_result):
+    client = _dask_client(address)  # a clear error first if dask is missing
     from distributed import as_completed
 
-    client = _dask_client(address)
     try:
         futures = {}
         for task in tasks:

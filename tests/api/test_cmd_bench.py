@@ -6,6 +6,9 @@ from api import _cli
 from api._cmd_bench import BENCHMARKS, default_benchmarks_dir
 
 FAKE = """import sys
+if "--help" in sys.argv:
+    print("usage: [--quick]")
+    sys.exit(0)
 print("| case | quick |")
 print("| {name} | %s |" % ("--quick" in sys.argv[1:]))
 sys.exit({code})
@@ -53,3 +56,17 @@ def test_missing_scripts_are_reported(tmp_path, capsys):
 def test_default_directory_is_the_checkout():
     assert default_benchmarks_dir().name == "benchmarks"
     assert (default_benchmarks_dir().parent / "api" / "_cli.py").is_file()
+
+
+def test_scripts_without_quick_get_smaller_sizes(tmp_path, capsys):
+    directory = tmp_path / "benchmarks"
+    directory.mkdir()
+    (directory / "bench_velocimetry.py").write_text(
+        "import sys\n"
+        "if '--help' in sys.argv:\n"
+        "    print('usage: [--pairs N] [--drift-frames N]')\n"
+        "    sys.exit(0)\n"
+        "print('args', sys.argv[1:])\n")
+    assert _cli.main(["bench", "--quick", "--only", "velocimetry",
+                      "--benchmarks-dir", str(directory)]) == 0
+    assert "args ['--pairs', '200', '--drift-frames', '2000']" in capsys.readouterr().out

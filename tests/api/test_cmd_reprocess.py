@@ -192,19 +192,32 @@ def test_two_local_processes(quick_campaign):
     assert all(store.list_tracks(t) == [1, 2] for t in trial_ids)
 
 
-def test_dask_local_cluster(quick_campaign):
+def test_dask_local_cluster(quick_campaign, capsys):
     distributed = pytest.importorskip("distributed")
     data_dir, _ = quick_campaign
     store = TrialStore(data_dir)
     trial_ids = select_trials(store)[:2]
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
-        report = run_reprocess(store, trial_ids, FAST, scheduler=cluster.scheduler_address,
-                               progress=False)
-    assert [o.status for o in report.outcomes] == ["done"] * 2
+        code, report = _reprocess_json(
+            capsys, data_dir, "--preset", "fast", "--scheduler", cluster.scheduler_address,
+            "--trial", trial_ids[0], "--trial", trial_ids[1])
+    assert code == 0
+    assert [(t["trial_id"], t["status"]) for t in report["trials"]] == [
+        (tid, "done") for tid in trial_ids]
     for tid in trial_ids:
         assert store.list_tracks(tid) == [1, 2]
         assert store.read_track(tid, 2)["provenance"]["requested_settings"] == FAST
+
+
+def test_scheduler_without_dask_is_a_clear_error(quick_campaign, monkeypatch, capsys):
+    data_dir, _ = quick_campaign
+    monkeypatch.setitem(sys.modules, "distributed", None)  # as if not installed
+    code = _cli.main(["reprocess", "--data-dir", str(data_dir), "--scheduler", "tcp://127.0.0.1:1",
+                      "--no-progress"])
+    assert code == 1
+    assert "needs the optional dask extra: pip install 'impactlab[dask]'" in capsys.readouterr().err
+    assert all(TrialStore(data_dir).list_tracks(t) == [1] for t in select_trials(TrialStore(data_dir)))
 
 
 @pytest.mark.parametrize(

@@ -124,14 +124,14 @@ def _fit_templates(profiles, index, shift, weights, pitch, harmonics, settings):
     return refined, template
 
 
-def _fit_square(profiles, index, shift, weights, pitch, harmonics, settings):
+def _fit_square(profiles, index, shift, weights, pitch, settings):
     """Parametric square-wave template fitted on a subset, then every frame refined."""
     order = settings["illumination_order"]
     level = profiles[index].mean(axis=1, keepdims=True)
     data = profiles[index] / np.where(level != 0, level, 1.0)
     sub = _evenly(np.arange(index.size), min(settings["template_frames"], 32))
     template, _, _ = _template.fit_square_template(
-        data[sub], shift[index][sub], weights, pitch, harmonics, illumination_order=order
+        data[sub], shift[index][sub], weights, pitch, illumination_order=order
     )
     # the phase estimate refers to the fundamental; the template is centred on it
     refined = _template.refine(
@@ -191,8 +191,7 @@ def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measure
             "template (duty, soft edges) was fitted"
         )
     if estimator == "square-template":
-        many = int(min(max(wanted, 6 * pitch), 160))  # no degeneracy: resolve sharp edges
-        refined, template = _fit_square(profiles, index, shift, weights, pitch, many, settings)
+        refined, template = _fit_square(profiles, index, shift, weights, pitch, settings)
         shift[index] = refined.shift_px
         err = np.full(n, np.nan)
         err[index] = refined.shift_err_px

@@ -16,6 +16,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import ndtr
+
+_SQRT_2PI = np.sqrt(2.0 * np.pi)
 
 _CHUNK = 1024
 
@@ -142,8 +145,15 @@ def refine(
     """
     n, length = data.shape
     x = centred_x(length)
-    h = np.arange(template.harmonics + 1)
-    basis = np.exp(2j * np.pi * np.outer(h, x) / template.pitch_px)
+    if isinstance(template, SquareTemplate):
+        def evaluate(d):
+            return template.evaluate(d, x)
+    else:
+        h = np.arange(template.harmonics + 1)
+        basis = np.exp(2j * np.pi * np.outer(h, x) / template.pitch_px)
+
+        def evaluate(d):
+            return _model(template, d, basis)
     legendre = legendre_basis(length, illumination_order)
     q = illumination_order + 1
     npar = 2 * q + 1
@@ -170,7 +180,7 @@ def refine(
         d = out_d[sl].copy()
         offset, gain = out_offset[sl], out_gain[sl]
         for step_no in range(steps + 1):
-            model, slope = _model(template, d, basis)
+            model, slope = evaluate(d)
             tilt = (gain @ legendre) * slope
             resid = profile - offset @ legendre - (gain @ legendre) * model
             normal = _normal(model, tilt, w, legendre, pairs) + ridge
@@ -218,34 +228,77 @@ def tukey(length: int, taper_px: float) -> np.ndarray:
     return w
 
 
-def square_template(pitch_px: float, harmonics: int, duty: float, edge_sigma_px: float) -> Template:
-    """Template of printed stripes: a square wave (white fraction ``duty``) with
-    Gaussian-soft edges (``edge_sigma_px``), integrated over the pixel.
+@dataclass(frozen=True)
+class SquareTemplate:
+    """Printed stripes in closed form: a square wave (white fraction ``duty``),
+    Gaussian-soft edges (``edge_sigma_px``), integrated exactly over the pixel.
 
-    Centred on the white stripe, so every coefficient is real and c_1 > 0.
-    Used when the pitch is (near) integer and a learned template would be
-    degenerate.
+    Centred on a white stripe and zero-mean, so its fundamental has zero
+    phase like the Fourier template's origin. Used when the pitch is
+    (near) integer and a learned template would be degenerate; being exact
+    it has no truncated harmonics to alias (sharp edges included).
     """
-    h = np.arange(harmonics + 1, dtype=float)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        square = np.where(h > 0, np.sin(np.pi * h * duty) / (np.pi * h), duty)
-    coefficients = 2.0 * square * np.sinc(h / pitch_px) * np.exp(-2.0 * (np.pi * edge_sigma_px * h / pitch_px) ** 2)
-    coefficients[0] = 0.0
-    return Template(coefficients.astype(complex), float(pitch_px))
+
+    pitch_px: float
+    duty: float
+    edge_sigma_px: float
+
+    @property
+    def harmonics(self) -> int:
+        # sets the Gauss-Newton step limit: the finest scale is the edge
+        return int(max(4, np.ceil(self.pitch_px / max(self.edge_sigma_px, 0.25) / 2)))
+
+    def _neighbours(self):
+        """Periods whose edges can reach the centred period (others cancel)."""
+        reach = 0.5 * self.pitch_px + 1.0 + 8.0 * self.edge_sigma_px
+        k = int(np.ceil(reach / self.pitch_px))
+        return range(-k, k + 1)
+
+    def _edges(self, t):
+        """Cumulative integral of the white fraction about the centred period."""
+        p, half = self.pitch_px, 0.5 * self.duty * self.pitch_px
+        sigma = max(self.edge_sigma_px, 1e-4)
+        total = np.zeros_like(t)
+        for k in self._neighbours():
+            for edge, sign in ((k * p - half, 1.0), (k * p + half, -1.0)):
+                z = (t - edge) / sigma
+                total += sign * sigma * (z * ndtr(z) + np.exp(-0.5 * z * z) / _SQRT_2PI)
+        return total
+
+    def _white(self, t):
+        p, half = self.pitch_px, 0.5 * self.duty * self.pitch_px
+        sigma = max(self.edge_sigma_px, 1e-4)
+        total = np.zeros_like(t)
+        for k in self._neighbours():
+            total += ndtr((t - (k * p - half)) / sigma) - ndtr((t - (k * p + half)) / sigma)
+        return total
+
+    def evaluate(self, shift_px: np.ndarray, x: np.ndarray):
+        """Template at x - d (zero-mean) and its derivative with respect to d."""
+        p = self.pitch_px
+        u = x[None, :] - np.asarray(shift_px, dtype=float)[:, None]
+        u = np.mod(u + 0.5 * p, p) - 0.5 * p
+        model = self._edges(u + 0.5) - self._edges(u - 0.5) - self.duty
+        slope = -(self._white(u + 0.5) - self._white(u - 0.5))
+        return model, slope
+
+    def peak_to_peak(self) -> float:
+        values, _ = self.evaluate(np.zeros(1), np.linspace(-self.pitch_px / 2, self.pitch_px / 2, 513))
+        return float(values.max() - values.min())
 
 
-def fit_square_template(data, shift_px, weights, pitch_px, harmonics, *, steps=3, illumination_order=2):
+def fit_square_template(data, shift_px, weights, pitch_px, *, steps=3, illumination_order=2):
     """Duty and edge softness of :func:`square_template` by least squares over frames."""
     from scipy import optimize
 
     def cost(params):
         duty = float(np.clip(params[0], 0.02, 0.98))
         sigma = float(abs(params[1]))
-        template = square_template(pitch_px, harmonics, duty, sigma)
+        template = SquareTemplate(float(pitch_px), duty, sigma)
         fit = refine(data, shift_px, weights, template, steps=steps, illumination_order=illumination_order)
-        return float(np.mean(fit.noise**2 / np.maximum(fit.gain[:, 0] ** 2, 1e-30)))
+        return float(np.mean(fit.noise**2))
 
     best = min(((cost((d0, s0)), (d0, s0)) for d0 in (0.3, 0.5, 0.7) for s0 in (0.1, 0.6)))[1]
     result = optimize.minimize(cost, best, method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-12, "maxiter": 80})
     duty = float(np.clip(result.x[0], 0.02, 0.98))
-    return square_template(pitch_px, harmonics, duty, float(abs(result.x[1]))), duty, float(abs(result.x[1]))
+    return SquareTemplate(float(pitch_px), duty, float(abs(result.x[1]))), duty, float(abs(result.x[1]))

@@ -113,12 +113,13 @@ def finished_track(store, trial_id: str, track_hash: str) -> int | None:
     return None
 
 
-def fit_of_track(store, trial_id: str, track_version: int) -> int | None:
-    """The newest fit version of ``trial_id`` made from ``track_version``."""
+def fit_of_track(store, trial_id: str, track_version: int, model: str = "auto") -> int | None:
+    """The newest fit version of ``trial_id`` made from ``track_version`` with ``model``."""
     for version in reversed(store.list_fits(trial_id)):
         fit = store.read_fit(trial_id, version)
-        made_from = fit.get("track_version", (fit.get("provenance") or {}).get("track_version"))
-        if made_from == track_version:
+        provenance = fit.get("provenance") or {}
+        made_from = fit.get("track_version", provenance.get("track_version"))
+        if made_from == track_version and provenance.get("model", "auto") == model:
             return version
     return None
 
@@ -127,7 +128,8 @@ def reprocess_trial(data_dir: str, trial_id: str, settings: dict, model: str = "
     """Worker: make (or find) the trial's track with ``settings`` and its fit.
 
     Opens its own :class:`TrialStore`, so it runs in any process or thread.
-    Returns ``{"trial_id", "track_version", "fit_version", "redone"}``.
+    Returns ``{"trial_id", "track_version", "fit_version", "redone"}``;
+    ``redone`` is False when both the track and its fit existed already.
     """
     from ._pipeline import fit_stored_trial, process_trial
     from ._store import TrialStore
@@ -137,14 +139,15 @@ def reprocess_trial(data_dir: str, trial_id: str, settings: dict, model: str = "
     redone = track_version is None
     if track_version is None:
         track_version = process_trial(store, trial_id, settings=settings)
-    fit_version = fit_of_track(store, trial_id, track_version)
+    fit_version = fit_of_track(store, trial_id, track_version, model)
+    refitted = fit_version is None
     if fit_version is None:
         fit_version = fit_stored_trial(store, trial_id, track_version=track_version, model=model)
     return {
         "trial_id": trial_id,
         "track_version": int(track_version),
         "fit_version": int(fit_version),
-        "redone": redone,
+        "redone": redone or refitted,
     }
 
 

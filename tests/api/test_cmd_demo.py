@@ -12,7 +12,7 @@ from api._store import TrialStore
 from tests.api.test_workflow_support import quick_campaign  # noqa: F401  (fixture)
 
 
-def _close(value, truth, error, *, n_sigma=4.0, rtol=0.05):
+def _close(value, truth, error, *, n_sigma=4.0, rtol=0.02):
     tolerance = max(rtol * abs(truth), n_sigma * (error or 0.0))
     return abs(value - truth) <= tolerance
 

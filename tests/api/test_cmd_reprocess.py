@@ -78,6 +78,20 @@ def test_same_settings_again_redo_nothing(quick_campaign, capsys):
     assert all(store.list_fits(t) == [1] for t in select_trials(store))
 
 
+def test_new_fit_model_refits_without_retracking(quick_campaign, capsys):
+    data_dir, _ = quick_campaign
+    store = TrialStore(data_dir)
+    trial_ids = select_trials(store, projectile="delrin_ball")
+    code, report = _reprocess_json(capsys, data_dir, "--projectile", "delrin_ball",
+                                   "--model", "inertial+friction")
+    assert code == 0 and report["done"] == len(trial_ids)
+    for tid in trial_ids:
+        assert store.list_tracks(tid) == [1]  # same settings: the track is reused
+        assert store.list_fits(tid) == [1, 2]
+        fit = store.read_fit(tid, 2)
+        assert fit["provenance"]["model"] == "inertial+friction" and fit["track_version"] == 1
+
+
 def test_interrupted_run_resumes_without_redoing_finished_trials(quick_campaign, monkeypatch):
     data_dir, _ = quick_campaign
     store = TrialStore(data_dir)

@@ -47,7 +47,7 @@ from velocimetry import PRESETS, column_profiles, crlb_px, displacements_px  # n
 
 ROWS, COLS, ROD = 512, 48, (12, 36)
 DARK, BRIGHT = 80.0, 160.0
-PITCH = 8.37
+PITCH = 8.37  # default; --pitch changes it
 SNRS = (5, 20, 100)
 
 
@@ -128,13 +128,16 @@ def timed(fn, frames):
 
 
 def main(argv=None) -> int:
+    global PITCH
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="bench-output", help="directory for the PNG")
     parser.add_argument("--pairs", type=int, default=1000, help="frames of the accuracy set")
     parser.add_argument("--drift-frames", type=int, default=10000)
     parser.add_argument("--openpiv-pairs", type=int, default=300, help="pairs for OpenPIV (slow)")
     parser.add_argument("--seed", type=int, default=20261213)
+    parser.add_argument("--pitch", type=float, default=PITCH, help="stripe pitch in px (8.0: integer case)")
     args = parser.parse_args(argv)
+    PITCH = args.pitch
     rng = np.random.default_rng(args.seed)
 
     methods = {f"velocimetry {p}": (ours(p), "positions") for p in PRESETS}

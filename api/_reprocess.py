@@ -21,6 +21,7 @@ import json
 import os
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -169,6 +170,33 @@ def _write_journal(path: Path, journal: dict) -> None:
 
     path.parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(path, json_safe(journal), exclusive=False)
+
+
+@contextmanager
+def _run_lock(path: Path):
+    """Hold ``<journal>.lock`` for the run: one run per settings and store at a time.
+
+    An advisory ``flock`` (released by the OS if the process dies); where
+    ``fcntl`` does not exist the run goes ahead unlocked.
+    """
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_suffix(".lock"), "a+") as handle:
+        try:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise RuntimeError(
+                "another `impactlab reprocess` with these settings is running on this store"
+                f" (lock {path.with_suffix('.lock')})"
+            ) from None
+        try:
+            yield
+        finally:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
 
 
 # -- executors -----------------------------------------------------------------
@@ -351,12 +379,13 @@ def run_reprocess(
             on_outcome(outcome)
 
     tasks = [(reprocess_trial, str(store.data_dir), tid, settings, model) for tid in todo]
-    _write_journal(path, journal)
     try:
-        if scheduler:
-            _run_dask(tasks, scheduler, _record)
-        else:
-            _run_local(tasks, min(n_workers, max(len(tasks), 1)), _record)
+        with _run_lock(path):
+            _write_journal(path, journal)
+            if scheduler:
+                _run_dask(tasks, scheduler, _record)
+            else:
+                _run_local(tasks, min(n_workers, max(len(tasks), 1)), _record)
     finally:
         bar.close()
     order = {tid: i for i, tid in enumerate(trial_ids)}

@@ -249,6 +249,20 @@ def test_bad_arguments(quick_campaign, capsys, argv, message):
     assert message in capsys.readouterr().err
 
 
+def test_a_second_run_with_the_same_settings_waits_its_turn(quick_campaign):
+    import fcntl
+
+    data_dir, _ = quick_campaign
+    store = TrialStore(data_dir)
+    lock = journal_path(store.data_dir, settings_hash(FAST, "auto")).with_suffix(".lock")
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a+") as handle:  # as if another process were running this run
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(RuntimeError, match="another `impactlab reprocess` with these settings"):
+            run_reprocess(store, select_trials(store), FAST, n_workers=1, progress=False)
+    assert all(store.list_tracks(t) == [1] for t in select_trials(store))
+
+
 def test_missing_store_is_an_error(tmp_path, capsys):
     assert _cli.main(["reprocess", "--data-dir", str(tmp_path / "none")]) == 2
     assert "no trial store at" in capsys.readouterr().err

@@ -49,6 +49,8 @@ class ScalingPanel:
     y: np.ndarray
     y_err: np.ndarray
     labels: tuple[str, ...]
+    projectiles: tuple[str | None, ...] = ()
+    effective_diameters_cm: tuple[float, ...] = ()
 
 
 def _scaling_record(group) -> dict:
@@ -102,6 +104,8 @@ def scaling_fits(groups: list) -> dict[str, ScalingPanel]:
             x=x, y=y, y_err=y_err,
             labels=tuple(g.projectile if name.endswith("density") else g.medium
                          for g in members),
+            projectiles=tuple(g.projectile for g in members),
+            effective_diameters_cm=tuple(g.first.effective_diameter_cm for g in members),
         )
 
     def _times_mu(prefactor, mu_exponent, mu):

@@ -99,10 +99,29 @@ def draw_figure2(analysis: CampaignAnalysis) -> bytes:
     return _png(figure)
 
 
+# The paper's Fig. 3 symbols: open triangles/circle/square for spheres, closed
+# diamonds for aluminium cylinders; sizes grow with Dp'.
+PROJECTILE_MARKERS = (("hollow_pp", ">"), ("wood", "<"), ("ptfe", "v"), ("delrin", "^"),
+                      ("steel", "o"), ("tungsten", "s"), ("aluminum", "D"))
+
+
+def _marker(projectile) -> tuple[str, bool]:
+    """(matplotlib marker, filled) for a projectile slug."""
+    for prefix, marker in PROJECTILE_MARKERS:
+        if str(projectile).startswith(prefix):
+            return marker, prefix == "aluminum"
+    return "o", False
+
+
 def _scaling_axes(axes, panel: dict, *, x_factor: float = 1.0, label: str, xlabel: str) -> None:
     if panel["x"].size:
-        axes.errorbar(panel["x"] * x_factor, panel["y"], yerr=panel["y_err"], fmt="o",
-                      mfc="none", capsize=2)
+        sizes = panel["effective_diameter_cm"]
+        for index, (x, y, err) in enumerate(zip(panel["x"] * x_factor, panel["y"], panel["y_err"])):
+            projectile = panel["projectiles"][index] if panel["projectiles"] else None
+            marker, filled = _marker(projectile)
+            size = 3.0 + 2.0 * float(sizes[index]) if sizes.size else 5.0
+            axes.errorbar([x], [y], yerr=[err], fmt=marker, ms=size, color="tab:blue",
+                          mfc="tab:blue" if filled else "none", capsize=2)
         shown = set()
         for x, y, text in zip(panel["x"] * x_factor, panel["y"], panel["labels"]):
             if (text, round(float(x), 6)) in shown:  # one label per medium and x

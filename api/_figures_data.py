@@ -124,6 +124,7 @@ def _scaling_panel(analysis: CampaignAnalysis, name: str) -> dict:
     fit = analysis.scalings.get(name)
     if fit is None:
         return {"x": np.array([]), "y": np.array([]), "y_err": np.array([]), "labels": [],
+                "projectiles": [], "effective_diameter_cm": np.array([]),
                 "exponent": math.nan, "exponent_err": math.nan, "prefactor": math.nan,
                 "paper_exponent": math.nan, "line_x": np.array([]), "line_y": np.array([])}
     line_x = np.geomspace(fit.x.min() / 1.2, fit.x.max() * 1.2, 50)
@@ -132,6 +133,8 @@ def _scaling_panel(analysis: CampaignAnalysis, name: str) -> dict:
         "y": fit.y,
         "y_err": fit.y_err,
         "labels": list(fit.labels),
+        "projectiles": list(fit.projectiles),
+        "effective_diameter_cm": np.asarray(fit.effective_diameters_cm, dtype=float),
         "exponent": fit.exponent,
         "exponent_err": fit.exponent_err,
         "prefactor": fit.prefactor,

@@ -131,7 +131,8 @@ def _fit_square(profiles, index, shift, weights, pitch, settings):
     data = profiles[index] / np.where(level != 0, level, 1.0)
     sub = _evenly(np.arange(index.size), min(settings["template_frames"], 32))
     template, _, _ = _template.fit_square_template(
-        data[sub], shift[index][sub], weights, pitch, illumination_order=order
+        data[sub], shift[index][sub], weights, pitch, illumination_order=order,
+        maxiter=settings.get("square_maxiter", 80),
     )
     # the phase estimate refers to the fundamental; the template is centred on it
     refined = _template.refine(
@@ -213,8 +214,16 @@ def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measure
     if estimator == "phase":
         # SNR from a small template fit on a few frames (same definition)
         sub = _evenly(index, settings["template_frames"])
-        quick = dict(settings, passes=2, gn_steps=2)
-        refined, template = _fit_templates(profiles, sub, shift.copy(), weights, pitch, harmonics, quick)
+        if harmonics < wanted:
+            # near-integer pitch: the fundamental's phase is peak-locked by
+            # aliased harmonics; its bias versus sub-pixel phase is computed
+            # from a fitted square-wave template and removed
+            quick = dict(settings, gn_steps=1, template_frames=8, square_maxiter=30)
+            refined, template = _fit_square(profiles, sub, shift, weights, pitch, quick)
+            shift[index] = _phase.debias(shift[index], template, length)
+        else:
+            quick = dict(settings, passes=2, gn_steps=2)
+            refined, template = _fit_templates(profiles, sub, shift.copy(), weights, pitch, harmonics, quick)
         # white noise from the track's third differences; the template
         # residual also sees the print's irregularities (slow, systematic)
         sigma = _residual_noise_px(shift[index], t_s[index])

@@ -86,3 +86,21 @@ def unwrap_by_prediction(
         d[k] = w[k] + p * round((pred - w[k]) / p)
     out[index] = d
     return out
+
+
+def debias(shift_px: np.ndarray, template, length: int, *, samples: int = 64) -> np.ndarray:
+    """Remove the fundamental-phase estimator's bias versus sub-pixel phase.
+
+    The bias curve comes from applying this estimator to ``template`` (any
+    object with ``evaluate(shift_px, x)`` and ``pitch_px``) at ``samples``
+    sub-pixel shifts; a fixed-point step inverts it.
+    """
+    pitch = template.pitch_px
+    x = np.arange(length) - (length - 1) / 2.0
+    grid = np.arange(samples) / samples
+    model, _ = template.evaluate(grid, x)
+    estimate = wrapped_shift_px(fundamental(model, pitch, np.hanning(length)), pitch)
+    bias = np.mod(estimate - grid + 0.5 * pitch, pitch) - 0.5 * pitch
+    bias -= bias.mean()
+    corrected = shift_px - np.interp(np.mod(shift_px, 1.0), grid, bias, period=1.0)
+    return shift_px - np.interp(np.mod(corrected, 1.0), grid, bias, period=1.0)

@@ -13,6 +13,7 @@ against the previous frame) keeps errors from accumulating.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -273,21 +274,33 @@ class SquareTemplate:
             total += ndtr((t - (k * p - half)) / sigma) - ndtr((t - (k * p + half)) / sigma)
         return total
 
+    def exact(self, u: np.ndarray):
+        """Zero-mean template at centred phase ``u`` and its derivative in u."""
+        model = self._edges(u + 0.5) - self._edges(u - 0.5) - self.duty
+        return model, self._white(u + 0.5) - self._white(u - 0.5)
+
+    @functools.cached_property
+    def _table(self):
+        """The exact template on a 1/256-px grid over one period (for interpolation)."""
+        p = self.pitch_px
+        grid = np.linspace(-0.5 * p, 0.5 * p, int(np.ceil(p * 256)) + 1)
+        model, slope = self.exact(grid)
+        return grid, model, slope
+
     def evaluate(self, shift_px: np.ndarray, x: np.ndarray):
-        """Template at x - d (zero-mean) and its derivative with respect to d."""
+        """Template at x - d and its derivative with respect to d."""
         p = self.pitch_px
         u = x[None, :] - np.asarray(shift_px, dtype=float)[:, None]
         u = np.mod(u + 0.5 * p, p) - 0.5 * p
-        model = self._edges(u + 0.5) - self._edges(u - 0.5) - self.duty
-        slope = -(self._white(u + 0.5) - self._white(u - 0.5))
-        return model, slope
+        grid, model, slope = self._table
+        return np.interp(u, grid, model), -np.interp(u, grid, slope)
 
     def peak_to_peak(self) -> float:
         values, _ = self.evaluate(np.zeros(1), np.linspace(-self.pitch_px / 2, self.pitch_px / 2, 513))
         return float(values.max() - values.min())
 
 
-def fit_square_template(data, shift_px, weights, pitch_px, *, steps=3, illumination_order=2):
+def fit_square_template(data, shift_px, weights, pitch_px, *, steps=3, illumination_order=2, maxiter=80):
     """Duty and edge softness of :func:`square_template` by least squares over frames."""
     from scipy import optimize
 
@@ -299,6 +312,6 @@ def fit_square_template(data, shift_px, weights, pitch_px, *, steps=3, illuminat
         return float(np.mean(fit.noise**2))
 
     best = min(((cost((d0, s0)), (d0, s0)) for d0 in (0.3, 0.5, 0.7) for s0 in (0.1, 0.6)))[1]
-    result = optimize.minimize(cost, best, method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-12, "maxiter": 80})
+    result = optimize.minimize(cost, best, method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-12, "maxiter": maxiter})
     duty = float(np.clip(result.x[0], 0.02, 0.98))
     return SquareTemplate(float(pitch_px), duty, float(abs(result.x[1]))), duty, float(abs(result.x[1]))

@@ -232,16 +232,18 @@ def test_bad_input(rng):
         track(frames, roi=(0, 999, 0, 4), **ok)
 
 
-def test_integer_pitch_sharp_stripes_no_peak_locking(rng):
+@pytest.mark.parametrize("preset,factor", [("fast", 3.0), ("accurate", 1.2)])
+def test_integer_pitch_sharp_stripes_no_peak_locking(preset, factor, rng):
     """Pitch exactly 8 px: a learned template is degenerate; the square-wave one is not."""
     n = 400
     shifts = np.linspace(0.0, 3.0, n)
     frames = _frames(shifts, rng, pitch=8.0, snr=20.0, dtype=np.float32)
-    with pytest.warns(RuntimeWarning, match="few phases of the period"):
-        shift, _ = displacements_px(frames, frame_interval_s=1e-5, preset="accurate", pitch_px=8.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        shift, _ = displacements_px(frames, frame_interval_s=1e-5, preset=preset, pitch_px=8.0)
     err = shift - shifts
     err -= err.mean()
-    assert np.std(err) < 2.0 * _bound(8.0, 20.0)
+    assert np.std(err) < factor * _bound(8.0, 20.0)
     _assert_no_phase_bias(err, shifts)
 
 
@@ -272,3 +274,10 @@ def test_shift_equivariance(offset, speed, pitch):
     )
     shift, err = displacements_px(frames, frame_interval_s=1e-5, preset="balanced")
     np.testing.assert_allclose(shift, shifts - shifts[0], atol=max(0.02, 8 * float(np.nanmax(err))))
+
+
+def test_integer_pitch_is_reported(rng):
+    frames = _frames(np.linspace(0.0, 3.0, 60), rng, pitch=8.0, snr=20.0, dtype=np.float32)
+    with pytest.warns(RuntimeWarning, match="few phases of the period"):
+        tr = track(frames, frame_interval_s=1e-5, cm_per_px=1.0, preset="balanced")
+    assert tr.quality["estimator"] == "square-template"

@@ -201,6 +201,17 @@ def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measure
         shift[index] = refined.shift_px
         err = np.full(n, np.nan)
         err[index] = refined.shift_err_px
+    if estimator != "phase" and settings["rod_map_passes"]:
+        level = profiles[index].mean(axis=1, keepdims=True)
+        data_n = profiles[index] / np.where(level != 0, level, 1.0)
+        for _ in range(settings["rod_map_passes"]):
+            template = _template.rod_map(data_n, refined, template)
+            refined = _template.refine(
+                data_n, refined.shift_px, weights, template, steps=settings["gn_steps"],
+                illumination_order=settings["illumination_order"], start=refined,
+            )
+        shift[index] = refined.shift_px
+        err[index] = refined.shift_err_px
     if estimator != "phase" and settings["refine_pitch"] and refined.stretch[1] > 0:
         # the frames' common stretch against the template = the pitch error
         stretch = refined.stretch[0] / refined.stretch[1]

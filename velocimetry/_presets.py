@@ -14,6 +14,7 @@ _COMMON = {
     "outlier_floor_px": 0.02,  # ... and beyond outlier_sigma * this (px), so curvature is no spike
     "low_snr": 3.0,  # warn below this per-pixel SNR (peak-to-peak / noise sigma)
     "taper_px": None,  # cosine taper (px) at the profile ends (template); None = none
+    "rod_map_passes": 0,  # ("template") passes learning this rod's own print irregularities
     "refine_pitch": True,  # correct the pitch from all frames' stretch
     "illumination_order": 2,  # Legendre degree of the fitted offset and gain along the rod
 }
@@ -52,6 +53,7 @@ PRESETS = MappingProxyType(
             {
                 **_COMMON,
                 "estimator": "template",
+                "rod_map_passes": 4,
                 "pitch_frames": 8192,
                 "flatten": False,
                 "harmonic_cutoff": 3.5,
@@ -78,7 +80,7 @@ sg_window, sg_order : samples and degree of the local polynomial for v, a.
 """
 
 _INT_MIN = {"pitch_frames": 1, "predictor_lag": 1, "passes": 1, "gn_steps": 1,
-            "template_frames": 1, "sg_window": 3, "sg_order": 1,
+            "template_frames": 1, "sg_window": 3, "sg_order": 1, "rod_map_passes": 0,
             "illumination_order": 0}
 _FLOAT_RANGE = {"rod_threshold": (0.0, 1.0), "blank_fraction": (0.0, 1.0),
                 "outlier_sigma": (0.0, float("inf")), "outlier_floor_px": (0.0, float("inf")), "low_snr": (0.0, float("inf")),

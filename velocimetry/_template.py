@@ -35,6 +35,11 @@ class Template:
     def harmonics(self) -> int:
         return self.coefficients.size - 1
 
+    def evaluate(self, shift_px: np.ndarray, x: np.ndarray):
+        """Template at x - d for each frame, and its derivative with respect to d."""
+        h = np.arange(self.harmonics + 1)
+        return _model(self, np.asarray(shift_px, dtype=float), np.exp(2j * np.pi * np.outer(h, x) / self.pitch_px))
+
     def peak_to_peak(self) -> float:
         """Peak-to-peak contrast of the template over one period."""
         u = np.linspace(0.0, self.pitch_px, 512, endpoint=False)
@@ -146,15 +151,9 @@ def refine(
     """
     n, length = data.shape
     x = centred_x(length)
-    if isinstance(template, SquareTemplate):
-        def evaluate(d):
-            return template.evaluate(d, x)
-    else:
-        h = np.arange(template.harmonics + 1)
-        basis = np.exp(2j * np.pi * np.outer(h, x) / template.pitch_px)
+    def evaluate(d):
+        return template.evaluate(d, x)
 
-        def evaluate(d):
-            return _model(template, d, basis)
     legendre = legendre_basis(length, illumination_order)
     q = illumination_order + 1
     npar = 2 * q + 1
@@ -315,3 +314,62 @@ def fit_square_template(data, shift_px, weights, pitch_px, *, steps=3, illuminat
     result = optimize.minimize(cost, best, method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-12, "maxiter": maxiter})
     duty = float(np.clip(result.x[0], 0.02, 0.98))
     return SquareTemplate(float(pitch_px), duty, float(abs(result.x[1]))), duty, float(abs(result.x[1]))
+
+
+@dataclass(frozen=True)
+class RodMapTemplate:
+    """A periodic template plus a map of the rod's own irregularities.
+
+    ``irregularity`` is sampled on ``grid`` (rod coordinate s = x - d, px):
+    the printing errors of this particular rod, learned from the aligned
+    residuals of all frames (the rod is rigid, so they move with it).
+    Measuring against the rod's real pattern removes the position error the
+    irregularities cause against an ideal periodic template.
+    """
+
+    base: object
+    grid: np.ndarray
+    irregularity: np.ndarray
+
+    @property
+    def pitch_px(self) -> float:
+        return self.base.pitch_px
+
+    @property
+    def harmonics(self) -> int:
+        return self.base.harmonics
+
+    def peak_to_peak(self) -> float:
+        return self.base.peak_to_peak()
+
+    def evaluate(self, shift_px: np.ndarray, x: np.ndarray):
+        model, slope = self.base.evaluate(shift_px, x)
+        u = x[None, :] - np.asarray(shift_px, dtype=float)[:, None]
+        gradient = np.gradient(self.irregularity, self.grid)
+        return model + np.interp(u, self.grid, self.irregularity), slope - np.interp(u, self.grid, gradient)
+
+
+def rod_map(data, refined: Refined, template, *, step_px: float = 0.25, shrink: float = 20.0):
+    """Add the mean aligned residual (in rod coordinates) to ``template``.
+
+    Bins with few samples are shrunk toward zero (``cnt / (cnt + shrink)``),
+    so a frame does not learn its own noise where the rod was seen rarely.
+    """
+    n, length = data.shape
+    x = centred_x(length)
+    legendre = legendre_basis(length, refined.offset.shape[1] - 1)
+    model, _ = template.evaluate(refined.shift_px, x)
+    gain_x = refined.gain @ legendre
+    resid = (data - refined.offset @ legendre - gain_x * model) / np.where(np.abs(gain_x) > 1e-9, gain_x, 1e-9)
+    s = x[None, :] - refined.shift_px[:, None]
+    low = float(np.floor(s.min())) - 1.0
+    index = np.floor((s - low) / step_px).astype(np.int64).ravel()
+    size = int(index.max()) + 2
+    sums = np.bincount(index, weights=resid.ravel(), minlength=size)
+    counts = np.bincount(index, minlength=size)
+    added = sums / (counts + shrink)
+    grid = low + (np.arange(size) + 0.5) * step_px
+    if isinstance(template, RodMapTemplate):
+        previous = np.interp(grid, template.grid, template.irregularity, left=0.0, right=0.0)
+        return RodMapTemplate(template.base, grid, previous + added)
+    return RodMapTemplate(template, grid, added)

@@ -281,3 +281,19 @@ def test_integer_pitch_is_reported(rng):
     with pytest.warns(RuntimeWarning, match="few phases of the period"):
         tr = track(frames, frame_interval_s=1e-5, cm_per_px=1.0, preset="balanced")
     assert tr.quality["estimator"] == "square-template"
+
+
+def test_rod_map_removes_print_irregularities(rng):
+    """accurate learns the rod's own printing errors; balanced is bounded by them."""
+    n = 500
+    shifts = 0.37 * np.arange(n)
+    frames = render_stripes(
+        shifts, rows=ROWS, cols=COLS, rod_cols=ROD, pitch_px=9.61, dark=80, bright=160,
+        noise_sigma=1.0, rng=rng, edge_jitter_px=0.15, edge_sigma_px=0.5, dtype=np.float32,
+    )
+    rms = {}
+    for preset in ("balanced", "accurate"):
+        shift, _ = displacements_px(frames, frame_interval_s=1e-5, preset=preset)
+        e = shift - shifts
+        rms[preset] = float(np.std(e - e.mean()))
+    assert rms["accurate"] < 0.4 * rms["balanced"]

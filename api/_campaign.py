@@ -219,7 +219,7 @@ def run_campaign(
     )
     report = run_reprocess(store, trial_ids, settings or {}, n_workers=n_workers, progress=progress)
     fitted = [o.trial_id for o in report.outcomes if o.status != "failed"]
-    analysis = analyse_store(store, trial_ids=fitted, n_workers=n_workers)
+    analysis = analyse_store(store, trial_ids=fitted, n_workers=n_workers, progress=progress)
     paths = {}
     if figures and analysis.trials:
         from ._figures import write_figures

@@ -265,34 +265,47 @@ def _trial_result_or_reason(data_dir: str, trial_id: str):
         return f"{type(error).__name__}: {error}"
 
 
-def _trial_results(store, trial_ids: list[str], n_workers: int):
+def _trial_results(store, trial_ids: list[str], n_workers: int, progress: bool = False):
     """(trial_id, result) for each trial, on ``n_workers`` processes when > 1."""
-    if n_workers <= 1 or len(trial_ids) < 2:
-        return [(tid, _trial_result_or_reason(str(store.data_dir), tid)) for tid in trial_ids]
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    from tqdm.auto import tqdm
 
-    with ProcessPoolExecutor(max_workers=n_workers,
-                             mp_context=multiprocessing.get_context("spawn")) as pool:
-        results = pool.map(_trial_result_or_reason, [str(store.data_dir)] * len(trial_ids),
-                           trial_ids)
-        return list(zip(trial_ids, results))
+    data_dir = str(store.data_dir)
+    with tqdm(total=len(trial_ids), desc="analyse", unit="trial", disable=not progress) as bar:
+        if n_workers <= 1 or len(trial_ids) < 2:
+            results = []
+            for tid in trial_ids:
+                results.append((tid, _trial_result_or_reason(data_dir, tid)))
+                bar.update(1)
+            return results
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=n_workers,
+                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+            results = []
+            for tid, result in zip(trial_ids, pool.map(
+                    _trial_result_or_reason, [data_dir] * len(trial_ids), trial_ids)):
+                results.append((tid, result))
+                bar.update(1)
+            return results
 
 
-def analyse_store(store, *, trial_ids=None, model: str = "auto", n_workers: int = 1) -> CampaignAnalysis:
+def analyse_store(store, *, trial_ids=None, model: str = "auto", n_workers: int = 1,
+                  progress: bool = False) -> CampaignAnalysis:
     """Read every fitted trial of ``store`` and build the campaign analysis.
 
     Trials whose stored track cannot be segmented again, and groups whose
     joint fit has no answer, are left out and listed in ``skipped`` (with the
     reason) instead of failing the whole analysis. ``n_workers`` > 1 reads
-    and segments the trials on that many local processes.
+    and segments the trials on that many local processes; ``progress`` shows
+    a tqdm bar.
     """
     if trial_ids is None:
         from ._reprocess import select_trials
 
         trial_ids = select_trials(store)
     trials, skipped = [], []
-    for trial_id, result in _trial_results(store, list(trial_ids), n_workers):
+    for trial_id, result in _trial_results(store, list(trial_ids), n_workers, progress):
         if isinstance(result, str):  # no segment to show (InvalidInput, ImpactNotFound)
             skipped.append((trial_id, result))
         elif result is not None:

@@ -96,3 +96,16 @@ def test_bad_input_is_a_clear_error(capsys, argv, message):
     err = capsys.readouterr().err
     assert err.startswith("impactlab predict: error:")
     assert message in err
+
+
+def test_report_formatting_known_answers():
+    from api._campaign_report import format_number, format_table, format_with_error
+
+    assert format_number(None) == "-"
+    assert format_number(float("inf")) == "inf"
+    assert format_number(float("nan")) == "nan"
+    assert format_number(1234.5678) == "1235"
+    assert format_with_error(8.0931, 0.00321) == "8.093 ± 0.0032"
+    assert format_with_error(8.0931, float("inf")) == "8.093"
+    assert format_table([{"a": 1, "bb": "x"}], ["a", "bb"]).splitlines() == [
+        "a  bb", "-  --", "1  x"]

@@ -12,6 +12,9 @@ import time
 from pathlib import Path
 
 import pytest
+from hypothesis import given
+from hypothesis import settings as hypothesis_settings
+from hypothesis import strategies as st
 
 from api import _cli, _pipeline, software_version
 from api._reprocess import (
@@ -286,3 +289,13 @@ def test_settings_hash_is_order_free_and_model_aware():
 def test_run_reprocess_checks_workers(tmp_path):
     with pytest.raises(ValueError, match="`n_workers` must be an integer >= 1, got 0"):
         run_reprocess(TrialStore(tmp_path), [], None, n_workers=0)
+
+
+@hypothesis_settings(max_examples=30)
+@given(st.dictionaries(st.text(min_size=1, max_size=8),
+                       st.one_of(st.integers(), st.booleans(), st.text(max_size=5)),
+                       max_size=6))
+def test_settings_hash_ignores_key_order(settings_dict):
+    reordered = dict(reversed(list(settings_dict.items())))
+    assert settings_hash(settings_dict) == settings_hash(reordered)
+    assert settings_hash(settings_dict, "auto") == settings_hash(reordered, "auto")

@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-HELP = "run the velocimetry and fitting benchmarks and print their speed/accuracy tables"
+HELP = "Run the velocimetry and fitting benchmarks and print their speed/accuracy tables."
 
 BENCHMARKS = ("bench_velocimetry.py", "bench_fitting.py")
 

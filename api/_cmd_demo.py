@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ._campaign_cli import add_json, fail
 
-HELP = "run a small synthetic campaign end to end and print fitted k, d1 and scaling exponents"
+HELP = "Run a small synthetic campaign end to end and print fitted k, d1 and scaling exponents."
 
 DEFAULT_DATA_DIR = Path("impactlab-data") / "demo"
 

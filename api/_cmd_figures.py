@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ._campaign_cli import add_data_dir, add_json, data_dir, fail
 
-HELP = "write PNG figures reproducing the paper's Figs. 1-5 from a trial store"
+HELP = "Write PNG figures reproducing the paper's Figs. 1-5 from a trial store."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from ._campaign_cli import add_json, add_targets, data_dir, fail, track_settings
 
-HELP = "fit k and d1 of the force law to recordings (files) or stored trials"
+HELP = "Fit k and d1 of the force law to recordings (files) or stored trials."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -13,7 +13,7 @@ import numpy as np
 
 from ._campaign_cli import fail
 
-HELP = "predict penetration depth, v(depth) and trajectory from k, d1 or from materials"
+HELP = "Predict penetration depth, v(depth) and trajectory from k, d1 or from materials."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

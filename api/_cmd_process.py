@@ -14,7 +14,7 @@ import numpy as np
 
 from ._campaign_cli import add_json, add_targets, data_dir, fail, track_settings
 
-HELP = "track the striped rod in recordings (files) or stored trials (adds a track version)"
+HELP = "Track the striped rod in recordings (files) or stored trials (adds a track version)."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

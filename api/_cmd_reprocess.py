@@ -12,7 +12,7 @@ import argparse
 
 from ._campaign_cli import add_data_dir, add_json, add_track_settings, data_dir, fail, track_settings
 
-HELP = "re-run velocimetry and fits over stored trials with new settings (resumable)"
+HELP = "Re-run velocimetry and fits over stored trials with new settings (resumable)."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

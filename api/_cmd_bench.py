@@ -20,8 +20,11 @@ BENCHMARKS = ("bench_velocimetry.py", "bench_fitting.py")
 
 
 def default_benchmarks_dir() -> Path:
-    """``benchmarks/`` next to the ``api`` package (a source checkout)."""
-    return Path(__file__).resolve().parents[1] / "benchmarks"
+    """``benchmarks/`` next to the ``api`` package (a source checkout), else in the
+    current directory (an installed copy run from the checkout's root)."""
+    beside = Path(__file__).resolve().parents[1] / "benchmarks"
+    here = Path.cwd() / "benchmarks"
+    return beside if beside.is_dir() or not here.is_dir() else here
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from api import _cli
 from api._cmd_bench import BENCHMARKS, default_benchmarks_dir
 
@@ -53,9 +55,22 @@ def test_missing_scripts_are_reported(tmp_path, capsys):
     assert "bench_velocimetry.py not found" in err
 
 
-def test_default_directory_is_the_checkout():
-    assert default_benchmarks_dir().name == "benchmarks"
-    assert (default_benchmarks_dir().parent / "api" / "_cli.py").is_file()
+def test_default_directory_is_the_checkout(monkeypatch):
+    checkout = Path(__file__).resolve().parents[2]
+    monkeypatch.chdir(checkout)  # editable install: beside api/; installed: ./benchmarks
+    assert default_benchmarks_dir() == checkout / "benchmarks"
+
+
+def test_installed_copy_uses_the_current_directory(tmp_path, monkeypatch):
+    from api import _cmd_bench
+
+    site = tmp_path / "site-packages" / "api"
+    site.mkdir(parents=True)
+    monkeypatch.setattr(_cmd_bench, "__file__", str(site / "_cmd_bench.py"))
+    monkeypatch.chdir(tmp_path)
+    assert default_benchmarks_dir() == site.parent / "benchmarks"  # nothing anywhere
+    (tmp_path / "benchmarks").mkdir()
+    assert default_benchmarks_dir() == tmp_path / "benchmarks"
 
 
 def test_scripts_without_quick_get_smaller_sizes(tmp_path, capsys):

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _phase, _template
+from . import _phase, _rodmap, _square, _template
 from ._errors import NoStripes
 from ._pitch import stripe_pitch_px
 from ._profiles import column_profiles, find_rod, flatten
@@ -130,7 +130,7 @@ def _fit_square(profiles, index, shift, weights, pitch, settings):
     level = profiles[index].mean(axis=1, keepdims=True)
     data = profiles[index] / np.where(level != 0, level, 1.0)
     sub = _evenly(np.arange(index.size), min(settings["template_frames"], 32))
-    template, _, _ = _template.fit_square_template(
+    template, _, _ = _square.fit_square_template(
         data[sub], shift[index][sub], weights, pitch, illumination_order=order,
         maxiter=settings.get("square_maxiter", 80),
     )
@@ -205,7 +205,7 @@ def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measure
         level = profiles[index].mean(axis=1, keepdims=True)
         data_n = profiles[index] / np.where(level != 0, level, 1.0)
         for _ in range(settings["rod_map_passes"]):
-            template = _template.rod_map(data_n, refined, template)
+            template = _rodmap.rod_map(data_n, refined, template)
             refined = _template.refine(
                 data_n, refined.shift_px, weights, template, steps=settings["gn_steps"],
                 illumination_order=settings["illumination_order"], start=refined,

@@ -77,6 +77,17 @@ harmonic_cutoff : template harmonics up to this many cycles/px (h / pitch).
 passes, gn_steps : template passes (coarse to fine) and Gauss-Newton steps.
 template_frames : frames used to build the template.
 sg_window, sg_order : samples and degree of the local polynomial for v, a.
+rod_map_passes : ("template") passes that learn this rod's own printing
+    irregularities from the aligned residuals (accurate: 4).
+refine_pitch : correct the pitch from all frames (template: their common
+    stretch; phase: the two half-windows' phase offset), so that a pitch
+    error does not scale the displacement.
+pitch_px : a fixed pitch in px instead of the estimate (still refined).
+outlier_sigma, outlier_floor_px : isolated spikes beyond
+    outlier_sigma * max(error, outlier_floor_px) are marked invalid.
+blank_fraction : frames whose stripe amplitude is below this fraction of the
+    median are blank/saturated (invalid, with a warning).
+low_snr : warn (and set quality["low_snr"]) below this per-pixel SNR.
 """
 
 _INT_MIN = {"pitch_frames": 1, "predictor_lag": 1, "passes": 1, "gn_steps": 1,

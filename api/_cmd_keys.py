@@ -10,14 +10,18 @@ HELP = "Create, list or revoke API keys (the key is printed once, stored hashed)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data-dir", type=Path, default=None,
-                        help="Trial store directory (default IMPACTLAB_DATA_DIR or ./impactlab-data).")
+    data_dir_help = "Trial store directory (default IMPACTLAB_DATA_DIR or ./impactlab-data)."
+    parser.add_argument("--data-dir", type=Path, default=None, help=data_dir_help)
+    # accepted after the action too (``keys create --data-dir D``); SUPPRESS
+    # keeps an earlier ``keys --data-dir D create`` from being overwritten
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--data-dir", type=Path, default=argparse.SUPPRESS, help=data_dir_help)
     actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
-    create = actions.add_parser("create", help="Make a new key and print it once.")
+    create = actions.add_parser("create", parents=[common], help="Make a new key and print it once.")
     create.add_argument("--scope", choices=["read", "write"], required=True)
     create.add_argument("--label", default=None, help="A note saying whose key it is.")
-    actions.add_parser("list", help="List key ids and scopes (never the keys).")
-    revoke = actions.add_parser("revoke", help="Delete a key by its id.")
+    actions.add_parser("list", parents=[common], help="List key ids and scopes (never the keys).")
+    revoke = actions.add_parser("revoke", parents=[common], help="Delete a key by its id.")
     revoke.add_argument("key_id")
 
 

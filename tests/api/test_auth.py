@@ -113,3 +113,17 @@ def test_settings_from_env(tmp_path):
         tmp_path, True, 1000)
     with pytest.raises(ValueError, match="max_upload_bytes"):
         Settings.from_env({"IMPACTLAB_MAX_UPLOAD_BYTES": "-1"})
+
+
+def test_keys_data_dir_after_the_action(store_path, tmp_path, capsys):
+    assert main(["keys", "create", "--scope", "write", "--data-dir", str(store_path)]) == 0
+    token = capsys.readouterr().out.strip()
+    from api import TrialStore
+
+    assert authenticate(TrialStore(store_path), token).scope == "write"
+    # a --data-dir before the action is kept, not reset by the action's default
+    assert main(["keys", "--data-dir", str(store_path), "list"]) == 0
+    assert token not in (listed := capsys.readouterr().out) and "write" in listed
+    other = tmp_path / "other-store"
+    assert main(["keys", "list", "--data-dir", str(other)]) == 0
+    assert capsys.readouterr().out == ""

@@ -13,7 +13,9 @@ is degenerate, a printed-square-wave template (duty, soft edges) is fitted
 instead. Every frame is measured against the same fixed reference, so errors
 do not accumulate; the pitch is refined from all frames' common stretch.
 The one-pitch ambiguity is resolved by a constant-velocity predictor on the
-timestamps. SNR (``Track.quality["snr"]``) is the peak-to-peak stripe
+timestamps, started in the rod's declared one-way ``direction`` (default
+"down", falling: temporal aliasing above half a pitch per frame cannot be
+resolved by smoothness alone; see PRESETS). SNR (``Track.quality["snr"]``) is the peak-to-peak stripe
 contrast over the per-pixel noise sigma of a single frame.
 """
 

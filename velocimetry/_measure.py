@@ -100,6 +100,44 @@ def _spikes(shift_px, t_s, err_px, threshold, floor_px) -> np.ndarray:
     return flag
 
 
+_ALIAS_RISK_PITCH = 0.3  # "any": initial shift per frame (pitch) that warns of aliasing
+
+
+def _motion_checks(shift_px, err_px, t_s, valid, pitch, settings) -> dict:
+    """Per-frame speed in pitches and the steps against the declared direction.
+
+    Returns JSON-safe quality entries: initial_step_pitch (mean shift per
+    frame interval over the first ``predictor_lag`` steps), max_step_pitch,
+    aliasing_risk ("any" only: the initial shift exceeds _ALIAS_RISK_PITCH,
+    so the same frames fit a motion of shift - pitch per frame as well) and
+    direction_violations (+ indices: the later frame of each step that goes
+    against "down"/"up" by more than outlier_sigma x its error, at least
+    outlier_floor_px).
+    """
+    index = np.flatnonzero(valid)
+    out = {"initial_step_pitch": 0.0, "max_step_pitch": 0.0, "aliasing_risk": False,
+           "direction_violations": 0, "direction_violation_indices": []}
+    if index.size < 2:
+        return out
+    step = np.diff(shift_px[index])
+    dt = np.diff(t_s[index])
+    per_frame = step * (np.median(dt) / dt) / pitch
+    lag = settings["predictor_lag"]
+    out["initial_step_pitch"] = float(np.mean(per_frame[:lag]))
+    out["max_step_pitch"] = float(np.max(np.abs(per_frame)))
+    direction = settings["direction"]
+    if direction == "any":
+        out["aliasing_risk"] = bool(abs(out["initial_step_pitch"]) > _ALIAS_RISK_PITCH)
+        return out
+    sign = 1.0 if direction == "down" else -1.0
+    limit = np.maximum(settings["outlier_sigma"] * np.hypot(err_px[index][1:], err_px[index][:-1]),
+                       settings["outlier_floor_px"])
+    against = index[1:][sign * step < -limit]
+    out["direction_violations"] = int(against.size)
+    out["direction_violation_indices"] = [int(i) for i in against[:100]]
+    return out
+
+
 def _fit_templates(profiles, index, shift, weights, pitch, harmonics, settings):
     """Template passes, coarse to fine, on the frames ``index``."""
     order = settings["illumination_order"]
@@ -176,7 +214,10 @@ def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measure
         notes.append(f"{int(blank.sum())} blank, saturated or stripe-less frame(s) marked invalid")
 
     wrapped = _phase.wrapped_shift_px(phasors, pitch)
-    shift = _phase.unwrap_by_prediction(wrapped, t_s, valid, pitch, lag=settings["predictor_lag"])
+    shift = _phase.unwrap_by_prediction(
+        wrapped, t_s, valid, pitch, lag=settings["predictor_lag"],
+        direction=settings["direction"], margin=settings["direction_margin"],
+    )
 
     harmonics = min(int(np.floor(settings["harmonic_cutoff"] * pitch)), resolvable_harmonics(length, pitch))
     harmonics = max(1, harmonics)
@@ -262,6 +303,18 @@ def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measure
     reference = int(np.flatnonzero(valid)[0])
     shift = shift - shift[reference]
 
+    motion = _motion_checks(shift, err, t_s, valid, pitch, settings)
+    if motion["aliasing_risk"]:
+        notes.append(
+            f"aliasing risk: the rod starts at {motion['initial_step_pitch']:+.2f} pitch per frame with "
+            "direction='any'; a motion one pitch per frame faster in the other direction fits the "
+            "frames equally well; declare direction='down' or 'up'"
+        )
+    if motion["direction_violations"]:
+        notes.append(
+            f"{motion['direction_violations']} step(s) against direction={settings['direction']!r} "
+            f"beyond the noise (frames {motion['direction_violation_indices'][:10]})"
+        )
     snr = float(np.median(snr_frames)) if np.size(snr_frames) else float("nan")
     low_snr = not snr >= settings["low_snr"]
     if low_snr:
@@ -284,6 +337,8 @@ def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measure
         "invalid_indices": [int(i) for i in np.flatnonzero(~valid)[:100]],
         "reference_index": reference,
         "estimator": estimator,
+        "direction": settings["direction"],
+        **motion,
         "warnings": notes,
     }
     return Measurement(shift, err, valid, pitch, tuple(int(v) for v in roi), harmonics, reference, quality)

@@ -54,16 +54,56 @@ def wrapped_shift_px(phasors: np.ndarray, pitch_px: float) -> np.ndarray:
     return -np.angle(phasors) * (pitch_px / (2.0 * np.pi))
 
 
+def initial_step_px(
+    wrapped_px: list, t_s: list, pitch_px: float, *, direction: str, margin: float, steps: int
+) -> float | None:
+    """The first step's shift from the declared direction (None for "any").
+
+    A shift per frame is known only modulo one pitch from the stripes
+    (temporal aliasing: ``s`` and ``s - p`` are equally smooth motions), so
+    the first step is chosen in the declared direction: the circular mean of
+    the wrapped steps between up to ``steps`` first frames at the first
+    frame interval, taken in ``[-margin p, (1 - margin) p)`` for "down"
+    (toward larger rows) and ``(-(1 - margin) p, margin p]`` for "up". The
+    small opposite margin keeps a rod at rest with noise at ~0.
+    """
+    if direction == "any" or len(wrapped_px) < 2:
+        return None
+    p = float(pitch_px)
+    dt0 = t_s[1] - t_s[0]
+    angles = []
+    for k in range(1, min(len(wrapped_px), steps + 1)):
+        if abs((t_s[k] - t_s[k - 1]) - dt0) > 0.01 * dt0:
+            break
+        angles.append(2.0 * np.pi * (wrapped_px[k] - wrapped_px[k - 1]) / p)
+    step = float(np.angle(np.mean(np.exp(1j * np.asarray(angles))))) * p / (2.0 * np.pi)
+    if direction == "down":
+        low = -margin * p
+        return low + float(np.mod(step - low, p))
+    high = margin * p
+    return high - float(np.mod(high - step, p))
+
+
 def unwrap_by_prediction(
-    wrapped_px: np.ndarray, t_s: np.ndarray, valid: np.ndarray, pitch_px: float, *, lag: int = 4
+    wrapped_px: np.ndarray,
+    t_s: np.ndarray,
+    valid: np.ndarray,
+    pitch_px: float,
+    *,
+    lag: int = 4,
+    direction: str = "any",
+    margin: float = 0.1,
 ) -> np.ndarray:
     """Resolve the one-pitch ambiguity frame by frame with a motion predictor.
 
     Each valid frame's shift is taken as the wrapped value plus the multiple of
     the pitch nearest a constant-velocity extrapolation of the previous valid
     frames (velocity over up to ``lag`` frames, in time, so dropped frames and
-    invalid frames are bridged). The first valid frame is kept as it is and
-    the motion is assumed to start slowly (under half a pitch per frame).
+    invalid frames are bridged). The first valid frame is kept as it is. The
+    first step has no motion to extrapolate: with ``direction`` "down" or
+    "up" it is chosen in that direction (:func:`initial_step_px`, shifts up
+    to ``(1 - margin)`` pitch per frame); with "any" the motion is assumed to
+    start slowly (the nearest multiple, under half a pitch per frame).
 
     Returns the unwrapped shifts (NaN where ``valid`` is False).
     """
@@ -76,9 +116,10 @@ def unwrap_by_prediction(
     d = [0.0] * len(w)
     p = float(pitch_px)
     d[0] = w[0]
+    first = initial_step_px(w, t, p, direction=direction, margin=margin, steps=lag)
     for k in range(1, len(w)):
         if k == 1:
-            pred = d[0]
+            pred = d[0] + (first or 0.0)
         else:
             j = max(0, k - 1 - lag)
             v = (d[k - 1] - d[j]) / (t[k - 1] - t[j])

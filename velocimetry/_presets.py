@@ -9,6 +9,8 @@ _COMMON = {
     "pitch_px": None,  # fixed stripe pitch in px; None = estimate
     "rod_threshold": 0.5,  # find_rod threshold
     "predictor_lag": 4,  # frames over which the unwrapping predictor takes velocity
+    "direction": "down",  # the rod's one-way motion: "down" (larger rows, falling), "up" or "any"
+    "direction_margin": 0.1,  # pitch fraction of a first step allowed against `direction` (noise)
     "blank_fraction": 0.25,  # frames with stripe amplitude below this x median are invalid
     "outlier_sigma": 6.0,  # isolated spikes beyond this many sigma are invalid
     "outlier_floor_px": 0.02,  # ... and beyond outlier_sigma * this (px), so curvature is no spike
@@ -88,6 +90,23 @@ outlier_sigma, outlier_floor_px : isolated spikes beyond
 blank_fraction : frames whose stripe amplitude is below this fraction of the
     median are blank/saturated (invalid, with a warning).
 low_snr : warn (and set quality["low_snr"]) below this per-pixel SNR.
+direction : the rod's one-way motion, which resolves temporal aliasing.
+    The stripes give each frame's shift only modulo one pitch p, and a
+    motion of s per frame looks exactly like the equally smooth motion
+    s - p per frame (same acceleration), so smoothness alone cannot choose.
+    "down" (default: the falling rod of design.md, toward larger rows, z
+    decreasing) takes the first step(s) in [-direction_margin p,
+    (1 - direction_margin) p), so shifts up to 0.9 pitch per frame are
+    tracked; "up" is the mirror image (toward smaller rows, z increasing);
+    "any" assumes the motion starts below half a pitch per frame (the
+    nearest multiple) and warns, with quality["aliasing_risk"], when the
+    tracked shift exceeds 0.3 pitch per frame (its alias is then within a
+    factor 2.3 in speed). With "down"/"up", later steps against the
+    direction beyond the noise (outlier_sigma x their error, at least
+    outlier_floor_px) are flagged in quality["direction_violations"] with a
+    warning (frames kept valid).
+direction_margin : the fraction of a pitch a first step may go against
+    `direction` (a rod at rest with noise stays at ~0), in [0, 0.5).
 """
 
 _INT_MIN = {"pitch_frames": 1, "predictor_lag": 1, "passes": 1, "gn_steps": 1,
@@ -117,6 +136,12 @@ def resolve_settings(preset: str, overrides: dict) -> dict:
         if isinstance(value, bool) or not isinstance(value, numbers.Real) or not low < value < high:
             raise ValueError(f"`{name}` must be a number in ({low}, {high}), got {value!r}")
         settings[name] = float(value)
+    if settings["direction"] not in ("down", "up", "any"):
+        raise ValueError(f"`direction` must be 'down', 'up' or 'any', got {settings['direction']!r}")
+    margin = settings["direction_margin"]
+    if isinstance(margin, bool) or not isinstance(margin, numbers.Real) or not 0.0 <= margin < 0.5:
+        raise ValueError(f"`direction_margin` must be a number in [0, 0.5), got {margin!r}")
+    settings["direction_margin"] = float(margin)
     if settings["estimator"] not in ("phase", "template"):
         raise ValueError(f"`estimator` must be 'phase' or 'template', got {settings['estimator']!r}")
     for name in ("flatten", "refine_pitch"):

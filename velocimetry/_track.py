@@ -33,7 +33,9 @@ class Track:
         Frames that were measured (not blank, saturated or outliers).
     quality : dict
         JSON-safe: snr (see snr_definition), position_noise_px, pitch_px,
-        blank_frames, saturated_frames, outliers, dropped_frames, warnings...
+        blank_frames, saturated_frames, outliers, dropped_frames, direction,
+        initial_step_pitch, max_step_pitch (shift per frame in pitches),
+        aliasing_risk, direction_violations (+ _indices), warnings...
     settings : dict
         JSON-safe: every setting used, with preset, roi, pitch_px, cm_per_px.
     cm_per_px : float
@@ -163,7 +165,8 @@ def track(
     pitch is estimated; every frame's shift is measured against a fixed
     reference (the fundamental's phase for "fast", a maximum-likelihood
     stripe template for "balanced"/"accurate"), with the one-pitch ambiguity
-    resolved by a constant-velocity predictor on the timestamps. v and a come
+    resolved by a constant-velocity predictor on the timestamps, started in
+    the declared ``direction`` (setting; default "down"). v and a come
     from local polynomials (Savitzky-Golay on the true times), with errors
     propagated through the filter weights.
 
@@ -186,6 +189,11 @@ def track(
         Region of the rod; found automatically (:func:`find_rod`) if omitted.
     **overrides
         Any field of the preset (e.g. ``sg_window=41``, ``pitch_px=8.0``).
+        ``direction`` ("down" default: the falling rod moves toward larger
+        rows; "up"; "any") is the rod's one-way motion: a shift of s per
+        frame and s - pitch per frame give identical frames and equally
+        smooth tracks, so it decides the first step (up to 0.9 pitch per
+        frame, ``direction_margin``) and later steps against it are flagged.
 
     Returns
     -------
@@ -204,7 +212,9 @@ def track(
     Warns
     -----
     RuntimeWarning
-        Blank/saturated frames, outliers, very low SNR (also in ``quality``).
+        Blank/saturated frames, outliers, very low SNR, steps against the
+        declared direction, aliasing risk with direction "any" (also in
+        ``quality``).
 
     Notes
     -----

@@ -56,3 +56,31 @@ def test_synthetic_dropped_frames():
     assert tr.quality["dropped_frames"] == rec.meta["dropped_frames"] > 0
     err_px = (tr.z_cm - (z_true - z_true[0])) / rec.meta["cm_per_px"]
     assert np.abs(err_px).max() < 0.08
+
+
+@pytest.mark.parametrize("preset", ["fast", "balanced"])
+def test_synthetic_drop_at_5_khz(preset):
+    """0.6 pitch per frame in free fall (the integration defect): the default direction tracks it."""
+    if not hasattr(acquisition, "synthetic_recording"):
+        pytest.skip("acquisition.synthetic_recording not available")
+    rec = acquisition.synthetic_recording(
+        "steel_ball_2p54cm", "glass_beads", free_fall_cm=5.0, frame_rate_hz=5000.0, rows=256, cols=24, seed=3
+    )
+    truth = rec.meta["truth"]
+    z_true = np.asarray(truth["z_cm"])
+    v_true = np.asarray(truth["v_cm_s"])
+    cm_per_px = rec.meta["cm_per_px"]
+    pitch_px = rec.meta["stripe_pitch_cm"] / cm_per_px
+    assert -np.diff(z_true[:2])[0] / cm_per_px > 0.55 * pitch_px  # aliased without a direction
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tr = track(
+            rec.frames, timestamps_s=rec.timestamps_s, stripe_pitch_cm=rec.meta["stripe_pitch_cm"], preset=preset,
+        )
+    assert tr.settings["direction"] == "down" and tr.valid.all()
+    err_px = tr.z_cm / tr.cm_per_px - (z_true - z_true[0]) / cm_per_px
+    assert np.abs(err_px).max() < 0.15  # motion blur over 0.3 pitch and print irregularities
+    contact = int(truth["contact_index"])
+    sl = slice(10, contact - 10)
+    assert np.abs(tr.v_cm_s[sl] - v_true[sl]).max() < 0.005 * np.abs(v_true[sl]).max()
+    assert tr.quality["direction_violations"] == 0

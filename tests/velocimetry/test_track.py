@@ -265,14 +265,15 @@ def test_pitch_error_is_corrected_from_the_frames(preset, rng):
     pitch=st.floats(5.0, 20.0),
 )
 def test_shift_equivariance(offset, speed, pitch):
-    """Any start position, speed (either sign) and pitch: the motion comes back."""
+    """Any start position, speed (either sign, declared) and pitch: the motion comes back."""
     rng = np.random.default_rng(7)
     shifts = offset + speed * np.arange(24)
     frames = render_stripes(
         shifts, rows=160, cols=8, rod_cols=(2, 6), pitch_px=pitch, dark=80, bright=160,
         edge_sigma_px=0.5, noise_sigma=2.0, rng=rng, dtype=np.float32,
     )
-    shift, err = displacements_px(frames, frame_interval_s=1e-5, preset="balanced")
+    direction = "down" if speed >= 0 else "up"
+    shift, err = displacements_px(frames, frame_interval_s=1e-5, preset="balanced", direction=direction)
     np.testing.assert_allclose(shift, shifts - shifts[0], atol=max(0.02, 8 * float(np.nanmax(err))))
 
 

@@ -16,6 +16,9 @@ area-integrated stripes) it measures, per method:
   100's). velocimetry measures every frame against a fixed reference; the
   baselines sum pairwise displacements.
 
+A second table shows temporal aliasing: a fall at 0.3-0.95 pitch per frame
+tracked with direction "any" and "down" (max position error, px).
+
 OpenPIV is the optional ``bench`` extra: imported lazily, its rows are
 skipped with a note when it is absent. Prints a table and writes
 ``speed_accuracy.png`` into ``--out`` (default bench-output/).
@@ -127,6 +130,33 @@ def timed(fn, frames):
     return result, time.perf_counter() - start, time.process_time() - cpu
 
 
+ALIAS_SPEEDS = (0.3, 0.45, 0.55, 0.66, 0.75, 0.85, 0.9, 0.95)  # pitch per frame
+
+
+def aliasing_table(rng, n_frames, snr=20.0):
+    """Max position error (px) of a fast accelerating fall per ``direction`` setting.
+
+    Above half a pitch per frame the frames are identical to those of the
+    alias s - pitch per frame; only the declared direction resolves it.
+    """
+    sigma = (BRIGHT - DARK) / snr
+    i = np.arange(n_frames)
+    print(f"\naliasing: fall at s pitch/frame (+0.02 pitch/frame over the run), SNR {snr:g}, fast preset; "
+          f"max |error| px over {n_frames} frames (a failure grows by a pitch per frame)")
+    print(f"{'s':>5} {'any':>10} {'down':>10}")
+    for speed in ALIAS_SPEEDS:
+        shifts = 0.3 + PITCH * (speed * i + 0.01 * i**2 / n_frames)
+        frames = render(shifts, sigma, rng)
+        errors = []
+        for direction in ("any", "down"):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                shift = displacements_px(frames, frame_interval_s=2e-4, preset="fast", direction=direction)[0]
+            errors.append(float(np.nanmax(np.abs(shift - (shifts - shifts[0])))))
+        print(f"{speed:5.2f} {errors[0]:10.3f} {errors[1]:10.3f}")
+    print("direction='down' (default) starts in [-0.1, 0.9) pitch/frame (direction_margin 0.1); 'any' in [-0.5, 0.5).")
+
+
 def main(argv=None) -> int:
     global PITCH
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -136,6 +166,7 @@ def main(argv=None) -> int:
     parser.add_argument("--openpiv-pairs", type=int, default=300, help="pairs for OpenPIV (slow)")
     parser.add_argument("--seed", type=int, default=20261213)
     parser.add_argument("--pitch", type=float, default=PITCH, help="stripe pitch in px (8.0: integer case)")
+    parser.add_argument("--aliasing-frames", type=int, default=200, help="frames per aliasing run (0: skip)")
     args = parser.parse_args(argv)
     PITCH = args.pitch
     rng = np.random.default_rng(args.seed)
@@ -194,6 +225,8 @@ def main(argv=None) -> int:
         print(f"{snr:4d} {name:24s} {bias:+9.5f} {rms:9.5f} {ratio:9.2f} {rate:10.0f} {cpu_rate:10.0f} {drift_txt:>10}")
     print("frames/s: wall clock; per CPU s: frames per second of this process's CPU time "
           "(the 2 cores are shared). drift: mean error of the last 100 frames minus the first 100.")
+    if args.aliasing_frames:
+        aliasing_table(rng, args.aliasing_frames)
 
     import matplotlib
 

@@ -39,6 +39,8 @@ from ._series import decay_gap_over_sq, expm1_over, one_minus_exp_over, phi_over
 __all__ = ["final_depth", "speed_at_depth", "force_law_params"]
 
 _MAX_NEWTON = 60
+_D1_MIN = 1.0 / np.finfo(float).max  # below it 1/d1 overflows
+_SPRING_NEGLIGIBLE = 1e-17  # k d / (m |G|) below which the spring is dropped
 
 
 def force_law_params(v0, m, k, d1, g, f0):
@@ -50,7 +52,21 @@ def force_law_params(v0, m, k, d1, g, f0):
     g = check_finite(g, "g")
     f0 = check_finite(f0, "f0")
     v0, m, k, d1, g, f0 = np.broadcast_arrays(v0, m, k, d1, g, f0)
-    return v0, k / m, 1.0 / d1, _effective_gravity(m, g, f0)
+    if (d1 < _D1_MIN).any():
+        raise ValueError(f"`d1` must be >= {_D1_MIN:.4g} (1/d1 finite), got {d1[d1 < _D1_MIN].flat[0]}")
+    with np.errstate(over="ignore"):  # overflow is rejected just below
+        kappa = k / m
+        f0_over_m = f0 / m
+    for ratio, name in ((kappa, "k"), (f0_over_m, "f0")):
+        bad = ~np.isfinite(ratio)
+        if bad.any():
+            raise ValueError(f"`{name}` / `m` must be finite, got {name}={({'k': k, 'f0': f0}[name])[bad].flat[0]}, "
+                             f"m={m[bad].flat[0]}")
+    grav = _effective_gravity(m, g, f0)
+    bad = ~np.isfinite(grav)
+    if bad.any():
+        raise ValueError(f"`g` - `f0`/`m` must be finite, got g={g[bad].flat[0]}, f0/m={f0_over_m[bad].flat[0]}")
+    return v0, kappa, 1.0 / d1, grav
 
 
 def _split(a: np.ndarray):
@@ -131,7 +147,8 @@ def _solve_damped(log_a: np.ndarray, b: np.ndarray) -> np.ndarray:
         residual = xx + (1.0 + bb) * np.expm1(-xx) - a_exp
         slope = 1.0 - (1.0 + bb) * np.exp(-xx) + a_exp
         step = residual / slope
-        x[active] = xx - step
+        # the root has a e^-x <= x, so x >= ln a - 709 keeps a e^-x finite
+        x[active] = np.maximum(xx - step, log_a[active] - 709.0)
         active = active[~(np.abs(step) <= 4e-16 * np.abs(x[active]))]
     return x
 
@@ -142,40 +159,68 @@ def _depth_core(v0: np.ndarray, kappa: np.ndarray, c: np.ndarray, grav: np.ndarr
     at_rest = (v0 == 0) & (grav <= 0)
     depth[at_rest] = 0.0
 
-    no_spring = (kappa == 0) & ~at_rest
-    if no_spring.any():
-        vv, cc, gg = v0[no_spring], c[no_spring], grav[no_spring]
-        out = np.full_like(vv, np.inf)
-        brakes = gg < 0
-        z = cc[brakes] * vv[brakes] ** 2 / -gg[brakes]
-        log_ratio = np.ones_like(z)
-        nz = z != 0
-        log_ratio[nz] = np.log1p(z[nz]) / z[nz]
-        out[brakes] = vv[brakes] ** 2 / (-2.0 * gg[brakes]) * log_ratio
-        depth[no_spring] = out
+    braking = (grav < 0) & ~at_rest
+    stop_braking = np.full_like(v0, np.inf)
+    stop_braking[braking] = _braking_depth(v0[braking], c[braking], grav[braking])
+    # the spring only shortens the braking depth; drop it when it adds < 1e-17
+    with np.errstate(over="ignore", invalid="ignore"):
+        negligible = kappa * stop_braking <= _SPRING_NEGLIGIBLE * -grav
+    no_spring = ((kappa == 0) | (braking & negligible)) & ~at_rest
+    depth[no_spring] = stop_braking[no_spring]
 
-    spring = (kappa > 0) & ~at_rest
+    spring = ~no_spring & ~at_rest
     if spring.any():
-        vv, kk, cc, gg = v0[spring], kappa[spring], c[spring], grav[spring]
-        disc = np.sqrt(gg * gg + kk * vv * vv)
-        up = gg > 0
-        # k l = G + disc, cancellation-free for either sign of G
-        kl = np.where(up, gg + disc, kk * vv * vv / np.where(up, 1.0, disc - gg))
-        ell = kl / kk
-        beta = gg / kl
-        alpha = kk * vv * vv / (2.0 * kl * kl)
-        x_h = 2.0 * cc * ell
-        out = np.empty_like(vv)
-        near = x_h < 1.0
-        out[near] = ell[near] * _solve_near_harmonic(x_h[near], beta[near], alpha[near])
-        far = ~near
-        if far.any():
-            with np.errstate(divide="ignore"):
-                log_a = np.log(2.0) + 2.0 * np.log(vv[far]) + 2.0 * np.log(cc[far]) - np.log(kk[far])
-            b = 2.0 * gg[far] * cc[far] / kk[far]
-            out[far] = _solve_damped(log_a, b) / (2.0 * cc[far])
-        depth[spring] = out
+        depth[spring] = _spring_depth(v0[spring], kappa[spring], c[spring], grav[spring])
     return depth
+
+
+def _braking_depth(vv: np.ndarray, cc: np.ndarray, gg: np.ndarray) -> np.ndarray:
+    """Stop depth for k = 0 and G < 0: ``ln(1 + c v0^2/|G|)/(2c)`` (``v0^2/(2|G|)`` at c = 0)."""
+    brake = -gg
+    with np.errstate(over="ignore"):  # inf: the depth exceeds the float range
+        harmonic = (vv / brake) * vv / 2.0
+        z = cc * vv / brake * vv
+    out = harmonic.copy()
+    nz = (z != 0) & np.isfinite(z)
+    out[nz] = np.log1p(z[nz]) / (2.0 * cc[nz])
+    huge = ~np.isfinite(z)
+    out[huge] = (np.log(cc[huge]) + 2.0 * np.log(vv[huge]) - np.log(brake[huge])) / (2.0 * cc[huge])
+    return out
+
+
+def _spring_depth(vv: np.ndarray, kk: np.ndarray, cc: np.ndarray, gg: np.ndarray) -> np.ndarray:
+    """Stop depth for k > 0 (spring not negligible), near-harmonic or strongly damped."""
+    # harmonic depth ell = (G + sqrt(G^2 + kappa v0^2))/kappa in units of q = sqrt(kappa)
+    q = np.sqrt(kk)
+    r = gg / q
+    h = np.hypot(r, vv)
+    up = gg > 0
+    # q ell = r + h (G > 0) or v0^2/(h - r) (G <= 0), both cancellation-free
+    q_ell = np.where(up, r + h, vv * (vv / np.where(up, 1.0, h - r)))
+    ell = q_ell / q
+    beta = r / q_ell
+    alpha = 0.5 * (vv / q_ell) ** 2
+    with np.errstate(over="ignore"):  # inf only means "strongly damped"
+        x_h = 2.0 * cc * ell
+    out = np.empty_like(vv)
+    near = x_h < 1.0
+    out[near] = ell[near] * _solve_near_harmonic(x_h[near], beta[near], alpha[near])
+    far = ~near
+    if far.any():
+        vf, kf, cf, gf = vv[far], kk[far], cc[far], gg[far]
+        with np.errstate(divide="ignore"):
+            log_a = np.log(2.0) + 2.0 * np.log(vf) + 2.0 * np.log(cf) - np.log(kf)
+        with np.errstate(over="ignore"):
+            b = 2.0 * gf * (cf / kf)
+        # b -> +inf: x = 1 + b to rounding, d = 1/(2c) + G/kappa (inf when that overflows)
+        quasi_static = np.isinf(b) | ((b > 50.0) & (log_a - b < -40.0))
+        res = np.empty_like(vf)
+        with np.errstate(over="ignore"):
+            res[quasi_static] = 0.5 / cf[quasi_static] + gf[quasi_static] / kf[quasi_static]
+        rest = ~quasi_static
+        res[rest] = _solve_damped(log_a[rest], b[rest]) / (2.0 * cf[rest])
+        out[far] = res
+    return out
 
 
 def final_depth(v0, *, m, k, d1, g=980.0, f0=0.0):
@@ -236,13 +281,20 @@ def final_depth(v0, *, m, k, d1, g=980.0, f0=0.0):
 
 
 def _speed_sq(depth: np.ndarray, v0, kappa, c, grav) -> np.ndarray:
-    """w(s) = u^2 of Eq. 2 in the cancellation-free form (module docstring)."""
-    y = 2.0 * c * depth
-    return (
-        v0 * v0 * np.exp(-y)
-        + 2.0 * grav * depth * one_minus_exp_over(y)
-        - 2.0 * kappa * depth * depth * decay_gap_over_sq(y)
+    """w(s)/S^2 of Eq. 2 in the cancellation-free form (module docstring) and the scale S.
+
+    ``S = max(v0, sqrt(|G| s), sqrt(kappa) s)`` keeps every term of order 1.
+    """
+    with np.errstate(over="ignore"):  # y = inf is the limit e^-y = 0
+        y = 2.0 * c * depth
+    scale = np.maximum.reduce([v0, np.sqrt(np.abs(grav)) * np.sqrt(depth), np.sqrt(kappa) * depth])
+    scale = np.where(scale > 0, scale, 1.0)
+    w = (
+        (v0 / scale) ** 2 * np.exp(-y)
+        + 2.0 * np.sign(grav) * (np.sqrt(np.abs(grav)) * np.sqrt(depth) / scale) ** 2 * one_minus_exp_over(y)
+        - 2.0 * (np.sqrt(kappa) * depth / scale) ** 2 * decay_gap_over_sq(y)
     )
+    return w, scale
 
 
 def speed_at_depth(depth, v0, *, m, k, d1, g=980.0, f0=0.0):
@@ -286,6 +338,6 @@ def speed_at_depth(depth, v0, *, m, k, d1, g=980.0, f0=0.0):
     stop = _depth_core(v0, kappa, c, grav)
     moving = depth < stop
     speed = np.zeros_like(depth)
-    w = _speed_sq(depth[moving], v0[moving], kappa[moving], c[moving], grav[moving])
-    speed[moving] = np.sqrt(np.maximum(w, 0.0))
+    w, scale = _speed_sq(depth[moving], v0[moving], kappa[moving], c[moving], grav[moving])
+    speed[moving] = scale * np.sqrt(np.maximum(w, 0.0))
     return speed.reshape(shape)[()]

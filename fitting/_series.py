@@ -60,7 +60,7 @@ def decay_gap_over_sq(y: np.ndarray) -> np.ndarray:
     small = np.abs(y) < _SERIES_LIMIT
     out[small] = _horner(_GAP_COEF, y[small])
     big = y[~small]
-    out[~small] = (big + np.expm1(-big)) / big**2
+    out[~small] = (1.0 + np.expm1(-big) / big) / big  # no big**2: finite up to y = inf
     return out
 
 

@@ -98,7 +98,9 @@ def force_law_refinement(t, z, w, g, t_c, z_c, v0, t_r, first, i_rest, z_end, *,
     try:
         cov = np.linalg.inv(scaled.T @ scaled) / np.outer(norms, norms)
     except np.linalg.LinAlgError:
-        return None
+        # a stop before the first sample after contact leaves the drag
+        # parameters unconstrained (zero columns): they carry no information
+        cov = np.linalg.pinv(scaled.T @ scaled) / np.outer(norms, norms)
     if estimated_noise:
         cov = cov * max(chi2 / dof, 1.0)
     first_time, first_z, third = (float(x) for x in best.x[:3])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.integrate import solve_ivp
 
@@ -10,10 +12,48 @@ from ._depth import _depth_core, force_law_params
 
 __all__ = ["impact_trajectory", "time_to_stop"]
 
+_STIFF = 50.0  # c L above which the implicit Radau method is used
+_MAX_STIFFNESS = 1e4  # c L above which the integration is refused (see _check_stiffness)
+
+
+def _scales(t_max: float, stop: float, v0: float, kappa: float, c: float, grav: float):
+    """Length and speed scales ``(L, V)`` of the motion up to ``t_max`` (finite, > 0).
+
+    ``L`` bounds the depth reached by ``t_max`` (the final depth, or the reach
+    at the largest possible speed ``max(v0 + G+ t, terminal)``); ``V`` is the
+    largest of the speeds the force law can produce over ``L``. Python floats
+    overflow to ``inf`` silently, and ``min`` picks the finite bound.
+    """
+    g_plus = max(grav, 0.0)
+    reach = v0 * t_max + 0.5 * g_plus * t_max * t_max
+    if c > 0:
+        reach = min(reach, max(v0, math.sqrt(g_plus) / math.sqrt(c)) * t_max)
+    length = min(stop, reach)
+    if not 0.0 < length < math.inf:
+        length = stop if 0.0 < stop < math.inf else max(v0 * t_max, 1e-300)
+    velocity = max(v0, math.sqrt(abs(grav)) * math.sqrt(length), math.sqrt(kappa) * length)
+    return length, velocity
+
+
+def _check_stiffness(length: float, c: float) -> None:
+    """Refuse ``d1`` so far below the depth scale that the integration is hopeless."""
+    if c * length > _MAX_STIFFNESS:
+        raise ValueError(
+            f"`d1` must be >= {1 / _MAX_STIFFNESS:g} x the depth scale of the motion "
+            f"({length:.6g} cm) for impact_trajectory/time_to_stop, got {1 / c:.6g}"
+        )
+
 
 def _one_trajectory(t_s: np.ndarray, v0: float, kappa: float, c: float, grav: float,
-                    rtol: float = 1e-12, *, with_stop: bool = False):
-    """Depth and speed at sorted times ``t_s`` for one parameter set (and the stop time)."""
+                    rtol: float = 1e-12, *, with_stop: bool = False, check: bool = False):
+    """Depth and speed at sorted times ``t_s`` for one parameter set (and the stop time).
+
+    Integrates Eq. 1 in units of ``L`` and ``V`` from :func:`_scales`
+    (``s = L x``, ``u = V y``, ``t = (L/V) tau``), so that every coefficient
+    of ``x' = y``, ``y' = G L/V^2 - c L y^2 - kappa L^2/V^2 x`` is at most
+    ``c L`` and nothing in the solver over- or underflows. ``check`` refuses
+    ``c L > 1e4`` (public callers); fits exploring parameters skip the check.
+    """
     depth = np.zeros_like(t_s)
     speed = np.zeros_like(t_s)
     stop = float(_depth_core(*(np.array([x]) for x in (v0, kappa, c, grav)))[0])
@@ -23,28 +63,41 @@ def _one_trajectory(t_s: np.ndarray, v0: float, kappa: float, c: float, grav: fl
     if t_max == 0.0:
         speed[:] = v0
         return (depth, speed, np.nan) if with_stop else (depth, speed)
-    length = stop if np.isfinite(stop) else v0 * t_max + abs(grav) * t_max**2
-    velocity = max(v0, np.sqrt(abs(grav) * length), np.sqrt(kappa) * length, length / t_max)
-    length = max(length, velocity * t_max * 1e-300)
+    length, velocity = _scales(t_max, stop, v0, kappa, c, grav)
+    if check:
+        _check_stiffness(length, c)
+    time_unit = length / velocity
+    accel = grav * (length / velocity) / velocity
+    drag = c * length
+    spring = kappa * (length / velocity) * (length / velocity)  # no float ** (OverflowError)
+    tau_max = t_max / time_unit
 
     def rhs(_t, state):
-        s, u = state
-        return (u, grav - c * u * u - kappa * s)
+        x, y = state
+        return (y, accel - drag * y * y - spring * x)
+
+    def jac(_t, state):
+        return ((0.0, 1.0), (-spring, -2.0 * drag * state[1]))
 
     def stopped(_t, state):
         return state[1]
 
     stopped.terminal = True
     stopped.direction = -1
+    options = dict(method="Radau", jac=jac) if drag > _STIFF else dict(method="DOP853")
+    # under strong drag the speed creeps at ~sqrt((G + kappa L)/(c L)) V: resolve that too
+    creep = min(1.0, math.sqrt((abs(accel) + spring) / drag)) if drag > 1.0 else 1.0
     solution = solve_ivp(
-        rhs, (0.0, t_max), (0.0, v0), method="DOP853", rtol=rtol,
-        atol=(1e-2 * rtol * length, 1e-2 * rtol * velocity), dense_output=True, events=stopped,
+        rhs, (0.0, tau_max), (0.0, v0 / velocity), rtol=rtol, atol=(1e-2 * rtol, 1e-2 * rtol * creep),
+        dense_output=True, events=stopped, **options,
     )
-    t_stop = solution.t_events[0][0] if solution.t_events[0].size else np.inf
+    t_stop = solution.t_events[0][0] * time_unit if solution.t_events[0].size else np.inf
     moving = t_s < t_stop
-    states = solution.sol(t_s[moving])
-    depth[moving] = np.clip(states[0], 0.0, stop)
-    speed[moving] = np.maximum(states[1], 0.0)
+    if moving.any():
+        states = solution.sol(t_s[moving] / time_unit)
+        depth[moving] = np.clip(states[0] * length, 0.0, stop)
+        speed[moving] = np.maximum(states[1] * velocity, 0.0)
+        speed[moving & (t_s == 0.0)] = v0
     depth[~moving] = stop
     if with_stop:
         return depth, speed, t_stop
@@ -79,7 +132,8 @@ def time_to_stop(v0, *, m, k, d1, g=980.0, f0=0.0):
             continue
         horizon = 1.0
         while True:
-            *_, t_stop = _one_trajectory(np.array([0.0, horizon]), v, kk, cc, gg, with_stop=True)
+            *_, t_stop = _one_trajectory(np.array([0.0, horizon]), v, kk, cc, gg, with_stop=True,
+                                            check=True)
             if np.isfinite(t_stop):
                 out[i] = t_stop
                 break
@@ -141,7 +195,7 @@ def impact_trajectory(t_s, v0, *, m, k, d1, g=980.0, f0=0.0):
         members = np.flatnonzero(inverse == index)
         order = np.argsort(t_flat[members], kind="stable")
         chosen = members[order]
-        d_part, u_part = _one_trajectory(t_flat[chosen], *map(float, row))
+        d_part, u_part = _one_trajectory(t_flat[chosen], *map(float, row), check=True)
         depth[chosen] = d_part
         speed[chosen] = u_part
     return depth.reshape(shape)[()], speed.reshape(shape)[()]

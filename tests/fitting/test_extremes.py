@@ -1,0 +1,162 @@
+"""Extreme-but-valid force-law inputs: no RuntimeWarning, sane answers, clear errors."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fitting import final_depth, impact_trajectory, speed_at_depth, time_to_stop
+from tests.fitting.reference import reference_depth
+
+BASE = dict(m=60.0, k=5e5, d1=4.0)
+STIFF = "`d1` must be >= 0.0001 x the depth scale"
+
+
+@pytest.fixture(autouse=True)
+def warnings_are_errors():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        yield
+
+
+def test_trajectory_all_times_after_stop():
+    depth, speed = impact_trajectory(np.array([5.0, 10.0]), 150.0, **BASE)
+    np.testing.assert_array_equal(depth, final_depth(150.0, **BASE))
+    np.testing.assert_array_equal(speed, 0.0)
+    assert impact_trajectory(7.0, 150.0, **BASE) == (final_depth(150.0, **BASE), 0.0)
+
+
+def test_subnormal_d1_is_rejected_by_name():
+    for call in (lambda: final_depth(150.0, m=60.0, k=5e5, d1=5e-324),
+                 lambda: impact_trajectory(np.array([0.0, 0.1]), 150.0, m=60.0, k=5e5, d1=5e-324)):
+        with pytest.raises(ValueError, match=r"`d1` must be >= 5.563e-309 \(1/d1 finite\), got 5e-324"):
+            call()
+
+
+def test_stiff_trajectory_is_refused_with_the_rule():
+    # quasi-static creep at sqrt(G d1): final depth m G/k, reached after ~1e147 s
+    assert final_depth(150.0, m=60.0, k=5e5, d1=1e-300) == pytest.approx(60.0 * 980.0 / 5e5, rel=1e-14)
+    with pytest.raises(ValueError, match=STIFF + r".*got 1e-300"):
+        impact_trajectory(np.array([0.0, 0.1]), 150.0, m=60.0, k=5e5, d1=1e-300)
+    with pytest.raises(ValueError, match=STIFF):
+        time_to_stop(150.0, m=60.0, k=5e5, d1=1e-300)
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "match"),
+    [("m", -1.0, "`m` must be > 0"), ("m", np.nan, "`m` must not contain NaN"),
+     ("k", 1e300, "`k` / `m` must be finite"), ("f0", 1e300, "`f0` / `m` must be finite"),
+     ("d1", np.nan, "`d1` must not contain NaN")],
+)
+def test_invalid_input_raises_not_warns(name, value, match):
+    kwargs = dict(BASE, m=1e-300 if name in ("k", "f0") else BASE["m"])
+    kwargs[name] = value
+    for func in (final_depth, time_to_stop, lambda v0, **kw: speed_at_depth(0.1, v0, **kw)):
+        with pytest.raises(ValueError, match=match):
+            func(150.0, **kwargs)
+
+
+EXTREMES = [dict(k=1e-300), dict(k=0.0), dict(d1=1e-300), dict(d1=1e300), dict(m=1e-300), dict(m=1e300),
+            dict(v0=1e150), dict(g=1e-300), dict(v0=1e150, d1=1e-300), dict(m=1e-300, d1=1e300),
+            dict(k=1e-300, d1=1e-300), dict(k=1e300), dict(k=1e300, d1=1e-300), dict(v0=1e-300),
+            dict(v0=1e-300, d1=1e-300), dict(v0=1e-200, k=1e-290, g=-1.0), dict(v0=1e150, f0=120.0 * 980)]
+
+
+@pytest.mark.parametrize("extra", EXTREMES, ids=str)
+def test_extremes_are_warning_free_and_right(extra):
+    params = {**BASE, "v0": 150.0, **extra}
+    v0 = params.pop("v0")
+    depth = final_depth(v0, **params)
+    # at d1 = 1e300 the 50-digit Lambert W is at its branch point; the harmonic limit is exact there
+    try:
+        expected = reference_depth(v0, **dict(params, d1=math.inf if params["d1"] > 1e100 else params["d1"]))
+    except AssertionError:  # the 50-digit Lambert W itself is inaccurate there
+        expected = None
+    if expected is not None:
+        assert depth == expected or depth == pytest.approx(expected, rel=1e-12)
+    speeds = speed_at_depth(np.array([0.0, 0.5 * depth, depth]) if math.isfinite(depth) else
+                            np.array([0.0, 1.0]), v0, **params)
+    assert speeds[0] == pytest.approx(v0, rel=1e-15) and np.all(np.isfinite(speeds)) and np.all(speeds >= 0)
+    if v0 > 1e10:  # correct too, but the 1/(c t) decay over 140 decades of time takes a minute
+        return
+    try:
+        t_stop = time_to_stop(v0, **params)
+        t = np.array([0.0, 1e-3, 1.0]) if not math.isfinite(t_stop) else np.array([0.0, 0.5, 2.0]) * t_stop
+        d_t, u_t = impact_trajectory(t, v0, **params)
+    except ValueError as exc:
+        assert STIFF in str(exc)
+        return
+    assert np.all(np.isfinite(d_t)) and np.all(np.diff(d_t) >= 0) and np.all(u_t >= 0)
+    if math.isfinite(t_stop):
+        assert d_t[-1] == depth and u_t[-1] == 0.0
+
+
+def _log_floats(lo, hi):
+    return st.floats(lo, hi).map(lambda e: 10.0**e)
+
+
+@settings(max_examples=80)
+@given(
+    v0=st.one_of(st.just(0.0), _log_floats(-300, 150)), m=_log_floats(-300, 300),
+    k=st.one_of(st.just(0.0), _log_floats(-300, 300)), d1=st.one_of(st.just(math.inf), _log_floats(-300, 300)),
+    g=st.one_of(_log_floats(-300, 4), _log_floats(-300, 4).map(lambda x: -x)), f0_frac=st.floats(0.0, 2.0),
+)
+def test_depth_sweep_warning_free_and_sane(v0, m, k, d1, g, f0_frac):
+    f0 = f0_frac * m * abs(g)
+    kwargs = dict(m=m, k=k, d1=d1, g=g, f0=f0)
+    if not math.isfinite(k / m):
+        with pytest.raises(ValueError, match="`k` / `m` must be finite"):
+            final_depth(v0, **kwargs)
+        return
+    depth = final_depth(v0, **kwargs)
+    assert depth >= 0 and not math.isnan(depth)
+    assert final_depth(1.5 * v0 + 1e-300, **kwargs) >= depth * (1 - 1e-12)
+    kappa, grav = k / m, g - f0 / m
+    never_stops = kappa == 0 and grav >= 0 and not (v0 == 0 and grav == 0)
+    if never_stops:
+        assert depth == math.inf
+    else:
+        # the harmonic depth (no inertial drag) bounds the depth from above
+        root = math.hypot(grav, math.sqrt(kappa) * v0)
+        if kappa > 0 and grav > 0:
+            upper = (grav + root) / kappa
+        elif v0 == 0:
+            upper = 0.0
+        else:  # (G + root)/kappa = v0^2/(root - G), cancellation-free for G <= 0
+            upper = v0 / (root - grav) * v0 if kappa > 0 else v0 / (-2 * grav) * v0
+        assert depth <= upper * (1 + 1e-12), (v0, m, k, d1, g, f0)
+        if math.isfinite(upper):
+            assert math.isfinite(depth)
+    probe = np.array([0.0, 0.5, 0.99]) * depth if math.isfinite(depth) else np.array([0.0, 1.0])
+    speeds = speed_at_depth(probe, v0, **kwargs)
+    assert np.all(np.isfinite(speeds)) and np.all(speeds >= 0)
+    assert speeds[0] == pytest.approx(v0, rel=1e-15)
+
+
+@settings(max_examples=30)
+@given(
+    v0=st.one_of(st.just(0.0), _log_floats(-2, 5)), m=_log_floats(-2, 4),
+    k=st.one_of(st.just(0.0), _log_floats(-2, 9)), d1=st.one_of(st.just(math.inf), _log_floats(-3, 6)),
+    f0_frac=st.floats(0.0, 2.0),
+)
+def test_trajectory_sweep(v0, m, k, d1, f0_frac):
+    kwargs = dict(m=m, k=k, d1=d1, f0=f0_frac * m * 980.0)
+    depth = final_depth(v0, **kwargs)
+    try:
+        t_stop = time_to_stop(v0, **kwargs)
+        t = np.linspace(0.0, 1.0, 9) * (2 * t_stop if math.isfinite(t_stop) and t_stop > 0 else 0.1)
+        d_t, u_t = impact_trajectory(np.append(t, 3 * t[-1] + 1.0), v0, **kwargs)
+    except ValueError as exc:
+        assert STIFF in str(exc)
+        return
+    assert np.all(np.isfinite(d_t)) and np.all(np.isfinite(u_t))
+    assert np.all(np.diff(d_t) >= 0) and np.all(u_t >= 0)
+    assert d_t[0] == 0.0 and u_t[0] == v0
+    if math.isfinite(depth):
+        assert d_t[-1] == depth and u_t[-1] == 0.0
+        assert np.all(d_t <= depth)

@@ -42,19 +42,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
 
 
-def _stop_time_s(depth_cm, v0, params, g):
-    """A time by which the projectile has surely stopped (doubling search)."""
-    import fitting
-
-    t_end = max(2.0 * depth_cm / max(v0, 1e-9), math.sqrt(2.0 * max(depth_cm, 1e-9) / g), 1e-4)
-    for _ in range(40):
-        _, speed = fitting.impact_trajectory(np.array([0.0, t_end]), v0, g=g, **params)
-        if float(speed[-1]) <= 0.0:
-            return t_end
-        t_end *= 2.0
-    return t_end
-
-
 def predict(args: argparse.Namespace) -> dict:
     """The prediction as a JSON-safe-able dict; raises ValueError on bad input."""
     import fitting
@@ -133,7 +120,7 @@ def predict(args: argparse.Namespace) -> dict:
     if args.trajectory:
         if not math.isfinite(depth_cm):
             raise ValueError("the projectile never stops (infinite depth): no --trajectory")
-        t_end = _stop_time_s(depth_cm, v0, params, g)
+        t_end = float(fitting.time_to_stop(v0, g=g, **params))
         times = np.linspace(0.0, t_end, args.trajectory)
         depths, speeds = fitting.impact_trajectory(times, v0, g=g, **params)
         result["trajectory"] = [

@@ -12,42 +12,6 @@ from ._errors import InvalidInput
 from ._jsonsafe import json_safe
 
 
-def stop_time_s(v0: float, *, m: float, k: float, d1: float, g: float, f0: float,
-                depth_cm: float) -> float | None:
-    """Time from contact to rest [s] (None when the projectile never stops).
-
-    Brackets the stop on a grid of ``_GRID`` times (doubling the span until the
-    projectile rests), then refines inside the bracket on a second grid: a few
-    calls of ``impact_trajectory`` instead of a bisection.
-    """
-    if not math.isfinite(depth_cm):
-        return None
-
-    def first_rest(times: np.ndarray) -> int | None:
-        _, speed = fitting.impact_trajectory(times, v0, m=m, k=k, d1=d1, g=g, f0=f0)
-        resting = np.flatnonzero(np.asarray(speed) <= 0)
-        resting = resting[resting > 0]
-        return int(resting[0]) if resting.size else None
-
-    scale = depth_cm / v0 if v0 > 0 else math.sqrt(max(depth_cm, 1e-12) / g)
-    span = max(4.0 * scale, 1e-9)
-    for _ in range(40):
-        times = np.linspace(0.0, span, _GRID)
-        index = first_rest(times)
-        if index is not None:
-            break
-        span *= 4.0
-    else:
-        return None
-    low, high = times[index - 1], times[index]
-    fine = np.concatenate(([0.0], np.linspace(low, high, _GRID)))
-    index = first_rest(fine)
-    return float(fine[index]) if index is not None else float(high)
-
-
-_GRID = 512
-
-
 def _solver_guard(compute):
     """Run a prediction; a numerical failure of the solver becomes InvalidInput (422)."""
 
@@ -74,7 +38,8 @@ def predict_from_parameters(*, mass_g: float, k_g_s2: float, d1_cm: float | None
     d1 = math.inf if d1_cm is None else float(d1_cm)
     law = {"m": mass_g, "k": k_g_s2, "d1": d1, "g": g_cm_s2, "f0": f0_dyn}
     depth = float(np.asarray(fitting.final_depth(v0_cm_s, **law)))
-    t_stop = stop_time_s(v0_cm_s, depth_cm=depth, **law)
+    t_stop = float(fitting.time_to_stop(v0_cm_s, **law)) if math.isfinite(depth) else math.inf
+    t_stop = t_stop if math.isfinite(t_stop) else None
     t_end = t_stop if t_stop is not None else 1.0
     t_s = np.linspace(0.0, t_end, int(n_points))
     traj_depth, traj_speed = fitting.impact_trajectory(t_s, v0_cm_s, **law)

@@ -46,7 +46,10 @@ def test_trajectory_ends_at_rest_at_the_final_depth(capsys):
                          "--trajectory", "40"])
     rows = out["trajectory"]
     assert rows[0] == {"t_s": 0.0, "depth_cm": 0.0, "speed_cm_s": pytest.approx(99.0)}
-    assert rows[-1]["speed_cm_s"] == 0.0
+    # the last row is the stop time (fitting.time_to_stop): at rest to solver precision
+    assert rows[-1]["t_s"] == pytest.approx(float(fitting.time_to_stop(
+        99.0, m=70.5, k=61056.0, d1=8.08)), rel=1e-12)
+    assert 0.0 <= rows[-1]["speed_cm_s"] <= 1e-9 * 99.0
     assert rows[-1]["depth_cm"] == pytest.approx(out["depth_cm"], rel=1e-9)
     depths = [row["depth_cm"] for row in rows]
     assert all(b >= a for a, b in zip(depths, depths[1:]))

@@ -21,8 +21,11 @@ _IDENTIFIABLE_SIGMAS = 2.0
 _LOWER_BOUND_Z = 1.6448536269514722  # one-sided 95%
 
 
-def _as_trial(depth_cm, speed_cm_s, speed_err_cm_s, index: int | None) -> tuple[Trial, np.ndarray]:
+def _as_trial(depth_cm, speed_cm_s, speed_err_cm_s, index: int | None,
+              depth_err_cm=None) -> tuple[Trial, np.ndarray]:
     where = "" if index is None else f" of trial {index}"
+    if depth_err_cm is not None:
+        depth_err_cm = float(check_positive(depth_err_cm, "depth_err_cm"))
     depth = check_finite(depth_cm, "depth_cm")
     speed = check_finite(speed_cm_s, "speed_cm_s")
     if depth.ndim != 1 or speed.shape != depth.shape:
@@ -40,7 +43,12 @@ def _as_trial(depth_cm, speed_cm_s, speed_err_cm_s, index: int | None) -> tuple[
     if moving.sum() < _MIN_MOVING:
         raise ValueError(f"`speed_cm_s`{where} has {int(moving.sum())} samples above {STOP_SIGMAS:g} "
                          f"speed errors; at least {_MIN_MOVING} are needed to fit the force law")
-    return Trial(depth, speed, err, given), moving
+    return Trial(depth, speed, err, given, depth_err=depth_err_cm), moving
+
+
+def _with_offsets(trials: list[Trial]) -> bool:
+    """Depth offsets are nuisance parameters when every trial states its origin's error."""
+    return all(t.depth_err is not None for t in trials)
 
 
 def _initial_guess(problem: Problem, trials: list[Trial], masks, m: float, g: float, c0: float):
@@ -63,7 +71,8 @@ def _initial_guess(problem: Problem, trials: list[Trial], masks, m: float, g: fl
         x.append(c0)
     if problem.with_f0:
         x.append(0.0)
-    return np.array(x + ps, dtype=float)
+    deltas = [0.0] * problem.n_trials if problem.offsets else []
+    return np.array(x + ps + deltas, dtype=float)
 
 
 def _model_masks(problem: Problem, trials: list[Trial], x: np.ndarray, m: float, g: float):
@@ -71,10 +80,11 @@ def _model_masks(problem: Problem, trials: list[Trial], x: np.ndarray, m: float,
     from ._fit_core import _w_and_grad
 
     ln_kappa, c, f0, ps = problem.unpack(x)
+    deltas = problem.depth_offsets(x)
     masks = []
     for i, trial in enumerate(trials):
-        w = _w_and_grad(trial.depth, ps[i], math.exp(ln_kappa), c, g - f0 / m, m)[0]
-        masks.append(np.sqrt(np.maximum(w, 0.0)) > STOP_SIGMAS * trial.err)
+        w = _w_and_grad(trial.depth + deltas[i], ps[i], math.exp(ln_kappa), c, g - f0 / m, m)[0]
+        masks.append(np.sqrt(np.maximum(w, 0.0)) > STOP_SIGMAS * trial.stop_err)
     return masks
 
 
@@ -114,6 +124,7 @@ class _Solution:
 _TAU_THRESHOLD = 1.3
 
 
+
 def integrated_autocorrelation(residual: np.ndarray) -> float:
     """Integrated autocorrelation time (Geyer's initial positive sequence), >= 1 typ.
 
@@ -138,22 +149,27 @@ def integrated_autocorrelation(residual: np.ndarray) -> float:
 
 
 def _noise_inflation(redchi: float, dof: int, tau: float, estimated: bool, n: int) -> float:
-    """Covariance scale: redchi (if given errors look too small, or estimated) times tau.
+    """Covariance scale from the residuals: noise level (redchi) and correlation (tau).
 
-    With errors given, redchi enters only when significantly above 1
-    (3 sigma of a chi2/dof); tau only when clearly above its white-noise
-    scatter (about 4.7/sqrt(n) for Geyer's estimator: threshold
-    max(1.3, 1 + 24/sqrt(n)), 5 sigma), so white noise with correct errors
-    keeps the plain Jacobian covariance and its 68% coverage.
+    White residuals (tau within its white-noise scatter, about 4.7/sqrt(n)
+    for Geyer's estimator: threshold max(1.3, 1 + 24/sqrt(n)), 5 sigma):
+    errors given keep the plain Jacobian covariance unless redchi is
+    significantly above 1 (3 sigma of a chi2/dof); estimated errors scale by
+    max(redchi, 1). Correlated residuals (smoothed velocimetry speeds) show
+    that the given errors are not the per-sample white errors the Jacobian
+    assumes, so their level is estimated from the residuals too: the scale
+    is redchi * tau whether redchi is above or below 1 (measured through the
+    synthetic-camera pipeline: keeping a redchi < 1 out made the errors ~20%
+    too large).
     """
-    scale = 1.0
+    correlated = tau > max(_TAU_THRESHOLD, 1.0 + 24.0 / math.sqrt(max(n, 1)))
+    if correlated:
+        return max(redchi, 1e-12) * tau
     if estimated:
-        scale = max(redchi, 1.0)
-    elif redchi > 1.0 + 3.0 * math.sqrt(2.0 / max(dof, 1)):
-        scale = redchi
-    if tau > max(_TAU_THRESHOLD, 1.0 + 24.0 / math.sqrt(max(n, 1))):
-        scale *= tau
-    return scale
+        return max(redchi, 1.0)
+    if redchi > 1.0 + 3.0 * math.sqrt(2.0 / max(dof, 1)):
+        return redchi
+    return 1.0
 
 
 def _solve_variant(problem, trials, masks, m, g, *, recut: bool, x_start=None):
@@ -237,10 +253,11 @@ def _check_model(model, allowed, where):
 
 
 def _single_fit(trial: Trial, first_mask, model: str, m: float, g: float) -> DragFit:
-    full = _solve_variant(Problem(True, False, 1), [trial], [first_mask], m, g, recut=True)
+    offsets = _with_offsets([trial])
+    full = _solve_variant(Problem(True, False, 1, offsets), [trial], [first_mask], m, g, recut=True)
     solutions = {"inertial+friction": full}
     if model in ("auto", "friction"):
-        solutions["friction"] = _solve_variant(Problem(False, False, 1), [trial], full.masks, m, g,
+        solutions["friction"] = _solve_variant(Problem(False, False, 1, offsets), [trial], full.masks, m, g,
                                                recut=False)
     chosen = _choose(solutions) if model == "auto" else model
     sol = solutions[chosen]
@@ -257,7 +274,8 @@ def _single_fit(trial: Trial, first_mask, model: str, m: float, g: float) -> Dra
                    candidates={key: s.bic for key, s in solutions.items()}, used=used)
 
 
-def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=980.0) -> DragFit:
+def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=980.0,
+              depth_err_cm=None) -> DragFit:
     """Fit k, d1 and v0 of Eq. 2 to one trial's speed versus depth.
 
     Parameters
@@ -277,6 +295,13 @@ def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=9
     model : {"auto", "inertial+friction", "friction"}
         "friction" fixes d1 = inf; "auto" picks the lower BIC.
     g : float, cm/s^2
+    depth_err_cm : float, cm, optional
+        1-sigma uncertainty of the depth origin (``Impact.z_contact_err_cm``).
+        When given, a depth offset is fitted as a nuisance parameter with
+        that Gaussian prior, so the contact's error reaches k, d1 and v0 (an
+        origin offset shifts the whole v(depth) curve: through the camera
+        pipeline, ignoring it made joint (k, 1/d1) tests fail for ~40% of
+        exact force-law drops).
 
     Returns
     -------
@@ -313,8 +338,31 @@ def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=9
     m = float(check_positive(m, "m"))
     g = float(check_positive(g, "g"))
     _check_model(model, _SINGLE_MODELS, "fit_trial")
-    trial, first_mask = _as_trial(depth_cm, speed_cm_s, speed_err_cm_s, None)
+    trial, first_mask = _as_trial(depth_cm, speed_cm_s, speed_err_cm_s, None, depth_err_cm)
     return _single_fit(trial, first_mask, model, m, g)
+
+
+def _own_dispersion(trials: list[Trial], masks, m: float, g: float):
+    """Each trial's errors scaled by its own noise inflation (a first fit alone).
+
+    Trials through the camera pipeline differ in noise level and correlation
+    (measured: redchi 2-15, tau 12-27); with one common scale the joint fit
+    weights them wrongly and the likelihood-ratio test compares chi2 of
+    different scales (9 of 11 exact force-law groups "inconsistent"). With
+    ``err * sqrt(inflation_i)`` every trial's residuals are on the unit
+    scale, the joint covariance needs no further inflation (redchi * tau ~ 1)
+    and the test statistic is chi2-distributed under the null. The stop cut
+    and samples stay those of the first fit.
+    """
+    out, out_masks = [], []
+    for trial, mask in zip(trials, masks):
+        problem = Problem(True, False, 1, _with_offsets([trial]))
+        alone = _solve_variant(problem, [trial], [mask], m, g, recut=True)
+        scale = math.sqrt(alone.inflation) if math.isfinite(alone.inflation) else 1.0
+        out.append(Trial(trial.depth, trial.speed, trial.err * scale, trial.err_given,
+                         cut_err=trial.stop_err, depth_err=trial.depth_err))
+        out_masks.append(alone.masks[0])
+    return out, out_masks
 
 
 def fit_trials(trials, *, m, model="auto", g=980.0) -> JointDragFit:
@@ -322,8 +370,12 @@ def fit_trials(trials, *, m, model="auto", g=980.0) -> JointDragFit:
 
     Parameters
     ----------
-    trials : sequence of (depth_cm, speed_cm_s, speed_err_cm_s or None)
-        Each as in :func:`fit_trial` (cm, cm/s, cm/s).
+    trials : sequence of (depth_cm, speed_cm_s, speed_err_cm_s or None[, depth_err_cm])
+        Each as in :func:`fit_trial` (cm, cm/s, cm/s; the optional fourth
+        element is the depth origin's 1-sigma error [cm], used when every
+        trial has it). Each trial's errors are first scaled by its own noise
+        inflation (a fit of that trial alone), so trials of different noise
+        level and correlation are weighted and tested on one scale.
     m : float, g
     model : {"auto", "inertial+friction", "friction", "inertial+friction+f0", "friction+f0"}
         "auto" chooses by BIC; f0 enters only when BIC prefers it.
@@ -358,22 +410,25 @@ def fit_trials(trials, *, m, model="auto", g=980.0) -> JointDragFit:
         raise ValueError("`trials` must hold at least one trial")
     parsed, masks = [], []
     for i, item in enumerate(items):
-        if len(item) != 3:
-            raise ValueError(f"trial {i} of `trials` must be (depth_cm, speed_cm_s, speed_err_cm_s or None)")
-        trial, mask = _as_trial(*item, i)
+        if len(item) not in (3, 4):
+            raise ValueError(f"trial {i} of `trials` must be (depth_cm, speed_cm_s, speed_err_cm_s or None)"
+                             " or with a fourth element depth_err_cm")
+        trial, mask = _as_trial(*item[:3], i, item[3] if len(item) == 4 else None)
         parsed.append(trial)
         masks.append(mask)
     n = len(parsed)
     if n == 1 and "f0" in model:
         raise ValueError("`model` cannot include f0 for a single trial (f0 is degenerate with d1)")
+    parsed, masks = _own_dispersion(parsed, masks, m, g)
     if model == "auto":
         variants = [(True, False), (False, False)] + ([(True, True), (False, True)] if n > 1 else [])
     else:
         variants = [("inertial" in model, model.endswith("f0"))]
-    full = _solve_variant(Problem(True, False, n), parsed, masks, m, g, recut=True)
+    offsets = _with_offsets(parsed)
+    full = _solve_variant(Problem(True, False, n, offsets), parsed, masks, m, g, recut=True)
     solutions = {full.problem.label: full}
     for inertial, with_f0 in variants:
-        problem = Problem(inertial, with_f0, n)
+        problem = Problem(inertial, with_f0, n, offsets)
         if problem.label not in solutions:
             solutions[problem.label] = _solve_variant(problem, parsed, full.masks, m, g, recut=False)
     chosen = _choose({key: solutions[Problem(a, b, n).label] for key, (a, b) in
@@ -383,8 +438,9 @@ def fit_trials(trials, *, m, model="auto", g=980.0) -> JointDragFit:
     # per-trial fits (no f0: degenerate with d1 in one trial) on the same samples
     per_trial, chi_sum, n_per_trial_params, inflations = [], 0.0, 0, []
     for i, trial in enumerate(parsed):
-        problem = Problem(sol.problem.inertial, False, 1)
-        x0 = np.concatenate([sol.x[: 1 + int(problem.inertial)], sol.x[-n + i:][:1]])
+        problem = Problem(sol.problem.inertial, False, 1, offsets)
+        x0 = np.concatenate([sol.x[: 1 + int(problem.inertial)], sol.x[sol.problem.p_index(i)][None],
+                             sol.problem.depth_offsets(sol.x)[i:i + 1] if offsets else []])
         single = _solve_variant(problem, [trial], [full.masks[i]], m, g, recut=False, x_start=x0)
         chi_sum += single.chisqr
         n_per_trial_params += single.nvarys

@@ -35,12 +35,25 @@ STOP_SIGMAS = 5.0
 
 @dataclass
 class Trial:
-    """One trial's data: depth [cm], speed [cm/s], speed errors [cm/s]."""
+    """One trial's data: depth [cm], speed [cm/s], speed errors [cm/s].
+
+    ``cut_err`` (default ``err``) sets the stop cut; a joint fit rescales
+    ``err`` by each trial's own noise inflation but keeps the cut.
+    ``depth_err`` [cm] is the 1-sigma uncertainty of the depth origin (the
+    contact position): a nuisance depth offset with that Gaussian prior.
+    """
 
     depth: np.ndarray
     speed: np.ndarray
     err: np.ndarray
     err_given: bool
+    cut_err: np.ndarray | None = None
+    depth_err: float | None = None
+
+    @property
+    def stop_err(self) -> np.ndarray:
+        """Errors that define the stop cut (model speed below STOP_SIGMAS of them)."""
+        return self.err if self.cut_err is None else self.cut_err
 
 
 def noise_estimate(speed: np.ndarray) -> float:
@@ -59,6 +72,7 @@ class Problem:
     inertial: bool
     with_f0: bool
     n_trials: int
+    offsets: bool = False
 
     @property
     def names(self) -> list[str]:
@@ -68,7 +82,19 @@ class Problem:
         if self.with_f0:
             names.append("f0")
         names += [f"p{i}" for i in range(self.n_trials)]
+        if self.offsets:
+            names += [f"delta{i}" for i in range(self.n_trials)]
         return names
+
+    def p_index(self, i: int) -> int:
+        """Position of trial i's ``p = v0^2`` in the parameter vector."""
+        return 1 + int(self.inertial) + int(self.with_f0) + i
+
+    def depth_offsets(self, x: np.ndarray) -> np.ndarray:
+        """Per-trial depth offsets [cm] (zeros without the nuisance offsets)."""
+        if not self.offsets:
+            return np.zeros(self.n_trials)
+        return np.asarray(x[self.p_index(self.n_trials):], dtype=float)
 
     @property
     def label(self) -> str:
@@ -87,7 +113,7 @@ class Problem:
         if self.with_f0:
             f0 = x[i]
             i += 1
-        return ln_kappa, c, f0, x[i:]
+        return ln_kappa, c, f0, x[i:i + self.n_trials]
 
 
 def _w_and_grad(s, p, kappa, c, grav, m):
@@ -114,13 +140,17 @@ def solve_problem(problem: Problem, trials: list[Trial], masks: list[np.ndarray]
     n_par = len(x0)
     sizes = [d.size for d in depth]
     offsets = np.concatenate([[0], np.cumsum(sizes)])
+    n_rows = offsets[-1] + (problem.n_trials if problem.offsets else 0)
+    prior = [1.0 / tr.depth_err if problem.offsets else 0.0 for tr in trials]
 
     def model(x):
         ln_kappa, c, f0, ps = problem.unpack(x)
         kappa, grav = math.exp(ln_kappa), g - f0 / m
-        res = np.empty(offsets[-1])
-        jac = np.zeros((offsets[-1], n_par))
+        deltas = problem.depth_offsets(x)
+        res = np.empty(n_rows)
+        jac = np.zeros((n_rows, n_par))
         for i, (s, u, iw) in enumerate(zip(depth, speed, inv_err)):
+            s = s + deltas[i]
             w, d_p, d_lnk, d_c, d_f0 = _w_and_grad(s, ps[i], kappa, c, grav, m)
             um = np.sqrt(np.maximum(w, 0.0))
             rows = slice(offsets[i], offsets[i + 1])
@@ -137,6 +167,13 @@ def solve_problem(problem: Problem, trials: list[Trial], masks: list[np.ndarray]
                 jac[rows, col] = d_f0 * factor
                 col += 1
             jac[rows, col + i] = d_p * factor
+            if problem.offsets:
+                # Eq. 1 in depth: (1/2) dw/ds = grav - c w - kappa s
+                d_delta = 2.0 * (grav - c * w - kappa * s)
+                jac[rows, col + problem.n_trials + i] = d_delta * factor
+                row = offsets[-1] + i
+                res[row] = deltas[i] * prior[i]
+                jac[row, col + problem.n_trials + i] = prior[i]
         return res, jac
 
     cache = {}
@@ -169,4 +206,6 @@ def _x_scale(problem: Problem, trials: list[Trial], m: float, g: float) -> np.nd
         scale.append(m * g)
     for t in trials:
         scale.append(max(float(np.max(t.speed)) ** 2, g * length))
+    if problem.offsets:
+        scale += [float(t.depth_err) for t in trials]
     return np.array(scale)

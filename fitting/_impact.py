@@ -74,6 +74,9 @@ class Impact:
         Position noise used (given ``z_err_cm`` median, or estimated).
     rms_residual_cm : float, cm
         RMS residual of the piecewise model around the contact.
+    z_contact_err_cm : float, cm
+        1-sigma uncertainty of ``z_contact_cm`` (NaN when the force-law
+        refinement failed); pass it to ``fit_trial(depth_err_cm=...)``.
     """
 
     t_contact_s: float
@@ -89,6 +92,7 @@ class Impact:
     t_release_s: float
     noise_cm: float
     rms_residual_cm: float
+    z_contact_err_cm: float = math.nan
 
     def to_dict(self) -> dict:
         """JSON-safe dict of the fields (inf and NaN become None)."""
@@ -234,8 +238,9 @@ def locate_impact(t_s, z_cm, *, z_err_cm=None, g=980.0) -> Impact:
     v0 = max(v0, 0.0)
     refined = force_law_refinement(t, z, w, g, t_c, z_c, v0, t_r if held else math.nan,
                                     first, i_rest, z_end, estimated_noise=z_err_cm is None)
+    z_c_err = math.nan
     if refined is not None:
-        t_c, z_c, v0, v0_err, t_c_err, t_r_fit, sse, n_window = refined
+        t_c, z_c, v0, v0_err, t_c_err, t_r_fit, sse, n_window, z_c_err = refined
         if held:
             t_r = t_r_fit
     else:
@@ -255,7 +260,7 @@ def locate_impact(t_s, z_cm, *, z_err_cm=None, g=980.0) -> Impact:
         v0_cm_s=float(v0), v0_err_cm_s=float(v0_err), contact_index=contact_index,
         stop_index=min(max(stop_index, contact_index), n), t_stop_s=float(t_stop),
         depth_cm=float(depth), stopped=bool(stopped), t_release_s=float(t_r),
-        noise_cm=float(sigma), rms_residual_cm=float(rms),
+        noise_cm=float(sigma), rms_residual_cm=float(rms), z_contact_err_cm=float(z_c_err),
     )
 
 

@@ -12,6 +12,7 @@ import math
 import numpy as np
 from scipy.optimize import least_squares
 
+from ._fit import integrated_autocorrelation
 from ._trajectory import _one_trajectory
 
 __all__ = ["force_law_refinement"]
@@ -24,7 +25,10 @@ def force_law_refinement(t, z, w, g, t_c, z_c, v0, t_r, first, i_rest, z_end, *,
     Parameters are ``(t_c, z_c, v0 or delta, ln(k/m), c L)``; the free fall is
     untied (``z_c + v_c tau - g tau^2/2``) or, for a held rod, tied to rest at
     ``t_r = t_c - delta`` with ``v0 = g delta``. Returns
-    ``(t_c, z_c, v0, v0_err, t_c_err, t_r, chi2, n)`` or None on failure.
+    ``(t_c, z_c, v0, v0_err, t_c_err, t_r, chi2, n, z_c_err)`` or None on
+    failure. ``z_c_err`` is scaled by the residuals' integrated
+    autocorrelation time (velocimetry's position errors are correlated by
+    print irregularities).
     """
     n = t.size
     held = not math.isnan(t_r)
@@ -82,7 +86,7 @@ def force_law_refinement(t, z, w, g, t_c, z_c, v0, t_r, first, i_rest, z_end, *,
         try:
             res = least_squares(residual, x0, bounds=bounds, x_scale=x_scale,
                                 diff_step=1e-7, max_nfev=200)
-        except (ValueError, FloatingPointError):
+        except (ValueError, FloatingPointError, OverflowError):
             continue
         if best is None or res.cost < best.cost:
             best = res
@@ -103,6 +107,7 @@ def force_law_refinement(t, z, w, g, t_c, z_c, v0, t_r, first, i_rest, z_end, *,
         cov = np.linalg.pinv(scaled.T @ scaled) / np.outer(norms, norms)
     if estimated_noise:
         cov = cov * max(chi2 / dof, 1.0)
+    tau = max(integrated_autocorrelation(best.fun), 1.0)
     first_time, first_z, third = (float(x) for x in best.x[:3])
     if held:
         tr, tc = first_time, first_time + third
@@ -115,12 +120,16 @@ def force_law_refinement(t, z, w, g, t_c, z_c, v0, t_r, first, i_rest, z_end, *,
                         _profile_half_width(residual, best, bounds, x_scale, chi2, dt))
         v0_fit, v0_err = g * third, g * delta_err
         tc_err = math.sqrt(max(cov[0, 0], 0.0) + delta_err**2)
+        gd = g * third
+        zc_var = cov[1, 1] + gd * gd * delta_err**2 - 2.0 * gd * cov[1, 2]
     else:
         tc, zc = first_time, first_z
         v0_fit, v0_err = -third, math.sqrt(max(cov[2, 2], 0.0))
         tc_err = math.sqrt(max(cov[0, 0], 0.0))
         tr = math.nan
-    return tc, zc, v0_fit, v0_err, tc_err, tr, chi2, tt.size
+        zc_var = cov[1, 1]
+    zc_err = math.sqrt(max(zc_var, cov[1, 1], 0.0) * tau)
+    return tc, zc, v0_fit, v0_err, tc_err, tr, chi2, tt.size, zc_err
 
 
 def _profile_half_width(residual, best, bounds, x_scale, chi2_min: float, dt: float) -> float:

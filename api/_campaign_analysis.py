@@ -44,6 +44,7 @@ class TrialResult:
     segment_speed_cm_s: np.ndarray
     segment_speed_err_cm_s: np.ndarray | None
     fit: dict
+    segment_depth_err_cm: float | None = None
     truth: dict | None = None
     track_version: int | None = None
     fit_version: int | None = None
@@ -210,6 +211,7 @@ def trial_result(store, trial_id: str) -> TrialResult | None:
             else np.asarray(segment["speed_err_cm_s"], dtype=float)
         ),
         fit=fit,
+        segment_depth_err_cm=segment.get("depth_err_cm"),
         truth=trial["meta"].get("truth"),
         track_version=track_version,
         fit_version=int(fit["version"]),
@@ -233,8 +235,8 @@ def group_result(trials: list[TrialResult], *, model: str = "auto") -> GroupResu
     import fitting
 
     first = trials[0]
-    segments = [(t.segment_depth_cm, t.segment_speed_cm_s, t.segment_speed_err_cm_s)
-                for t in trials]
+    segments = [(t.segment_depth_cm, t.segment_speed_cm_s, t.segment_speed_err_cm_s,
+                 t.segment_depth_err_cm) for t in trials]
     joint = fitting.fit_trials(segments, m=first.mass_g, model=model).to_dict()
     joint["trial_ids"] = [t.trial_id for t in trials]
     materials = _materials(first)

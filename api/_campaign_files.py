@@ -45,5 +45,6 @@ def fit_segment(track, *, mass_g: float, model: str = "auto", g: float | None = 
     segment, impact = impact_segment(track_as_dict(track) if not isinstance(track, dict) else track,
                                      g=g)
     fit = fitting.fit_trial(segment["depth_cm"], segment["speed_cm_s"], m=float(mass_g),
-                            speed_err_cm_s=segment["speed_err_cm_s"], model=model, g=g)
+                            speed_err_cm_s=segment["speed_err_cm_s"], model=model, g=g,
+                            depth_err_cm=segment.get("depth_err_cm"))
     return fit, segment, impact

@@ -74,8 +74,8 @@ def _joint(results, store, args) -> dict:
     masses = {round(float(r["mass_g"]), 9) for r in results}
     if len(masses) != 1:
         raise ValueError("--joint needs one projectile mass for all targets")
-    segments = [(r["_segment"]["depth_cm"], r["_segment"]["speed_cm_s"], r["_segment"]["speed_err_cm_s"])
-                for r in results]
+    segments = [(r["_segment"]["depth_cm"], r["_segment"]["speed_cm_s"], r["_segment"]["speed_err_cm_s"],
+                 r["_segment"].get("depth_err_cm")) for r in results]
     return fitting.fit_trials(segments, m=masses.pop(), model=args.model).to_dict()
 
 

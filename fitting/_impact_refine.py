@@ -12,7 +12,7 @@ import math
 import numpy as np
 from scipy.optimize import least_squares
 
-from ._fit import integrated_autocorrelation
+from ._fit import _noise_inflation, integrated_autocorrelation
 from ._trajectory import _one_trajectory
 
 __all__ = ["force_law_refinement"]
@@ -105,9 +105,17 @@ def force_law_refinement(t, z, w, g, t_c, z_c, v0, t_r, first, i_rest, z_end, *,
         # a stop before the first sample after contact leaves the drag
         # parameters unconstrained (zero columns): they carry no information
         cov = np.linalg.pinv(scaled.T @ scaled) / np.outer(norms, norms)
-    if estimated_noise:
-        cov = cov * max(chi2 / dof, 1.0)
-    tau = max(integrated_autocorrelation(best.fun), 1.0)
+    # noise level and correlation from the residuals: velocimetry's position
+    # errors on real prints are correlated (tau 10-80 samples) and understated;
+    # never below the white-noise covariance
+    redchi = chi2 / dof
+    white = max(redchi, 1.0) if estimated_noise else 1.0
+    moving = best.fun[: max(min(i_rest, hi) - lo, 16)]
+    m_dof = max(moving.size - 5, 1)
+    m_redchi = float(moving @ moving) / m_dof
+    tau = max(integrated_autocorrelation(moving), 1.0)
+    inflation = max(_noise_inflation(m_redchi, m_dof, tau, estimated_noise, moving.size), white)
+    cov = cov * inflation
     first_time, first_z, third = (float(x) for x in best.x[:3])
     if held:
         tr, tc = first_time, first_time + third
@@ -117,7 +125,8 @@ def force_law_refinement(t, z, w, g, t_c, z_c, v0, t_r, first, i_rest, z_end, *,
         # penetration (slow, light projectiles) and chi2 is far from quadratic
         # near delta = 0: use the profile likelihood (others re-fitted) instead
         delta_err = max(delta_err if third > 3.0 * delta_err else 0.0,
-                        _profile_half_width(residual, best, bounds, x_scale, chi2, dt))
+                        _profile_half_width(residual, best, bounds, x_scale, chi2, dt)
+                        * math.sqrt(inflation / white))
         v0_fit, v0_err = g * third, g * delta_err
         tc_err = math.sqrt(max(cov[0, 0], 0.0) + delta_err**2)
         gd = g * third
@@ -128,7 +137,7 @@ def force_law_refinement(t, z, w, g, t_c, z_c, v0, t_r, first, i_rest, z_end, *,
         tc_err = math.sqrt(max(cov[0, 0], 0.0))
         tr = math.nan
         zc_var = cov[1, 1]
-    zc_err = math.sqrt(max(zc_var, cov[1, 1], 0.0) * tau)
+    zc_err = math.sqrt(max(zc_var, cov[1, 1], 0.0))
     return tc, zc, v0_fit, v0_err, tc_err, tr, chi2, tt.size, zc_err
 
 

@@ -64,3 +64,27 @@ def test_bad_input():
         locate_impact(t[::-1], t)
     with pytest.raises(ImpactNotFound, match="never moves"):
         locate_impact(t, np.zeros_like(t), z_err_cm=1e-3)
+
+
+def test_correlated_position_noise_gives_honest_contact_errors():
+    """Velocimetry's errors on real prints are correlated (tau ~ 10-80 samples).
+
+    AR(1) noise with tau ~ 39 samples: the white-noise covariance would make
+    v0 and t_contact pulls ~5 (measured: RMS 5.1 before the residuals' reduced
+    chi-square and autocorrelation time entered the covariance); now ~1.
+    """
+    from scipy.signal import lfilter
+
+    pulls_v0, pulls_tc = [], []
+    for seed in range(6):
+        rng = np.random.default_rng(1000 + seed)
+        t, z, v0, _ = synthetic_track(rng, [5.0, 20.0, 50.0][seed % 3], noise_cm=0.0,
+                                      rate_hz=5000.0, held_s=0.0)
+        phi = 0.95
+        z = z + lfilter([1.0], [1.0, -phi], rng.normal(0, 2e-4 * math.sqrt(1 - phi**2), t.size))
+        impact = locate_impact(t, z)
+        pulls_v0.append((impact.v0_cm_s - v0) / impact.v0_err_cm_s)
+        pulls_tc.append(impact.t_contact_s / impact.t_contact_err_s)
+    for pulls in (np.array(pulls_v0), np.array(pulls_tc)):
+        assert np.sqrt(np.mean(pulls**2)) < 1.8
+        assert np.abs(pulls).max() < 3.5

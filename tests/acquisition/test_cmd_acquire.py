@@ -50,7 +50,6 @@ def _auto_without_devices(open_auto):
 
 
 def test_file_camera_into_a_store(tmp_path, capsys):
-    pytest.importorskip("api._store")
     source = tmp_path / "src.h5"
     assert main(["acquire", "--camera", "synthetic", "--frames", "20", "--output", str(source),
                  *SMALL]) == 0

@@ -90,13 +90,11 @@ def test_missing_mass_needs_the_option(tmp_path, capsys):
     assert _close(out["fit"]["k"], recording.meta["truth"]["k"], out["fit"]["stderr"]["k"])
 
 
-@pytest.mark.skipif(not SAMPLE_FILES, reason="sample_frames/ holds no recordings yet")
 @pytest.mark.parametrize("path", SAMPLE_FILES, ids=[p.name for p in SAMPLE_FILES])
 def test_sample_frames_fit_their_truth(path, capsys):
     recording = acquisition.read_recording(path)
     truth = recording.meta.get("truth") or {}
-    if "k" not in truth or not recording.meta.get("sample", {}).get("mass_g"):
-        pytest.skip(f"{path.name} carries no true k or mass")
+    assert "k" in truth and recording.meta["sample"]["mass_g"] > 0
     out = _run_json(capsys, str(path))
     assert np.isfinite(out["fit"]["k"])
     assert _close(out["fit"]["k"], truth["k"], out["fit"]["stderr"]["k"], rtol=0.1)

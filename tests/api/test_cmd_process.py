@@ -69,7 +69,6 @@ def test_stored_trial_gets_a_new_track_version(quick_campaign, capsys):
     assert out["summary"]["n_valid"] == int(np.sum(store.read_track(trial_id, 2)["valid"]))
 
 
-@pytest.mark.skipif(not SAMPLE_FILES, reason="sample_frames/ holds no recordings yet")
 @pytest.mark.parametrize("path", SAMPLE_FILES, ids=[p.name for p in SAMPLE_FILES])
 def test_sample_frames_are_tracked(path, capsys):
     out = _run_json(capsys, str(path))
@@ -93,3 +92,9 @@ def test_unknown_trial_id(quick_campaign, capsys):
     data_dir, _ = quick_campaign
     assert _cli.main(["process", "ffffffffffffffff", "--data-dir", str(data_dir)]) == 1
     assert "unknown trial 'ffffffffffffffff'" in capsys.readouterr().err
+
+
+def test_sample_frames_are_present():
+    # the parametrised sample-file tests above would silently vanish without them
+    assert [p.name for p in SAMPLE_FILES] == sorted(
+        ["alcyl_beads_h10.h5", "pp_beads_h10.h5", "steel_beads_h20.h5", "steel_beads_h5.h5"])

@@ -58,10 +58,8 @@ def test_acquisition_job_fills_the_recording(client, auth, store):
     assert again.status_code == 409
 
 
-FITS_LANDED = all(hasattr(fitting, name) for name in ("locate_impact", "fit_trial", "fit_trials"))
 
 
-@pytest.mark.skipif(not FITS_LANDED, reason="fitting.fit_trial not landed yet")
 def test_process_then_fit_recovers_the_drag(client, auth, store):
     trial_id = acquired_trial(client, auth)
     response = client.post(f"{PREFIX}/trials/{trial_id}/tracks", json={"preset": "fast"},
@@ -187,7 +185,6 @@ def test_process_pool_runs_jobs_in_worker_processes(settings, store, caplog):
     assert any("job pool broken" in record.getMessage() for record in caplog.records)
 
 
-@pytest.mark.skipif(not FITS_LANDED, reason="fitting.fit_trials not landed yet")
 def test_joint_fit_over_two_trials(client, auth, store):
     ids = []
     for seed in (1, 2):

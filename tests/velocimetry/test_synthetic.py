@@ -7,14 +7,12 @@ import warnings
 import numpy as np
 import pytest
 
-acquisition = pytest.importorskip("acquisition")
-from velocimetry import track  # noqa: E402
+import acquisition
+from velocimetry import track
 
 
 @pytest.fixture(scope="module")
 def recording():
-    if not hasattr(acquisition, "synthetic_recording"):
-        pytest.skip("acquisition.synthetic_recording not available")
     return acquisition.synthetic_recording(
         "steel_ball_2p54cm", "glass_beads", free_fall_cm=5.0, n_frames=600, rows=256, cols=24, seed=3
     )
@@ -44,8 +42,6 @@ def test_synthetic_drop_is_tracked(recording, preset):
 
 
 def test_synthetic_dropped_frames():
-    if not hasattr(acquisition, "synthetic_recording"):
-        pytest.skip("acquisition.synthetic_recording not available")
     rec = acquisition.synthetic_recording(
         "steel_ball_2p54cm", "glass_beads", free_fall_cm=5.0, n_frames=600, rows=256, cols=24,
         seed=4, drop_probability=0.02,
@@ -61,8 +57,6 @@ def test_synthetic_dropped_frames():
 @pytest.mark.parametrize("preset", ["fast", "balanced"])
 def test_synthetic_drop_at_5_khz(preset):
     """0.6 pitch per frame in free fall (the integration defect): the default direction tracks it."""
-    if not hasattr(acquisition, "synthetic_recording"):
-        pytest.skip("acquisition.synthetic_recording not available")
     rec = acquisition.synthetic_recording(
         "steel_ball_2p54cm", "glass_beads", free_fall_cm=5.0, frame_rate_hz=5000.0, rows=256, cols=24, seed=3
     )

@@ -27,6 +27,7 @@ from ._open import open_camera
 from ._optics import Optics
 from ._recording import Recording
 from ._scene import DropScene
+from ._scenes import SCENES, RealisticScene, realistic_scene, realistic_scenes
 from ._synthetic import SyntheticCamera, sample_properties, synthetic_recording
 from ._trigger import MotionTrigger
 
@@ -49,4 +50,8 @@ __all__ = [
     "CameraUnavailable",
     "RecordingFormatError",
     "TriggerTimeout",
+    "SCENES",
+    "RealisticScene",
+    "realistic_scene",
+    "realistic_scenes",
 ]

@@ -4,7 +4,8 @@ Only the striped rod is rendered. Along the rod (image rows) the printed
 pattern is a square wave of pitch ``stripe_pitch_cm`` and duty cycle
 ``duty_cycle`` whose edges are blurred by a Gaussian of ``edge_blur_px`` and
 displaced by seeded per-edge printing errors (indexed by stripe, so they move
-with the rod). Each pixel integrates the pattern exactly over its area (the
+with the rod); optionally each dark (inked) stripe's darkness varies too
+(``ink_variation``). Each pixel integrates the pattern exactly over its area (the
 antiderivative of a Gaussian-blurred step is closed-form), and motion blur
 averages that over sub-samples of the trajectory within the exposure. The
 1-D row profile of each frame is then broadcast across the rod's columns
@@ -51,11 +52,19 @@ class Optics:
         Gaussian sigma of the printed edges (0: sharp).
     print_jitter_px : float, px
         RMS error of each printed edge position (0: perfect print).
+    ink_variation : float
+        Relative RMS, stripe to stripe, of each inked (dark) stripe's
+        contrast: dark stripe j reflects ``dark - (bright - dark) e_j`` with
+        seeded ``e_j ~ N(0, ink_variation)`` moving with the rod (0: uniform ink).
     background, dark_level, bright_level : float, fraction of full well
         Mean signal of the dark background, dark and bright stripes.
     illumination_rows : float
         Depth of the smooth (parabolic, off-centre) illumination fall-off
-        along the rows (0: flat).
+        along the rows (0: flat); fixed in the camera frame.
+    illumination_tilt : float
+        Linear illumination gradient along the rows, camera-fixed: relative
+        change from the frame's centre to its bottom row (the top gets the
+        opposite; 0: none).
     illumination_cols : float
         Depth of the shading across the (cylindrical) rod (0: flat).
     flicker_amplitude, flicker_hz : float, -, Hz
@@ -93,11 +102,13 @@ class Optics:
     rod_center_col: float | None = None
     edge_blur_px: float = 0.6
     print_jitter_px: float = 0.12
+    ink_variation: float = 0.0
     background: float = 0.03
     dark_level: float = 0.12
     bright_level: float = 0.72
     illumination_rows: float = 0.2
     illumination_cols: float = 0.3
+    illumination_tilt: float = 0.0
     flicker_amplitude: float = 0.01
     flicker_hz: float = 120.0
     flicker_rms: float = 0.005
@@ -119,7 +130,7 @@ class Optics:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"`{name}` must be > 0, got {value}")
-        for name in ("edge_blur_px", "print_jitter_px", "background", "dark_level",
+        for name in ("edge_blur_px", "print_jitter_px", "ink_variation", "background", "dark_level",
                      "bright_level", "illumination_rows", "illumination_cols",
                      "flicker_amplitude", "flicker_hz", "flicker_rms", "read_noise_e",
                      "timestamp_jitter_s"):
@@ -133,6 +144,14 @@ class Optics:
         for name in ("illumination_rows", "illumination_cols"):
             if getattr(self, name) >= 1:
                 raise ValueError(f"`{name}` must be < 1, got {getattr(self, name)}")
+        if not np.isfinite(self.illumination_tilt) or (
+                self.illumination_tilt and abs(self.illumination_tilt) + self.illumination_rows >= 1):
+            raise ValueError(
+                "`illumination_tilt` must be finite with |tilt| + illumination_rows < 1 "
+                f"(light stays positive), got {self.illumination_tilt}"
+            )
+        if self.ink_variation >= 0.2:
+            raise ValueError(f"`ink_variation` must be < 0.2, got {self.ink_variation}")
         if self.bit_depth not in (8, 10, 12, 16, None):
             raise ValueError(f"`bit_depth` must be 8, 10, 12, 16 or None, got {self.bit_depth}")
         if 6.0 * self.edge_blur_px + self.jitter_bound_px > self.pitch_px:
@@ -173,6 +192,9 @@ class StripePrint:
 
     Stripe j is bright on [a_j, b_j): a_j = phase + j P + err_a, b_j = a_j +
     duty P + err_b - err_a, with errors from a seeded table indexed j mod 2^16.
+    With ``ink`` (e_j, same indexing), the inked gap [b_j, a_{j+1}) is darker
+    by e_j in units of the stripe contrast; ``ink_partial`` holds the
+    cumulative ``sum_{i<r} e_i len_i`` of the gaps' lengths.
     """
 
     pitch_px: float
@@ -182,6 +204,8 @@ class StripePrint:
     err_lead: np.ndarray
     err_trail: np.ndarray
     partial: np.ndarray  # partial[r] = sum_{i<r} (err_trail_i - err_lead_i)
+    ink: np.ndarray | None = None  # e_j: extra darkness of gap j (contrast units)
+    ink_partial: np.ndarray | None = None  # sum_{i<r} e_i * length of gap i
 
     @classmethod
     def from_optics(cls, optics: Optics, rng: np.random.Generator) -> "StripePrint":
@@ -190,8 +214,14 @@ class StripePrint:
         errors = rng.normal(0.0, 1.0, (2, size)) * optics.print_jitter_px
         errors = np.clip(errors, -bound, bound)
         partial = np.concatenate([[0.0], np.cumsum(errors[1] - errors[0])])
+        ink = ink_partial = None
+        if optics.ink_variation:  # drawn after the edges: prints without ink variation unchanged
+            ink = np.clip(rng.normal(0.0, optics.ink_variation, size), -0.5, 0.5)
+            pitch = optics.pitch_px
+            gap = pitch * (1.0 - optics.duty_cycle) + np.roll(errors[0], -1) - errors[1]
+            ink_partial = np.concatenate([[0.0], np.cumsum(ink * gap)])
         return cls(optics.pitch_px, optics.duty_cycle, optics.stripe_phase_cm / optics.cm_per_px,
-                   optics.edge_blur_px, errors[0], errors[1], partial)
+                   optics.edge_blur_px, errors[0], errors[1], partial, ink, ink_partial)
 
     def _bright_before(self, j: np.ndarray) -> np.ndarray:
         """Total bright length of stripes i < j (relative to stripe 0) [px]."""
@@ -219,14 +249,73 @@ class StripePrint:
             total = total + self._ramp(u_px - lead) - self._ramp(u_px - trail)
         return total
 
+    def _step(self, x: np.ndarray) -> np.ndarray:
+        """A blurred unit step at 0 (the derivative of `_ramp`)."""
+        if self.blur_px == 0:
+            return (x >= 0).astype(np.float64)
+        return ndtr(x / self.blur_px)
+
+    def _ink_terms(self, u_px: np.ndarray, ramp):
+        """Sum over the gaps near u of e_j * (ramp(u - trail_j) - ramp(u - lead_j+1)).
+
+        Gaps further below are saturated (6 blur + jitter bound <= pitch) and
+        gaps further above not yet reached.
+        """
+        size = self.ink.size
+        p = self.pitch_px
+        first = np.floor((u_px - self.phase_px) / p).astype(np.int64) - 1
+        total = 0.0
+        for offset in (0, 1, 2):
+            j = first + offset
+            index = np.mod(j, size)
+            trail = self.phase_px + j * p + self.duty * p + self.err_trail[index]
+            lead_next = self.phase_px + (j + 1) * p + self.err_lead[np.mod(j + 1, size)]
+            total = total + self.ink[index] * (ramp(u_px - trail) - ramp(u_px - lead_next))
+        return first, total
+
+    def ink_length(self, u_px: np.ndarray) -> np.ndarray:
+        """Ink-weighted dark length ``int_0^u e(s) [s in a gap] ds`` [px] (0 without ink)."""
+        if self.ink is None:
+            return np.zeros_like(np.asarray(u_px, dtype=np.float64))
+        first, local = self._ink_terms(u_px, self._ramp)
+        q, r = np.divmod(first, self.ink.size)
+        return q * self.ink_partial[-1] + self.ink_partial[r] + local
+
+    def density(self, u_px: np.ndarray) -> np.ndarray:
+        """Effective bright fraction at rod coordinate u: d/du of the cumulative length."""
+        j0 = np.floor((u_px - self.phase_px) / self.pitch_px).astype(np.int64)
+        size = self.err_lead.size
+        total = 0.0
+        for offset in (-1, 0, 1):
+            j = j0 + offset
+            index = np.mod(j, size)
+            lead = self.phase_px + j * self.pitch_px + self.err_lead[index]
+            trail = self.phase_px + j * self.pitch_px + self.duty * self.pitch_px + self.err_trail[index]
+            total = total + self._step(u_px - lead) - self._step(u_px - trail)
+        if self.ink is not None:
+            total = total - self._ink_terms(u_px, self._step)[1]
+        return total
+
+    def row_slope(self, shift_px: np.ndarray, rows: int) -> np.ndarray:
+        """Derivative of `row_profile` with respect to the shift (..., rows) [1/px]."""
+        edges = np.arange(rows + 1, dtype=np.float64)
+        rho = self.density(edges - np.asarray(shift_px, dtype=np.float64)[..., None])
+        return -np.diff(rho, axis=-1)
+
     def row_profile(self, shift_px: np.ndarray, rows: int) -> np.ndarray:
         """Bright fraction of each pixel row for rod shifts (..., ) -> (..., rows).
 
         Pixel row r covers image rows [r, r + 1); a rod shifted down by
         ``shift_px`` shows it rod coordinates [r - shift, r + 1 - shift).
+        With ink variation it is the effective fraction: bright fraction
+        minus the ink-weighted dark length (reflectance ``dark + (bright -
+        dark) * fraction``).
         """
         edges = np.arange(rows + 1, dtype=np.float64)
-        cumulative = self.bright_length(edges - np.asarray(shift_px, dtype=np.float64)[..., None])
+        u = edges - np.asarray(shift_px, dtype=np.float64)[..., None]
+        cumulative = self.bright_length(u)
+        if self.ink is not None:
+            cumulative = cumulative - self.ink_length(u)
         return np.diff(cumulative, axis=-1)
 
 
@@ -242,10 +331,13 @@ def column_profile(optics: Optics) -> tuple[np.ndarray, np.ndarray]:
 
 
 def row_illumination(optics: Optics) -> np.ndarray:
-    """Smooth illumination along the rows (peak 1, off-centre parabola)."""
+    """Smooth camera-fixed illumination along the rows (off-centre parabola, tilt)."""
     rows = np.arange(optics.rows, dtype=np.float64) + 0.5
     peak = 0.42 * optics.rows
-    return 1.0 - optics.illumination_rows * ((rows - peak) / (0.58 * optics.rows)) ** 2
+    light = 1.0 - optics.illumination_rows * ((rows - peak) / (0.58 * optics.rows)) ** 2
+    if optics.illumination_tilt:
+        light = light + optics.illumination_tilt * (2.0 * rows / optics.rows - 1.0)
+    return light
 
 
 def flicker(optics: Optics, t_s: np.ndarray, rng: np.random.Generator) -> np.ndarray:

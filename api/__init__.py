@@ -1,37 +1,35 @@
 """Application layer: HTTP service, trial store, jobs, command line, figures.
 
-The only package that composes ``acquisition``, ``velocimetry`` and ``fitting``.
+The only package that composes ``acquisition``, ``velocimetry`` and
+``fitting``. It is cut into rooms with one-way arrows between them
+(``docs/architecture.md``; ``tests/test_layering.py`` enforces them)::
+
+    core <- store <- pipeline <- jobs <- campaign <- http <- cli
+
 Nothing runs at import time: :func:`create_app` builds the service and
-:func:`get_settings` reads the environment when first called. The public names
-below are imported on first use, so the ``impactlab`` command starts fast.
+:func:`get_settings` reads the environment when first called. The names
+below are imported from their rooms on first use, so that ``import api.cli``
+(the ``impactlab`` command) does not pay for FastAPI, matplotlib and the
+whole scientific stack (about 2 s on 2 cores) before it knows the command.
 """
 
 from importlib import import_module
 
-from ._version import software_version
-
-_LAZY = {
-    "create_app": "._app",
-    "install_exception_handlers": "._app",
-    "Settings": "._settings",
-    "get_settings": "._settings",
-    "TrialStore": "._store",
-    "process_trial": "._pipeline",
-    "fit_stored_trial": "._pipeline",
-    "fit_stored_trials": "._pipeline",
-    "Conflict": "._errors",
-    "InvalidInput": "._errors",
-    "NotFound": "._errors",
-    "PayloadTooLarge": "._errors",
-    "UnsupportedMediaType": "._errors",
+_HOME = {
+    "Conflict": "api.core", "InvalidInput": "api.core", "NotFound": "api.core",
+    "PayloadTooLarge": "api.core", "UnsupportedMediaType": "api.core", "Settings": "api.core",
+    "get_settings": "api.core", "software_version": "api.core",
+    "create_app": "api.http", "install_exception_handlers": "api.http",
+    "process_trial": "api.pipeline", "fit_stored_trial": "api.pipeline",
+    "fit_stored_trials": "api.pipeline", "TrialStore": "api.store",
 }
 
-__all__ = sorted([*_LAZY, "software_version"])
+__all__ = sorted(_HOME)
 
 
 def __getattr__(name: str):
-    if name in _LAZY:
-        value = getattr(import_module(_LAZY[name], __name__), name)
+    if name in _HOME:
+        value = getattr(import_module(_HOME[name]), name)
         globals()[name] = value
         return value
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -8,7 +8,7 @@ from fastapi.testclient import TestClient
 
 import acquisition
 from api import Settings, TrialStore, create_app, get_settings
-from api._auth import create_key
+from api.store import create_key
 
 STEEL = "steel_ball_2p54cm"
 BEADS = "glass_beads"

@@ -8,8 +8,8 @@ import logging
 import pytest
 
 from api import Settings
-from api._auth import authenticate, create_key, list_keys, revoke_key
-from api._cli import main
+from api.store import authenticate, create_key, list_keys, revoke_key
+from api.cli import main
 from tests.api.conftest import TRIAL_BODY, make_client
 
 NO_KEY = {"detail": "writes are refused: no API key is configured; create one with "

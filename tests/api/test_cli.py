@@ -7,7 +7,8 @@ import sys
 
 import pytest
 
-from api import _cli, software_version
+from api import cli as _cli
+from api import software_version
 
 
 def test_version_flag(capsys):
@@ -21,12 +22,24 @@ def test_help_lists_every_available_command(capsys):
     with pytest.raises(SystemExit) as excinfo:
         _cli.main(["--help"])
     assert excinfo.value.code == 0
-    out = capsys.readouterr().out
-    available = _cli._available_commands()
-    for name in available:
-        assert name in out
-    for name in set(_cli.COMMAND_NAMES) - set(available):
-        assert f"    {name} " not in out
+    out = " ".join(capsys.readouterr().out.split())
+    for name in _cli.COMMANDS:
+        assert f"{name} {_cli.command_module(name).HELP}" in out
+
+
+def test_only_the_chosen_command_module_is_imported():
+    code = ("import sys; from api.cli import main\n"
+            "try: main(['keys', '--help'])\n"
+            "except SystemExit: pass\n"
+            "print(sorted(m for m in sys.modules if m.startswith('api.cli._cmd_')))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            check=True)
+    assert result.stdout.strip().splitlines()[-1] == "['api.cli._cmd_keys']"
+
+
+def test_unknown_command_module_raises():
+    with pytest.raises(ValueError, match="unknown command 'nope'"):
+        _cli.command_module("nope")
 
 
 def test_no_command_prints_help(capsys):

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from api import _cli
-from api._cmd_bench import BENCHMARKS, default_benchmarks_dir
+from api import cli as _cli
+from api.cli._cmd_bench import BENCHMARKS, default_benchmarks_dir
 
 FAKE = """import sys
 if "--help" in sys.argv:
@@ -62,7 +62,7 @@ def test_default_directory_is_the_checkout(monkeypatch):
 
 
 def test_installed_copy_uses_the_current_directory(tmp_path, monkeypatch):
-    from api import _cmd_bench
+    from api.cli import _cmd_bench
 
     site = tmp_path / "site-packages" / "api"
     site.mkdir(parents=True)

@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from api import _cli
-from api._campaign import QUICK_HEIGHTS_CM, campaign_specs
-from api._store import TrialStore
+from api import cli as _cli
+from api.campaign import QUICK_HEIGHTS_CM, campaign_specs
+from api.store import TrialStore
 from tests.api.test_workflow_support import quick_campaign  # noqa: F401  (fixture)
 
 
@@ -82,7 +82,7 @@ def test_bad_worker_count_is_refused(tmp_path, capsys):
 
 
 def test_within_tolerance_helper():
-    from api._campaign import within
+    from api.campaign import within
 
     assert within(1.04, 1.0, None)
     assert not within(1.2, 1.0, 0.01)

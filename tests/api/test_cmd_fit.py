@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import acquisition
-from api import _cli
-from api._store import TrialStore
+from api import cli as _cli
+from api.store import TrialStore
 from tests.api.test_workflow_support import quick_campaign  # noqa: F401  (fixture)
 
 SAMPLE_FILES = sorted((Path(__file__).resolve().parents[2] / "sample_frames").glob("*.h5"))

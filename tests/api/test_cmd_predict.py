@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import fitting
-from api import _cli
+from api import cli as _cli
 
 
 def _json(capsys, argv):
@@ -102,7 +102,7 @@ def test_bad_input_is_a_clear_error(capsys, argv, message):
 
 
 def test_report_formatting_known_answers():
-    from api._campaign_report import format_number, format_table, format_with_error
+    from api.cli._format import format_number, format_table, format_with_error
 
     assert format_number(None) == "-"
     assert format_number(float("inf")) == "inf"

@@ -16,16 +16,13 @@ from hypothesis import given
 from hypothesis import settings as hypothesis_settings
 from hypothesis import strategies as st
 
-from api import _cli, _pipeline, software_version
-from api._reprocess import (
-    journal_path,
-    parse_overrides,
-    read_journal,
-    run_reprocess,
-    select_trials,
-    settings_hash,
-)
-from api._store import TrialStore
+from api import cli as _cli
+from api import software_version
+from api.jobs import _reprocess
+from api.jobs import journal_path, read_journal, run_reprocess, settings_hash
+from api.cli._options import parse_overrides
+from api.store import select_trials
+from api.store import TrialStore
 from tests.api.test_workflow_support import quick_campaign  # noqa: F401  (fixture)
 
 FAST = {"preset": "fast"}
@@ -100,7 +97,7 @@ def test_interrupted_run_resumes_without_redoing_finished_trials(quick_campaign,
     store = TrialStore(data_dir)
     trial_ids = select_trials(store)[:4]
     calls = []
-    real = _pipeline.process_trial
+    real = _reprocess.process_trial
 
     def interrupted_after_two(store_, trial_id, settings=None, progress=None):
         if len(calls) == 2:
@@ -108,7 +105,7 @@ def test_interrupted_run_resumes_without_redoing_finished_trials(quick_campaign,
         calls.append(trial_id)
         return real(store_, trial_id, settings=settings, progress=progress)
 
-    monkeypatch.setattr(_pipeline, "process_trial", interrupted_after_two)
+    monkeypatch.setattr(_reprocess, "process_trial", interrupted_after_two)
     with pytest.raises(KeyboardInterrupt):
         run_reprocess(store, trial_ids, FAST, n_workers=1, progress=False)
     finished = calls[:]
@@ -116,7 +113,7 @@ def test_interrupted_run_resumes_without_redoing_finished_trials(quick_campaign,
     journal = read_journal(journal_path(store.data_dir, settings_hash(FAST, "auto")))
     assert sorted(journal["trials"]) == sorted(finished)
 
-    monkeypatch.setattr(_pipeline, "process_trial", real)
+    monkeypatch.setattr(_reprocess, "process_trial", real)
     resumed = run_reprocess(store, trial_ids, FAST, n_workers=1, progress=False)
     status = {o.trial_id: o.status for o in resumed.outcomes}
     assert status == {tid: ("skipped" if tid in finished else "done") for tid in trial_ids}
@@ -165,20 +162,20 @@ def test_failed_trial_is_reported_and_retried(quick_campaign, monkeypatch, capsy
     store = TrialStore(data_dir)
     trial_ids = select_trials(store, projectile="delrin_ball")
     bad = trial_ids[1]
-    real = _pipeline.process_trial
+    real = _reprocess.process_trial
 
     def broken_for_one(store_, trial_id, settings=None, progress=None):
         if trial_id == bad:
             raise ValueError("simulated bad recording")
         return real(store_, trial_id, settings=settings, progress=progress)
 
-    monkeypatch.setattr(_pipeline, "process_trial", broken_for_one)
+    monkeypatch.setattr(_reprocess, "process_trial", broken_for_one)
     code, report = _reprocess_json(capsys, data_dir, "--preset", "fast", "--projectile", "delrin_ball")
     assert code == 1
     failed = [t for t in report["trials"] if t["status"] == "failed"]
     assert failed == [{"trial_id": bad, "status": "failed", "track_version": None,
                        "fit_version": None, "error": "ValueError: simulated bad recording"}]
-    monkeypatch.setattr(_pipeline, "process_trial", real)
+    monkeypatch.setattr(_reprocess, "process_trial", real)
     code, again = _reprocess_json(capsys, data_dir, "--preset", "fast", "--projectile", "delrin_ball")
     assert code == 0
     assert (again["done"], again["skipped"]) == (1, len(trial_ids) - 1)

@@ -8,16 +8,10 @@ import numpy as np
 import pytest
 
 import fitting
-from api import _figures_data as data
-from api._campaign_analysis import (
-    CampaignAnalysis,
-    GroupResult,
-    TrialResult,
-    analyse_store,
-    scaling_fits,
-)
-from api._figures import FIGURES, figure_png, write_figures
-from api._store import TrialStore
+from api.campaign import _figures_data as data
+from api.campaign import CampaignAnalysis, GroupResult, TrialResult, analyse_store, scaling_fits
+from api.campaign import FIGURES, figure_png, write_figures
+from api.store import TrialStore
 from tests.api.test_workflow_support import quick_campaign  # noqa: F401  (fixture)
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -177,7 +171,7 @@ def test_analysis_of_a_store_matches_its_fits(quick_campaign):
 def test_figures_command_writes_the_pngs(quick_campaign, capsys, tmp_path):
     import json
 
-    from api import _cli
+    from api import cli as _cli
 
     data_dir, _ = quick_campaign
     out = tmp_path / "out"
@@ -189,7 +183,7 @@ def test_figures_command_writes_the_pngs(quick_campaign, capsys, tmp_path):
 
 
 def test_figures_command_needs_a_store(tmp_path, capsys):
-    from api import _cli
+    from api import cli as _cli
 
     assert _cli.main(["figures", "--data-dir", str(tmp_path / "nothing")]) == 2
     assert "no trial store at" in capsys.readouterr().err
@@ -199,7 +193,7 @@ def test_api_serves_the_figures(quick_campaign, tmp_path):
     from fastapi.testclient import TestClient
 
     from api import create_app
-    from api._settings import Settings
+    from api.core import Settings
 
     data_dir, _ = quick_campaign
     with TestClient(create_app(Settings(data_dir=data_dir))) as client:

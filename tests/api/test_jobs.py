@@ -9,8 +9,8 @@ import time
 import pytest
 
 import fitting
-from api._jobs import INTERRUPTED, JobRunner
-from api._store import utc_now
+from api.jobs import INTERRUPTED, JobRunner
+from api.core import utc_now
 from tests.api.conftest import TRIAL_BODY, make_client, tiny_recording
 
 PREFIX = "/api/v1"

@@ -20,7 +20,7 @@ from scipy.stats import chi2
 import acquisition
 import fitting
 import velocimetry
-from api._pipeline import impact_segment
+from api.pipeline import impact_segment
 
 _OPTIONS = {"rows": 64, "cols": 16, "rod_width_px": 8.0, "frame_rate_hz": 20_000.0}
 _DROPS = [("delrin_ball", h, seed) for seed, h in enumerate((3.0, 10.0, 25.0))] + [

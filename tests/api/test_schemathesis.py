@@ -20,8 +20,8 @@ from schemathesis import GenerationMode
 from schemathesis.specs.openapi.checks import positive_data_acceptance
 
 from api import Settings, create_app
-from api._auth import create_key
-from api._store import TrialStore
+from api.store import create_key
+from api.store import TrialStore
 
 MAX_EXAMPLES = 6
 

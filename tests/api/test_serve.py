@@ -11,7 +11,7 @@ from pathlib import Path
 
 import httpx
 
-from api._cli import main
+from api.cli import main
 from tests.api.conftest import TRIAL_BODY
 
 ROOT = Path(__file__).resolve().parents[2]

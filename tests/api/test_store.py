@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from api import Conflict, NotFound, TrialStore
-from api._store import TRIAL_ID_RE
+from api.store import TRIAL_ID_RE
 from tests.api.conftest import tiny_recording
 
 ROOT = Path(__file__).resolve().parents[2]

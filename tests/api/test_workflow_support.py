@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from api import _cli
+from api import cli as _cli
 
 
 def build_quick_campaign(base: Path) -> tuple[Path, dict]:

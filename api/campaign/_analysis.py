@@ -1,0 +1,325 @@
+"""A store's campaign as numbers: per-trial and joint fits, scaling exponents.
+
+This is the data behind ``impactlab demo``'s table and every figure of
+``impactlab figures``: trials are grouped by projectile and medium, each
+group gets a joint fit (``fitting.fit_trials``, k and d1 shared), and the
+scaled drag parameters are fitted with power laws against rho_p/rho_g and mu
+(the paper's Figs. 3 and 4, expected exponents 1, -1/2, -1, +1).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+import fitting
+from api.core import fitting_projectile
+from api.jobs import spawn_pool
+from api.pipeline import impact_segment
+from api.store import TrialStore, select_trials
+
+from ._scaling import (  # noqa: F401  (re-exported for the figures and demo)
+    DENSITY_SERIES_MEDIUM,
+    PAPER_EXPONENTS,
+    SCALING_LABELS,
+    ScalingPanel,
+    scaling_fits,
+)
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """One stored trial: materials, its impact segment and its latest fit."""
+
+    trial_id: str
+    projectile: str | None
+    medium: str | None
+    shape: str
+    diameter_cm: float
+    effective_diameter_cm: float
+    density_g_cm3: float
+    mass_g: float
+    medium_density_g_cm3: float
+    mu: float
+    free_fall_cm: float
+    depth_cm: float
+    v0_cm_s: float
+    segment_depth_cm: np.ndarray
+    segment_speed_cm_s: np.ndarray
+    segment_speed_err_cm_s: np.ndarray | None
+    fit: dict
+    segment_depth_err_cm: float | None = None
+    truth: dict | None = None
+    track_version: int | None = None
+    fit_version: int | None = None
+
+    @property
+    def total_drop_cm(self) -> float:
+        """Total drop distance H = free fall + final depth [cm]."""
+        return self.free_fall_cm + self.depth_cm
+
+
+@dataclass(frozen=True)
+class GroupResult:
+    """All trials of one projectile into one medium, with their joint fit."""
+
+    projectile: str | None
+    medium: str | None
+    trials: tuple[TrialResult, ...]
+    joint: dict
+    predicted_k: float | None
+    predicted_d1: float | None
+    truth_k: float | None
+    truth_d1: float | None
+
+    @property
+    def first(self) -> TrialResult:
+        return self.trials[0]
+
+    @property
+    def k(self) -> float:
+        return _as_float(self.joint.get("k"))
+
+    @property
+    def d1(self) -> float:
+        return _as_float(self.joint.get("d1"))
+
+    @property
+    def k_err(self) -> float:
+        return _as_float((self.joint.get("stderr") or {}).get("k"))
+
+    @property
+    def d1_err(self) -> float:
+        return _as_float((self.joint.get("stderr") or {}).get("d1"))
+
+    @property
+    def consistent(self) -> bool:
+        return bool(self.joint.get("consistent", False))
+
+    @property
+    def density_ratio(self) -> float:
+        return self.first.density_g_cm3 / self.first.medium_density_g_cm3
+
+    @property
+    def d1_scaled(self) -> float:
+        """d1 / Dp' (Fig. 3a)."""
+        return self.d1 / self.first.effective_diameter_cm
+
+    @property
+    def k_scaled(self) -> float:
+        """k Dp' / (m g) (Fig. 3b)."""
+
+        return self.k * self.first.effective_diameter_cm / (self.first.mass_g * fitting.G_CM_S2)
+
+
+@dataclass(frozen=True)
+class CampaignAnalysis:
+    """Everything the demo table and the figures show."""
+
+    trials: tuple[TrialResult, ...]
+    groups: tuple[GroupResult, ...]
+    scalings: dict[str, ScalingPanel] = field(default_factory=dict)
+    skipped: tuple[tuple[str, str], ...] = ()
+
+    def group(self, projectile: str, medium: str) -> GroupResult:
+        for group in self.groups:
+            if group.projectile == projectile and group.medium == medium:
+                return group
+        raise KeyError(f"no trials of {projectile!r} into {medium!r}")
+
+
+def _as_float(value: Any) -> float:
+    """``None`` (JSON for inf) becomes inf; everything else float()."""
+    return math.inf if value is None else float(value)
+
+
+def trial_materials(meta: dict) -> dict:
+    """Flat projectile/medium properties from a trial's metadata.
+
+    Trial metadata (see :func:`api.campaign._demo.trial_meta_from_recording`) has
+    ``projectile`` and ``medium`` dicts (slug, densities, sizes, mass, mu) and
+    ``free_fall_cm``.
+    """
+    projectile = meta.get("projectile") or {}
+    medium = meta.get("medium") or {}
+    missing = [name for name, holder, key in (
+        ("projectile.diameter_cm", projectile, "diameter_cm"),
+        ("projectile.density_g_cm3", projectile, "density_g_cm3"),
+        ("projectile.mass_g", projectile, "mass_g"),
+        ("medium.density_g_cm3", medium, "density_g_cm3"),
+        ("medium.mu", medium, "mu"),
+    ) if holder.get(key) is None]
+    if missing:
+        raise ValueError(f"trial metadata lacks {', '.join(missing)}")
+    return {
+        "projectile": projectile.get("slug"),
+        "medium": medium.get("slug"),
+        "shape": projectile.get("shape") or "sphere",
+        "diameter_cm": float(projectile["diameter_cm"]),
+        "length_cm": projectile.get("length_cm"),
+        "density_g_cm3": float(projectile["density_g_cm3"]),
+        "mass_g": float(projectile["mass_g"]),
+        "medium_density_g_cm3": float(medium["density_g_cm3"]),
+        "mu": float(medium["mu"]),
+        "free_fall_cm": float(meta.get("free_fall_cm") or 0.0),
+    }
+
+
+def _effective_diameter_cm(meta: dict) -> float:
+    """Dp' of the trial's projectile (3 pi/8 D for cylinders), from ``fitting.Projectile``."""
+
+    projectile = dict(meta["projectile"])
+    if projectile.get("slug"):
+
+        catalogue = fitting.PROJECTILES.get(projectile["slug"])
+        if catalogue is None or catalogue.diameter_cm != projectile.get("diameter_cm"):
+            projectile["slug"] = None  # a size the catalogue entry does not have
+    return float(fitting_projectile(projectile).effective_diameter_cm)
+
+
+def trial_result(store, trial_id: str) -> TrialResult | None:
+    """The latest fit of a stored trial and the track it was made from (None if unfitted)."""
+
+    trial = store.read_trial(trial_id)
+    if not trial["fits"]:
+        return None
+    materials = trial_materials(trial["meta"])
+    fit = store.read_fit(trial_id)
+    track_version = fit.get("track_version")
+    segment, impact = impact_segment(
+        store.read_track(trial_id, track_version),
+        g=float(trial["meta"].get("g_cm_s2") or 980.0),
+    )
+    return TrialResult(
+        trial_id=trial_id,
+        projectile=materials["projectile"],
+        medium=materials["medium"],
+        shape=materials["shape"],
+        diameter_cm=materials["diameter_cm"],
+        effective_diameter_cm=_effective_diameter_cm(trial["meta"]),
+        density_g_cm3=materials["density_g_cm3"],
+        mass_g=materials["mass_g"],
+        medium_density_g_cm3=materials["medium_density_g_cm3"],
+        mu=materials["mu"],
+        free_fall_cm=materials["free_fall_cm"],
+        depth_cm=_as_float(impact["depth_cm"]),
+        v0_cm_s=_as_float(impact["v0_cm_s"]),
+        segment_depth_cm=np.asarray(segment["depth_cm"], dtype=float),
+        segment_speed_cm_s=np.asarray(segment["speed_cm_s"], dtype=float),
+        segment_speed_err_cm_s=(
+            None if segment["speed_err_cm_s"] is None
+            else np.asarray(segment["speed_err_cm_s"], dtype=float)
+        ),
+        fit=fit,
+        segment_depth_err_cm=segment.get("depth_err_cm"),
+        truth=trial["meta"].get("truth"),
+        track_version=track_version,
+        fit_version=int(fit["version"]),
+    )
+
+
+def _materials(trial: TrialResult):
+
+    if trial.projectile in fitting.PROJECTILES and trial.medium in fitting.MEDIA:
+        return fitting.PROJECTILES[trial.projectile], fitting.MEDIA[trial.medium]
+    return None
+
+
+def group_result(trials: list[TrialResult], *, model: str = "auto") -> GroupResult:
+    """Joint fit (k, d1 shared; v0 per trial) of one projectile into one medium.
+
+    Uses the trials' impact segments already located (no second
+    ``locate_impact``), in the way ``api.pipeline._stored.fit_stored_trials`` does.
+    """
+
+    first = trials[0]
+    segments = [(t.segment_depth_cm, t.segment_speed_cm_s, t.segment_speed_err_cm_s,
+                 t.segment_depth_err_cm) for t in trials]
+    joint = fitting.fit_trials(segments, m=first.mass_g, model=model).to_dict()
+    joint["trial_ids"] = [t.trial_id for t in trials]
+    materials = _materials(first)
+    if materials is not None:
+        predicted_k, predicted_d1 = (float(v) for v in fitting.predict_drag(*materials))
+    else:
+        predicted_k = predicted_d1 = None
+    truth = first.truth or {}
+    return GroupResult(
+        projectile=first.projectile,
+        medium=first.medium,
+        trials=tuple(trials),
+        joint=joint,
+        predicted_k=predicted_k,
+        predicted_d1=predicted_d1,
+        truth_k=None if truth.get("k") is None else float(truth["k"]),
+        truth_d1=None if truth.get("d1") is None else float(truth["d1"]),
+    )
+
+
+def _trial_result_or_reason(data_dir: str, trial_id: str):
+    """Worker: the TrialResult, None (not fitted) or the reason it cannot be shown."""
+
+    try:
+        return trial_result(TrialStore(data_dir), trial_id)
+    except ValueError as error:
+        return f"{type(error).__name__}: {error}"
+
+
+def _trial_results(store, trial_ids: list[str], n_workers: int, progress: bool = False):
+    """(trial_id, result) for each trial, on ``n_workers`` processes when > 1."""
+
+    data_dir = str(store.data_dir)
+    with tqdm(total=len(trial_ids), desc="analyse", unit="trial", disable=not progress) as bar:
+        if n_workers <= 1 or len(trial_ids) < 2:
+            results = []
+            for tid in trial_ids:
+                results.append((tid, _trial_result_or_reason(data_dir, tid)))
+                bar.update(1)
+            return results
+        with spawn_pool(n_workers) as pool:
+            results = []
+            for tid, result in zip(trial_ids, pool.map(
+                    _trial_result_or_reason, [data_dir] * len(trial_ids), trial_ids)):
+                results.append((tid, result))
+                bar.update(1)
+            return results
+
+
+def analyse_store(store, *, trial_ids=None, model: str = "auto", n_workers: int = 1,
+                  progress: bool = False) -> CampaignAnalysis:
+    """Read every fitted trial of ``store`` and build the campaign analysis.
+
+    Trials whose stored track cannot be segmented again, and groups whose
+    joint fit has no answer, are left out and listed in ``skipped`` (with the
+    reason) instead of failing the whole analysis. ``n_workers`` > 1 reads
+    and segments the trials on that many local processes; ``progress`` shows
+    a tqdm bar.
+    """
+    if trial_ids is None:
+
+        trial_ids = select_trials(store)
+    trials, skipped = [], []
+    for trial_id, result in _trial_results(store, list(trial_ids), n_workers, progress):
+        if isinstance(result, str):  # no segment to show (InvalidInput, ImpactNotFound)
+            skipped.append((trial_id, result))
+        elif result is not None:
+            trials.append(result)
+    grouped: dict[tuple, list[TrialResult]] = {}
+    for t in trials:
+        grouped.setdefault((t.projectile, t.medium, round(t.mass_g, 6)), []).append(t)
+    groups = []
+    for members in grouped.values():
+        try:
+            groups.append(group_result(members, model=model))
+        except ValueError as error:
+            skipped.extend((t.trial_id, f"joint fit: {error}") for t in members)
+    kept = {t.trial_id for g in groups for t in g.trials}
+    return CampaignAnalysis(
+        trials=tuple(t for t in trials if t.trial_id in kept),
+        groups=tuple(groups),
+        scalings=scaling_fits(groups),
+        skipped=tuple(skipped),
+    )

@@ -1,0 +1,235 @@
+"""A synthetic measurement campaign in a trial store (``impactlab demo``).
+
+The paper's projectiles dropped into its media at several heights, recorded
+by the synthetic camera, stored as trials, processed by velocimetry and fitted
+(through :mod:`api.jobs._reprocess`, so an interrupted demo resumes).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from concurrent.futures import as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from tqdm.auto import tqdm
+
+import acquisition
+import fitting
+from api.core import resolve_medium, resolve_projectile
+from api.jobs import run_reprocess, spawn_pool
+from api.store import TrialStore, select_trials
+
+from ._analysis import analyse_store
+from ._figures import write_figures
+
+CAMPAIGN_KEY = "campaign"
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """One synthetic drop: projectile and medium slugs, free-fall height [cm], seed."""
+
+    projectile: str
+    medium: str
+    free_fall_cm: float
+    seed: int
+
+    @property
+    def key(self) -> str:
+        """Identity of the drop inside a campaign (trials are reused by key)."""
+        return f"{self.projectile}|{self.medium}|{self.free_fall_cm:g}|{self.seed}"
+
+
+# Drops into glass beads vary the projectile density (Fig. 3); drops of the
+# 2.54 cm steel ball into rice, sand and sugar vary mu (Fig. 4).
+DENSITY_MEDIUM = "glass_beads"
+FRICTION_PROJECTILE = "steel_ball_2p54cm"
+DEMO_DENSITY_PROJECTILES = (
+    "wood_ball", "delrin_ball", "ptfe_ball", "steel_ball_1p27cm", "steel_ball_2p54cm",
+    "steel_ball_5p08cm", "tungsten_carbide_ball", "aluminum_cylinder_1p27x5p08cm",
+)
+DEMO_FRICTION_MEDIA = ("rice", "beach_sand", "sugar")
+DEMO_HEIGHTS_CM = (3.0, 15.0, 50.0)
+QUICK_PROJECTILES = ("delrin_ball", "steel_ball_2p54cm")
+QUICK_MEDIA = ("sugar",)
+QUICK_HEIGHTS_CM = (5.0, 20.0)
+
+DEFAULT_RECORDING_OPTIONS = {"rows": 64, "cols": 16, "rod_width_px": 8.0, "frame_rate_hz": 30_000.0}
+"""Small frames keep the demo to a few minutes on two cores; 30 kHz keeps the
+stripe shift per frame (0.03 cm pitch) below half a pitch up to 4.5 m/s."""
+QUICK_RECORDING_OPTIONS = {**DEFAULT_RECORDING_OPTIONS, "frame_rate_hz": 20_000.0}
+"""The quick campaign's drops are slow (<= 2 m/s): 20 kHz suffices."""
+
+
+def campaign_specs(*, quick: bool = False, seed: int = 0) -> list[TrialSpec]:
+    """The demo campaign (``quick``: 2 projectiles x 2 heights + steel into 1 medium).
+
+    Slugs missing from ``fitting.PROJECTILES`` / ``fitting.MEDIA`` are left out.
+    """
+
+    projectiles = QUICK_PROJECTILES if quick else DEMO_DENSITY_PROJECTILES
+    media = QUICK_MEDIA if quick else DEMO_FRICTION_MEDIA
+    heights = QUICK_HEIGHTS_CM if quick else DEMO_HEIGHTS_CM
+    pairs = [(p, DENSITY_MEDIUM) for p in projectiles]
+    pairs += [(FRICTION_PROJECTILE, m) for m in media]
+    specs = []
+    for projectile, medium in pairs:
+        if projectile not in fitting.PROJECTILES or medium not in fitting.MEDIA:
+            continue
+        for height in heights:
+            specs.append(TrialSpec(projectile, medium, float(height), seed + len(specs)))
+    if not specs:
+        raise ValueError("none of the demo's projectiles and media are in the fitting catalogue")
+    return specs
+
+
+def trial_meta_from_recording(recording, **extra) -> dict:
+    """Trial metadata (the store's layout) from a recording's ``meta``.
+
+    ``projectile`` and ``medium`` dicts (slug, properties), ``free_fall_cm``,
+    ``camera`` (calibration), ``source``, and for synthetic recordings the
+    scalar ``truth`` (k, d1, v0, final depth; arrays stay in the recording).
+    """
+
+
+    meta = recording.meta
+    sample = dict(meta.get("sample") or {})
+    slug = sample.get("projectile")
+    projectile = resolve_projectile(slug) if slug in fitting.PROJECTILES else {"slug": None}
+    for key in ("shape", "diameter_cm", "length_cm", "density_g_cm3", "mass_g"):
+        if sample.get(key) is not None:  # the recording's own values win (they made it)
+            projectile[key] = sample[key]
+    slug = sample.get("medium")
+    medium = resolve_medium(slug) if slug in fitting.MEDIA else {"slug": None}
+    for key, source in (("density_g_cm3", "medium_density_g_cm3"), ("mu", "mu")):
+        if sample.get(source) is not None:
+            medium[key] = sample[source]
+    camera = {key: meta.get(key) for key in (
+        "source", "frame_rate_hz", "exposure_s", "bit_depth", "cm_per_px", "stripe_pitch_cm",
+    )}
+    out = {
+        "projectile": projectile,
+        "medium": medium,
+        "free_fall_cm": sample.get("free_fall_cm"),
+        "camera": camera,
+        "source": meta.get("source"),
+    }
+    truth = meta.get("truth")
+    if isinstance(truth, dict):
+        out["truth"] = {
+            key: value for key, value in truth.items()
+            if isinstance(value, (int, float, str, bool)) or value is None
+        }
+    out.update(extra)
+    return out
+
+
+def record_trial(data_dir: str, spec: TrialSpec, campaign: str, recording_options: dict) -> str:
+    """Worker: record one synthetic drop and store it as a trial; return its id."""
+
+
+    recording = acquisition.synthetic_recording(
+        spec.projectile, spec.medium, free_fall_cm=spec.free_fall_cm, seed=spec.seed,
+        **recording_options,
+    )
+    store = TrialStore(data_dir)
+    trial_id = store.create_trial(trial_meta_from_recording(
+        recording, **{CAMPAIGN_KEY: {"name": campaign, "key": spec.key, "spec": asdict(spec)}},
+    ))
+    store.put_recording(trial_id, recording)
+    return trial_id
+
+
+def existing_trials(store, campaign: str) -> dict[str, str]:
+    """Spec key -> trial id of the campaign's trials already recorded in ``store``."""
+
+    found = {}
+    for trial_id in select_trials(store):
+        tag = store.read_trial(trial_id)["meta"].get(CAMPAIGN_KEY) or {}
+        if tag.get("name") == campaign and tag.get("key"):
+            found.setdefault(tag["key"], trial_id)
+    return found
+
+
+def record_campaign(
+    store,
+    specs: Sequence[TrialSpec],
+    *,
+    campaign: str = "demo",
+    recording_options: dict | None = None,
+    n_workers: int = 2,
+    progress: bool = True,
+) -> list[str]:
+    """Record every spec not yet in the store (in parallel); return the trial ids in order."""
+
+    recording_options = {**DEFAULT_RECORDING_OPTIONS, **(recording_options or {})}
+    have = existing_trials(store, campaign)
+    missing = [spec for spec in specs if spec.key not in have]
+    bar = tqdm(total=len(specs), initial=len(specs) - len(missing), desc="record",
+               unit="trial", disable=not progress)
+    try:
+        if n_workers <= 1 or len(missing) <= 1:
+            for spec in missing:
+                have[spec.key] = record_trial(str(store.data_dir), spec, campaign, recording_options)
+                bar.update(1)
+        else:
+            with spawn_pool(n_workers) as pool:
+                futures = {
+                    pool.submit(record_trial, str(store.data_dir), spec, campaign, recording_options): spec
+                    for spec in missing
+                }
+                for future in as_completed(futures):
+                    have[futures[future].key] = future.result()
+                    bar.update(1)
+    finally:
+        bar.close()
+    return [have[spec.key] for spec in specs]
+
+
+def run_campaign(
+    data_dir: Path,
+    *,
+    quick: bool = False,
+    settings: dict | None = None,
+    n_workers: int = 2,
+    recording_options: dict | None = None,
+    progress: bool = True,
+    figures: bool = True,
+    campaign: str = "demo",
+):
+    """Record, process, fit and analyse the demo campaign under ``data_dir``.
+
+    Returns ``(analysis, report, figure_paths)``: the
+    :class:`~api.campaign._analysis.CampaignAnalysis`, the reprocess report and
+    a dict of written figure paths (empty without ``figures``).
+    """
+
+    store = TrialStore(data_dir)
+    specs = campaign_specs(quick=quick)
+    defaults = QUICK_RECORDING_OPTIONS if quick else DEFAULT_RECORDING_OPTIONS
+    trial_ids = record_campaign(
+        store, specs, campaign=campaign,
+        recording_options={**defaults, **(recording_options or {})},
+        n_workers=n_workers, progress=progress,
+    )
+    report = run_reprocess(store, trial_ids, settings or {}, n_workers=n_workers, progress=progress)
+    fitted = [o.trial_id for o in report.outcomes if o.status != "failed"]
+    analysis = analyse_store(store, trial_ids=fitted, n_workers=n_workers, progress=progress)
+    paths = {}
+    if figures and analysis.trials:
+
+        paths = write_figures(analysis, Path(data_dir) / "figures")
+    return analysis, report, paths
+
+
+def within(value: float, truth: float, error: float | None, *, n_sigma: float = 3.0,
+           rtol: float = 0.05) -> bool:
+    """Whether ``value`` agrees with ``truth`` within n_sigma errors or rtol."""
+    if value is None or truth is None or not math.isfinite(value):
+        return False
+    tolerance = rtol * abs(truth)
+    if error is not None and math.isfinite(error):
+        tolerance = max(tolerance, n_sigma * error)
+    return abs(value - truth) <= tolerance

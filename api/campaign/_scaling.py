@@ -1,0 +1,135 @@
+"""The power laws of the paper's Figs. 3 and 4 from joint fits of projectile+medium groups.
+
+The exponents come from ``fitting.scaling_exponents``; this module arranges
+the groups' scaled drag parameters into the figures' panels.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+import fitting
+
+PAPER_EXPONENTS = {
+    "d1_vs_density": 1.0,
+    "k_vs_density": -0.5,
+    "d1_vs_mu": -1.0,
+    "k_vs_mu": 1.0,
+}
+"""The paper's power-law exponents (Eqs. 9 and 10)."""
+
+SCALING_LABELS = {
+    "d1_vs_density": "d1/Dp' vs rho_p/rho_g",
+    "k_vs_density": "k Dp'/(m g) vs rho_p/rho_g",
+    "d1_vs_mu": "(d1/Dp')(rho_g/rho_p) vs mu",
+    "k_vs_mu": "(k Dp'/(m g))(rho_p/rho_g)^1/2 vs mu",
+}
+
+DENSITY_SERIES_MEDIUM = "glass_beads"
+"""Medium in which the projectile density is varied (Fig. 3)."""
+
+
+@dataclass(frozen=True)
+class ScalingPanel:
+    """One panel of Figs. 3-4: the groups' scaled parameter against x, with its power law.
+
+    ``exponent`` (and its error) is the one of ``fitting.scaling_exponents``
+    for this variable; the line is ``prefactor * x**exponent`` with the other
+    variable held at the panel's value (mu of the density series; the paper's
+    density scaling divided out of the friction series).
+    """
+
+    name: str
+    exponent: float
+    exponent_err: float
+    prefactor: float
+    paper_exponent: float
+    x: np.ndarray
+    y: np.ndarray
+    y_err: np.ndarray
+    labels: tuple[str, ...]
+    projectiles: tuple[str | None, ...] = ()
+    effective_diameters_cm: tuple[float, ...] = ()
+
+
+def _scaling_record(group) -> dict:
+    first = group.first
+    return {
+        "k": group.k, "d1": group.d1, "k_err": group.k_err, "d1_err": group.d1_err,
+        "mass_g": first.mass_g, "effective_diameter_cm": first.effective_diameter_cm,
+        "density_g_cm3": first.density_g_cm3, "medium_density_g_cm3": first.medium_density_g_cm3,
+        "mu": first.mu,
+    }
+
+
+def scaling_fits(groups: list) -> dict[str, ScalingPanel]:
+    """The four panels of Figs. 3 and 4 from the groups' joint fits.
+
+    The exponents come from one ``fitting.scaling_exponents`` fit over all
+    groups (d1/Dp' and k Dp'/(m g) against rho_p/rho_g and mu together).
+    Density panels show the glass-bead groups; friction panels show every
+    group, scaled by the paper's density dependence (rho_g/rho_p for d1,
+    (rho_p/rho_g)^1/2 for k). Panels without enough groups are left out.
+    """
+
+
+    usable = [g for g in groups if math.isfinite(g.d1) and g.d1 > 0 and g.k > 0]
+    if len(usable) < 2:
+        return {}
+    records = [_scaling_record(g) for g in usable]
+    if any(not (r["k_err"] > 0 and r["d1_err"] > 0) or not math.isfinite(r["k_err"] + r["d1_err"])
+           for r in records):
+        for r in records:  # all or none: the scatter sets the errors
+            r["k_err"] = r["d1_err"] = None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # one medium: the mu exponents are NaN, said below
+        try:
+            fit = fitting.scaling_exponents(records)
+        except ValueError:
+            return {}
+    panels: dict[str, ScalingPanel] = {}
+    beads = [g for g in usable if g.medium == DENSITY_SERIES_MEDIUM]
+    mu_beads = beads[0].first.mu if beads else math.nan
+
+    def _panel(name, members, x, y, y_err, exponent, exponent_err, prefactor):
+        x, y, y_err = (np.asarray(v, dtype=float) for v in (x, y, y_err))
+        if np.unique(x).size < 2 or not math.isfinite(exponent):
+            return
+        panels[name] = ScalingPanel(
+            name=name, exponent=float(exponent), exponent_err=float(exponent_err),
+            prefactor=float(prefactor), paper_exponent=PAPER_EXPONENTS[name],
+            x=x, y=y, y_err=y_err,
+            labels=tuple(g.projectile if name.endswith("density") else g.medium
+                         for g in members),
+            projectiles=tuple(g.projectile for g in members),
+            effective_diameters_cm=tuple(g.first.effective_diameter_cm for g in members),
+        )
+
+    def _times_mu(prefactor, mu_exponent, mu):
+        return prefactor * (mu**mu_exponent if math.isfinite(mu_exponent) else 1.0)
+
+    se = fit.stderr
+    if beads:
+        _panel("d1_vs_density", beads, [g.density_ratio for g in beads],
+               [g.d1_scaled for g in beads],
+               [g.d1_err / g.first.effective_diameter_cm for g in beads],
+               fit.d1_rho_exponent, se["d1_rho_exponent"],
+               _times_mu(fit.d1_prefactor, fit.d1_mu_exponent, mu_beads))
+        _panel("k_vs_density", beads, [g.density_ratio for g in beads],
+               [g.k_scaled for g in beads],
+               [g.k_scaled * g.k_err / g.k for g in beads],
+               fit.k_rho_exponent, se["k_rho_exponent"],
+               _times_mu(fit.k_prefactor, fit.k_mu_exponent, mu_beads))
+    d1_mu = [g.d1_scaled / g.density_ratio for g in usable]
+    k_mu = [g.k_scaled * math.sqrt(g.density_ratio) for g in usable]
+    _panel("d1_vs_mu", usable, [g.first.mu for g in usable], d1_mu,
+           [v * g.d1_err / g.d1 for v, g in zip(d1_mu, usable)],
+           fit.d1_mu_exponent, se["d1_mu_exponent"], fit.d1_prefactor)
+    _panel("k_vs_mu", usable, [g.first.mu for g in usable], k_mu,
+           [v * g.k_err / g.k for v, g in zip(k_mu, usable)],
+           fit.k_mu_exponent, se["k_mu_exponent"], fit.k_prefactor)
+    return panels

@@ -1,0 +1,108 @@
+"""FastAPI dependencies: settings, the store (recovered once), jobs, auth."""
+
+from __future__ import annotations
+
+import logging
+import threading
+from typing import Annotated
+
+from fastapi import Depends, HTTPException, Request, status
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
+from api.core import Settings, get_settings
+from api.jobs import JobRunner
+from api.store import Principal, TrialStore, authenticate, count_keys
+
+log = logging.getLogger("impactlab.api")
+
+bearer = HTTPBearer(
+    auto_error=False,
+    description="API key from `impactlab keys create --scope read|write`.",
+)
+
+_lock = threading.Lock()
+
+
+def _service(request: Request, settings: Settings) -> tuple[TrialStore, JobRunner]:
+    """The store and job runner of ``settings.data_dir`` in this app, made once.
+
+    The first use recovers the store after a crash and marks jobs a previous
+    server left queued or running as failed.
+    """
+    services = request.app.state.services
+    key = str(settings.data_dir.resolve())
+    with _lock:
+        if key not in services:
+            store = TrialStore(settings.data_dir)
+            for action in store.recover():
+                log.warning("store recovery: %s", action)
+            runner = JobRunner(store, settings)
+            for job_id in runner.fail_interrupted():
+                log.warning("job %s was interrupted by a server restart", job_id)
+            services[key] = (store, runner)
+            if settings.open_mode:
+                log.warning("OPEN MODE: writes are accepted WITHOUT an API key (data dir %s)", key)
+        return services[key]
+
+
+def get_store(request: Request, settings: Annotated[Settings, Depends(get_settings)]) -> TrialStore:
+    """The trial store of the configured data directory."""
+    return _service(request, settings)[0]
+
+
+def get_runner(request: Request, settings: Annotated[Settings, Depends(get_settings)]) -> JobRunner:
+    """The job runner of the configured data directory."""
+    return _service(request, settings)[1]
+
+
+def _unauthorized(detail: str) -> HTTPException:
+    return HTTPException(status.HTTP_401_UNAUTHORIZED, detail=detail,
+                         headers={"WWW-Authenticate": "Bearer"})
+
+
+def _principal(request: Request, store: TrialStore, settings: Settings,
+               credentials: HTTPAuthorizationCredentials | None, needed: str) -> Principal:
+    if credentials is None and request.headers.get("authorization") is not None:
+        raise _unauthorized("malformed Authorization header; send `Authorization: Bearer <key>`")
+    if settings.open_mode and needed == "write":
+        return Principal(key_id=None, scope="open")
+    if credentials is None:
+        if needed == "read" and not settings.require_key_for_reads:
+            return Principal(key_id=None, scope="anonymous")
+        if count_keys(store) == 0:
+            raise _unauthorized("writes are refused: no API key is configured; create one with "
+                                "`impactlab keys create --scope write` or start with --open")
+        raise _unauthorized("missing API key (Authorization: Bearer <key>)")
+    principal = authenticate(store, credentials.credentials)
+    if principal is None:
+        raise _unauthorized("invalid API key")
+    if needed == "write" and principal.scope != "write":
+        raise HTTPException(status.HTTP_403_FORBIDDEN, detail="this API key has scope 'read'; "
+                            "writing needs scope 'write'")
+    return principal
+
+
+def _requirement(needed: str, doc: str):
+    def dependency(
+        request: Request,
+        store: Annotated[TrialStore, Depends(get_store)],
+        settings: Annotated[Settings, Depends(get_settings)],
+        credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
+    ) -> Principal:
+        return _principal(request, store, settings, credentials, needed)
+
+    dependency.__name__ = dependency.__qualname__ = f"require_{needed}"
+    dependency.__doc__ = doc
+    return dependency
+
+
+require_read = _requirement("read", "Reads: open unless require_key_for_reads; a key given "
+                                    "must be valid.")
+require_write = _requirement("write", "Writes: a key with scope write (or the server's open "
+                                      "mode).")
+
+
+Store = Annotated[TrialStore, Depends(get_store)]
+Runner = Annotated[JobRunner, Depends(get_runner)]
+Reader = Annotated[Principal, Depends(require_read)]
+Writer = Annotated[Principal, Depends(require_write)]

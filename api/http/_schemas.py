@@ -1,0 +1,273 @@
+"""Request and response bodies of the HTTP service (pydantic), units in names."""
+
+from __future__ import annotations
+
+import re
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+import fitting
+from api.store import TRIAL_ID_PATTERN
+
+SLUG_PATTERN = r"^[a-z0-9_]{1,64}$"
+MODEL_PATTERN = r"^[a-z0-9_+]{1,64}$"
+
+
+class StrictModel(BaseModel):
+    """Input bodies: unknown fields and NaN/inf are rejected with 422."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class ValidationIssue(BaseModel):
+    loc: list[str | int] = Field(description="Where the invalid value is (body, query, path ...).")
+    msg: str
+    type: str
+
+
+class ErrorBody(BaseModel):
+    """Every error answer: a readable detail, or the list of invalid fields (422)."""
+
+    detail: str | list[ValidationIssue]
+
+
+# -- materials -----------------------------------------------------------------
+class ProjectileSpec(StrictModel):
+    """A projectile given by its properties instead of a catalogue slug."""
+
+    name: str | None = Field(None, max_length=200, description="Free-form name.")
+    shape: Literal["sphere", "cylinder"] = Field(description="Projectile shape.")
+    diameter_cm: float = Field(gt=0, le=1000, description="Diameter [cm].")
+    length_cm: float | None = Field(None, gt=0, le=1000, description="Cylinder length [cm].")
+    density_g_cm3: float | None = Field(None, gt=0, le=100, description="Density [g/cm^3].")
+    mass_g: float | None = Field(None, gt=0, le=1e7, description="Mass [g].")
+
+    @model_validator(mode="after")
+    def _complete(self) -> "ProjectileSpec":
+        if self.shape == "cylinder" and self.length_cm is None:
+            raise ValueError("`length_cm` is required for a cylinder")
+        if self.shape == "sphere" and self.length_cm is not None:
+            raise ValueError("`length_cm` must be omitted for a sphere")
+        if self.density_g_cm3 is None and self.mass_g is None:
+            raise ValueError("give `density_g_cm3` or `mass_g`")
+        return self
+
+
+class MediumSpec(StrictModel):
+    """A granular medium given by its properties instead of a catalogue slug."""
+
+    name: str | None = Field(None, max_length=200, description="Free-form name.")
+    density_g_cm3: float = Field(gt=0, le=100, description="Bulk (packing) density [g/cm^3].")
+    mu: float | None = Field(None, gt=0, le=100, description="Friction coefficient tan(repose angle) [1].")
+    repose_angle_deg: float | None = Field(None, gt=0, lt=90, description="Angle of repose [deg].")
+    grain_size_mm: float | None = Field(None, gt=0, le=1000, description="Grain size [mm].")
+
+
+def _check_slug(value: object, catalogue: dict, what: str) -> object:
+    if isinstance(value, str) and value not in catalogue:
+        known = ", ".join(sorted(catalogue)) or "none"
+        raise ValueError(f"unknown {what} {value!r}; known: {known}")
+    return value
+
+
+ProjectileRef = str | ProjectileSpec
+MediumRef = str | MediumSpec
+
+
+class CameraMeta(StrictModel):
+    """Camera calibration and timing."""
+
+    cm_per_px: float | None = Field(None, gt=0, le=1e3, description="Image scale [cm/px].")
+    stripe_pitch_cm: float | None = Field(None, gt=0, le=1e3, description="Rod stripe pitch [cm].")
+    frame_rate_hz: float | None = Field(None, gt=0, le=1e8, description="Frame rate [Hz].")
+    exposure_s: float | None = Field(None, gt=0, le=10, description="Exposure time [s].")
+
+
+class MaterialRefs(StrictModel):
+    """A projectile and a medium, each a catalogue slug or explicit properties."""
+
+    projectile: ProjectileRef = Field(
+        description="Catalogue slug (GET /api/v1/materials) or explicit properties.")
+    medium: MediumRef = Field(description="Catalogue slug or explicit properties.")
+
+    @field_validator("projectile")
+    @classmethod
+    def _known_projectile(cls, value):
+        return _check_slug(value, getattr(fitting, "PROJECTILES", {}), "projectile")
+
+    @field_validator("medium")
+    @classmethod
+    def _known_medium(cls, value):
+        return _check_slug(value, getattr(fitting, "MEDIA", {}), "medium")
+
+
+class TrialCreate(MaterialRefs):
+    """A new trial: projectile, medium, drop height and camera metadata."""
+
+    free_fall_cm: float | None = Field(
+        None, ge=0, le=1e5, description="Free-fall height of the tip above the surface [cm].")
+    total_drop_cm: float | None = Field(
+        None, gt=0, le=1e5, description="Total drop distance H = free fall + depth [cm].")
+    camera: CameraMeta = Field(default_factory=CameraMeta)
+    g_cm_s2: float = Field(fitting.G_CM_S2, gt=0, le=1e5, description="Gravity [cm/s^2].")
+    notes: str = Field("", max_length=10000, description="Free text.")
+
+
+class RecordingSummary(BaseModel):
+    n_frames: int
+    rows: int
+    cols: int
+    dtype: str
+    source: str | None = None
+    frame_rate_hz: float | None = None
+    cm_per_px: float | None = None
+    stripe_pitch_cm: float | None = None
+    dropped_frames: int | None = None
+    size_bytes: int = Field(description="Stored file size [bytes].")
+
+
+class TrialPublic(BaseModel):
+    trial_id: str = Field(pattern=TRIAL_ID_PATTERN)
+    created: str = Field(description="UTC creation time, ISO 8601.")
+    meta: dict[str, Any] = Field(description="Resolved metadata: projectile (with mass_g), medium, "
+                                 "free_fall_cm, total_drop_cm, camera, g_cm_s2, notes.")
+    recording: RecordingSummary | None
+    tracks: list[int] = Field(description="Track versions.")
+    fits: list[int] = Field(description="Fit versions.")
+    latest_fit: dict[str, Any] | None
+
+
+class TrialsPublic(BaseModel):
+    data: list[TrialPublic]
+    count: int = Field(description="Trials matching the filters (all pages).")
+    limit: int
+    offset: int
+
+
+# -- jobs ----------------------------------------------------------------------
+class JobPublic(BaseModel):
+    job_id: str
+    kind: Literal["process", "fit", "joint_fit", "acquire"]
+    trial_id: str | None
+    status: Literal["queued", "running", "succeeded", "failed"]
+    progress: float = Field(ge=0, le=1, description="Fraction done.")
+    created: str
+    started: str | None
+    finished: str | None
+    result_url: str | None = Field(description="Where the result is, once succeeded.")
+    error: str | None
+
+
+class JobsPublic(BaseModel):
+    data: list[JobPublic]
+
+
+class ProcessCreate(StrictModel):
+    """A processing run: a velocimetry preset plus optional field-by-field overrides."""
+
+    preset: Literal["fast", "balanced", "accurate"] = "balanced"
+    roi: list[int] | None = Field(None, min_length=2, max_length=4,
+                                  description="Region of interest passed to velocimetry.track [px].")
+    overrides: dict[str, float | int | bool | str] = Field(
+        default_factory=dict, description="Extra velocimetry.track settings.")
+
+    def as_settings(self) -> dict:
+        settings = {"preset": self.preset, **self.overrides}
+        if self.roi is not None:
+            settings["roi"] = tuple(self.roi)
+        return settings
+
+
+class FitCreate(StrictModel):
+    """A fit of one trial's track (latest unless track_version is given)."""
+
+    track_version: int | None = Field(None, ge=1, le=10**9)
+    model: str = Field("auto", pattern=MODEL_PATTERN, description="Force-law terms, or 'auto'.")
+
+
+class JointFitCreate(StrictModel):
+    """A joint fit: k and d1 shared, v0 per trial (same projectile)."""
+
+    trial_ids: list[str] = Field(min_length=2, max_length=200)
+    model: str = Field("auto", pattern=MODEL_PATTERN)
+
+    @field_validator("trial_ids")
+    @classmethod
+    def _ids(cls, value: list[str]) -> list[str]:
+
+        for item in value:
+            if re.fullmatch(TRIAL_ID_PATTERN, item) is None:
+                raise ValueError(f"malformed trial id {item!r}")
+        if len(set(value)) != len(value):
+            raise ValueError("`trial_ids` must be unique")
+        return value
+
+
+class AcquisitionCreate(StrictModel):
+    """An acquisition run into a trial that has no recording yet."""
+
+    source: str = Field("synthetic", max_length=300, pattern=r"^(synthetic|auto|opencv:[0-9]{1,2})$",
+                        description="Camera source (synthetic, auto, opencv:<index>).")
+    n_frames: int | None = Field(None, ge=2, le=100000, description=(
+        "Frames to record (synthetic default: until the projectile rests, plus a margin)."))
+    frame_rate_hz: float = Field(20000.0, gt=0, le=1e7, description="Frame rate [Hz].")
+    seed: int = Field(0, ge=0, le=2**32 - 1, description="Seed of the synthetic camera.")
+    rows: int | None = Field(None, ge=8, le=4096, description="Synthetic image rows [px].")
+    cols: int | None = Field(None, ge=4, le=4096, description="Synthetic image columns [px].")
+
+
+# -- tracks and fits -----------------------------------------------------------
+class TrackPublic(BaseModel):
+    trial_id: str
+    version: int
+    created: str
+    every: int = Field(description="Decimation: every n-th sample is returned.")
+    t_s: list[float | None]
+    z_cm: list[float | None]
+    v_cm_s: list[float | None]
+    a_cm_s2: list[float | None]
+    z_err_cm: list[float | None]
+    v_err_cm_s: list[float | None]
+    a_err_cm_s2: list[float | None]
+    valid: list[bool]
+    cm_per_px: float | None
+    settings: dict[str, Any]
+    quality: dict[str, Any]
+    provenance: dict[str, Any]
+
+
+class VersionSummary(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    version: int
+    created: str
+
+
+class VersionsPublic(BaseModel):
+    data: list[VersionSummary]
+
+
+class FitPublic(BaseModel):
+    """A stored fit: DragFit.to_dict() (k [g/s^2], d1 [cm, null = inf], v0 [cm/s], f0 [dyn]) and more."""
+
+    model_config = ConfigDict(extra="allow")
+    k: float | None
+    d1: float | None
+    v0: float | None
+    f0: float | None
+    stderr: dict[str, Any] = Field(description="Standard errors keyed by parameter name.")
+    model: str
+    version: int | None = None
+    trial_id: str | None = None
+
+
+class JointFitPublic(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    k: float | None
+    d1: float | None
+    f0: float | None
+    v0: list[float | None]
+    stderr: dict[str, Any]
+    model: str
+    consistent: bool | None = None
+    trial_ids: list[str]

@@ -1,0 +1,93 @@
+"""Predictions: final depth, v(depth) and trajectory, from parameters or from materials."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter
+from pydantic import BaseModel, Field, model_validator
+
+import fitting
+from api.core import fitting_medium, fitting_projectile, resolve_medium, resolve_projectile
+from api.http._deps import Reader
+from api.http._responses import READ
+from api.http._schemas import MaterialRefs, StrictModel
+from api.pipeline import predict_from_materials, predict_from_parameters
+
+router = APIRouter(prefix="/api/v1/predictions", tags=["predictions"])
+
+Depth = Annotated[float, Field(ge=0, le=1e9)]
+_DEPTHS = Field(default_factory=list, max_length=10000,
+                description="Depths at which to give v(depth) [cm].")
+
+
+class ParametersPrediction(StrictModel):
+    """Force-law parameters and impact speed (paper Eq. 1)."""
+
+    mass_g: float = Field(ge=1e-6, le=1e7, description="Projectile mass m [g].")
+    k_g_s2: float = Field(ge=0, le=1e12, description="Friction coefficient k [g/s^2].")
+    d1_cm: float | None = Field(ge=1e-6, le=1e9, description="Inertial length d1 [cm]; null = inf.")
+    v0_cm_s: float = Field(ge=0, le=1e6, description="Impact speed v0 [cm/s].")
+    f0_dyn: float = Field(0.0, ge=0, le=1e12, description="Constant force f0 [dyn].")
+    g_cm_s2: float = Field(fitting.G_CM_S2, gt=0, le=1e5, description="Gravity [cm/s^2].")
+    n_points: int = Field(100, ge=2, le=5000, description="Trajectory samples.")
+    depth_cm: list[Depth] = _DEPTHS
+
+
+class MaterialsPrediction(MaterialRefs):
+    """Projectile, medium and one drop height (paper Eqs. 9-12)."""
+
+    free_fall_cm: float | None = Field(None, ge=0, le=1e5, description="Free-fall height h [cm].")
+    total_drop_cm: float | None = Field(None, gt=0, le=1e5, description="Total drop H [cm].")
+    g_cm_s2: float = Field(fitting.G_CM_S2, gt=0, le=1e5, description="Gravity [cm/s^2].")
+    n_points: int = Field(100, ge=2, le=5000)
+    depth_cm: list[Depth] = _DEPTHS
+
+    @model_validator(mode="after")
+    def _one_height(self):
+        if (self.free_fall_cm is None) == (self.total_drop_cm is None):
+            raise ValueError("give exactly one of `free_fall_cm` and `total_drop_cm`")
+        return self
+
+
+class Trajectory(BaseModel):
+    t_s: list[float | None] = Field(description="Time since contact [s].")
+    depth_cm: list[float | None] = Field(description="Depth below the surface [cm].")
+    speed_cm_s: list[float | None] = Field(description="Downward speed [cm/s].")
+
+
+class SpeedAtDepth(BaseModel):
+    depth_cm: list[float | None]
+    speed_cm_s: list[float | None]
+
+
+class PredictionPublic(BaseModel):
+    mass_g: float
+    k_g_s2: float | None
+    d1_cm: float | None = Field(description="Inertial length [cm]; null = inf.")
+    v0_cm_s: float | None
+    f0_dyn: float | None
+    g_cm_s2: float
+    depth_cm: float | None = Field(description="Final depth [cm]; null if it never stops.")
+    stop_time_s: float | None = Field(description="Contact to rest [s]; null if never.")
+    trajectory: Trajectory
+    speed_at_depth: SpeedAtDepth
+    free_fall_cm: float | None = None
+    total_drop_cm: float | None = None
+    empirical_depth_cm: float | None = Field(None, description="Paper Eq. 12 [cm].")
+
+
+@router.post("/parameters", response_model=PredictionPublic, responses=READ)
+def predict_parameters(body: ParametersPrediction, principal: Reader) -> dict:
+    """Final depth, stop time, v(depth) and trajectory from m, k, d1, v0 (and f0)."""
+    return predict_from_parameters(**body.model_dump())
+
+
+@router.post("/materials", response_model=PredictionPublic, responses=READ)
+def predict_materials(body: MaterialsPrediction, principal: Reader) -> dict:
+    """The same from projectile, medium and drop height through the scaling laws."""
+    projectile = fitting_projectile(resolve_projectile(body.projectile))
+    medium = fitting_medium(resolve_medium(body.medium))
+    return predict_from_materials(
+        projectile, medium, free_fall_cm=body.free_fall_cm, total_drop_cm=body.total_drop_cm,
+        g_cm_s2=body.g_cm_s2, n_points=body.n_points, depth_cm=body.depth_cm)

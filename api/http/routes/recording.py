@@ -1,0 +1,116 @@
+"""A trial's recording: upload (raw body), download, acquisition runs."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, Query, Request, Response, status
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import FileResponse
+
+from api.core import Conflict, PayloadTooLarge, Settings, get_settings
+from api.http._deps import Reader, Runner, Store, Writer
+from api.http._responses import READ, WRITE, accepted, errors
+from api.http._schemas import AcquisitionCreate, JobPublic, RecordingSummary
+from api.pipeline import (
+    MEDIA_TYPES,
+    discard,
+    media_type,
+    parse_upload,
+    probe_camera,
+    receive_to_file,
+)
+
+from .trials import TrialId
+
+router = APIRouter(prefix="/api/v1/trials", tags=["recordings"])
+
+_BINARY = {"schema": {"type": "string", "format": "binary"}}
+_UPLOAD_DOC = {
+    "requestBody": {
+        "required": True,
+        "description": (
+            "The recording as the raw request body: an impactlab HDF5 recording "
+            "(application/x-hdf5), a multi-page TIFF (image/tiff) or an NPY stack "
+            "(application/x-npy) of shape (n, rows, cols). TIFF and NPY need "
+            "`frame_interval_s` (or the trial's camera.frame_rate_hz). The size limit is the "
+            "server's max_upload_bytes setting (default 2 GiB, IMPACTLAB_MAX_UPLOAD_BYTES); "
+            "larger bodies get 413 and are never held in memory."
+        ),
+        "content": {media: _BINARY for media in MEDIA_TYPES},
+    }
+}
+
+
+def _check_no_recording(store, trial_id: str) -> dict:
+    trial = store.read_trial(trial_id)
+    if trial["recording"] is not None:
+        raise Conflict(f"trial {trial_id!r} already has a recording (raw data is immutable)")
+    return trial
+
+
+@router.put(
+    "/{trial_id}/recording",
+    status_code=status.HTTP_201_CREATED,
+    response_model=RecordingSummary,
+    responses={**WRITE, **errors(404, 409, 413, 415)},
+    openapi_extra=_UPLOAD_DOC,
+)
+async def upload_recording(
+    trial_id: TrialId,
+    request: Request,
+    store: Store,
+    principal: Writer,
+    settings: Annotated[Settings, Depends(get_settings)],
+    frame_interval_s: Annotated[float | None, Query(
+        gt=0, le=1e3, allow_inf_nan=False,
+        description="Frame interval for TIFF/NPY uploads [s].")] = None,
+) -> dict:
+    """Upload a trial's raw recording once (raw body; 409 if it already has one)."""
+    kind = media_type(request.headers.get("content-type"))
+    trial = await run_in_threadpool(_check_no_recording, store, trial_id)
+    declared = request.headers.get("content-length")
+    if declared is not None and declared.isdigit() and int(declared) > settings.max_upload_bytes:
+        raise PayloadTooLarge(f"the upload exceeds the limit of {settings.max_upload_bytes} bytes")
+    path = await receive_to_file(request.stream(), store.data_dir / "uploads",
+                                 settings.max_upload_bytes)
+    try:
+        recording = await run_in_threadpool(parse_upload, path, kind, trial, frame_interval_s)
+        return await run_in_threadpool(store.put_recording, trial_id, recording)
+    finally:
+        discard(path)
+
+
+@router.get(
+    "/{trial_id}/recording",
+    response_class=FileResponse,
+    responses={200: {"content": {"application/x-hdf5": _BINARY},
+                     "description": "The stored HDF5 recording (NeXus layout)."},
+               **READ, **errors(404)},
+)
+def download_recording(trial_id: TrialId, store: Store, principal: Reader) -> FileResponse:
+    """Download a trial's raw recording as HDF5."""
+    path = store.recording_path(trial_id)
+    return FileResponse(path, media_type="application/x-hdf5", filename=f"{trial_id}.h5")
+
+
+@router.post(
+    "/{trial_id}/acquisitions",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=JobPublic,
+    responses={**WRITE, **errors(404, 409, 503)},
+)
+def create_acquisition(trial_id: TrialId, body: AcquisitionCreate, store: Store,
+                       runner: Runner, principal: Writer, response: Response,
+                       settings: Annotated[Settings, Depends(get_settings)]) -> dict:
+    """Record into a trial with no recording yet (synthetic or a camera); 202 + job.
+
+    A camera source that does not answer is a 503 at once ("auto" falls back to
+    the synthetic camera and says so in the recording's metadata).
+    """
+    trial = _check_no_recording(store, trial_id)
+    probe_camera(body.source, trial["meta"], body.frame_rate_hz)
+    if body.n_frames is not None and body.n_frames > settings.max_acquisition_frames:
+        raise ValueError(f"`n_frames` must be <= {settings.max_acquisition_frames}, "
+                         f"got {body.n_frames}")
+    return accepted(response, runner.submit("acquire", trial_id, body.model_dump()))

@@ -1,0 +1,170 @@
+"""Processing and fit jobs, job status, a trial's tracks and fits (JSON, CSV), joint fits."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Path, Query, Response, status
+
+from api.core import Conflict, NotFound, json_safe
+from api.http._deps import Reader, Runner, Store, Writer
+from api.http._responses import READ, WRITE, accepted, errors
+from api.http._schemas import (
+    FitCreate,
+    FitPublic,
+    JobPublic,
+    JobsPublic,
+    JointFitCreate,
+    JointFitPublic,
+    ProcessCreate,
+    TrackPublic,
+    VersionsPublic,
+)
+from api.jobs import JOB_ID_PATTERN, list_jobs, read_job
+from api.store import joint_fit_path
+
+from .trials import TrialId
+
+router = APIRouter(prefix="/api/v1", tags=["results"])
+
+Version = Annotated[int, Path(ge=1, le=10**9, description="Version number (1, 2, ...).")]
+JobId = Annotated[str, Path(pattern=JOB_ID_PATTERN, description="Job id.")]
+Format = Annotated[Literal["json", "csv"], Query(description="Answer as JSON or CSV.")]
+_CSV = {"text/csv": {"schema": {"type": "string"}}}
+_SERIES = ("t_s", "z_cm", "v_cm_s", "a_cm_s2", "z_err_cm", "v_err_cm_s", "a_err_cm_s2")
+
+
+def _csv_cell(value) -> str:
+    if isinstance(value, bool):
+        return "1" if value else "0"
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return ""
+    return repr(float(value)) if isinstance(value, float) else str(value)
+
+
+def _csv(header: list[str], rows) -> Response:
+    lines = [",".join(header)] + [",".join(_csv_cell(v) for v in row) for row in rows]
+    return Response("\n".join(lines) + "\n", media_type="text/csv")
+
+
+@router.post("/trials/{trial_id}/tracks", status_code=status.HTTP_202_ACCEPTED,
+             response_model=JobPublic, responses={**WRITE, **errors(404, 409)})
+def create_track(trial_id: TrialId, store: Store, runner: Runner, principal: Writer,
+                 response: Response,
+                 body: ProcessCreate | None = None) -> dict:
+    """Start a processing run (velocimetry) of the trial's recording; 202 + job."""
+    if store.read_trial(trial_id)["recording"] is None:
+        raise Conflict(f"trial {trial_id!r} has no recording yet; upload or acquire one first")
+    settings = (body or ProcessCreate()).as_settings()
+    return accepted(response, runner.submit("process", trial_id, {"settings": settings}))
+
+
+@router.get("/trials/{trial_id}/tracks", response_model=VersionsPublic,
+            responses={**READ, **errors(404)})
+def list_tracks(trial_id: TrialId, store: Store, principal: Reader) -> dict:
+    """A trial's track versions with their summaries."""
+    return {"data": store.track_summaries(trial_id, "tracks")}
+
+
+@router.get("/trials/{trial_id}/tracks/{version}", response_model=TrackPublic,
+            responses={200: {"content": _CSV}, **READ, **errors(404)})
+def read_track(
+    trial_id: TrialId, version: Version, store: Store, principal: Reader,
+    format: Format = "json",
+    every: Annotated[int, Query(ge=1, le=10**6, description="Keep every n-th sample.")] = 1,
+    max_points: Annotated[int | None, Query(ge=1, le=10**7, description=(
+        "Decimate further so at most this many samples are returned."))] = None,
+):
+    """A track: t, z, v, a and their errors (JSON or CSV, optionally decimated)."""
+    track = store.read_track(trial_id, version)
+    n = len(track["t_s"])
+    if max_points is not None:
+        every = max(every, math.ceil(n / max_points))
+    columns = {name: json_safe(track[name][::every]) for name in _SERIES}
+    columns["valid"] = [bool(v) for v in track["valid"][::every]]
+    if format == "csv":
+        header = [*_SERIES, "valid"]
+        return _csv(header, zip(*(columns[name] for name in header)))
+    return {
+        "trial_id": trial_id, "version": track["version"], "created": track["created"],
+        "every": every, **columns, "cm_per_px": json_safe(track["cm_per_px"]),
+        "settings": json_safe(track["settings"]), "quality": json_safe(track["quality"]),
+        "provenance": json_safe(track["provenance"]),
+    }
+
+
+@router.post("/trials/{trial_id}/fits", status_code=status.HTTP_202_ACCEPTED,
+             response_model=JobPublic, responses={**WRITE, **errors(404, 409)})
+def create_fit(trial_id: TrialId, store: Store, runner: Runner, principal: Writer,
+               response: Response,
+               body: FitCreate | None = None) -> dict:
+    """Start a force-law fit of the trial's track (latest by default); 202 + job."""
+    body = body or FitCreate()
+    tracks = store.read_trial(trial_id)["tracks"]
+    if body.track_version is not None and body.track_version not in tracks:
+        raise NotFound(f"trial {trial_id!r} has no track version {body.track_version}")
+    if not tracks:
+        raise Conflict(f"trial {trial_id!r} has no track yet; POST .../tracks first")
+    return accepted(response, runner.submit("fit", trial_id, body.model_dump()))
+
+
+@router.get("/trials/{trial_id}/fits", response_model=VersionsPublic,
+            responses={**READ, **errors(404)})
+def list_fits(trial_id: TrialId, store: Store, principal: Reader) -> dict:
+    """A trial's fit versions with their summaries (k, d1, v0, f0, model)."""
+    return {"data": store.track_summaries(trial_id, "fits")}
+
+
+@router.get("/trials/{trial_id}/fits/{version}", response_model=FitPublic,
+            responses={200: {"content": _CSV}, **READ, **errors(404)})
+def read_fit(trial_id: TrialId, version: Version, store: Store, principal: Reader,
+             format: Format = "json"):
+    """A fit: k [g/s^2], d1 [cm], v0 [cm/s], f0 [dyn], stderr, model, ... (JSON or CSV)."""
+    fit = store.read_fit(trial_id, version)
+    if format == "csv":
+        stderr = fit.get("stderr") or {}
+        units = {"k": "g/s^2", "d1": "cm", "v0": "cm/s", "f0": "dyn"}
+        return _csv(["parameter", "value", "stderr", "units"],
+                    [(name, fit.get(name), stderr.get(name), unit) for name, unit in units.items()])
+    return fit
+
+
+@router.get("/jobs/{job_id}", response_model=JobPublic, responses={**READ, **errors(404)})
+def read_job_status(job_id: JobId, store: Store, principal: Reader) -> dict:
+    """A job's status (queued, running, succeeded, failed), progress, result URL, error."""
+    return read_job(store, job_id)
+
+
+@router.get("/jobs", response_model=JobsPublic, responses=READ)
+def list_job_status(
+    store: Store, principal: Reader,
+    trial_id: Annotated[str | None, Query(pattern=r"^[0-9a-f]{16}$")] = None,
+    status_: Annotated[Literal["queued", "running", "succeeded", "failed"] | None,
+                       Query(alias="status")] = None,
+    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+) -> dict:
+    """Jobs, newest first, optionally of one trial or one status."""
+    return {"data": list_jobs(store, trial_id=trial_id, status=status_, limit=limit)}
+
+
+@router.post("/joint-fits", status_code=status.HTTP_202_ACCEPTED, response_model=JobPublic,
+             responses={**WRITE, **errors(404, 409)})
+def create_joint_fit(body: JointFitCreate, store: Store, runner: Runner,
+                     principal: Writer, response: Response) -> dict:
+    """Start a joint fit (shared k, d1; v0 per trial) over trials with tracks; 202 + job."""
+    for trial_id in body.trial_ids:
+        if not store.read_trial(trial_id)["tracks"]:
+            raise Conflict(f"trial {trial_id!r} has no track yet")
+    return accepted(response, runner.submit("joint_fit", None, body.model_dump()))
+
+
+@router.get("/joint-fits/{job_id}", response_model=JointFitPublic,
+            responses={**READ, **errors(404)})
+def read_joint_fit(job_id: JobId, store: Store, principal: Reader) -> dict:
+    """A joint fit's result (once its job succeeded)."""
+    path = joint_fit_path(store, job_id)
+    if not path.is_file():
+        raise NotFound(f"no joint fit result for job {job_id!r}")
+    return json.loads(path.read_text(encoding="utf-8"))

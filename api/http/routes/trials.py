@@ -1,0 +1,91 @@
+"""Trials: create, list/search, read, delete."""
+
+from __future__ import annotations
+
+from datetime import datetime, timezone
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Query, Response, status
+
+from api.core import resolve_medium, resolve_projectile
+from api.http._deps import Reader, Store, Writer
+from api.http._responses import READ, WRITE, errors
+from api.http._schemas import TrialCreate, TrialPublic, TrialsPublic
+from api.store import TRIAL_ID_PATTERN
+
+router = APIRouter(prefix="/api/v1/trials", tags=["trials"])
+
+TrialId = Annotated[str, Path(pattern=TRIAL_ID_PATTERN, description="Server-generated trial id.")]
+
+
+def trial_meta(body: TrialCreate) -> dict:
+    """The metadata a trial stores, with materials resolved (mass_g always present)."""
+    return {
+        "projectile": resolve_projectile(body.projectile),
+        "medium": resolve_medium(body.medium),
+        "free_fall_cm": body.free_fall_cm,
+        "total_drop_cm": body.total_drop_cm,
+        "camera": body.camera.model_dump(),
+        "g_cm_s2": body.g_cm_s2,
+        "notes": body.notes,
+    }
+
+
+@router.post("", status_code=status.HTTP_201_CREATED, response_model=TrialPublic, responses=WRITE)
+def create_trial(body: TrialCreate, store: Store, principal: Writer) -> dict:
+    """Create a trial from validated metadata; the server chooses its id."""
+    return store.read_trial(store.create_trial(trial_meta(body)))
+
+
+@router.get("", response_model=TrialsPublic, responses=READ)
+def list_trials(
+    store: Store,
+    principal: Reader,
+    projectile: Annotated[str | None, Query(max_length=64, description="Catalogue slug.")] = None,
+    medium: Annotated[str | None, Query(max_length=64, description="Catalogue slug.")] = None,
+    created_after: Annotated[datetime | None, Query(description="UTC, ISO 8601.")] = None,
+    created_before: Annotated[datetime | None, Query(description="UTC, ISO 8601.")] = None,
+    free_fall_min_cm: Annotated[float | None, Query(ge=0, allow_inf_nan=False,
+                                                    description="Lowest drop height [cm].")] = None,
+    free_fall_max_cm: Annotated[float | None, Query(ge=0, allow_inf_nan=False,
+                                                    description="Highest drop height [cm].")] = None,
+    has_recording: bool | None = None,
+    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+    offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+) -> dict:
+    """List trials, oldest first, filtered by materials, date and drop height."""
+    filters = {
+        "projectile": projectile, "medium": medium,
+        "created_after": _utc(created_after), "created_before": _utc(created_before),
+        "free_fall_min_cm": free_fall_min_cm, "free_fall_max_cm": free_fall_max_cm,
+        "has_recording": has_recording,
+    }
+    return {
+        "data": store.list_trials(limit=limit, offset=offset, **filters),
+        "count": store.count_trials(**filters),
+        "limit": limit,
+        "offset": offset,
+    }
+
+
+def _utc(moment: datetime | None) -> str | None:
+    if moment is None:
+        return None
+    if moment.tzinfo is not None:
+
+        moment = moment.astimezone(timezone.utc)
+    return moment.replace(tzinfo=None).isoformat(timespec="microseconds") + "+00:00"
+
+
+@router.get("/{trial_id}", response_model=TrialPublic, responses={**READ, **errors(404)})
+def read_trial(trial_id: TrialId, store: Store, principal: Reader) -> dict:
+    """A trial: metadata, recording summary, track and fit versions, latest fit."""
+    return store.read_trial(trial_id)
+
+
+@router.delete("/{trial_id}", status_code=status.HTTP_204_NO_CONTENT,
+               responses={**WRITE, **errors(404, 409)})
+def delete_trial(trial_id: TrialId, store: Store, principal: Writer) -> Response:
+    """Delete a trial and all its files (409 while a job works on it)."""
+    store.delete_trial(trial_id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)

@@ -1,0 +1,28 @@
+"""The operations on data: track a recording, locate the impact, fit the force
+law, predict depths, acquire from a camera, ingest an upload. One
+implementation of each, used by jobs, the command line and the HTTP routes.
+
+May import ``api.core``, ``api.store`` and the scientific packages
+(``acquisition``, ``velocimetry``, ``fitting``); knows nothing of HTTP, jobs
+or argument parsing.
+"""
+
+from ._acquire import acquire_into_trial, camera_options, probe_camera
+from ._files import fit_segment, recording_mass_g, track_as_dict, track_recording
+from ._ingest import MEDIA_TYPES, check_frames, discard, media_type, parse_upload, receive_to_file
+from ._predict import predict_from_materials, predict_from_parameters
+from ._stored import (
+                      fit_stored_trial,
+                      fit_stored_trials,
+                      impact_segment,
+                      process_trial,
+                      recording_calibration,
+)
+
+__all__ = [
+    "MEDIA_TYPES", "acquire_into_trial", "recording_calibration", "camera_options", "check_frames",
+    "discard", "fit_segment", "fit_stored_trial", "fit_stored_trials", "impact_segment",
+    "media_type", "parse_upload", "predict_from_materials", "predict_from_parameters",
+    "probe_camera", "process_trial", "receive_to_file", "recording_mass_g", "track_as_dict",
+    "track_recording",
+]

@@ -1,0 +1,70 @@
+"""Acquisition runs into a trial: the synthetic camera or a configured camera."""
+
+from __future__ import annotations
+
+import acquisition
+from api.core import InvalidInput, fitting_medium, fitting_projectile, sample_meta
+
+
+def camera_options(meta: dict, frame_rate_hz: float) -> dict:
+    """Keywords of ``acquisition.open_camera`` for a real (or "auto") camera."""
+    camera = meta.get("camera") or {}
+    options: dict = {"frame_rate_hz": float(frame_rate_hz)}
+    try:  # the materials let "auto" fall back to a physics-true synthetic drop
+        options["projectile"] = fitting_projectile(meta["projectile"])
+        options["medium"] = fitting_medium(meta["medium"])
+        options["free_fall_cm"] = float(meta["free_fall_cm"])
+    except (KeyError, TypeError, ValueError):
+        options = {"frame_rate_hz": float(frame_rate_hz), "sample": sample_meta(meta)}
+    for key in ("cm_per_px", "stripe_pitch_cm"):
+        if camera.get(key) is not None:
+            options[key] = float(camera[key])
+    return options
+
+
+def probe_camera(source: str, meta: dict, frame_rate_hz: float) -> None:
+    """Open and close a real camera now, so a missing one is a 503 before any job."""
+    if source.startswith("opencv:"):
+        with acquisition.open_camera(source, **camera_options(meta, frame_rate_hz)):
+            pass
+
+
+def acquire_into_trial(store, trial_id: str, *, source: str = "synthetic",
+                       n_frames: int | None = None, frame_rate_hz: float = 20000.0, seed: int = 0, rows: int | None = None,
+                       cols: int | None = None, progress=None) -> dict:
+    """Record ``n_frames`` into a trial that has no recording; return its summary.
+
+    ``source="synthetic"`` drops the trial's projectile into its medium from
+    its ``free_fall_cm`` with ``acquisition.synthetic_recording``; any other
+    source goes through ``acquisition.open_camera(source)``.
+    """
+    meta = store.read_trial(trial_id)["meta"]
+    if progress is not None:
+        progress(0.05)
+    if source == "synthetic":
+        if meta.get("free_fall_cm") is None:
+            raise InvalidInput("the trial has no `free_fall_cm`; the synthetic camera needs it")
+        recording = acquisition.synthetic_recording(
+            fitting_projectile(meta["projectile"]), fitting_medium(meta["medium"]),
+            free_fall_cm=float(meta["free_fall_cm"]),
+            n_frames=None if n_frames is None else int(n_frames),
+            frame_rate_hz=float(frame_rate_hz), seed=int(seed),
+            progress=None if progress is None else (
+                lambda done, total: progress(0.05 + 0.75 * done / max(total, 1))),
+            **{name: int(value) for name, value in (("rows", rows), ("cols", cols))
+               if value is not None},
+        )
+    else:
+        with acquisition.open_camera(source, **camera_options(meta, frame_rate_hz)) as camera:
+            recording = camera.record(200 if n_frames is None else int(n_frames))
+    if progress is not None:
+        progress(0.8)
+    rec_meta = dict(recording.meta)
+    camera_meta = meta.get("camera") or {}
+    for key in ("cm_per_px", "stripe_pitch_cm"):
+        if rec_meta.get(key) is None and camera_meta.get(key) is not None:
+            rec_meta[key] = camera_meta[key]
+    rec_meta["sample"] = {**sample_meta(meta), **(rec_meta.get("sample") or {})}
+    recording = acquisition.Recording(recording.frames, recording.timestamps_s,
+                                      recording.frame_ids, rec_meta)
+    return store.put_recording(trial_id, recording)

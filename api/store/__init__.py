@@ -1,0 +1,17 @@
+"""The trial store: the SQLite index, one directory per trial, versioned tracks
+and fits, crash recovery, API keys (hashed) and the queries other rooms share.
+
+Owns ``<data>/index.sqlite`` and ``<data>/trials/``: nothing else writes
+there. May import ``api.core``, ``acquisition`` (recordings) and ``fitting``;
+knows nothing of HTTP, jobs or the command line.
+"""
+
+from ._keys import Principal, authenticate, count_keys, create_key, list_keys, revoke_key
+from ._queries import joint_fit_path, select_trials
+from ._store import ACTIVE_JOB_STATES, TRIAL_ID_PATTERN, TRIAL_ID_RE, TrialStore, check_trial_id
+
+__all__ = [
+    "ACTIVE_JOB_STATES", "Principal", "TRIAL_ID_PATTERN", "TRIAL_ID_RE", "TrialStore",
+    "authenticate", "check_trial_id", "count_keys", "create_key", "joint_fit_path",
+    "list_keys", "revoke_key", "select_trials",
+]

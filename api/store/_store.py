@@ -1,0 +1,330 @@
+"""The trial store: one directory per trial plus an SQLite index.
+
+    <data>/index.sqlite                      metadata, summaries, jobs, keys (WAL)
+    <data>/trials/<trial_id>/recording.h5    raw frames, immutable once written
+    <data>/trials/<trial_id>/track-<n>.h5    each processing run, versioned
+    <data>/trials/<trial_id>/fit-<n>.json    each fit, versioned
+
+Files are written to a hidden temporary name in the same directory, fsynced and
+published with a no-clobber link (see ``_atomic``), then the index is updated.
+Files are the truth for what exists on disk; :meth:`TrialStore.recover` brings
+the index back in line after a crash and :meth:`TrialStore.check` lists any
+disagreement. Trial ids are server-generated tokens matching ``TRIAL_ID_RE``;
+every path is built from a validated id, so nothing reaches outside the data
+directory.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import secrets
+import shutil
+import sqlite3
+from collections.abc import Iterator
+from contextlib import contextmanager
+from datetime import datetime
+from pathlib import Path
+
+import h5py
+
+import acquisition
+from api.core import (
+    Conflict,
+    InvalidInput,
+    NotFound,
+    atomic_path,
+    fsync_path,
+    json_safe,
+    software_version,
+    utc_now,
+)
+
+from ._recovery import check_store, recording_summary, recover_store
+from ._versions import VersionedResults
+
+TRIAL_ID_RE = re.compile(r"^[0-9a-f]{16}$")
+TRIAL_ID_PATTERN = TRIAL_ID_RE.pattern
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS trials (
+    trial_id TEXT PRIMARY KEY,
+    created TEXT NOT NULL,
+    projectile TEXT,
+    medium TEXT,
+    free_fall_cm REAL,
+    mass_g REAL,
+    meta TEXT NOT NULL,
+    recording TEXT
+);
+CREATE INDEX IF NOT EXISTS trials_created ON trials (created);
+CREATE TABLE IF NOT EXISTS tracks (
+    trial_id TEXT NOT NULL REFERENCES trials (trial_id) ON DELETE CASCADE,
+    version INTEGER NOT NULL,
+    created TEXT NOT NULL,
+    summary TEXT NOT NULL,
+    PRIMARY KEY (trial_id, version)
+);
+CREATE TABLE IF NOT EXISTS fits (
+    trial_id TEXT NOT NULL REFERENCES trials (trial_id) ON DELETE CASCADE,
+    version INTEGER NOT NULL,
+    created TEXT NOT NULL,
+    summary TEXT NOT NULL,
+    PRIMARY KEY (trial_id, version)
+);
+CREATE TABLE IF NOT EXISTS jobs (
+    job_id TEXT PRIMARY KEY,
+    kind TEXT NOT NULL,
+    trial_id TEXT,
+    status TEXT NOT NULL,
+    progress REAL NOT NULL DEFAULT 0,
+    params TEXT NOT NULL,
+    created TEXT NOT NULL,
+    started TEXT,
+    finished TEXT,
+    result_url TEXT,
+    error TEXT
+);
+CREATE INDEX IF NOT EXISTS jobs_status ON jobs (status);
+CREATE TABLE IF NOT EXISTS api_keys (
+    key_id TEXT PRIMARY KEY,
+    key_hash TEXT NOT NULL UNIQUE,
+    scope TEXT NOT NULL,
+    label TEXT,
+    created TEXT NOT NULL
+);
+"""
+
+ACTIVE_JOB_STATES = ("queued", "running")
+
+
+def check_trial_id(trial_id: object) -> str:
+    """Return ``trial_id`` if it is a well-formed id, else raise :class:`NotFound`."""
+    if not isinstance(trial_id, str) or TRIAL_ID_RE.fullmatch(trial_id) is None:
+        raise NotFound(f"unknown trial {trial_id!r}")
+    return trial_id
+
+
+class TrialStore(VersionedResults):
+    """Trials, recordings, versioned tracks and fits under one data directory.
+
+    Safe to use from several threads and processes at once: each call opens
+    its own SQLite connection (WAL mode, 30 s busy timeout).
+    """
+
+    def __init__(self, data_dir: str | os.PathLike) -> None:
+        self.data_dir = Path(data_dir).resolve()
+        self.trials_dir = self.data_dir / "trials"
+        self.trials_dir.mkdir(parents=True, exist_ok=True)
+        self.index_path = self.data_dir / "index.sqlite"
+        with self.connect() as conn:
+            conn.execute("PRAGMA journal_mode=WAL")
+            conn.executescript(_SCHEMA)
+
+    # -- index plumbing -------------------------------------------------------
+    @contextmanager
+    def connect(self) -> Iterator[sqlite3.Connection]:
+        """An autocommit connection to the index, closed afterwards."""
+        conn = sqlite3.connect(self.index_path, timeout=30.0, isolation_level=None)
+        try:
+            conn.row_factory = sqlite3.Row
+            conn.execute("PRAGMA busy_timeout=30000")
+            conn.execute("PRAGMA foreign_keys=ON")
+            conn.execute("PRAGMA synchronous=FULL")
+            yield conn
+        finally:
+            conn.close()
+
+    @contextmanager
+    def transaction(self) -> Iterator[sqlite3.Connection]:
+        """A write transaction (BEGIN IMMEDIATE), committed on success."""
+        with self.connect() as conn:
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                yield conn
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+            conn.execute("COMMIT")
+
+    def trial_dir(self, trial_id: str) -> Path:
+        """The directory of a trial (the id is validated first)."""
+        return self.trials_dir / check_trial_id(trial_id)
+
+    def _require_trial(self, conn: sqlite3.Connection, trial_id: str) -> sqlite3.Row:
+        row = conn.execute(
+            "SELECT * FROM trials WHERE trial_id = ?", (check_trial_id(trial_id),)
+        ).fetchone()
+        if row is None:
+            raise NotFound(f"unknown trial {trial_id!r}")
+        return row
+
+    # -- trials -----------------------------------------------------------
+    def create_trial(self, meta: dict) -> str:
+        """Store a new trial's metadata; return its server-generated id."""
+        meta = json_safe(meta)
+        projectile = meta.get("projectile") or {}
+        medium = meta.get("medium") or {}
+        trial_id = secrets.token_hex(8)
+        directory = self.trials_dir / trial_id
+        directory.mkdir()
+        fsync_path(self.trials_dir)
+        with self.transaction() as conn:
+            conn.execute(
+                "INSERT INTO trials (trial_id, created, projectile, medium, free_fall_cm,"
+                " mass_g, meta) VALUES (?, ?, ?, ?, ?, ?, ?)",
+                (
+                    trial_id,
+                    utc_now(),
+                    projectile.get("slug") if isinstance(projectile, dict) else None,
+                    medium.get("slug") if isinstance(medium, dict) else None,
+                    meta.get("free_fall_cm"),
+                    projectile.get("mass_g") if isinstance(projectile, dict) else None,
+                    json.dumps(meta, allow_nan=False),
+                ),
+            )
+        return trial_id
+
+    def _trial_dict(self, conn: sqlite3.Connection, row: sqlite3.Row) -> dict:
+        trial_id = row["trial_id"]
+        tracks = [r[0] for r in conn.execute(
+            "SELECT version FROM tracks WHERE trial_id = ? ORDER BY version", (trial_id,))]
+        fits = [r[0] for r in conn.execute(
+            "SELECT version FROM fits WHERE trial_id = ? ORDER BY version", (trial_id,))]
+        latest = conn.execute(
+            "SELECT summary FROM fits WHERE trial_id = ? ORDER BY version DESC LIMIT 1",
+            (trial_id,),
+        ).fetchone()
+        return {
+            "trial_id": trial_id,
+            "created": row["created"],
+            "meta": json.loads(row["meta"]),
+            "recording": json.loads(row["recording"]) if row["recording"] else None,
+            "tracks": tracks,
+            "fits": fits,
+            "latest_fit": json.loads(latest[0]) if latest else None,
+        }
+
+    def read_trial(self, trial_id: str) -> dict:
+        """A trial's id, creation time, metadata, recording summary and versions."""
+        with self.connect() as conn:
+            return self._trial_dict(conn, self._require_trial(conn, trial_id))
+
+    @staticmethod
+    def _filters(filters: dict) -> tuple[str, list]:
+        clauses, values = [], []
+        columns = {
+            "projectile": "projectile = ?",
+            "medium": "medium = ?",
+            "created_after": "created >= ?",
+            "created_before": "created < ?",
+            "free_fall_min_cm": "free_fall_cm >= ?",
+            "free_fall_max_cm": "free_fall_cm <= ?",
+        }
+        for name, value in filters.items():
+            if value is None:
+                continue
+            if name == "has_recording":
+                clauses.append("recording IS NOT NULL" if value else "recording IS NULL")
+            elif name in columns:
+                clauses.append(columns[name])
+                values.append(value.isoformat() if isinstance(value, datetime) else value)
+            else:
+                raise TypeError(f"unknown trial filter {name!r}")
+        where = (" WHERE " + " AND ".join(clauses)) if clauses else ""
+        return where, values
+
+    def list_trials(self, *, limit: int = 100, offset: int = 0, **filters) -> list[dict]:
+        """Trials matching ``filters`` (projectile, medium, created_after,
+        created_before, free_fall_min_cm, free_fall_max_cm, has_recording),
+        oldest first."""
+        where, values = self._filters(filters)
+        with self.connect() as conn:
+            rows = conn.execute(
+                f"SELECT * FROM trials{where} ORDER BY created, trial_id LIMIT ? OFFSET ?",
+                (*values, int(limit), int(offset)),
+            ).fetchall()
+            return [self._trial_dict(conn, row) for row in rows]
+
+    def count_trials(self, **filters) -> int:
+        """How many trials match ``filters`` (as in :meth:`list_trials`)."""
+        where, values = self._filters(filters)
+        with self.connect() as conn:
+            return int(conn.execute(f"SELECT COUNT(*) FROM trials{where}", values).fetchone()[0])
+
+    def delete_trial(self, trial_id: str) -> None:
+        """Delete a trial, its files and index rows (409 while a job works on it)."""
+        with self.transaction() as conn:
+            self._require_trial(conn, trial_id)
+            busy = conn.execute(
+                "SELECT job_id FROM jobs WHERE trial_id = ? AND status IN (?, ?)",
+                (trial_id, *ACTIVE_JOB_STATES),
+            ).fetchone()
+            if busy is not None:
+                raise Conflict(f"trial {trial_id!r} has an active job {busy[0]!r}")
+            conn.execute("DELETE FROM trials WHERE trial_id = ?", (trial_id,))
+        directory = self.trial_dir(trial_id)
+        if directory.exists():
+            trash = self.trials_dir / f".deleted-{trial_id}-{secrets.token_hex(4)}"
+            os.replace(directory, trash)
+            fsync_path(self.trials_dir)
+            shutil.rmtree(trash, ignore_errors=True)
+
+    # -- recordings ---------------------------------------------------------
+    def recording_path(self, trial_id: str) -> Path:
+        """Path of a trial's recording file (raises :class:`NotFound` if none)."""
+        with self.connect() as conn:
+            self._require_trial(conn, trial_id)
+        path = self.trial_dir(trial_id) / "recording.h5"
+        if not path.is_file():
+            raise NotFound(f"trial {trial_id!r} has no recording")
+        return path
+
+    def put_recording(self, trial_id: str, recording) -> dict:
+        """Store a trial's raw recording once (``Conflict`` if it has one).
+
+        Returns the recording summary kept in the index.
+        """
+        trial = self.read_trial(trial_id)
+        if trial["recording"] is not None:
+            raise Conflict(f"trial {trial_id!r} already has a recording")
+        frames = getattr(recording, "frames", None)
+        if frames is None or getattr(frames, "ndim", 0) != 3:
+            raise InvalidInput("`recording.frames` must be an (n, rows, cols) array")
+        final = self.trial_dir(trial_id) / "recording.h5"
+        try:
+            with atomic_path(final, exclusive=True) as tmp:
+                recording.save(tmp)
+                with h5py.File(tmp, "a") as handle:
+                    entry = handle.require_group("entry")
+                    entry.attrs["NX_class"] = "NXentry"
+                    entry.attrs["trial_id"] = trial_id
+                    entry.attrs["created"] = utc_now()
+                    entry.attrs["software_version"] = software_version()
+                summary = recording_summary(recording, tmp.stat().st_size)
+        except FileNotFoundError:
+            self.read_trial(trial_id)  # deleted while we wrote: NotFound
+            raise
+        # The file is published first (no-clobber link), then indexed: a crash
+        # in between leaves a complete file that recover() indexes again.
+        with self.transaction() as conn:
+            self._require_trial(conn, trial_id)
+            conn.execute(
+                "UPDATE trials SET recording = ? WHERE trial_id = ?",
+                (json.dumps(summary, allow_nan=False), trial_id),
+            )
+        return summary
+
+    def read_recording(self, trial_id: str):
+        """A trial's ``acquisition.Recording``."""
+        return acquisition.read_recording(self.recording_path(trial_id))
+
+    # -- crash recovery -------------------------------------------------------
+    def check(self) -> list[str]:
+        """Every disagreement between the index and the files (empty when consistent)."""
+        return check_store(self)
+
+    def recover(self) -> list[str]:
+        """Bring the index in line with the files after a crash; return what was done."""
+        return recover_store(self)

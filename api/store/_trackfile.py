@@ -1,0 +1,116 @@
+"""Track files (``track-<n>.h5``) in NeXus layout: /entry/process with units.
+
+    /entry               NXentry: trial_id, created, software_version, track_version
+    /entry/process       NXprocess: settings, quality, provenance (JSON strings),
+                         t (s), z (cm), v (cm/s), a (cm/s^2), valid, cm_per_px
+    /entry/process/errors  NXcollection: z (cm), v (cm/s), a (cm/s^2)
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from api.core import json_safe
+
+# (dict key, dataset name, units)
+_SERIES = (
+    ("t_s", "t", "s"),
+    ("z_cm", "z", "cm"),
+    ("v_cm_s", "v", "cm/s"),
+    ("a_cm_s2", "a", "cm/s^2"),
+)
+_ERRORS = (
+    ("z_err_cm", "z", "cm"),
+    ("v_err_cm_s", "v", "cm/s"),
+    ("a_err_cm_s2", "a", "cm/s^2"),
+)
+
+
+def _field(track: object, name: str, default: object = None) -> object:
+    if isinstance(track, dict):
+        return track.get(name, default)
+    return getattr(track, name, default)
+
+
+def track_arrays(track: object) -> dict[str, np.ndarray]:
+    """The time series of a ``velocimetry.Track`` (or a dict with the same keys)."""
+    t_s = np.asarray(_field(track, "t_s"), dtype=float)
+    if t_s.ndim != 1 or t_s.size == 0:
+        raise ValueError(f"`track.t_s` must be a non-empty 1-d array, got shape {t_s.shape}")
+    arrays = {"t_s": t_s}
+    for key, _, _ in _SERIES[1:] + _ERRORS:
+        value = _field(track, key)
+        column = np.full(t_s.shape, np.nan) if value is None else np.asarray(value, dtype=float)
+        if column.shape != t_s.shape:
+            raise ValueError(f"`track.{key}` must have shape {t_s.shape}, got {column.shape}")
+        arrays[key] = column
+    valid = _field(track, "valid")
+    arrays["valid"] = (
+        np.isfinite(arrays["z_cm"]) if valid is None else np.asarray(valid, dtype=bool)
+    )
+    if arrays["valid"].shape != t_s.shape:
+        raise ValueError(f"`track.valid` must have shape {t_s.shape}")
+    return arrays
+
+
+def write_track_file(path: Path, track: object, *, header: dict, provenance: dict) -> dict:
+    """Write ``track`` to ``path`` (a new file); return its summary for the index."""
+    arrays = track_arrays(track)
+    settings = json_safe(_field(track, "settings", {}) or {})
+    quality = json_safe(_field(track, "quality", {}) or {})
+    cm_per_px = _field(track, "cm_per_px")
+    with h5py.File(path, "w") as handle:
+        entry = handle.create_group("entry")
+        entry.attrs["NX_class"] = "NXentry"
+        for key, value in header.items():
+            entry.attrs[key] = value
+        process = entry.create_group("process")
+        process.attrs["NX_class"] = "NXprocess"
+        process.attrs["program"] = "impactlab velocimetry.track"
+        process.attrs["version"] = str(header.get("software_version", ""))
+        process.create_dataset("settings", data=json.dumps(settings, allow_nan=False))
+        process.create_dataset("quality", data=json.dumps(quality, allow_nan=False))
+        process.create_dataset("provenance", data=json.dumps(json_safe(provenance), allow_nan=False))
+        if cm_per_px is not None:
+            process.attrs["cm_per_px"] = float(cm_per_px)
+        for key, name, units in _SERIES:
+            process.create_dataset(name, data=arrays[key]).attrs["units"] = units
+        process.create_dataset("valid", data=arrays["valid"])
+        errors = process.create_group("errors")
+        errors.attrs["NX_class"] = "NXcollection"
+        for key, name, units in _ERRORS:
+            errors.create_dataset(name, data=arrays[key]).attrs["units"] = units
+        handle.flush()
+    valid = arrays["valid"]
+    return {
+        "n_samples": int(valid.size),
+        "n_valid": int(valid.sum()),
+        "t_start_s": json_safe(arrays["t_s"][0]),
+        "t_end_s": json_safe(arrays["t_s"][-1]),
+        "preset": settings.get("preset") if isinstance(settings, dict) else None,
+    }
+
+
+def read_track_file(path: Path) -> dict:
+    """Read a track file written by :func:`write_track_file`."""
+    with h5py.File(path, "r") as handle:
+        entry = handle["entry"]
+        process = entry["process"]
+        out: dict[str, object] = {}
+        for key, name, _ in _SERIES:
+            out[key] = process[name][()]
+        for key, name, _ in _ERRORS:
+            out[key] = process["errors"][name][()]
+        out["valid"] = process["valid"][()].astype(bool)
+        for name in ("settings", "quality", "provenance"):
+            raw = process[name][()]
+            out[name] = json.loads(raw.decode() if isinstance(raw, bytes) else raw)
+        out["cm_per_px"] = float(process.attrs["cm_per_px"]) if "cm_per_px" in process.attrs else None
+        out["version"] = int(entry.attrs["track_version"])
+        out["created"] = str(entry.attrs["created"])
+        out["trial_id"] = str(entry.attrs["trial_id"])
+    return out

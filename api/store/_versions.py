@@ -1,0 +1,140 @@
+"""Versioned results of a trial: track-<n>.h5 and fit-<n>.json (a TrialStore mixin).
+
+A version number is chosen inside the index's write transaction, above both
+the indexed versions and any file already on disk (a writer that died after
+publishing its file), so no version is ever written twice.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+
+from api.core import (
+    InvalidInput,
+    NotFound,
+    atomic_path,
+    json_safe,
+    software_version,
+    utc_now,
+    write_json_atomic,
+)
+
+from ._recovery import VERSIONED_RE
+from ._trackfile import read_track_file, write_track_file
+
+
+class VersionedResults:
+    """add/list/read of tracks and fits; needs TrialStore's index and paths."""
+
+    def _next_version(self, conn: sqlite3.Connection, table: str, trial_id: str) -> int:
+        indexed = conn.execute(
+            f"SELECT COALESCE(MAX(version), 0) FROM {table} WHERE trial_id = ?", (trial_id,)
+        ).fetchone()[0]
+        kind = "track" if table == "tracks" else "fit"
+        on_disk = [0]
+        for path in self.trial_dir(trial_id).iterdir():
+            match = VERSIONED_RE.match(path.name)
+            if match and match.group(1) == kind:
+                on_disk.append(int(match.group(2)))
+        return max(int(indexed), max(on_disk)) + 1
+
+    def _header(self, trial_id: str, version_key: str, version: int) -> dict:
+        return {
+            "trial_id": trial_id,
+            "created": utc_now(),
+            "software_version": software_version(),
+            version_key: version,
+        }
+
+    def add_track(self, trial_id: str, track, provenance: dict) -> int:
+        """Store a new processing run of a trial; return its version (1, 2, ...)."""
+        with self.transaction() as conn:
+            self._require_trial(conn, trial_id)
+            version = self._next_version(conn, "tracks", trial_id)
+            header = self._header(trial_id, "track_version", version)
+            final = self.trial_dir(trial_id) / f"track-{version}.h5"
+            with atomic_path(final) as tmp:
+                summary = write_track_file(tmp, track, header=header, provenance=provenance)
+            conn.execute(
+                "INSERT INTO tracks (trial_id, version, created, summary) VALUES (?, ?, ?, ?)",
+                (trial_id, version, header["created"], json.dumps(summary, allow_nan=False)),
+            )
+        return version
+
+    def _resolve_version(self, table: str, trial_id: str, version: int | None) -> int:
+        with self.connect() as conn:
+            self._require_trial(conn, trial_id)
+            if version is None:
+                row = conn.execute(
+                    f"SELECT MAX(version) FROM {table} WHERE trial_id = ?", (trial_id,)
+                ).fetchone()
+            else:
+                row = conn.execute(
+                    f"SELECT version FROM {table} WHERE trial_id = ? AND version = ?",
+                    (trial_id, int(version)),
+                ).fetchone()
+        kind = "track" if table == "tracks" else "fit"
+        if row is None or row[0] is None:
+            which = "any" if version is None else f"{kind} version {version}"
+            raise NotFound(f"trial {trial_id!r} has no {which if version else kind + 's'}")
+        return int(row[0])
+
+    def list_tracks(self, trial_id: str) -> list[int]:
+        """Versions of a trial's tracks, ascending."""
+        return self.read_trial(trial_id)["tracks"]
+
+    def track_summaries(self, trial_id: str, table: str = "tracks") -> list[dict]:
+        """Index summaries of a trial's tracks (or fits), each with version and created."""
+        with self.connect() as conn:
+            self._require_trial(conn, trial_id)
+            rows = conn.execute(
+                f"SELECT version, created, summary FROM {table} WHERE trial_id = ?"
+                " ORDER BY version",
+                (trial_id,),
+            ).fetchall()
+        return [
+            {"version": r["version"], "created": r["created"], **json.loads(r["summary"])}
+            for r in rows
+        ]
+
+    def read_track(self, trial_id: str, version: int | None = None) -> dict:
+        """A track (latest if ``version`` is None): arrays t_s, z_cm, v_cm_s,
+        a_cm_s2, z_err_cm, v_err_cm_s, a_err_cm_s2, valid, plus settings,
+        quality, provenance, cm_per_px, version, created, trial_id."""
+        version = self._resolve_version("tracks", trial_id, version)
+        return read_track_file(self.trial_dir(trial_id) / f"track-{version}.h5")
+
+    def add_fit(self, trial_id: str, fit: dict, provenance: dict) -> int:
+        """Store a new fit of a trial (a JSON-safe dict); return its version."""
+        fit = json_safe(fit)
+        if not isinstance(fit, dict):
+            raise InvalidInput("`fit` must be a dict")
+        with self.transaction() as conn:
+            self._require_trial(conn, trial_id)
+            version = self._next_version(conn, "fits", trial_id)
+            header = self._header(trial_id, "fit_version", version)
+            document = {**fit, "version": version, "created": header["created"],
+                        "trial_id": trial_id, "software_version": header["software_version"],
+                        "provenance": json_safe(provenance)}
+            write_json_atomic(self.trial_dir(trial_id) / f"fit-{version}.json", document)
+            summary = {key: fit.get(key) for key in ("k", "d1", "v0", "f0", "model", "success")}
+            summary["version"] = version
+            conn.execute(
+                "INSERT INTO fits (trial_id, version, created, summary) VALUES (?, ?, ?, ?)",
+                (trial_id, version, header["created"], json.dumps(summary, allow_nan=False)),
+            )
+        return version
+
+    def list_fits(self, trial_id: str) -> list[int]:
+        """Versions of a trial's fits, ascending."""
+        return self.read_trial(trial_id)["fits"]
+
+    def read_fit(self, trial_id: str, version: int | None = None) -> dict:
+        """A fit (latest if ``version`` is None): the fit's own keys (k, d1, v0,
+        f0, stderr, model, ...) plus version, created, trial_id, provenance."""
+        version = self._resolve_version("fits", trial_id, version)
+        path = self.trial_dir(trial_id) / f"fit-{version}.json"
+        return json.loads(path.read_text(encoding="utf-8"))
+
+

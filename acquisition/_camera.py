@@ -64,6 +64,8 @@ class Camera(abc.ABC):
 
     #: source string, e.g. "synthetic", "opencv:0", "file:/data/run3"
     source: str = "camera"
+    #: True when the backend sets `roi` on the device (frames arrive cropped)
+    roi_in_hardware: bool = False
 
     def __init__(self):
         self._is_open = False
@@ -272,7 +274,7 @@ class Camera(abc.ABC):
             self._pending = tuple(part[n:] for part in pending)
             return tuple(part[:n] for part in pending)
         frames, times, ids = self._read_block(n)
-        if self.roi is not None and len(frames):
+        if self.roi is not None and len(frames) and not self.roi_in_hardware:
             r0, r1, c0, c1 = self.roi
             rows, cols = frames[0].shape[:2]
             if r1 > rows or c1 > cols:

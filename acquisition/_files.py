@@ -1,7 +1,8 @@
-"""File backend: image sequences, multi-page TIFF, video files and HDF5."""
+"""File backend: image sequences, multi-page TIFF, video, HDF5 and camera files."""
 
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 from pathlib import Path
@@ -13,7 +14,7 @@ import tifffile
 
 from ._camera import Camera, check_positive
 from ._errors import RecordingFormatError
-from ._hdf5 import CAMERA_PATH, read_recording
+from ._hdf5 import CAMERA_PATH, CINE_SUFFIXES, MRAW_SUFFIXES, read_recording
 from ._opencv import OpenCVCamera, to_mono
 
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff")
@@ -51,7 +52,10 @@ class FileCamera(Camera):
     path : str or os.PathLike
         A directory of PNG/TIFF images (natural sort order), a multi-page
         TIFF, a video file (read through OpenCV), or an HDF5 file: an
-        impactlab recording, or any file with a 3-D dataset named by `dataset`.
+        impactlab recording, or any file with a 3-D dataset named by `dataset`;
+        or a high-speed camera's file: Phantom ``.cine``, Photron
+        ``.cih``/``.cihx``/``.mraw`` (read lazily, with the camera's own
+        timestamps and metadata).
     frame_rate_hz : float, Hz, optional
         Nominal rate; required when the source carries no timing (images,
         TIFF, generic HDF5 without `timestamps_dataset`).
@@ -63,6 +67,9 @@ class FileCamera(Camera):
         Calibration (overrides what an impactlab recording stores).
     sample : dict, optional
         ``meta["sample"]`` (overrides what an impactlab recording stores).
+    file_format : {"cine", "mraw"}, optional
+        Read `path` as this camera format whatever its suffix (the
+        ``"cine:<path>"`` and ``"mraw:<path>"`` sources).
 
     Raises
     ------
@@ -73,12 +80,16 @@ class FileCamera(Camera):
     """
 
     def __init__(self, path, *, frame_rate_hz=None, dataset=None, timestamps_dataset=None,
-                 cm_per_px=None, stripe_pitch_cm=None, sample: dict | None = None):
+                 cm_per_px=None, stripe_pitch_cm=None, sample: dict | None = None,
+                 file_format: str | None = None):
         super().__init__()
         if not isinstance(path, (str, os.PathLike)):
             raise TypeError(f"`path` must be a str or path, got {type(path).__name__}")
+        if file_format not in (None, "cine", "mraw"):
+            raise ValueError(f"`file_format` must be None, 'cine' or 'mraw', got {file_format!r}")
         self.path = Path(path)
-        self.source = f"file:{os.fspath(path)}"
+        self.file_format = file_format
+        self.source = f"{file_format or 'file'}:{os.fspath(path)}"
         self.frame_rate_hz = check_positive("frame_rate_hz", frame_rate_hz)
         self.cm_per_px = check_positive("cm_per_px", cm_per_px)
         self.stripe_pitch_cm = check_positive("stripe_pitch_cm", stripe_pitch_cm)
@@ -95,7 +106,11 @@ class FileCamera(Camera):
             raise FileNotFoundError(f"no such file or directory: {str(path)!r}")
         self._position = 0
         self._file_meta = {}
-        if path.is_dir():
+        suffix = path.suffix.lower()
+        if self.file_format is not None or (path.is_file() and suffix in CINE_SUFFIXES
+                                            + MRAW_SUFFIXES):
+            self._open_camera_file()
+        elif path.is_dir():
             self._open_directory()
         elif path.suffix.lower() in TIFF_SUFFIXES:
             self._open_tiff()
@@ -135,6 +150,21 @@ class FileCamera(Camera):
         video.open()
         self.kind, self._video = "video", video
         self.frame_rate_hz = video.frame_rate_hz
+
+    def _open_camera_file(self) -> None:
+        if self.file_format == "cine" or (self.file_format is None
+                                          and self.path.suffix.lower() in CINE_SUFFIXES):
+            from ._cine import read_cine
+
+            recording = read_cine(self.path)
+        else:
+            from ._mraw import read_mraw
+
+            recording = read_mraw(self.path)
+        self.kind, self._recording = "recording", recording
+        self._file_meta = recording.meta
+        self.frame_rate_hz = self.frame_rate_hz or recording.meta.get("frame_rate_hz")
+        self.exposure_s = self.exposure_s or recording.meta.get("exposure_s")
 
     def _open_hdf5(self) -> None:
         if self.dataset is None:
@@ -214,7 +244,8 @@ class FileCamera(Camera):
             return frames, [None] * len(frames), list(indices)
         if self.kind == "recording":
             rec = self._recording
-            return ([rec.frames[i] for i in indices], [rec.timestamps_s[i] for i in indices],
+            block = np.asarray(rec.frames[indices.start:stop])  # lazy frames: one read
+            return (list(block), [rec.timestamps_s[i] for i in indices],
                     [int(rec.frame_ids[i]) for i in indices])
         try:
             block = (self._data[()][None] if self._data.ndim == 2
@@ -268,4 +299,81 @@ def _slice_truth(truth: dict, stored_ids: np.ndarray, delivered_ids: np.ndarray)
     return sliced
 
 
-__all__ = ["FileCamera", "CAMERA_PATH"]
+def file_sha256(path, *, chunk_bytes: int = 1 << 20) -> str:
+    """SHA-256 (hex) of a file, read in chunks of `chunk_bytes`."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        while block := handle.read(chunk_bytes):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def read_camera_file(path, *, file_format: str | None = None, header=None):
+    """A high-speed camera's own file as a `Recording`, with its provenance.
+
+    What the service converts an upload with: the frames stay on disk (a
+    memory map or `LazyFrames`), so ``write_recording(read_camera_file(p),
+    out)`` streams the file into the store's HDF5 64 frames at a time and
+    never holds it whole.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A Phantom ``.cine``, or a Photron ``.mraw`` (its ``.cih``/``.cihx``
+        beside it under the same name, or given as `header`), or the
+        ``.cih``/``.cihx`` itself.
+    file_format : {"cine", "mraw"}, optional
+        The format when the suffix does not say (e.g. an upload saved
+        under a temporary name).
+    header : str or os.PathLike, optional
+        The Photron header when it is not beside the .mraw.
+
+    Returns
+    -------
+    Recording
+        As `read_cine` / `read_mraw`; ``meta["camera"]`` holds the camera's
+        make, model, serial, exposure_s, frame_rate_hz, bit_depth,
+        trigger_time, and the provenance: ``source_file`` (file name),
+        ``sha256`` (of the image file) and, for Photron, ``header_file``
+        and ``header_sha256``.
+
+    Raises
+    ------
+    ValueError
+        If the format is neither given nor implied by the suffix.
+    FileNotFoundError
+        If a file is missing.
+    RecordingFormatError
+        For a corrupt or truncated file, naming what is wrong and where.
+    """
+    from ._cine import read_cine
+    from ._mraw import mraw_paths, read_mraw
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if file_format is None:
+        file_format = ("cine" if suffix in CINE_SUFFIXES
+                       else "mraw" if suffix in MRAW_SUFFIXES or header is not None else None)
+    if file_format not in ("cine", "mraw"):
+        raise ValueError(f"`file_format` must be 'cine' or 'mraw' (or a .cine/.cih/.cihx/.mraw "
+                         f"suffix), got {file_format!r} for {str(path)!r}")
+    if file_format == "cine":
+        recording = read_cine(path)
+        files = {"source_file": path}
+    else:
+        if header is None:
+            header_path, data_path = mraw_paths(path)
+        else:
+            header_path, data_path = Path(header), path
+        recording = read_mraw(data_path, header=header_path)
+        files = {"source_file": data_path, "header_file": header_path}
+    camera = dict(recording.meta.get("camera") or {})
+    for key, file_path in files.items():
+        camera[key] = file_path.name
+        camera[key.replace("source_file", "sha256").replace("header_file", "header_sha256")] = (
+            file_sha256(file_path))
+    recording.meta["camera"] = camera
+    return recording
+
+
+__all__ = ["FileCamera", "CAMERA_PATH", "read_camera_file", "file_sha256"]

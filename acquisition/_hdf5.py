@@ -29,9 +29,26 @@ import h5py
 import numpy as np
 
 from ._errors import RecordingFormatError
-from ._recording import Recording
+from ._recording import Recording, iter_frame_chunks
 
 CAMERA_PATH = "entry/instrument/camera"
+_WRITE_CHUNK_FRAMES = 64
+CINE_SUFFIXES = (".cine",)
+MRAW_SUFFIXES = (".cih", ".cihx", ".mraw")
+# meta["camera"] (camera files: model, serial, ...) -> attributes of
+# /entry/instrument/camera, under these names (NXdetector habits)
+_CAMERA_FILE_ATTRS = {
+    "make": "camera_make",
+    "model": "camera_model",
+    "serial": "serial_number",
+    "trigger_time": "trigger_time",
+    "source_file": "source_file",
+    "sha256": "source_sha256",
+    "storage_bits": "storage_bits",
+    "frame_rate_hz": "camera_frame_rate_hz",
+    "exposure_s": "camera_exposure_s",
+    "bit_depth": "camera_bit_depth",
+}
 _CAMERA_ATTRS = (
     "source",
     "frame_rate_hz",
@@ -162,7 +179,11 @@ def _write_file(recording: Recording, handle, compression: str, level: int = 4) 
                 options.update(compression="gzip", compression_opts=level, shuffle=True)
             else:
                 options.update(compression="lzf", shuffle=True)
-        data = camera.create_dataset("data", data=frames, **options)
+        data = camera.create_dataset("data", shape=frames.shape, dtype=frames.dtype, **options)
+        # chunk by chunk: a memory-mapped or lazily decoded stack (camera
+        # files) is never held in memory whole
+        for start, block in iter_frame_chunks(frames, _WRITE_CHUNK_FRAMES):
+            data[start:start + len(block)] = block
         data.attrs["units"] = "counts"
         data.attrs["axes"] = "frame_id:row:col"
         timestamps = camera.create_dataset("timestamps", data=recording.timestamps_s)
@@ -174,6 +195,8 @@ def _write_file(recording: Recording, handle, compression: str, level: int = 4) 
             value = _jsonable(meta.get(name))
             if value is not None:
                 camera.attrs[name] = value
+        for name, value in _camera_file_attrs(meta.get("camera")).items():
+            camera.attrs[name] = value
         camera_meta = {k: v for k, v in meta.items() if k not in ("sample", "truth")}
         camera.attrs["meta_json"] = json.dumps(_jsonable(camera_meta), default=str)
         if meta.get("truth"):
@@ -182,9 +205,28 @@ def _write_file(recording: Recording, handle, compression: str, level: int = 4) 
             _write_mapping(truth, dict(meta["truth"]))
 
 
+def _camera_file_attrs(camera) -> dict:
+    """HDF5 attributes for a camera file's metadata (the strings and numbers)."""
+    if not isinstance(camera, dict):
+        return {}
+    attrs = {}
+    for key, name in _CAMERA_FILE_ATTRS.items():
+        value = _jsonable(camera.get(key))
+        if isinstance(value, (str, int, float)) and not isinstance(value, bool):
+            attrs[name] = value
+    return attrs
+
+
 def write_recording(recording: Recording, path, *, compression: str = "gzip",
                     compression_level: int = 4) -> None:
     """Write a `Recording` to an HDF5 file in the layout of design.md.
+
+    Frames are written 64 at a time, so a recording read lazily from a
+    camera file (memory-mapped or `LazyFrames`) is converted without being
+    loaded whole. A camera file's ``meta["camera"]`` (model, serial,
+    trigger time, source file and checksum, ...) is kept in the JSON meta
+    and as attributes of ``/entry/instrument/camera`` (camera_model,
+    serial_number, trigger_time, source_file, source_sha256, ...).
 
     Parameters
     ----------
@@ -240,25 +282,41 @@ def _open_h5(path) -> h5py.File:
 
 
 def read_recording(path) -> Recording:
-    """Read a `Recording` written by `write_recording` (or `Recording.save`).
+    """Read a `Recording`: HDF5 from `write_recording`, or a camera's own file.
 
     Parameters
     ----------
     path : str, os.PathLike or binary file-like object
+        By suffix: ``.cine`` (Phantom, `acquisition.read_cine`), ``.cih``,
+        ``.cihx`` or ``.mraw`` (Photron, `acquisition.read_mraw`); anything
+        else is read as HDF5 written by `write_recording` (or
+        `Recording.save`).
 
     Returns
     -------
     Recording
         Frames with their stored dtype (bit-exact), timestamps, frame ids
-        and meta (with ``sample`` and, if present, ``truth``).
+        and meta (with ``sample`` and, if present, ``truth``). Camera files'
+        frames are read lazily (see `read_cine`, `read_mraw`).
 
     Raises
     ------
     FileNotFoundError
         If the path does not exist.
     RecordingFormatError
-        If the file is not HDF5 or lacks ``/entry/instrument/camera/data``.
+        If the file is not HDF5 or lacks ``/entry/instrument/camera/data``,
+        or a camera file is corrupt or truncated.
     """
+    if isinstance(path, (str, os.PathLike)):
+        suffix = Path(path).suffix.lower()
+        if suffix in CINE_SUFFIXES:
+            from ._cine import read_cine
+
+            return read_cine(path)
+        if suffix in MRAW_SUFFIXES:
+            from ._mraw import read_mraw
+
+            return read_mraw(path)
     with _open_h5(path) as h5:
         if CAMERA_PATH + "/data" not in h5:
             raise RecordingFormatError(

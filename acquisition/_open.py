@@ -9,6 +9,7 @@ from ._camera import Camera
 from ._errors import CameraUnavailable
 from ._files import FileCamera
 from ._opencv import OpenCVCamera
+from ._pylon import PylonCamera
 from ._synthetic import SyntheticCamera, sample_properties
 
 logger = logging.getLogger("acquisition")
@@ -18,6 +19,8 @@ logger = logging.getLogger("acquisition")
 _SCENE_OPTIONS = ("projectile", "medium", "free_fall_cm", "mass_g")
 _REAL_OPTIONS = ("frame_rate_hz", "cm_per_px", "stripe_pitch_cm", "sample")
 _FILE_OPTIONS = _REAL_OPTIONS + ("dataset", "timestamps_dataset")
+_PYLON_OPTIONS = _REAL_OPTIONS + ("exposure_s", "bit_depth", "roi", "trigger_source",
+                                  "image_file", "timeout_s")
 
 
 def _real_camera_options(options: dict, allowed: tuple[str, ...], source: str) -> dict:
@@ -52,19 +55,28 @@ def open_camera(source: str = "auto", **options) -> Camera:
     source : str
         ``"synthetic"``; ``"opencv:<index|path>"`` (cv2.VideoCapture);
         ``"file:<path>"`` (directory of PNG/TIFF, multi-page TIFF, video,
-        HDF5); ``"auto"``: OpenCV device 0 if it opens, otherwise the
+        HDF5, Phantom .cine, Photron .cih/.mraw, chosen by suffix);
+        ``"cine:<path>"`` (a Phantom file, whatever its suffix);
+        ``"mraw:<path>"`` (a Photron .cih/.cihx or .mraw beside its .cih);
+        ``"auto"``: OpenCV device 0 if it opens, otherwise the
         synthetic camera with a warning, a log record and, in every
         recording's meta, ``source="synthetic"`` plus a note and
         ``fallback`` = {"requested": "auto", "reason": ...}.
+        ``"pylon"`` / ``"pylon:<serial>"``: a Basler camera through pypylon
+        (extra ``pylon``); "auto" tries the first connected pylon camera
+        before OpenCV device 0 (see ``devices``).
     **options
         Passed to the backend: `SyntheticCamera` keywords (projectile,
         medium, free_fall_cm, frame_rate_hz, seed, optics fields ...);
         real cameras take frame_rate_hz, cm_per_px, stripe_pitch_cm, sample
         (or projectile/medium/free_fall_cm, turned into ``sample``) and, for
-        files, dataset and timestamps_dataset. The synthetic camera takes
+        files, dataset and timestamps_dataset; pylon cameras also
+        exposure_s, bit_depth, roi, trigger_source, image_file (emulator)
+        and timeout_s (see `PylonCamera`). The synthetic camera takes
         its projectile, medium and free_fall_cm from a ``sample`` dict when
-        they are not given. For "auto", ``devices`` is the tuple of OpenCV
-        indices to try (default (0,)).
+        they are not given. For "auto", ``devices`` is the tuple of real
+        cameras to try in order: ``"pylon"`` (the first pylon camera),
+        ``"pylon:<serial>"`` or OpenCV indices (default ("pylon", 0)).
 
     Returns
     -------
@@ -90,20 +102,34 @@ def open_camera(source: str = "auto", **options) -> Camera:
         return OpenCVCamera(target, **_real_camera_options(options, _REAL_OPTIONS, source)).open()
     if kind == "file" and target:
         return FileCamera(target, **_real_camera_options(options, _FILE_OPTIONS, source)).open()
+    if kind == "pylon":
+        return PylonCamera(target or None,
+                           **_real_camera_options(options, _PYLON_OPTIONS, source)).open()
+    if kind in ("cine", "mraw") and target:
+        return FileCamera(target, file_format=kind,
+                          **_real_camera_options(options, _REAL_OPTIONS, source)).open()
     if kind == "auto" and not target:
         return _open_auto(options)
     raise ValueError(
-        f"unknown camera source {source!r}; use 'auto', 'synthetic', 'opencv:<index|path>' "
-        "or 'file:<path>'"
+        f"unknown camera source {source!r}; use 'auto', 'synthetic', 'opencv:<index|path>', "
+        "'file:<path>', 'cine:<path>', 'mraw:<path>', 'pylon' or 'pylon:<serial>'"
     )
 
 
 def _open_auto(options: dict) -> Camera:
     options = dict(options)
-    devices = tuple(options.pop("devices", (0,)))
+    devices = tuple(options.pop("devices", ("pylon", 0)))
     reasons = []
     real_options = {k: v for k, v in options.items() if k in _REAL_OPTIONS + _SCENE_OPTIONS}
     for index in devices:
+        if isinstance(index, str) and index.partition(":")[0] == "pylon":
+            try:
+                return PylonCamera(index.partition(":")[2] or None,
+                                   **_real_camera_options(real_options, _REAL_OPTIONS,
+                                                          index)).open()
+            except CameraUnavailable as error:
+                reasons.append(str(error))
+            continue
         try:
             return OpenCVCamera(index, **_real_camera_options(real_options, _REAL_OPTIONS,
                                                               f"opencv:{index}")).open()

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import copy
+import operator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,7 +24,120 @@ META_DEFAULTS = {
 }
 
 
-def _check_frames(frames) -> np.ndarray:
+class LazyFrames:
+    """A read-only (n, rows, cols) frame stack decoded from a file on demand.
+
+    What a `Recording` holds when its frames cannot be a plain (memory-mapped)
+    ndarray, e.g. packed 10/12-bit pixels: indexing reads and decodes only the
+    frames asked for, ``np.asarray(frames)`` decodes them all, and
+    `iter_chunks` walks the stack a block at a time (what `write_recording`
+    does, so converting a 4 GB file never holds it in memory).
+
+    Parameters
+    ----------
+    read : callable(start, stop) -> (stop - start, rows, cols) ndarray
+        Decodes frames ``start..stop-1`` (0 <= start < stop <= n).
+    n_frames : int
+    frame_shape : (rows, cols) of int
+    dtype : numpy dtype
+        Dtype of the decoded frames (`read` must return it).
+    """
+
+    ndim = 3
+
+    def __init__(self, read: Callable[[int, int], np.ndarray], n_frames: int,
+                 frame_shape: tuple[int, int], dtype):
+        self._read = read
+        self.shape = (int(n_frames),) + tuple(int(v) for v in frame_shape)
+        self.dtype = np.dtype(dtype)
+
+    @property
+    def size(self) -> int:
+        """Number of pixels in the whole stack."""
+        return int(np.prod(self.shape))
+
+    @property
+    def nbytes(self) -> int:
+        """Decoded size in bytes."""
+        return self.size * self.dtype.itemsize
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def _read_range(self, start: int, stop: int) -> np.ndarray:
+        if stop <= start:
+            return np.empty((0,) + self.shape[1:], dtype=self.dtype)
+        return self._read(start, stop)
+
+    def __getitem__(self, key):
+        rest = ()
+        if isinstance(key, tuple):
+            key, rest = (key[0], key[1:]) if key else (slice(None), ())
+        if isinstance(key, slice):
+            start, stop, step = key.indices(len(self))
+            if step == 1:
+                block = self._read_range(start, stop)
+            else:
+                block = self._take(np.arange(start, stop, step))
+        elif key is Ellipsis:
+            block = self._read_range(0, len(self))
+        elif isinstance(key, (np.ndarray, list)):
+            block = self._take(np.asarray(key))
+        else:
+            index = operator.index(key)
+            if not -len(self) <= index < len(self):
+                raise IndexError(f"frame index {index} out of range for {len(self)} frames")
+            index %= len(self)
+            block = self._read_range(index, index + 1)[0]
+        return block[rest] if rest else block
+
+    def _take(self, indices: np.ndarray) -> np.ndarray:
+        if indices.dtype == np.bool_:
+            indices = np.flatnonzero(indices)
+        indices = np.where(indices < 0, indices + len(self), indices).astype(np.int64)
+        if indices.size and (indices.min() < 0 or indices.max() >= len(self)):
+            raise IndexError(f"frame index out of range for {len(self)} frames")
+        out = np.empty((indices.size,) + self.shape[1:], dtype=self.dtype)
+        for k, index in enumerate(indices):
+            out[k] = self._read_range(int(index), int(index) + 1)[0]
+        return out
+
+    def __array__(self, dtype=None, copy=None):
+        frames = self._read_range(0, len(self))
+        return frames if dtype is None else frames.astype(dtype, copy=False)
+
+    def __iter__(self):
+        for start, block in self.iter_chunks():
+            yield from block
+
+    def iter_chunks(self, chunk_frames: int = 64) -> Iterator[tuple[int, np.ndarray]]:
+        """Yield ``(start, frames[start:start + chunk_frames])`` over the stack."""
+        return iter_frame_chunks(self, chunk_frames)
+
+    def astype(self, dtype, copy: bool = True) -> np.ndarray:
+        """All frames decoded, as an ndarray of `dtype`."""
+        return np.asarray(self).astype(dtype, copy=copy)
+
+    def __repr__(self) -> str:
+        return f"LazyFrames(shape={self.shape}, dtype={self.dtype})"
+
+
+def iter_frame_chunks(frames, chunk_frames: int = 64) -> Iterator[tuple[int, np.ndarray]]:
+    """Yield ``(start, block)`` blocks of at most `chunk_frames` frames.
+
+    Works for an ndarray (including a memory map: each block is read from
+    disk only when taken) and for `LazyFrames`.
+    """
+    if isinstance(chunk_frames, bool) or not isinstance(chunk_frames, (int, np.integer)) \
+            or chunk_frames < 1:
+        raise ValueError(f"`chunk_frames` must be an integer >= 1, got {chunk_frames!r}")
+    for start in range(0, len(frames), int(chunk_frames)):
+        yield start, np.asarray(frames[start:start + int(chunk_frames)])
+
+
+def _check_frames(frames):
+    if isinstance(frames, LazyFrames):
+        return frames
     if not isinstance(frames, np.ndarray):
         raise TypeError(f"`frames` must be a numpy ndarray, got {type(frames).__name__}")
     if frames.ndim != 3:
@@ -66,9 +181,12 @@ class Recording:
 
     Parameters
     ----------
-    frames : (n, rows, cols) ndarray, integer, float or bool dtype, counts
+    frames : (n, rows, cols) ndarray or LazyFrames, integer, float or bool dtype, counts
         Row 0 is the top of the scene; a falling rod moves toward larger rows.
-        The dtype is kept as given (no copy when already an ndarray).
+        The dtype is kept as given (no copy when already an ndarray). Files
+        read from camera formats give a memory-mapped ndarray view (8/16-bit
+        pixels) or a `LazyFrames` stack (packed pixels); both index like an
+        array and are read from disk only where indexed.
     timestamps_s : (n,) array_like of float, s
         Mid-exposure time of each frame.
     frame_ids : (n,) array_like of int
@@ -87,7 +205,7 @@ class Recording:
         On a wrong kind or shape of any argument.
     """
 
-    frames: np.ndarray
+    frames: np.ndarray | LazyFrames
     timestamps_s: np.ndarray
     frame_ids: np.ndarray
     meta: dict = field(default_factory=dict)

@@ -1,0 +1,23 @@
+"""Every name the web interface takes from the rest of ``api``, in one place.
+
+The web package imports other rooms of ``api`` only through this module, so a
+reorganisation of ``api`` re-points these imports and nothing else. Tests of
+the web interface import the app factory, settings and key functions from
+here too.
+"""
+
+from __future__ import annotations
+
+from api.campaign import PAPER_EXPONENTS, SCALING_LABELS, analyse_store
+from api.core import NotFound, Settings, get_settings, json_safe, software_version
+from api.http import create_app
+from api.http._deps import Reader, Store
+from api.jobs import list_jobs
+from api.pipeline import impact_segment
+from api.store import TRIAL_ID_PATTERN, TrialStore, create_key
+
+__all__ = [
+    "NotFound", "PAPER_EXPONENTS", "Reader", "SCALING_LABELS", "Settings",
+    "Store", "TRIAL_ID_PATTERN", "TrialStore", "analyse_store", "create_app",
+    "create_key", "get_settings", "impact_segment", "json_safe", "list_jobs", "software_version",
+]

@@ -1,0 +1,256 @@
+"""JSON and PNG the pages need beyond the public API (prefix /web/api).
+
+The trials table (sorted over all matching trials, with errors, final depth
+and the latest job), a recording's frames and kymograph as PNG, a fit's v(z)
+data with the fitted curve and residuals, a track's HDF5 file, and the
+campaign as numbers. Reads only, with the API's own read dependency.
+"""
+
+from __future__ import annotations
+
+import math
+from datetime import date, timedelta
+from typing import Annotated, Literal
+
+import numpy as np
+from fastapi import APIRouter, Path, Query, Response
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import FileResponse
+
+import acquisition
+import fitting
+
+from ._bridge import (PAPER_EXPONENTS, SCALING_LABELS, TRIAL_ID_PATTERN, NotFound, Reader, Store,
+                      analyse_store, impact_segment, json_safe, list_jobs)
+from ._images import frame_png, frame_stack, kymograph_png
+
+router = APIRouter(prefix="/web/api", include_in_schema=False)
+
+TrialId = Annotated[str, Path(pattern=TRIAL_ID_PATTERN)]
+Version = Annotated[int, Path(ge=1, le=10**9)]
+SortKey = Literal["created", "projectile", "medium", "free_fall_cm", "v0", "depth", "k", "d1",
+                  "model", "status"]
+_NO_CACHE = {"Cache-Control": "no-store"}
+
+
+def _day(moment: date | None, *, next_day: bool = False) -> str | None:
+    """A date as the store's UTC timestamp strings (start of that day or the next)."""
+    if moment is None:
+        return None
+    if next_day:
+        moment = moment + timedelta(days=1)
+    return f"{moment.isoformat()}T00:00:00.000000+00:00"
+
+
+def _finite(value) -> float | None:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return None
+    return value if math.isfinite(value) else None
+
+
+def _fit_row(fit: dict | None) -> dict | None:
+    """What the table shows of a fit: parameters with errors, model, v0 and final depth."""
+    if not fit:
+        return None
+    stderr = fit.get("stderr") or {}
+    impact = fit.get("impact") or {}
+    return {
+        "version": fit.get("version"), "model": fit.get("model"), "success": fit.get("success"),
+        "k": _finite(fit.get("k")), "k_err": _finite(stderr.get("k")),
+        "d1": _finite(fit.get("d1")), "d1_err": _finite(stderr.get("d1")),
+        "v0": _finite(fit.get("v0")), "v0_err": _finite(stderr.get("v0")),
+        "depth_cm": _finite(impact.get("depth_cm")),
+    }
+
+
+def _summary_row(trial: dict) -> dict:
+    meta = trial["meta"]
+    projectile, medium = meta.get("projectile") or {}, meta.get("medium") or {}
+    latest = trial.get("latest_fit") or {}
+    return {
+        "trial_id": trial["trial_id"], "created": trial["created"],
+        "projectile": projectile.get("slug"), "projectile_name": projectile.get("name"),
+        "medium": medium.get("slug"), "medium_name": medium.get("name"),
+        "free_fall_cm": meta.get("free_fall_cm"), "total_drop_cm": meta.get("total_drop_cm"),
+        "n_frames": (trial.get("recording") or {}).get("n_frames"),
+        "tracks": len(trial["tracks"]), "fits": len(trial["fits"]),
+        "fit": {"k": _finite(latest.get("k")), "d1": _finite(latest.get("d1")),
+                "v0": _finite(latest.get("v0")), "model": latest.get("model")} if latest else None,
+    }
+
+
+def _latest_job(store, trial_id: str) -> dict | None:
+    jobs = list_jobs(store, trial_id=trial_id, limit=1)
+    if not jobs:
+        return None
+    job = jobs[0]
+    return {key: job[key] for key in ("job_id", "kind", "status", "progress", "error")}
+
+
+def _sort_value(row: dict, key: str):
+    """A sortable (missing last, then value) pair for ``key``."""
+    fit = row.get("fit") or {}
+    value = {
+        "created": row["created"], "projectile": row["projectile"], "medium": row["medium"],
+        "free_fall_cm": row["free_fall_cm"], "v0": fit.get("v0"), "depth": fit.get("depth_cm"),
+        "k": fit.get("k"), "d1": fit.get("d1"), "model": fit.get("model"),
+        "status": (row.get("job") or {}).get("status"),
+    }[key]
+    return (value is None, value if value is not None else 0)
+
+
+@router.get("/trials")
+def trials_table(
+    store: Store,
+    principal: Reader,
+    projectile: Annotated[str | None, Query(max_length=64)] = None,
+    medium: Annotated[str | None, Query(max_length=64)] = None,
+    created_from: Annotated[date | None, Query(description="First day, UTC.")] = None,
+    created_to: Annotated[date | None, Query(description="Last day (inclusive), UTC.")] = None,
+    sort: SortKey = "created",
+    order: Literal["asc", "desc"] = "asc",
+    limit: Annotated[int, Query(ge=1, le=500)] = 25,
+    offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+) -> dict:
+    """The trials table: all matching trials sorted by ``sort``, one page of rows."""
+    filters = {"projectile": projectile or None, "medium": medium or None,
+               "created_after": _day(created_from), "created_before": _day(created_to,
+                                                                           next_day=True)}
+    count = store.count_trials(**filters)
+    trials = store.list_trials(limit=max(count, 1), offset=0, **filters)
+    rows = [_summary_row(trial) for trial in trials]
+    fitted = {row["trial_id"] for row in rows if row["fits"]}
+
+    def complete(row: dict) -> None:
+        if row["trial_id"] in fitted and "k_err" not in (row["fit"] or {}):
+            row["fit"] = _fit_row(store.read_fit(row["trial_id"]))
+        if "job" not in row:
+            row["job"] = _latest_job(store, row["trial_id"])
+
+    if sort == "depth":
+        for row in rows:
+            complete(row)
+    elif sort == "status":
+        for row in rows:
+            row["job"] = _latest_job(store, row["trial_id"])
+    rows.sort(key=lambda row: _sort_value(row, sort), reverse=(order == "desc"))
+    if order == "desc":  # missing values last in both orders
+        rows.sort(key=lambda row: _sort_value(row, sort)[0])
+    page = rows[offset:offset + limit]
+    for row in page:
+        complete(row)
+    return {"count": count, "limit": limit, "offset": offset, "sort": sort, "order": order,
+            "data": json_safe(page)}
+
+
+def _stack(store, trial_id: str):
+    return frame_stack(store.recording_path(trial_id), acquisition.read_recording)
+
+
+@router.get("/trials/{trial_id}/frames/{index}.png")
+async def read_frame(trial_id: TrialId, index: Annotated[int, Path(ge=0, le=10**9)],
+                     store: Store, principal: Reader) -> Response:
+    """Frame ``index`` of the trial's recording as PNG (time in ``X-Frame-Time-S``)."""
+    stack = await run_in_threadpool(_stack, store, trial_id)
+    n = stack.frames.shape[0]
+    if index >= n:
+        raise NotFound(f"trial {trial_id!r} has {n} frames; no frame {index}")
+    png = await run_in_threadpool(frame_png, stack, index)
+    headers = {"X-Frame-Time-S": repr(float(stack.timestamps_s[index])),
+               "X-Frame-Count": str(n), "Cache-Control": "private, max-age=3600"}
+    return Response(png, media_type="image/png", headers=headers)
+
+
+@router.get("/trials/{trial_id}/kymograph.png")
+async def read_kymograph(trial_id: TrialId, store: Store, principal: Reader,
+                         max_columns: Annotated[int, Query(ge=16, le=8000)] = 1200) -> Response:
+    """The recording's column profile (rows) against time (columns) as PNG."""
+    stack = await run_in_threadpool(_stack, store, trial_id)
+    png, every = await run_in_threadpool(kymograph_png, stack, max_columns)
+    t = stack.timestamps_s
+    headers = {"X-Every": str(every), "X-Frame-Count": str(t.size),
+               "X-T-Start-S": repr(float(t[0])), "X-T-End-S": repr(float(t[-1])),
+               "Cache-Control": "private, max-age=3600"}
+    return Response(png, media_type="image/png", headers=headers)
+
+
+@router.get("/trials/{trial_id}/tracks/{version}/file")
+def download_track(trial_id: TrialId, version: Version, store: Store,
+                   principal: Reader) -> FileResponse:
+    """A track version's HDF5 file (NeXus layout)."""
+    if version not in store.read_trial(trial_id)["tracks"]:
+        raise NotFound(f"trial {trial_id!r} has no track version {version}")
+    path = store.trial_dir(trial_id) / f"track-{version}.h5"
+    return FileResponse(path, media_type="application/x-hdf5",
+                        filename=f"{trial_id}-track-{version}.h5")
+
+
+def _decimate(n: int, max_points: int) -> slice:
+    return slice(None, None, max(1, math.ceil(n / max_points)))
+
+
+def _curve(store, trial_id: str, version: int, max_points: int) -> dict:
+    trial = store.read_trial(trial_id)
+    if version not in trial["fits"]:
+        raise NotFound(f"trial {trial_id!r} has no fit version {version}")
+    fit = store.read_fit(trial_id, version)
+    g = float(fit.get("g_cm_s2") or trial["meta"].get("g_cm_s2") or fitting.G_CM_S2)
+    segment, impact = impact_segment(store.read_track(trial_id, fit.get("track_version")), g=g)
+    params = {"m": float(fit["mass_g"]), "k": float(fit["k"]),
+              "d1": math.inf if fit.get("d1") is None else float(fit["d1"]),
+              "g": g, "f0": float(fit.get("f0") or 0.0)}
+    v0 = float(fit["v0"])
+    depth = np.asarray(segment["depth_cm"], dtype=float)
+    speed = np.asarray(segment["speed_cm_s"], dtype=float)
+    model = np.asarray(fitting.speed_at_depth(depth, v0, **params), dtype=float)
+    final = float(fitting.final_depth(v0, **params))
+    top = final if math.isfinite(final) else float(np.nanmax(depth))
+    grid = np.linspace(0.0, top, 400)
+    keep = _decimate(depth.size, max_points)
+    err = segment["speed_err_cm_s"]
+    return json_safe({
+        "trial_id": trial_id, "fit_version": version, "track_version": fit.get("track_version"),
+        "n_points": int(depth.size), "every": keep.step,
+        "depth_cm": depth[keep], "speed_cm_s": speed[keep],
+        "speed_err_cm_s": None if err is None else np.asarray(err, dtype=float)[keep],
+        "fit_speed_cm_s": model[keep], "residual_cm_s": (speed - model)[keep],
+        "curve_depth_cm": grid,
+        "curve_speed_cm_s": np.asarray(fitting.speed_at_depth(grid, v0, **params), dtype=float),
+        "final_depth_cm": final, "impact": impact,
+    })
+
+
+@router.get("/trials/{trial_id}/fits/{version}/curve")
+async def read_fit_curve(trial_id: TrialId, version: Version, store: Store, principal: Reader,
+                         max_points: Annotated[int, Query(ge=10, le=100000)] = 2000) -> dict:
+    """The fitted samples of v(depth) (decimated), the fitted curve and the residuals."""
+    return await run_in_threadpool(_curve, store, trial_id, version, max_points)
+
+
+def _campaign(store) -> dict:
+    analysis = analyse_store(store)
+    exponents, labels = PAPER_EXPONENTS, SCALING_LABELS
+    groups = [{
+        "projectile": g.projectile, "medium": g.medium, "n_trials": len(g.trials),
+        "trial_ids": [t.trial_id for t in g.trials], "model": g.joint.get("model"),
+        "k": g.k, "k_err": g.k_err, "d1": g.d1, "d1_err": g.d1_err,
+        "consistent": g.joint.get("consistent"),
+        "predicted_k": g.predicted_k, "predicted_d1": g.predicted_d1,
+    } for g in analysis.groups]
+    scalings = [{
+        "name": name, "label": labels.get(name, name), "paper_exponent": exponents.get(name),
+        "exponent": panel.exponent if panel else None,
+        "exponent_err": panel.exponent_err if panel else None,
+    } for name in exponents for panel in [analysis.scalings.get(name)]]
+    return json_safe({"n_trials": len(analysis.trials), "groups": groups, "scalings": scalings,
+                      "skipped": [{"trial_id": t, "reason": r} for t, r in analysis.skipped]})
+
+
+@router.get("/campaign")
+async def read_campaign(store: Store, principal: Reader) -> Response:
+    """Joint fits per projectile and medium with consistency, and the scaling exponents."""
+    from fastapi.responses import JSONResponse
+
+    return JSONResponse(await run_in_threadpool(_campaign, store), headers=_NO_CACHE)

@@ -1,0 +1,110 @@
+"""The whole workflow in a real browser: create, upload, process, fit, look, campaign."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from .conftest import SAMPLES, screenshots, use_key
+
+STEEL = "steel_ball_2p54cm"
+BEADS = "glass_beads"
+SAMPLE = SAMPLES / "steel_beads_h20.h5"
+
+
+def _number(text: str) -> float:
+    return float(text.split("±")[0].strip())
+
+
+def test_write_without_key_is_refused_and_shown(live_server, page):
+    page.goto(live_server.url + "/trials")
+    page.select_option("#c-projectile", STEEL)
+    page.click("#c-submit")
+    message = page.locator("#messages .message.error").first
+    message.wait_for()
+    assert message.inner_text().startswith(
+        "Refused (401): missing API key (Authorization: Bearer <key>)")
+    with live_server.api() as client:
+        assert client.get("/api/v1/trials").json()["count"] == 0
+
+
+def test_create_upload_process_fit_and_campaign(live_server, page, screenshot_dir):
+    page.goto(live_server.url + "/trials")
+    use_key(page, live_server.write_key)
+    assert page.input_value("#api-key") == ""  # the key is not left in the page
+    assert live_server.write_key not in page.content()
+    assert page.context.cookies() == []
+    page.select_option("#c-projectile", STEEL)
+    page.select_option("#c-medium", BEADS)
+    page.fill("#c-free-fall", "20")
+    page.fill("#c-cm-per-px", "0.0035")
+    page.click("#c-submit")
+    page.wait_for_url(re.compile(r".*/trials/[0-9a-f]{16}$"))
+    trial_id = page.url.rsplit("/", 1)[1]
+
+    page.set_input_files("#upload-file", str(SAMPLE))
+    page.click("#upload-start")
+    page.wait_for_function("document.getElementById('upload-text').textContent.startsWith('uploaded')")
+    assert page.inner_text("#upload-text") == "uploaded: 1080 frames"
+    assert page.eval_on_selector("#upload-progress", "bar => bar.value") == 1
+
+    page.select_option("#process-preset", "balanced")
+    assert page.is_checked("#process-then-fit")
+    page.click("#process-start")
+    page.wait_for_selector("#plot-vz[data-ready=true] canvas", timeout=180_000)
+
+    with live_server.api() as client:
+        trial = client.get(f"/api/v1/trials/{trial_id}").json()
+        assert trial["tracks"] == [1] and trial["fits"] == [1]
+        fit = client.get(f"/api/v1/trials/{trial_id}/fits/1").json()
+    for name in ("k", "d1", "v0"):
+        cell = page.locator(f"#fit-{name} td.value")
+        assert float(cell.get_attribute("data-value")) == fit[name]
+        assert _number(cell.inner_text()) == pytest.approx(fit[name], abs=fit["stderr"][name])
+        error = page.locator(f"#fit-{name} td.err")
+        assert float(error.get_attribute("data-value")) == fit["stderr"][name]
+    assert page.inner_text("#fit-model-name") == fit["model"]
+    assert page.locator("#fit-candidates tbody tr").count() == len(fit["candidates"])
+    for plot in ("z", "v", "a", "vz", "res"):
+        assert page.locator(f"#plot-{plot} canvas").count() == 1
+    assert "z = 0 at the surface" in page.inner_text("#cap-z")
+
+    # frame viewer: the keyboard moves the slider, the frame and its time follow
+    page.wait_for_function("document.getElementById('frame-image').naturalWidth > 0")
+    page.focus("#frame-slider")
+    page.keyboard.press("ArrowRight")
+    page.wait_for_function("document.getElementById('frame-label').textContent.startsWith('1 (t = ')")
+    assert page.eval_on_selector("#frame-image", "img => [img.naturalWidth, img.naturalHeight]") == [20, 160]
+    page.wait_for_function("document.getElementById('kymograph').naturalWidth > 0")
+    assert page.eval_on_selector("#kymograph", "img => [img.naturalWidth, img.naturalHeight]") == [1080, 160]
+    links = page.eval_on_selector_all("#prov-h ~ * a, #downloads a", "as => as.map(a => a.getAttribute('href'))")
+    assert f"/api/v1/trials/{trial_id}/recording" in links
+    assert f"/web/api/trials/{trial_id}/tracks/1/file" in links
+    assert f"/api/v1/trials/{trial_id}/tracks/1?format=csv" in links
+    assert f"/api/v1/trials/{trial_id}/fits/1" in links
+    screenshots(page, screenshot_dir, "trial")
+
+    # the table shows the same fit
+    page.goto(live_server.url + "/trials")
+    row = page.locator(f"#trials tbody tr[data-trial-id='{trial_id}']")
+    row.wait_for()
+    assert float(row.locator("td.c-k").get_attribute("data-value")) == fit["k"]
+    assert float(row.locator("td.c-d1").get_attribute("data-value")) == fit["d1"]
+    assert "fit: succeeded" in row.inner_text()
+    screenshots(page, screenshot_dir, "trials")
+
+    page.goto(live_server.url + "/campaign")
+    page.wait_for_function("document.getElementById('campaign-status').textContent.includes('group')",
+                           timeout=120_000)
+    assert page.inner_text("#campaign-status") == "1 fitted trial(s) in 1 group(s)."
+    group = page.locator("#groups tbody tr").first
+    assert group.locator("td").nth(0).inner_text() == STEEL
+    page.wait_for_function("document.querySelectorAll('#figures figure[data-state]').length == 5",
+                           timeout=180_000)
+    states = page.eval_on_selector_all("#figures figure", "fs => fs.map(f => [f.id, f.dataset.state])")
+    assert states == [[f"figure-fig{n}", "done"] for n in range(1, 6)]
+    assert page.eval_on_selector("#figure-fig1 img", "img => img.naturalWidth") > 0
+    screenshots(page, screenshot_dir, "campaign")
+    print(page.failed_responses)
+    assert [e for e in page.console_errors if not e.startswith("Failed to load resource")] == []

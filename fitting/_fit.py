@@ -236,12 +236,35 @@ def _summary(sol: _Solution, inertial_sol: _Solution | None, m: float):
     )
 
 
-def _choose(solutions: dict) -> str:
-    """Lowest BIC, every chi2 scaled by the noise inflation of the fullest variant."""
+def _choose(solutions: dict, *, physical_only: bool = False) -> str:
+    """Lowest BIC, every chi2 scaled by the noise inflation of the fullest variant.
+
+    With ``physical_only`` (``model="auto"``) a variant with f0 is a
+    candidate only when its fitted f0 is > 0 (see :func:`_physical_f0`).
+    """
     fullest = max(solutions.values(), key=lambda sol: sol.nvarys)
     for sol in solutions.values():
         sol.set_reference(fullest.inflation)
-    return min(solutions, key=lambda key: solutions[key].bic)
+    allowed = [key for key, sol in solutions.items() if not physical_only or _physical_f0(sol)]
+    return min(allowed, key=lambda key: solutions[key].bic)
+
+
+def _physical_f0(sol: _Solution) -> bool:
+    """Whether a variant's f0 is a stopping force (> 0), or it has no f0.
+
+    f0 is the constant *stopping* force of de Bruyn & Behringer (the paper's
+    Eq. 1 with ``g -> g - f0/m``): f0 < 0 would be the medium pulling the
+    projectile in. Within one trial f0 is degenerate with d1, so across
+    trials a free f0 is exactly a d1 that drifts with the impact speed, and
+    it is strongly anti-correlated with k (about -0.9 for three impact
+    speeds). Left free in the BIC choice, a negative f0 absorbed trials whose
+    d1 disagree (the wood ball through the camera: f0 = -143 +/- 22 dyn) and
+    moved the shared k by 4.6 of its errors outside every per-trial k. The
+    paper also notes that no f0 makes a speed-dependent k, d1 constant.
+    """
+    if not sol.problem.with_f0:
+        return True
+    return bool(sol.problem.unpack(sol.x)[2] > 0.0)
 
 
 def _check_model(model, allowed, where):
@@ -378,7 +401,11 @@ def fit_trials(trials, *, m, model="auto", g=980.0) -> JointDragFit:
         level and correlation are weighted and tested on one scale.
     m : float, g
     model : {"auto", "inertial+friction", "friction", "inertial+friction+f0", "friction+f0"}
-        "auto" chooses by BIC; f0 enters only when BIC prefers it.
+        "auto" chooses by BIC; f0 enters only when BIC prefers it and its
+        fitted value is a stopping force (f0 > 0): a free f0 is, across
+        trials, a d1 drifting with impact speed, anti-correlated with k
+        (about -0.9), and an f0 < 0 used to absorb trials whose d1 disagree
+        and drag the shared k outside every per-trial k (issue 15.4).
     g : float, cm/s^2
 
     Returns
@@ -432,7 +459,8 @@ def fit_trials(trials, *, m, model="auto", g=980.0) -> JointDragFit:
         if problem.label not in solutions:
             solutions[problem.label] = _solve_variant(problem, parsed, full.masks, m, g, recut=False)
     chosen = _choose({key: solutions[Problem(a, b, n).label] for key, (a, b) in
-                      ((Problem(a, b, n).label, (a, b)) for a, b in variants)})
+                      ((Problem(a, b, n).label, (a, b)) for a, b in variants)},
+                     physical_only=model == "auto")
     sol = solutions[chosen]
     info = _summary(sol, full, m)
     # per-trial fits (no f0: degenerate with d1 in one trial) on the same samples

@@ -164,7 +164,8 @@ class JointDragFit(_FitResult):
         As in DragFit, with ``v0`` a tuple.
     covar, var_names, chisqr, redchi, aic, bic, model, identifiable, d1_lower,
     success, message, nfev, ndata, nvarys
-        As in DragFit; model may end in "+f0" (included only when BIC prefers it).
+        As in DragFit; model may end in "+f0" (with ``model="auto"`` included
+        only when BIC prefers it and the fitted f0 is > 0, a stopping force).
     per_trial : list of DragFit
         Each trial fitted alone (same variant without f0).
     consistent : bool

@@ -188,3 +188,49 @@ def test_no_motion_raises():
         fit_trial(depth, np.zeros(50), m=70.0, speed_err_cm_s=0.5)
     with pytest.raises(ValueError, match="`speed_cm_s` of trial 0 has 0 samples"):
         fit_trials([(depth, np.zeros(50), 0.5)], m=70.0)
+
+
+WOOD_M, WOOD_K, WOOD_D1 = 8.15, 20759.0, 0.9344  # the wood ball in glass beads (demo)
+
+
+def _wood_like_trials(seed):
+    """Three drops of the demo's wood ball whose slowest trial has a 0.4% larger d1.
+
+    That is the demo's situation (through the camera, the 3 cm drop's d1 came
+    out 5 of its errors above the others'): per-trial k agree, d1 do not.
+    """
+    rng = np.random.default_rng(seed)
+    trials = []
+    for v0, d1, noise in ((76.7, WOOD_D1 * 1.004, 0.4), (171.5, WOOD_D1, 0.8), (313.0, WOOD_D1, 1.6)):
+        depth, speed = synthetic_trial(rng, v0, m=WOOD_M, k=WOOD_K, d1=d1, noise_cm_s=noise,
+                                       n_samples=900)
+        trials.append((depth, speed, noise))
+    return trials
+
+
+def _weighted_spread(values, errors):
+    """Weighted mean and its error scaled by the Birge ratio (when > 1)."""
+    w = 1.0 / np.asarray(errors) ** 2
+    mean = float(np.sum(w * values) / np.sum(w))
+    chi2 = float(np.sum(w * (np.asarray(values) - mean) ** 2))
+    return mean, float(np.sum(w) ** -0.5 * max(1.0, math.sqrt(chi2 / (len(values) - 1))))
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_joint_k_lies_within_the_per_trial_spread(seed):
+    """Issue 15.4: the joint k is not pulled outside its parts by an unphysical f0.
+
+    A free f0 is, across trials, a d1 that drifts with impact speed and is
+    anti-correlated with k (~ -0.9); "auto" used to pick f0 < 0 here and move
+    k 3-8 weighted-mean errors above every per-trial k (the demo's wood ball:
+    +4.6 sigma from the truth). f0 must be a stopping force (> 0) to be chosen.
+    """
+    trials = _wood_like_trials(seed)
+    joint = fit_trials(trials, m=WOOD_M)
+    assert joint.f0 >= 0.0 and joint.model == "inertial+friction"
+    mean, spread = _weighted_spread([f.k for f in joint.per_trial],
+                                    [f.stderr["k"] for f in joint.per_trial])
+    assert abs(joint.k - mean) <= 3.5 * spread
+    # the mechanism: the same data with f0 forced in give f0 < 0 and a k far above its parts
+    forced = fit_trials(trials, m=WOOD_M, model="inertial+friction+f0")
+    assert forced.f0 < 0.0 and forced.k - mean > 2.5 * spread

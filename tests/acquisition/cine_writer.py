@@ -76,8 +76,9 @@ def write_cine(path, frames, *, frame_rate_hz=10_000, exposure_units=None, stamp
         What was written: ``stamps``, ``exposures``, ``frame_ids``,
         ``trigger_time``, ``image_offsets``.
     """
-    frames = np.asarray(frames)
-    n, rows, cols = frames.shape
+    if not hasattr(frames, "shape"):
+        frames = np.asarray(frames)
+    n, rows, cols = frames.shape  # an ndarray, or any sequence of 2-D frames with a shape
     bits = bits or (8 if frames.dtype == np.uint8 else 16)
     frame_ids = first_image_no + np.arange(n, dtype=np.int64)
     if exposure_units is None:
@@ -112,17 +113,14 @@ def write_cine(path, frames, *, frame_rate_hz=10_000, exposure_units=None, stamp
         for k, (kind, data) in enumerate(blocks)
     )
 
-    if bits in (8, 16):
-        dtype = np.uint8 if bits == 8 else np.dtype("<u2")
-        images = [np.ascontiguousarray(frame[::-1]).astype(dtype).tobytes() for frame in frames]
-        compression = 0
-    elif bits == 10:
-        images = [pack_10bit(frame) for frame in frames]
-        compression = 256
-    else:
-        images = [pack_12bit(frame) for frame in frames]
-        compression = 1024
-    image_bytes = len(images[0])
+    def encode(frame) -> bytes:
+        if bits in (8, 16):
+            dtype = np.uint8 if bits == 8 else np.dtype("<u2")
+            return np.ascontiguousarray(np.asarray(frame)[::-1]).astype(dtype).tobytes()
+        return (pack_10bit if bits == 10 else pack_12bit)(np.asarray(frame))
+
+    compression = {8: 0, 16: 0, 10: 256, 12: 1024}[bits]
+    image_bytes = rows * cols * bits // 8
 
     off_image_header, off_setup = 44, 84
     off_offsets = off_setup + SETUP_SIZE + len(tagged)
@@ -141,8 +139,8 @@ def write_cine(path, frames, *, frame_rate_hz=10_000, exposure_units=None, stamp
         handle.write(bytes(setup))
         handle.write(tagged)
         handle.write(offsets.astype("<i8").tobytes())
-        for image in images:
+        for index in range(n):  # one image at a time: large files stream
             handle.write(struct.pack("<I", annotation_size) + annotation
-                         + struct.pack("<I", image_bytes) + image)
+                         + struct.pack("<I", image_bytes) + encode(frames[index]))
     return {"stamps": stamps, "exposures": exposures, "frame_ids": frame_ids,
             "trigger_time": trigger_time, "image_offsets": offsets}

@@ -94,6 +94,24 @@ def test_create_upload_process_fit_and_campaign(live_server, page, screenshot_di
     assert "fit: succeeded" in row.inner_text()
     screenshots(page, screenshot_dir, "trials")
 
+    # reprocess the selection: a new track (preset fast) and a new fit
+    row.locator("input[type=checkbox]").check()
+    page.select_option("#r-preset", "fast")
+    page.click("#r-start")
+    page.wait_for_function("document.getElementById('reprocess-log').textContent.includes('done')",
+                           timeout=180_000)
+    assert page.inner_text("#reprocess-log") == (
+        f"{trial_id}: done (/api/v1/trials/{trial_id}/fits/2)")
+    with live_server.api() as client:
+        trial = client.get(f"/api/v1/trials/{trial_id}").json()
+        assert (trial["tracks"], trial["fits"]) == ([1, 2], [1, 2])
+        track = client.get(f"/api/v1/trials/{trial_id}/tracks/2?max_points=1").json()
+        assert track["settings"]["preset"] == "fast"
+        refit = client.get(f"/api/v1/trials/{trial_id}/fits/2").json()
+    assert refit["track_version"] == 2
+    page.wait_for_function(f"document.querySelector(\"tr[data-trial-id='{trial_id}'] td.c-k\")"
+                           f".dataset.value == '{refit['k']!r}'")
+
     page.goto(live_server.url + "/campaign")
     page.wait_for_function("document.getElementById('campaign-status').textContent.includes('group')",
                            timeout=120_000)
@@ -106,5 +124,5 @@ def test_create_upload_process_fit_and_campaign(live_server, page, screenshot_di
     assert states == [[f"figure-fig{n}", "done"] for n in range(1, 6)]
     assert page.eval_on_selector("#figure-fig1 img", "img => img.naturalWidth") > 0
     screenshots(page, screenshot_dir, "campaign")
-    print(page.failed_responses)
+    assert page.failed_responses == []
     assert [e for e in page.console_errors if not e.startswith("Failed to load resource")] == []

@@ -30,13 +30,15 @@
     catch (err) { Lab.error(err); return; }
     const section = document.getElementById("answer");
     section.hidden = false;
+    section.dataset.seq = String(Number(section.dataset.seq || 0) + 1);
+    section.dataset.mode = mode();
     const list = document.getElementById("answer-values");
     list.replaceChildren();
     [["final depth", answer.depth_cm, "cm", "answer-depth"], ["stop time", answer.stop_time_s, "s", "answer-stop"],
      ["impact speed v0", answer.v0_cm_s, "cm/s", "answer-v0"], ["k", answer.k_g_s2, "g/s²", "answer-k"],
      ["d1", answer.d1_cm, "cm", "answer-d1"], ["mass", answer.mass_g, "g", "answer-m"],
      ["empirical depth (Eq. 12)", answer.empirical_depth_cm, "cm", "answer-empirical"]].forEach(function ([name, v, unit, id]) {
-      if (v === undefined) return;
+      if (v === undefined || (v === null && id === "answer-empirical")) return;
       const shown = v === null ? (name === "d1" ? "∞" : "never stops") : Lab.num(v, 6) + " " + unit;
       list.append(Lab.el("dt", { text: name }), Lab.el("dd", { id: id, text: shown, dataset: { value: v === null ? "" : v } }));
     });

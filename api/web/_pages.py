@@ -18,7 +18,7 @@ from fastapi.templating import Jinja2Templates
 
 import fitting
 
-from ._bridge import TRIAL_ID_PATTERN, Settings, get_settings, software_version
+from ._bridge import Settings, get_settings, software_version
 
 HERE = FilePath(__file__).resolve().parent
 
@@ -64,8 +64,12 @@ def trials_page(request: Request, settings: AppSettings) -> HTMLResponse:
 
 @router.get("/trials/{trial_id}")
 def trial_page(request: Request, settings: AppSettings,
-               trial_id: Annotated[str, Path(pattern=TRIAL_ID_PATTERN)]) -> HTMLResponse:
-    """One trial: metadata, provenance, frames, kymograph, plots, fit, actions."""
+               trial_id: Annotated[str, Path(max_length=100)]) -> HTMLResponse:
+    """One trial: metadata, provenance, frames, kymograph, plots, fit, actions.
+
+    Any id gets the page; an unknown or malformed one is reported there with
+    the API's own 404 or 422 detail.
+    """
     return _render("trial.html", _context(request, settings, "trial", f"Trial {trial_id}",
                                           trial_id=trial_id))
 

@@ -132,6 +132,10 @@ def test_unknown_trial_shows_the_404_detail(live_server, page):
     message.wait_for()
     assert message.inner_text().startswith("Not found (404): unknown trial '0123456789abcdef'")
     assert "Not found (404)" in page.inner_text("#meta")
+    page.goto(live_server.url + "/trials/not-an-id")
+    message = page.locator("#messages .message.error").first
+    message.wait_for()
+    assert message.inner_text().startswith("Invalid (422): trial_id: String should match pattern")
 
 
 def test_read_key_cannot_write_and_says_why(live_server, page):

@@ -35,7 +35,7 @@ Lab.formatDetail = function (detail) {
   if (typeof detail === "string") return detail;
   if (Array.isArray(detail)) {
     return detail.map(function (issue) {
-      const loc = (issue.loc || []).filter(function (p) { return p !== "body" && p !== "query"; }).join(".");
+      const loc = (issue.loc || []).filter(function (p) { return p !== "body" && p !== "query" && p !== "path"; }).join(".");
       return (loc ? loc + ": " : "") + (issue.msg || JSON.stringify(issue));
     }).join("; ");
   }

@@ -3,9 +3,10 @@
 
 (function () {
   const root = document.getElementById("trial-root");
-  const id = root.dataset.trialId;
+  const id = encodeURIComponent(root.dataset.trialId);
   const base = "/api/v1/trials/" + id;
-  const MAX_POINTS = 2000;
+  // samples drawn per plot (server-side decimation); ?max_points= overrides it
+  const MAX_POINTS = Number(new URLSearchParams(location.search).get("max_points")) || 2000;
   let trial = null;
 
   function kv(list, pairs) {

@@ -49,6 +49,33 @@ class Settings(BaseModel):
     max_acquisition_frames: int = Field(
         default=20000, gt=0, description="Largest acquisition run [frames]."
     )
+    max_decoded_bytes: int = Field(
+        default=4 * 1024**3,
+        gt=0,
+        description=("Memory budget of one upload decode or acquisition run: declared frames x "
+                     "rows x cols x item size [bytes] (IMPACTLAB_MAX_DECODED_BYTES)."),
+    )
+    max_json_bytes: int = Field(
+        default=1024**2,
+        gt=0,
+        description="Largest accepted JSON request body [bytes] (IMPACTLAB_MAX_JSON_BYTES).",
+    )
+    trusted_hosts: tuple[str, ...] = Field(
+        default=("localhost", "127.0.0.1", "::1", "testserver"),
+        description=("Host header values served (DNS-rebinding guard; `*` allows any). "
+                     "IMPACTLAB_TRUSTED_HOSTS, comma-separated; `serve --host` adds its own."),
+    )
+    body_timeout_s: float = Field(
+        default=60.0,
+        gt=0,
+        description="Longest wait for the next chunk of a request body [s].",
+    )
+    max_queued_jobs: int = Field(
+        default=64, ge=1, description="Jobs queued at once before submissions get 429.")
+    max_queued_jobs_per_key: int = Field(
+        default=16, ge=1, description="Jobs queued at once per API key (or anonymous caller).")
+    job_timeout_s: float = Field(
+        default=3600.0, gt=0, description="Longest run of one job before it is failed [s].")
 
     @classmethod
     def from_env(cls, environ: dict[str, str] | None = None) -> "Settings":
@@ -59,6 +86,8 @@ class Settings(BaseModel):
             key = ENV_PREFIX + name.upper()
             if key in env:
                 values[name] = env[key]
+                if name == "trusted_hosts":
+                    values[name] = tuple(h.strip() for h in env[key].split(",") if h.strip())
         return cls.model_validate(values)
 
 

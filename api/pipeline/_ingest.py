@@ -1,17 +1,33 @@
-"""Recording uploads: streamed to disk with a size limit, parsed, validated.
+"""Recording uploads: streamed to disk with a size limit, inspected, parsed, validated.
 
 The body is written chunk by chunk to a hidden temporary file while its size
 is counted, so an upload over the limit is refused (413) without ever being
-held in memory whole. The file is then read back as an
-``acquisition.Recording`` (HDF5 as written by ``Recording.save``; a
-multi-page TIFF or an NPY stack with ``frame_interval_s``) and checked.
+held in memory whole. Before anything is decoded the file is inspected:
+
+- HDF5 must be self-contained: no dataset with external raw storage or a
+  virtual layout, no external or soft links, no user block, only the
+  contiguous, chunked and compact layouts and the built-in filters. HDF5
+  would otherwise read any file the server can access while decoding.
+- Every upload's decoded size (the declared shapes times the item sizes of
+  every dataset, page or array) must fit the memory budget
+  (``max_decoded_bytes``), so a few kilobytes declaring a huge array are
+  refused (422) before any allocation.
+
+The file is then read back as an ``acquisition.Recording`` (HDF5 as written
+by ``Recording.save``; a multi-page TIFF or an NPY stack with
+``frame_interval_s``) and checked, metadata included. The store writes its
+own copy (``TrialStore.put_recording``): nothing of the uploaded file's
+layout survives.
 """
 
 from __future__ import annotations
 
+import json
+import math
 import os
 from pathlib import Path
 
+import h5py
 import numpy as np
 import tifffile
 
@@ -26,6 +42,19 @@ from api.core import (
 
 MEDIA_TYPES = ("application/x-hdf5", "image/tiff", "application/x-npy")
 MAX_CHUNK = 1 << 20
+DEFAULT_MAX_DECODED_BYTES = 4 * 1024**3
+MAX_META_DEPTH = 32
+# HDF5's own filters (deflate, shuffle, fletcher32, szip, nbit, scaleoffset)
+# and lzf (built into h5py): nothing that loads a plugin from disk
+_BUILTIN_FILTERS = frozenset({1, 2, 3, 4, 5, 6, 32000})
+_LAYOUTS = {h5py.h5d.CONTIGUOUS: "contiguous", h5py.h5d.CHUNKED: "chunked",
+            h5py.h5d.COMPACT: "compact"}
+# numeric camera metadata: (name, lower bound (exclusive), upper bound)
+_NUMERIC_META = {
+    "cm_per_px": (0.0, 1e3), "stripe_pitch_cm": (0.0, 1e3), "frame_rate_hz": (0.0, 1e8),
+    "exposure_s": (0.0, 10.0),
+}
+_INTEGER_META = {"bit_depth": (1, 64), "dropped_frames": (0, 10**9)}
 
 
 def media_type(content_type: str | None) -> str:
@@ -73,39 +102,248 @@ def check_frames(frames: np.ndarray) -> np.ndarray:
     return frames
 
 
-def _stack(path: Path, kind: str) -> np.ndarray:
-    if kind == "application/x-npy":
-        try:
-            return np.load(path, allow_pickle=False, mmap_mode="r")
-        except (ValueError, OSError, EOFError) as error:
-            raise InvalidInput(f"body: not a readable .npy array ({error})") from None
+def _gib(nbytes: int) -> str:
+    return f"{nbytes / 1024**3:.3g} GiB"
 
+
+def check_decoded_bytes(nbytes: int, what: str, max_decoded_bytes: int) -> int:
+    """``nbytes`` if it fits the memory budget, else :class:`InvalidInput` naming the limit.
+
+    Parameters
+    ----------
+    nbytes : int
+        Bytes the decoded data would take (declared shape x item size) [bytes].
+    what : str
+        What would be decoded, for the message ("body: the recording", ...).
+    max_decoded_bytes : int
+        The server's ``max_decoded_bytes`` setting [bytes].
+    """
+    if nbytes > max_decoded_bytes:
+        raise InvalidInput(
+            f"{what} would take {nbytes} bytes ({_gib(nbytes)}) in memory, over this server's "
+            f"memory budget max_decoded_bytes = {max_decoded_bytes} bytes "
+            f"({_gib(max_decoded_bytes)}; IMPACTLAB_MAX_DECODED_BYTES)")
+    return nbytes
+
+
+def _dataset_problem(name: str, dataset: h5py.Dataset) -> str | None:
+    """Why a dataset may make HDF5 read outside the file (None if it cannot)."""
+    dcpl = dataset.id.get_create_plist()
+    layout = dcpl.get_layout()
+    if layout == h5py.h5d.VIRTUAL:
+        return f"dataset {name!r} is virtual (its data lives in other files)"
+    if dcpl.get_external_count() > 0:
+        return f"dataset {name!r} has external raw storage (its data lives in other files)"
+    if layout not in _LAYOUTS:
+        return f"dataset {name!r} has an unsupported storage layout ({layout})"
+    for index in range(dcpl.get_nfilters()):
+        code = dcpl.get_filter(index)[0]
+        if code not in _BUILTIN_FILTERS:
+            return f"dataset {name!r} uses filter {code}, not one of HDF5's built-in filters"
+    return None
+
+
+def inspect_hdf5(path: Path, max_decoded_bytes: int, *, max_objects: int = 10000) -> int:
+    """Check that an HDF5 file is self-contained and fits the memory budget.
+
+    Walks every link without following it: external and soft links, virtual
+    datasets, datasets with external raw storage, unknown layouts or filters
+    and a user block are refused (:class:`InvalidInput`), as is a file whose
+    datasets would decode to more than ``max_decoded_bytes``. Nothing is
+    decoded. Returns the declared size of all datasets [bytes].
+    """
     try:
-        with tifffile.TiffFile(path) as tiff:
-            series = tiff.series[0]
-            if "S" in series.axes:
-                raise InvalidInput(f"body: colour TIFF (axes {series.axes!r}); frames must be "
-                                   "single-channel pages")
-            frames = series.asarray()
-    except (ValueError, OSError, KeyError, IndexError, TypeError,
-            tifffile.TiffFileError) as error:
-        if isinstance(error, InvalidInput):
-            raise
-        raise InvalidInput(f"body: not a readable TIFF ({error})") from None
-    return frames[np.newaxis] if frames.ndim == 2 else frames
+        handle = h5py.File(path, "r", locking=False)
+    except OSError:
+        raise InvalidInput("body: not a readable impactlab HDF5 recording (not an HDF5 "
+                           "file)") from None
+    total = 0
+    with handle:
+        if handle.userblock_size != 0:
+            raise InvalidInput(f"body: the HDF5 file has a user block ({handle.userblock_size} "
+                               "bytes); upload a plain HDF5 recording")
+        seen: set = set()
+        pending: list[tuple[str, h5py.Group]] = [("/", handle)]
+        while pending:
+            prefix, group = pending.pop()
+            for name in group:
+                full = prefix.rstrip("/") + "/" + name
+                link = group.get(name, getlink=True)
+                if isinstance(link, h5py.ExternalLink):
+                    raise InvalidInput(f"body: {full!r} is an external link (to another file); "
+                                       "an uploaded recording must be self-contained")
+                if isinstance(link, h5py.SoftLink):
+                    raise InvalidInput(f"body: {full!r} is a soft link; an uploaded recording "
+                                       "holds its groups and datasets directly")
+                try:
+                    item = group[name]
+                except (KeyError, OSError, RuntimeError):
+                    raise InvalidInput(f"body: {full!r} cannot be read") from None
+                address = h5py.h5o.get_info(item.id).addr
+                if address in seen:
+                    continue
+                seen.add(address)
+                if len(seen) > max_objects:
+                    raise InvalidInput(f"body: the HDF5 file holds more than {max_objects} "
+                                       "objects")
+                if isinstance(item, h5py.Group):
+                    pending.append((full, item))
+                elif isinstance(item, h5py.Dataset):
+                    problem = _dataset_problem(full, item)
+                    if problem is not None:
+                        raise InvalidInput(f"body: {problem}; an uploaded recording must be "
+                                           "self-contained")
+                    total += math.prod(item.shape or ()) * item.dtype.itemsize
+        data = handle.get("entry/instrument/camera/data")
+        if isinstance(data, h5py.Dataset) and data.dtype.kind not in "iuf":
+            raise InvalidInput(f"body: `frames` must have an integer or float dtype, got "
+                               f"{data.dtype}")
+    check_decoded_bytes(total, "body: the HDF5 recording", max_decoded_bytes)
+    return total
 
 
-def parse_upload(path: Path, kind: str, trial: dict, frame_interval_s: float | None):
-    """The uploaded file as a Recording carrying the trial's calibration and sample."""
+def _npy_frames(path: Path, max_decoded_bytes: int) -> np.ndarray:
+    try:
+        with open(path, "rb") as handle:
+            version = np.lib.format.read_magic(handle)
+            read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                           else np.lib.format.read_array_header_2_0)
+            shape, _, dtype = read_header(handle)
+    except (ValueError, OSError, EOFError, SyntaxError):
+        raise InvalidInput("body: not a readable .npy array") from None
+    if dtype.hasobject:
+        raise InvalidInput("body: an .npy array of Python objects is not accepted")
+    check_decoded_bytes(math.prod(shape) * dtype.itemsize, "body: the .npy array",
+                        max_decoded_bytes)
+    try:
+        return np.load(path, allow_pickle=False, mmap_mode="r")
+    except (ValueError, OSError, EOFError):
+        raise InvalidInput("body: not a readable .npy array (truncated or malformed)") from None
+
+
+def _tiff_frames(path: Path, max_decoded_bytes: int) -> np.ndarray:
+    """The pages of a TIFF as one (n, rows, cols) stack (this file only, budget first)."""
+    try:  # pages, not series: an OME or MicroManager series may name other files
+        with tifffile.TiffFile(path, _multifile=False) as tiff:
+            pages = list(tiff.pages)
+            if not pages:
+                raise InvalidInput("body: the TIFF has no pages")
+            first = pages[0]
+            for page in pages:
+                if getattr(page, "samplesperpixel", 1) != 1:
+                    raise InvalidInput(f"body: colour TIFF (axes {page.axes!r}); frames must be "
+                                       "single-channel pages")
+                if page.shape != first.shape or page.dtype != first.dtype:
+                    raise InvalidInput(
+                        f"body: TIFF pages differ in shape or dtype ({first.shape} {first.dtype} "
+                        f"vs {page.shape} {page.dtype}); frames must be alike")
+            if first.dtype is None or len(first.shape) != 2:
+                raise InvalidInput(f"body: TIFF pages must be 2-d images, got shape {first.shape}")
+            check_decoded_bytes(len(pages) * math.prod(first.shape) * first.dtype.itemsize,
+                                "body: the TIFF stack", max_decoded_bytes)
+            frames = np.empty((len(pages), *first.shape), dtype=first.dtype)
+            for index, page in enumerate(pages):
+                frames[index] = page.asarray()
+    except InvalidInput:
+        raise
+    except (ValueError, OSError, KeyError, IndexError, TypeError, MemoryError,
+            tifffile.TiffFileError):
+        raise InvalidInput("body: not a readable TIFF") from None
+    return frames
+
+
+def _depth(value: object, limit: int) -> int:
+    """Nesting depth of a JSON-like value (stops counting past ``limit``)."""
+    deepest, pending = 0, [(value, 1)]
+    while pending:
+        item, depth = pending.pop()
+        if isinstance(item, dict):
+            children = item.values()
+        elif isinstance(item, (list, tuple)):
+            children = item
+        else:
+            continue
+        deepest = max(deepest, depth)
+        if deepest > limit:
+            return deepest
+        pending.extend((child, depth + 1) for child in children)
+    return deepest
+
+
+def check_recording_meta(meta: dict) -> dict:
+    """A recording's metadata if it is plain, shallow JSON with sane calibration numbers.
+
+    The numeric camera fields (cm_per_px, stripe_pitch_cm, frame_rate_hz,
+    exposure_s, bit_depth, dropped_frames) must be finite numbers in range
+    or absent; the whole must be JSON no deeper than ``MAX_META_DEPTH``.
+    """
+    if not isinstance(meta, dict):
+        raise InvalidInput("body: the recording's metadata must be a JSON object")
+    if _depth(meta, MAX_META_DEPTH) > MAX_META_DEPTH:
+        raise InvalidInput(f"body: the recording's metadata is nested deeper than "
+                           f"{MAX_META_DEPTH} levels")
+    for name, (low, high) in _NUMERIC_META.items():
+        value = meta.get(name)
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise InvalidInput(f"body: metadata `{name}` must be a number, got {value!r:.80}")
+        if not (math.isfinite(value) and low < value <= high):
+            raise InvalidInput(f"body: metadata `{name}` must be > {low} and <= {high}, "
+                               f"got {value!r}")
+    for name, (low, high) in _INTEGER_META.items():
+        value = meta.get(name)
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not (
+                low <= value <= high):
+            raise InvalidInput(f"body: metadata `{name}` must be an integer from {low} to "
+                               f"{high}, got {value!r:.80}")
+    try:
+        json.dumps(meta, allow_nan=True, default=str)
+    except (ValueError, TypeError, RecursionError):
+        raise InvalidInput("body: the recording's metadata is not plain JSON") from None
+    return meta
+
+
+def parse_upload(path: Path, kind: str, trial: dict, frame_interval_s: float | None, *,
+                 max_decoded_bytes: int = DEFAULT_MAX_DECODED_BYTES):
+    """The uploaded file as a Recording carrying the trial's calibration and sample.
+
+    Parameters
+    ----------
+    path : Path
+        The received upload (a temporary file).
+    kind : str
+        One of ``MEDIA_TYPES``.
+    trial : dict
+        The trial (``TrialStore.read_trial``): its camera calibration and
+        sample fill what the file lacks.
+    frame_interval_s : float or None
+        Frame interval of TIFF and NPY uploads [s].
+    max_decoded_bytes : int
+        Memory budget: the declared size of everything decoded [bytes].
+
+    Raises
+    ------
+    InvalidInput
+        Unreadable or not self-contained file, over the budget, bad frames or
+        metadata.
+    """
     meta = trial["meta"]
     camera = meta.get("camera") or {}
     if kind == "application/x-hdf5":
+        inspect_hdf5(path, max_decoded_bytes)
         try:
             recording = acquisition.read_recording(path)
-        except (ValueError, OSError, KeyError, TypeError) as error:
-            raise InvalidInput(f"body: not a readable impactlab HDF5 recording ({error})") from None
+        except RecursionError:
+            raise InvalidInput("body: the recording's metadata is nested too deeply") from None
+        except (ValueError, OSError, KeyError, TypeError, MemoryError):
+            raise InvalidInput("body: not a readable impactlab HDF5 recording (it needs "
+                               "/entry/instrument/camera/data as written by "
+                               "Recording.save)") from None
         check_frames(recording.frames)
-        rec_meta = dict(recording.meta)
+        rec_meta = check_recording_meta(dict(recording.meta))
         for key in ("cm_per_px", "stripe_pitch_cm", "frame_rate_hz", "exposure_s"):
             if rec_meta.get(key) is None and camera.get(key) is not None:
                 rec_meta[key] = camera[key]
@@ -118,7 +356,10 @@ def parse_upload(path: Path, kind: str, trial: dict, frame_interval_s: float | N
     if frame_interval_s is None:
         raise InvalidInput("query: `frame_interval_s` is required for TIFF and NPY uploads "
                            "(or set camera.frame_rate_hz on the trial)")
-    frames = check_frames(np.asarray(_stack(path, kind)))
+    if kind == "application/x-npy":
+        frames = check_frames(_npy_frames(path, max_decoded_bytes))
+    else:
+        frames = check_frames(_tiff_frames(path, max_decoded_bytes))
     n = frames.shape[0]
     rec_meta = {
         "source": f"upload:{kind}",

@@ -20,6 +20,11 @@ from api.pipeline import (
     probe_camera,
     receive_to_file,
 )
+from api.pipeline._ingest import check_decoded_bytes
+
+# the synthetic camera renders frames in float64 before quantising them
+_RENDER_BYTES_PER_PX = 8
+_DEFAULT_ROWS, _DEFAULT_COLS = 512, 48  # acquisition.Optics defaults
 
 from .trials import TrialId
 
@@ -75,7 +80,8 @@ async def upload_recording(
     path = await receive_to_file(request.stream(), store.data_dir / "uploads",
                                  settings.max_upload_bytes)
     try:
-        recording = await run_in_threadpool(parse_upload, path, kind, trial, frame_interval_s)
+        recording = await run_in_threadpool(parse_upload, path, kind, trial, frame_interval_s,
+                                            max_decoded_bytes=settings.max_decoded_bytes)
         return await run_in_threadpool(store.put_recording, trial_id, recording)
     finally:
         discard(path)
@@ -105,6 +111,8 @@ def create_acquisition(trial_id: TrialId, body: AcquisitionCreate, store: Store,
                        settings: Annotated[Settings, Depends(get_settings)]) -> dict:
     """Record into a trial with no recording yet (synthetic or a camera); 202 + job.
 
+    n_frames x rows x cols x 8 bytes must fit the server's memory budget
+    (max_decoded_bytes; without n_frames, max_acquisition_frames counts), else 422.
     A camera source that does not answer is a 503 at once ("auto" falls back to
     the synthetic camera and says so in the recording's metadata).
     """
@@ -113,4 +121,11 @@ def create_acquisition(trial_id: TrialId, body: AcquisitionCreate, store: Store,
     if body.n_frames is not None and body.n_frames > settings.max_acquisition_frames:
         raise ValueError(f"`n_frames` must be <= {settings.max_acquisition_frames}, "
                          f"got {body.n_frames}")
+    n_frames = settings.max_acquisition_frames if body.n_frames is None else body.n_frames
+    rows = _DEFAULT_ROWS if body.rows is None else body.rows
+    cols = _DEFAULT_COLS if body.cols is None else body.cols
+    check_decoded_bytes(n_frames * rows * cols * _RENDER_BYTES_PER_PX,
+                        f"body: an acquisition of n_frames x rows x cols = {n_frames} x {rows} x "
+                        f"{cols} ({_RENDER_BYTES_PER_PX} bytes per pixel while rendering)",
+                        settings.max_decoded_bytes)
     return accepted(response, runner.submit("acquire", trial_id, body.model_dump()))

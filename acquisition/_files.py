@@ -270,9 +270,14 @@ class FileCamera(Camera):
         if self.kind == "recording":
             stored = self._recording.meta
             keep = {k: v for k, v in stored.items() if k not in ("source", "notes", "dropped_frames",
-                                                                 "dropped_frame_gaps", "roi")}
+                                                                 "dropped_frame_gaps", "roi",
+                                                                 "trigger")}
             meta.update(keep)
             meta["recorded_source"] = stored.get("source")
+            if stored.get("trigger") is not None:
+                # the file's own trigger (e.g. a camera's trigger frame); its
+                # index counts the file's frames, not the ones delivered here
+                meta["recorded_trigger"] = stored["trigger"]
             if "truth" in stored:
                 meta["truth"] = _slice_truth(stored["truth"], self._recording.frame_ids, frame_ids)
         for name in ("cm_per_px", "stripe_pitch_cm"):

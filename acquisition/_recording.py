@@ -89,7 +89,8 @@ class LazyFrames:
                 raise IndexError(f"frame index {index} out of range for {len(self)} frames")
             index %= len(self)
             block = self._read_range(index, index + 1)[0]
-        return block[rest] if rest else block
+            return block[rest] if rest else block
+        return block[(slice(None),) + rest] if rest else block
 
     def _take(self, indices: np.ndarray) -> np.ndarray:
         if indices.dtype == np.bool_:

@@ -57,7 +57,8 @@ def pack_12bit(pixels: np.ndarray) -> bytes:
 def write_cine(path, frames, *, frame_rate_hz=10_000, exposure_units=None, stamps=None,
                trigger_time=(1_700_000_000 << 32) | 0x9ABCDEF1, first_image_no=-3, bits=None,
                real_bpp=None, serial=4242, camera_version=2512, annotation=b"",
-               time_block=True, exposure_block=True, cfa=0, setup_overrides=None):
+               time_block=True, exposure_block=True, cfa=0, setup_overrides=None,
+               sparse=False):
     """Write `frames` ((n, rows, cols) uint8/uint16, row 0 at top) as a cine file.
 
     Parameters
@@ -69,6 +70,10 @@ def write_cine(path, frames, *, frame_rate_hz=10_000, exposure_units=None, stamp
         end of exposure of a frame whose period starts at id / rate).
     bits : {8, 10, 12, 16}, optional
         Storage (default 8 for uint8, 16 for uint16).
+    sparse : bool
+        Write the pixels of the first and last image only and seek over the
+        others (a sparse file: a multi-GB cine costs no disk or time; the
+        skipped images read as zeros).
 
     Returns
     -------
@@ -93,7 +98,7 @@ def write_cine(path, frames, *, frame_rate_hz=10_000, exposure_units=None, stamp
     values = {
         "frame_rate_16": min(int(frame_rate_hz), 65535), "shutter_us_16": 0,
         "post_trigger_16": 0, "mark": b"ST", "length": SETUP_SIZE, "serial": serial,
-        "frame_rate": int(frame_rate_hz), "post_trigger": int(n + first_image_no),
+        "frame_rate": int(frame_rate_hz), "post_trigger": max(0, int(n + first_image_no)),
         "enable_color": 0, "camera_version": camera_version, "firmware_version": 7,
         "software_version": 702, "cfa": cfa, "real_bpp": real_bpp or bits,
         "shutter_ns": int(exposures[0] * 10**9 // FRACTION), "description": b"test cine",
@@ -141,6 +146,10 @@ def write_cine(path, frames, *, frame_rate_hz=10_000, exposure_units=None, stamp
         handle.write(offsets.astype("<i8").tobytes())
         for index in range(n):  # one image at a time: large files stream
             handle.write(struct.pack("<I", annotation_size) + annotation
-                         + struct.pack("<I", image_bytes) + encode(frames[index]))
+                         + struct.pack("<I", image_bytes))
+            if sparse and 0 < index < n - 1:
+                handle.seek(image_bytes, 1)
+            else:
+                handle.write(encode(frames[index]))
     return {"stamps": stamps, "exposures": exposures, "frame_ids": frame_ids,
             "trigger_time": trigger_time, "image_offsets": offsets}

@@ -184,3 +184,86 @@ def test_without_time_block_timestamps_are_nominal(tmp_path, rng):
     recording = read_cine(tmp_path / "n.cine")
     np.testing.assert_allclose(recording.timestamps_s, (np.arange(7) - 3) / 1000.0)
     assert recording.meta["timestamp_source"] == "nominal"
+
+
+class _TwoFrames:
+    """A (n, rows, cols) stand-in of which only frames 0 and n-1 are ever read."""
+
+    def __init__(self, first, last, n):
+        self.first, self.last, self.shape = first, last, (n,) + first.shape
+
+    def __getitem__(self, index):
+        return self.first if index == 0 else self.last
+
+
+def test_a_4gb_file_is_read_without_loading_it(tmp_path, rng):
+    import tracemalloc
+
+    rows, cols = 256, 256  # 128 KiB per 16-bit image
+    n = (4 * 2**30) // (rows * cols * 2) + 100  # past 4 GiB: 64-bit offsets
+    first = rng.integers(0, 4096, (rows, cols)).astype(np.uint16)
+    last = rng.integers(0, 4096, (rows, cols)).astype(np.uint16)
+    path = tmp_path / "big.cine"
+    written = write_cine(path, _TwoFrames(first, last, n), bits=16, sparse=True)
+    assert path.stat().st_size > 4 * 2**30 and int(written["image_offsets"][-1]) > 2**32
+    tracemalloc.start()
+    recording = read_cine(path)
+    np.testing.assert_array_equal(recording.frames[-1], last)
+    np.testing.assert_array_equal(recording.frames[0], first)
+    assert not recording.frames[n // 2].any()  # a skipped image (a hole: zeros)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 64 * 2**20  # bytes allocated: tables and three frames, not 4 GB
+    assert recording.frames.shape == (n, rows, cols) and len(recording.timestamps_s) == n
+
+
+def test_motion_trigger_on_a_cine_through_open_camera(tmp_path):
+    x = np.arange(64)[:, None]
+    still = np.repeat((100 + 80 * np.sign(np.sin(2 * np.pi * x / 8.0)) * np.ones((1, 6)))
+                      [None].astype(np.uint8), 12, axis=0)
+    moving = np.stack([np.roll(still[0], 2 * k, axis=0) for k in range(1, 9)])
+    frames = np.concatenate([still, moving])
+    write_cine(tmp_path / "m.cine", frames, bits=8, first_image_no=-10)
+    with acquisition.open_camera(f"cine:{tmp_path / 'm.cine'}") as camera:
+        camera.arm(trigger="motion", pre_trigger_frames=3)
+        recording = camera.record(5)
+    assert recording.meta["trigger"]["mode"] == "motion"
+    assert recording.meta["trigger"]["frame_id"] == 2  # frame 12 of the file: the first moving
+    np.testing.assert_array_equal(recording.frame_ids, np.arange(-1, 7))
+    np.testing.assert_array_equal(recording.frames, frames[9:17])
+    assert recording.meta["recorded_trigger"]["frame_id"] == 0  # the camera's own trigger
+
+
+def test_lazy_frames_index_like_an_array(tmp_path, rng):
+    frames = _frames(rng, 12, n=9)
+    write_cine(tmp_path / "p.cine", frames, bits=12)
+    lazy = read_cine(tmp_path / "p.cine").frames
+    for key in (slice(None, None, -2), slice(7, 2, -1), (slice(1, 4), 5), (3, slice(2, 9), 1),
+                np.array([True, False] * 4 + [True]), Ellipsis, -9):
+        np.testing.assert_array_equal(lazy[key], frames[key])
+    assert (len(lazy), lazy.ndim, lazy.size, lazy.nbytes) == (9, 3, frames.size, frames.nbytes)
+    np.testing.assert_array_equal(np.stack(list(lazy)), frames)
+    assert [start for start, _ in lazy.iter_chunks(4)] == [0, 4, 8]
+    with pytest.raises(IndexError, match="out of range"):
+        lazy[9]
+    with pytest.raises(ValueError, match="`chunk_frames` must be an integer >= 1"):
+        next(lazy.iter_chunks(0))
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=25)
+@given(bits=st.sampled_from([8, 10, 12, 16]), n=st.integers(1, 5), rows=st.integers(1, 9),
+       quads=st.integers(1, 4), first=st.integers(-5, 5), seed=st.integers(0, 2**16))
+def test_round_trip_property(tmp_path_factory, bits, n, rows, quads, first, seed):
+    rng = np.random.default_rng(seed)
+    frames = _frames(rng, bits, n=n, shape=(rows, 4 * quads))
+    path = tmp_path_factory.mktemp("rt") / "r.cine"
+    written = write_cine(path, frames, bits=bits, first_image_no=first)
+    recording = read_cine(path)
+    np.testing.assert_array_equal(np.asarray(recording.frames), frames)
+    np.testing.assert_array_equal(recording.frame_ids, first + np.arange(n))
+    expected = _expected_times(written)
+    assert all(abs(Fraction(float(t)) - e) < Fraction(1, 10**12)
+               for t, e in zip(recording.timestamps_s, expected))

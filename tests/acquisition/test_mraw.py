@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pyMRAW
 import pytest
@@ -37,7 +39,9 @@ def test_frames_bit_exact_against_pymraw(tmp_path, rng, bits):
     mraw, cih = _write(tmp_path, frames, bits)
     recording = read_mraw(cih)
     np.testing.assert_array_equal(np.asarray(recording.frames), frames)
-    theirs, _ = pyMRAW.load_video(cih)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # pyMRAW warns "Not 12bit image!" on 8-bit files
+        theirs, _ = pyMRAW.load_video(cih)
     np.testing.assert_array_equal(np.asarray(recording.frames), theirs)
     assert isinstance(recording.frames, LazyFrames) == (bits == 12)
     np.testing.assert_array_equal(recording.frame_ids, np.arange(9) - 4)
@@ -84,3 +88,25 @@ def test_bad_files(tmp_path, rng):
         read_mraw(cih)
     with pytest.raises(FileNotFoundError, match="needs its .cih"):
         read_mraw(tmp_path / "nothing.mraw")
+
+
+def test_header_under_another_name_and_format_errors(tmp_path, rng):
+    frames = rng.integers(0, 65536, size=(4, 8, 8)).astype(np.uint16)
+    mraw, cih = _write(tmp_path, frames, 16)
+    renamed = tmp_path / "upload-header.cih"
+    (tmp_path / "drop.cih").rename(renamed)
+    recording = read_camera_file(mraw, header=renamed)
+    np.testing.assert_array_equal(np.asarray(recording.frames), frames)
+    assert recording.meta["camera"]["header_file"] == "upload-header.cih"
+    with pytest.raises(ValueError, match="`file_format` must be 'cine' or 'mraw'"):
+        read_camera_file(tmp_path / "upload.bin")
+    text = renamed.read_text()
+    renamed.write_text(text.replace("Color Type : Mono", "Color Type : Color"))
+    with pytest.raises(RecordingFormatError, match="colour data"):
+        read_mraw(mraw, header=renamed)
+    renamed.write_text(text.replace("Color Bit : 16", "Color Bit : 10"))
+    with pytest.raises(RecordingFormatError, match="unsupported Photron file"):
+        read_mraw(mraw, header=renamed)
+    renamed.write_text(text.replace("Record Rate(fps) : 20000", "Record Rate(fps) : fast"))
+    with pytest.raises(RecordingFormatError, match="invalid Record Rate"):
+        read_mraw(mraw, header=renamed)

@@ -10,6 +10,7 @@ from fastapi.openapi.utils import get_openapi
 
 from api.core import Settings, get_settings, software_version
 
+from ._guards import RequestGuards
 from ._handlers import install_exception_handlers
 from .routes import ROUTERS
 
@@ -49,6 +50,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     if settings is not None:
         app.dependency_overrides[get_settings] = lambda: settings
     install_exception_handlers(app)
+    app.add_middleware(RequestGuards,
+                       routes=[route for router in ROUTERS for route in router.routes])
     for router in ROUTERS:
         app.include_router(router)
     app.openapi = lambda: _openapi(app)

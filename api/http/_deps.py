@@ -23,13 +23,22 @@ bearer = HTTPBearer(
 _lock = threading.Lock()
 
 
+def app_settings(app) -> Settings:
+    """The settings an app's routes see (``get_settings`` or its override)."""
+    return app.dependency_overrides.get(get_settings, get_settings)()
+
+
 def _service(request: Request, settings: Settings) -> tuple[TrialStore, JobRunner]:
+    return services(request.app, settings)
+
+
+def services(app, settings: Settings) -> tuple[TrialStore, JobRunner]:
     """The store and job runner of ``settings.data_dir`` in this app, made once.
 
     The first use recovers the store after a crash and marks jobs a previous
     server left queued or running as failed.
     """
-    services = request.app.state.services
+    services = app.state.services
     key = str(settings.data_dir.resolve())
     with _lock:
         if key not in services:
@@ -60,22 +69,40 @@ def _unauthorized(detail: str) -> HTTPException:
                          headers={"WWW-Authenticate": "Bearer"})
 
 
-def _principal(request: Request, store: TrialStore, settings: Settings,
-               credentials: HTTPAuthorizationCredentials | None, needed: str) -> Principal:
-    if credentials is None and request.headers.get("authorization") is not None:
+def bearer_token(authorization: str | None) -> str | None:
+    """The key of an ``Authorization: Bearer <key>`` header (None without a header; 401
+    for any other form)."""
+    if authorization is None:
+        return None
+    scheme, _, token = authorization.strip().partition(" ")
+    if scheme.lower() != "bearer" or not token.strip():
         raise _unauthorized("malformed Authorization header; send `Authorization: Bearer <key>`")
-    if settings.open_mode and needed == "write":
-        return Principal(key_id=None, scope="open")
-    if credentials is None:
+    return token.strip()
+
+
+def check_principal(store: TrialStore, settings: Settings, authorization: str | None,
+                    needed: str) -> Principal:
+    """Who is calling, from the Authorization header; 401/403 when ``needed`` is not met.
+
+    Used by the route dependencies and, before any body is read, by the
+    request guards (``_guards``). A key that is given must be valid in every
+    mode, the open mode included.
+    """
+    token = bearer_token(authorization)
+    if token is None:
+        if settings.open_mode and needed == "write":
+            return Principal(key_id=None, scope="open")
         if needed == "read" and not settings.require_key_for_reads:
             return Principal(key_id=None, scope="anonymous")
         if count_keys(store) == 0:
             raise _unauthorized("writes are refused: no API key is configured; create one with "
                                 "`impactlab keys create --scope write` or start with --open")
         raise _unauthorized("missing API key (Authorization: Bearer <key>)")
-    principal = authenticate(store, credentials.credentials)
+    principal = authenticate(store, token)
     if principal is None:
         raise _unauthorized("invalid API key")
+    if settings.open_mode and needed == "write":
+        return Principal(key_id=principal.key_id, scope="open")
     if needed == "write" and principal.scope != "write":
         raise HTTPException(status.HTTP_403_FORBIDDEN, detail="this API key has scope 'read'; "
                             "writing needs scope 'write'")
@@ -89,7 +116,8 @@ def _requirement(needed: str, doc: str):
         settings: Annotated[Settings, Depends(get_settings)],
         credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
     ) -> Principal:
-        return _principal(request, store, settings, credentials, needed)
+        # ``bearer`` documents the scheme in OpenAPI; the header itself is read here
+        return check_principal(store, settings, request.headers.get("authorization"), needed)
 
     dependency.__name__ = dependency.__qualname__ = f"require_{needed}"
     dependency.__doc__ = doc

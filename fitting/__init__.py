@@ -4,14 +4,15 @@ Pure physics and statistics on numpy/scipy, in CGS units (cm, s, g, dyn).
 The public names are listed in ``__all__``; code lives in private modules.
 """
 
-G_CM_S2 = 980.0
-"""Gravitational acceleration used by default everywhere [cm/s^2] (the paper's value)."""
-
-from ._depth import final_depth, speed_at_depth  # noqa: E402
-from ._errors import ImpactNotFound, NoRealDepth  # noqa: E402
-from ._fit import fit_trial, fit_trials  # noqa: E402
-from ._impact import Impact, locate_impact  # noqa: E402
-from ._materials import (  # noqa: E402
+from ._constants import G_CM_S2
+from ._depth import final_depth, speed_at_depth
+from ._errors import ImpactNotFound, NoRealDepth, SolverBudgetExceeded
+from ._fit import fit_trial, fit_trials
+from ._impact import Impact, locate_impact
+from ._materials import (
+    D1_PREFACTOR,
+    EMPIRICAL_DEPTH_PREFACTOR,
+    K_PREFACTOR,
     MEDIA,
     PROJECTILES,
     Medium,
@@ -20,12 +21,15 @@ from ._materials import (  # noqa: E402
     predict_depth,
     predict_drag,
 )
-from ._results import DragFit, JointDragFit  # noqa: E402
-from ._scaling import ScalingFit, scaling_exponents, scaling_record  # noqa: E402
-from ._trajectory import impact_trajectory, time_to_stop  # noqa: E402
+from ._results import DragFit, JointDragFit
+from ._scaling import ScalingFit, scaling_exponents, scaling_record
+from ._trajectory import impact_trajectory, time_to_stop
 
 __all__ = [
     "G_CM_S2",
+    "EMPIRICAL_DEPTH_PREFACTOR",
+    "D1_PREFACTOR",
+    "K_PREFACTOR",
     "final_depth",
     "speed_at_depth",
     "impact_trajectory",
@@ -38,6 +42,7 @@ __all__ = [
     "locate_impact",
     "NoRealDepth",
     "ImpactNotFound",
+    "SolverBudgetExceeded",
     "Projectile",
     "Medium",
     "PROJECTILES",

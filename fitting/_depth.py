@@ -33,7 +33,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import lambertw
 
+from ._constants import G_CM_S2
 from ._checks import check_finite, check_nonnegative, check_positive
+from ._errors import SolverBudgetExceeded
 from ._series import decay_gap_over_sq, expm1_over, one_minus_exp_over, phi_over_sq
 
 __all__ = ["final_depth", "speed_at_depth", "force_law_params"]
@@ -93,10 +95,24 @@ def _effective_gravity(m: np.ndarray, g: np.ndarray, f0: np.ndarray) -> np.ndarr
     return np.where(np.isfinite(grav), grav, g - f0 / m)
 
 
+def _check_newton(active: np.ndarray, step: np.ndarray, root: np.ndarray, routine: str) -> None:
+    """Raise SolverBudgetExceeded when Newton stopped at its budget far from a root.
+
+    Entries still active after ``_MAX_NEWTON`` steps are accepted when their
+    last step is below 1e-10 of the root (rounding noise around it).
+    """
+    if active.size and np.any(~(np.abs(step) <= 1e-10 * np.abs(root))):
+        raise SolverBudgetExceeded(
+            f"{routine} did not converge in {_MAX_NEWTON} Newton steps "
+            f"(last relative step {float(np.max(np.abs(step) / np.maximum(np.abs(root), 1e-300))):.3g})"
+        )
+
+
 def _solve_near_harmonic(y: np.ndarray, beta: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     """Root sigma in (beta, 1] of P(sigma) (module docstring); monotone Newton."""
     sigma = np.ones_like(y)
     active = np.arange(y.size)
+    last = (np.zeros(0), np.zeros(0))
     for _ in range(_MAX_NEWTON):
         if active.size == 0:
             break
@@ -106,7 +122,9 @@ def _solve_near_harmonic(y: np.ndarray, beta: np.ndarray, alpha: np.ndarray) -> 
         step = residual / ((s - bb) * np.exp(u))
         new = s - step
         sigma[active] = new
-        active = active[~(np.abs(step) <= 4e-16 * np.abs(new))]
+        keep = ~(np.abs(step) <= 4e-16 * np.abs(new))
+        active, last = active[keep], (step[keep], new[keep])
+    _check_newton(active, *last, "the near-harmonic depth solver")
     return sigma
 
 
@@ -139,6 +157,7 @@ def _solve_damped(log_a: np.ndarray, b: np.ndarray) -> np.ndarray:
     w = _lambert_w0_from_log(log_q - (1.0 + b), np.sign(q))
     x = 1.0 + b + w
     active = np.arange(x.size)
+    last = (np.zeros(0), np.zeros(0))
     for _ in range(_MAX_NEWTON):
         if active.size == 0:
             break
@@ -149,7 +168,9 @@ def _solve_damped(log_a: np.ndarray, b: np.ndarray) -> np.ndarray:
         step = residual / slope
         # the root has a e^-x <= x, so x >= ln a - 709 keeps a e^-x finite
         x[active] = np.maximum(xx - step, log_a[active] - 709.0)
-        active = active[~(np.abs(step) <= 4e-16 * np.abs(x[active]))]
+        keep = ~(np.abs(step) <= 4e-16 * np.abs(x[active]))
+        active, last = active[keep], (step[keep], x[active][keep])
+    _check_newton(active, *last, "the damped depth solver (Eq. 3)")
     return x
 
 
@@ -223,7 +244,7 @@ def _spring_depth(vv: np.ndarray, kk: np.ndarray, cc: np.ndarray, gg: np.ndarray
     return out
 
 
-def final_depth(v0, *, m, k, d1, g=980.0, f0=0.0):
+def final_depth(v0, *, m, k, d1, g=G_CM_S2, f0=0.0):
     """Final penetration depth of the force law (paper Eq. 3).
 
     Parameters
@@ -237,7 +258,7 @@ def final_depth(v0, *, m, k, d1, g=980.0, f0=0.0):
     d1 : float or ndarray, cm
         Inertial drag length, > 0; ``inf`` for no inertial drag.
     g : float or ndarray, cm/s^2
-        Gravitational acceleration (default 980).
+        Gravitational acceleration (default `fitting.G_CM_S2` = 980).
     f0 : float or ndarray, dyn
         Constant stopping force (enters as ``g -> g - f0/m``).
 
@@ -297,7 +318,7 @@ def _speed_sq(depth: np.ndarray, v0, kappa, c, grav) -> np.ndarray:
     return w, scale
 
 
-def speed_at_depth(depth, v0, *, m, k, d1, g=980.0, f0=0.0):
+def speed_at_depth(depth, v0, *, m, k, d1, g=G_CM_S2, f0=0.0):
     """Speed of the projectile at a given depth (paper Eq. 2).
 
     Parameters

@@ -1,8 +1,8 @@
-"""Domain errors of the fitting package (all subclasses of ValueError)."""
+"""Domain errors of the fitting package (ValueError subclasses, and one RuntimeError)."""
 
 from __future__ import annotations
 
-__all__ = ["NoRealDepth", "ImpactNotFound"]
+__all__ = ["NoRealDepth", "ImpactNotFound", "SolverBudgetExceeded"]
 
 
 class NoRealDepth(ValueError):
@@ -17,3 +17,13 @@ class NoRealDepth(ValueError):
 
 class ImpactNotFound(ValueError):
     """A track holds no recognisable impact (no contact or no deceleration)."""
+
+
+class SolverBudgetExceeded(RuntimeError):
+    """A numerical routine reached its iteration or evaluation budget without an answer.
+
+    Every iterative routine of the package is bounded (Newton steps, ODE
+    right-hand-side evaluations, horizon growth); past its budget it raises
+    this instead of running on. The message names the routine, the budget and
+    the arguments that made it expensive.
+    """

@@ -7,6 +7,7 @@ import math
 import numpy as np
 from scipy.stats import chi2 as chi2_dist
 
+from ._constants import G_CM_S2
 from ._checks import check_finite, check_positive
 from ._fit_core import STOP_SIGMAS, Problem, Trial, noise_estimate, solve_problem
 from ._results import DragFit, JointDragFit
@@ -297,7 +298,7 @@ def _single_fit(trial: Trial, first_mask, model: str, m: float, g: float) -> Dra
                    candidates={key: s.bic for key, s in solutions.items()}, used=used)
 
 
-def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=980.0,
+def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=G_CM_S2,
               depth_err_cm=None) -> DragFit:
     """Fit k, d1 and v0 of Eq. 2 to one trial's speed versus depth.
 
@@ -388,7 +389,7 @@ def _own_dispersion(trials: list[Trial], masks, m: float, g: float):
     return out, out_masks
 
 
-def fit_trials(trials, *, m, model="auto", g=980.0) -> JointDragFit:
+def fit_trials(trials, *, m, model="auto", g=G_CM_S2) -> JointDragFit:
     """Joint fit over trials of one projectile and medium: k, d1 shared, v0 per trial.
 
     Parameters

@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ._constants import G_CM_S2
 from ._changepoints import (
     Linear,
     coarse_contact,
@@ -123,7 +124,7 @@ def _run_length_from(z: np.ndarray, tol: np.ndarray, level: float, *, from_end: 
     return int(np.argmin(inside))
 
 
-def locate_impact(t_s, z_cm, *, z_err_cm=None, g=980.0) -> Impact:
+def locate_impact(t_s, z_cm, *, z_err_cm=None, g=G_CM_S2) -> Impact:
     """Find contact, impact speed and stop in a measured position track.
 
     Parameters

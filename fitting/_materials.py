@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._constants import G_CM_S2
 from ._checks import check_positive
 from ._depth import final_depth
 from ._errors import NoRealDepth
@@ -36,14 +37,19 @@ __all__ = [
     "predict_drag",
     "empirical_depth",
     "predict_depth",
+    "EMPIRICAL_DEPTH_PREFACTOR",
+    "D1_PREFACTOR",
+    "K_PREFACTOR",
 ]
 
 D1_PREFACTOR = 0.25
 """Eq. 9: d1 / Dp' = (0.25 / mu) (rho_p / rho_g)."""
 K_PREFACTOR = 12.0
 """Eq. 10: k Dp' / (m g) = 12 mu (rho_g / rho_p)^(1/2)."""
-DEPTH_PREFACTOR = 0.14
-"""Eq. 12: d = 0.14 mu^-1 (rho_p / rho_g)^(1/2) Dp'^(2/3) H^(1/3)."""
+EMPIRICAL_DEPTH_PREFACTOR = 0.14
+"""Eq. 12: d = 0.14 mu^-1 (rho_p / rho_g)^(1/2) Dp'^(2/3) H^(1/3) (the paper's empirical prefactor)."""
+DEPTH_PREFACTOR = EMPIRICAL_DEPTH_PREFACTOR
+"""Former name of :data:`EMPIRICAL_DEPTH_PREFACTOR` (kept for existing callers)."""
 
 
 @dataclass(frozen=True)
@@ -78,17 +84,35 @@ class Projectile:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"`{field}` must be a finite number > 0, got {value!r}")
         if self.shape == "cylinder":
-            if not (isinstance(self.length_cm, (int, float)) and self.length_cm > 0):
-                raise ValueError(f"`length_cm` must be > 0 for a cylinder, got {self.length_cm!r}")
+            if not (isinstance(self.length_cm, (int, float)) and math.isfinite(self.length_cm)
+                    and self.length_cm > 0):
+                raise ValueError(f"`length_cm` must be a finite number > 0 for a cylinder, "
+                                 f"got {self.length_cm!r}")
         elif self.length_cm is not None:
             raise ValueError(f"`length_cm` must be None for a sphere, got {self.length_cm!r}")
+        # the derived volume and mass must be normal floats: a diameter of 1e-320 gives a
+        # volume of 0 (and k = 0), one of 1e300 overflows (OverflowError in Python floats)
+        try:
+            volume = self.volume_cm3
+            mass = self.density_g_cm3 * volume
+        except OverflowError:
+            volume = mass = math.inf
+        tiny = np.finfo(float).tiny
+        if not (tiny <= volume < math.inf):
+            raise ValueError(
+                f"`diameter_cm` must give a projectile volume in [{tiny:.3g}, inf) cm^3, got "
+                f"diameter {self.diameter_cm!r} cm (volume {volume:.6g} cm^3)")
+        if not (tiny <= mass < math.inf):
+            raise ValueError(
+                f"`density_g_cm3` x volume must give a mass in [{tiny:.3g}, inf) g, got "
+                f"{self.density_g_cm3!r} g/cm^3 x {volume:.6g} cm^3 = {mass:.6g} g")
 
     @property
     def volume_cm3(self) -> float:
         """Projectile volume [cm^3]."""
         if self.shape == "sphere":
-            return math.pi * self.diameter_cm**3 / 6.0
-        return math.pi * self.diameter_cm**2 * self.length_cm / 4.0
+            return math.pi * self.diameter_cm * self.diameter_cm * self.diameter_cm / 6.0
+        return math.pi * self.diameter_cm * self.diameter_cm * self.length_cm / 4.0
 
     @property
     def mass_g(self) -> float:
@@ -131,10 +155,14 @@ class Medium:
     grain_size_mm: tuple[float, float]
 
     def __post_init__(self):
-        if not (self.density_g_cm3 > 0):
-            raise ValueError(f"`density_g_cm3` must be > 0, got {self.density_g_cm3!r}")
-        if not (0 < self.repose_angle_deg < 90):
+        if not (isinstance(self.density_g_cm3, (int, float)) and math.isfinite(self.density_g_cm3)
+                and self.density_g_cm3 > 0):
+            raise ValueError(f"`density_g_cm3` must be a finite number > 0, got {self.density_g_cm3!r}")
+        if not (isinstance(self.repose_angle_deg, (int, float)) and 0 < self.repose_angle_deg < 90):
             raise ValueError(f"`repose_angle_deg` must be in (0, 90), got {self.repose_angle_deg!r}")
+        if not self.mu > 0:  # an angle of 1e-320 degrees underflows to mu = 0
+            raise ValueError(f"`repose_angle_deg` must give mu = tan(theta_r) > 0, got "
+                             f"{self.repose_angle_deg!r} (mu underflows to 0)")
 
     @property
     def mu(self) -> float:
@@ -221,7 +249,7 @@ def _resolve(value, table: dict, kind, name: str):
     raise TypeError(f"`{name}` must be a {kind.__name__} or a catalogue slug, got {type(value).__name__}")
 
 
-def predict_drag(projectile, medium, *, g=980.0):
+def predict_drag(projectile, medium, *, g=G_CM_S2):
     """Drag parameters (k, d1) from the scaling laws (paper Eqs. 9-10).
 
     Parameters
@@ -249,11 +277,34 @@ def predict_drag(projectile, medium, *, g=980.0):
     projectile = _resolve(projectile, PROJECTILES, Projectile, "projectile")
     medium = _resolve(medium, MEDIA, Medium, "medium")
     g = float(check_positive(g, "g"))
-    ratio = projectile.density_g_cm3 / medium.density_g_cm3
+    ratio = _density_ratio(projectile, medium)
     dp = projectile.effective_diameter_cm
-    d1 = dp * D1_PREFACTOR / medium.mu * ratio
-    k = K_PREFACTOR * medium.mu * ratio**-0.5 * projectile.mass_g * g / dp
+    with np.errstate(over="ignore", under="ignore"):
+        d1 = float(np.float64(dp) * D1_PREFACTOR / medium.mu * ratio)
+        k = float(np.float64(K_PREFACTOR) * medium.mu / math.sqrt(ratio) * projectile.mass_g * g / dp)
+    _check_drag(k, d1, projectile, medium)
     return k, d1
+
+
+def _density_ratio(projectile: Projectile, medium: Medium) -> float:
+    """rho_p / rho_g, refused when it over- or underflows (named arguments)."""
+    ratio = projectile.density_g_cm3 / medium.density_g_cm3
+    if not (np.finfo(float).tiny <= ratio < math.inf):
+        raise ValueError(
+            f"`projectile.density_g_cm3` / `medium.density_g_cm3` must be a normal float > 0, got "
+            f"{projectile.density_g_cm3!r} / {medium.density_g_cm3!r} = {ratio!r}")
+    return ratio
+
+
+def _check_drag(k: float, d1: float, projectile: Projectile, medium: Medium) -> None:
+    """The scaling laws' k and d1 must be finite and > 0 (not over- or underflowed)."""
+    for name, value in (("k", k), ("d1", d1)):
+        if not (0.0 < value < math.inf):
+            raise ValueError(
+                f"the scaling laws give {name} = {value!r} for this projectile and medium "
+                f"(mu = {medium.mu!r}, rho_p/rho_g = {projectile.density_g_cm3 / medium.density_g_cm3!r}, "
+                f"Dp' = {projectile.effective_diameter_cm!r} cm): `projectile` and `medium` must give "
+                f"k and d1 finite and > 0")
 
 
 def empirical_depth(projectile, medium, total_drop_cm):
@@ -268,12 +319,18 @@ def empirical_depth(projectile, medium, total_drop_cm):
     height = np.asarray(total_drop_cm, dtype=float)
     if np.isnan(height).any() or (height < 0).any() or np.isinf(height).any():
         raise ValueError("`total_drop_cm` must be finite and >= 0")
-    ratio = projectile.density_g_cm3 / medium.density_g_cm3
-    depth = DEPTH_PREFACTOR / medium.mu * ratio**0.5 * projectile.effective_diameter_cm ** (2 / 3) * np.cbrt(height)
+    ratio = _density_ratio(projectile, medium)
+    with np.errstate(over="ignore"):
+        depth = (EMPIRICAL_DEPTH_PREFACTOR / medium.mu * math.sqrt(ratio)
+                 * projectile.effective_diameter_cm ** (2 / 3) * np.cbrt(height))
+    if not np.all(np.isfinite(depth)):
+        raise ValueError(
+            f"Eq. 12 overflows for mu = {medium.mu!r} and Dp' = {projectile.effective_diameter_cm!r} cm: "
+            "`medium` and `projectile` must give a finite empirical depth")
     return depth[()]
 
 
-def predict_depth(projectile, medium, *, free_fall_cm=None, total_drop_cm=None, g=980.0):
+def predict_depth(projectile, medium, *, free_fall_cm=None, total_drop_cm=None, g=G_CM_S2):
     """Final depth [cm] predicted from the scaling laws and the exact solution.
 
     Parameters

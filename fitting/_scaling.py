@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._constants import G_CM_S2
 from ._materials import MEDIA, PROJECTILES, Medium, Projectile, _resolve
 from ._results import json_safe
 
@@ -117,7 +118,7 @@ def _power_law(y, y_err, log_ratio, log_mu, name):
     return coef, cov, redchi, n
 
 
-def scaling_exponents(records, *, g=980.0) -> ScalingFit:
+def scaling_exponents(records, *, g=G_CM_S2) -> ScalingFit:
     """Fit the paper's power laws for d1 and k to a set of fits (Figs. 3-4, Eqs. 9-10).
 
     Parameters

@@ -7,13 +7,25 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ._constants import G_CM_S2
 from ._checks import check_nonnegative
-from ._depth import _depth_core, force_law_params
+from ._depth import _depth_core, _speed_sq, force_law_params
+from ._errors import SolverBudgetExceeded
 
 __all__ = ["impact_trajectory", "time_to_stop"]
 
 _STIFF = 50.0  # c L above which the implicit Radau method is used
 _MAX_STIFFNESS = 1e4  # c L above which the integration is refused (see _check_stiffness)
+MAX_RHS_EVALUATIONS = 100_000
+"""Budget of right-hand-side evaluations of one ODE solution (SolverBudgetExceeded past it)."""
+MAX_HORIZON_STEPS = 12
+"""Times time_to_stop may extend its integration horizon (x4 each) before giving up."""
+_QUADRATURE_NODES = (64, 128)
+_QUADRATURE_RTOL = 1e-10
+
+
+class _Budget(Exception):
+    """Internal: the ODE right-hand side reached MAX_RHS_EVALUATIONS."""
 
 
 def _scales(t_max: float, stop: float, v0: float, kappa: float, c: float, grav: float):
@@ -72,7 +84,12 @@ def _one_trajectory(t_s: np.ndarray, v0: float, kappa: float, c: float, grav: fl
     spring = kappa * (length / velocity) * (length / velocity)  # no float ** (OverflowError)
     tau_max = t_max / time_unit
 
+    calls = [0]
+
     def rhs(_t, state):
+        calls[0] += 1
+        if calls[0] > MAX_RHS_EVALUATIONS:
+            raise _Budget
         x, y = state
         return (y, accel - drag * y * y - spring * x)
 
@@ -87,10 +104,17 @@ def _one_trajectory(t_s: np.ndarray, v0: float, kappa: float, c: float, grav: fl
     options = dict(method="Radau", jac=jac) if drag > _STIFF else dict(method="DOP853")
     # under strong drag the speed creeps at ~sqrt((G + kappa L)/(c L)) V: resolve that too
     creep = min(1.0, math.sqrt((abs(accel) + spring) / drag)) if drag > 1.0 else 1.0
-    solution = solve_ivp(
-        rhs, (0.0, tau_max), (0.0, v0 / velocity), rtol=rtol, atol=(1e-2 * rtol, 1e-2 * rtol * creep),
-        dense_output=True, events=stopped, **options,
-    )
+    try:
+        solution = solve_ivp(
+            rhs, (0.0, tau_max), (0.0, v0 / velocity), rtol=rtol,
+            atol=(1e-2 * rtol, 1e-2 * rtol * creep), dense_output=True, events=stopped, **options,
+        )
+    except _Budget:
+        raise SolverBudgetExceeded(
+            f"the force-law ODE needed more than {MAX_RHS_EVALUATIONS} evaluations up to "
+            f"t = {t_max:.6g} s (v0 {v0:.6g} cm/s, k/m {kappa:.6g} 1/s^2, 1/d1 {c:.6g} 1/cm, "
+            f"G {grav:.6g} cm/s^2): ask for earlier times or less extreme parameters"
+        ) from None
     t_stop = solution.t_events[0][0] * time_unit if solution.t_events[0].size else np.inf
     moving = t_s < t_stop
     if moving.any():
@@ -104,11 +128,56 @@ def _one_trajectory(t_s: np.ndarray, v0: float, kappa: float, c: float, grav: fl
     return depth, speed
 
 
-def time_to_stop(v0, *, m, k, d1, g=980.0, f0=0.0):
+def _stop_time_quadrature(v0: float, kappa: float, c: float, grav: float, stop: float):
+    """``t_stop = int_0^d ds / u(s)`` by Gauss-Legendre in ``s = d (1 - cos theta) / 2``.
+
+    The substitution removes the inverse-square-root end points (``u ~ sqrt(d - s)``
+    at the stop, ``u ~ sqrt(s)`` from rest), so the integrand
+    ``d sin(theta) / (2 u)`` is smooth. Returns ``(t, converged)`` with
+    converged meaning the 64- and 128-node rules agree to 1e-10.
+    """
+    values = []
+    for n in _QUADRATURE_NODES:
+        nodes, weights = np.polynomial.legendre.leggauss(n)
+        theta = 0.5 * math.pi * (nodes + 1.0)
+        depth = stop * np.sin(0.5 * theta) ** 2  # = d (1 - cos theta) / 2, no cancellation
+        params = (np.full(n, v0), np.full(n, kappa), np.full(n, c), np.full(n, grav))
+        w, scale = _speed_sq(depth, *params)
+        speed = scale * np.sqrt(np.maximum(w, 0.0))
+        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+            integrand = stop * np.sin(theta) / (2.0 * speed)
+            values.append(float(0.5 * math.pi * np.sum(weights * integrand)))
+    coarse, fine = values
+    converged = math.isfinite(fine) and fine > 0 and abs(fine - coarse) <= _QUADRATURE_RTOL * fine
+    return fine, converged
+
+
+def time_to_stop(v0, *, m, k, d1, g=G_CM_S2, f0=0.0):
     """Time from contact until the projectile stops [s] (inf if it never does).
 
-    Parameters and broadcasting as in :func:`fitting.final_depth`; the stop is
-    the first zero of the speed found by integrating Eq. 1 (DOP853, rtol 1e-12).
+    Parameters and broadcasting as in :func:`fitting.final_depth`.
+
+    Raises
+    ------
+    ValueError
+        For the argument errors of :func:`fitting.final_depth`, and for d1
+        below 1e-4 of the final depth (too stiff to integrate).
+    SolverBudgetExceeded
+        When neither the quadrature converges nor the ODE reaches the stop
+        within its budgets (``MAX_RHS_EVALUATIONS`` evaluations,
+        ``MAX_HORIZON_STEPS`` horizon extensions).
+
+    Notes
+    -----
+    ``t_stop = int_0^d ds / u(s)`` with ``u(s)`` the exact Eq. 2 and ``d``
+    Eq. 3, by Gauss-Legendre quadrature in ``s = d (1 - cos theta)/2`` (the
+    substitution makes the integrand smooth at both ends); when the 64- and
+    128-node rules disagree by more than 1e-10 the stop is the first zero of
+    the speed of Eq. 1 integrated in time (DOP853/Radau, rtol 1e-12) over a
+    horizon started at the quadrature's estimate. The cost is therefore
+    bounded whatever the parameters (issue 12: ``m = 1e-6, k = 1e-300,
+    d1 = 1e9, v0 = 1e6, g = 1e-300`` stops after 8.67e145 s and used to grow
+    the horizon without end).
 
     Examples
     --------
@@ -130,18 +199,32 @@ def time_to_stop(v0, *, m, k, d1, g=980.0, f0=0.0):
         if not np.isfinite(stop):
             out[i] = np.inf
             continue
-        horizon = 1.0
-        while True:
-            *_, t_stop = _one_trajectory(np.array([0.0, horizon]), v, kk, cc, gg, with_stop=True,
-                                            check=True)
-            if np.isfinite(t_stop):
-                out[i] = t_stop
-                break
-            horizon *= 4.0
+        _check_stiffness(stop, cc)
+        estimate, converged = _stop_time_quadrature(v, kk, cc, gg, stop)
+        if converged:
+            out[i] = estimate
+            continue
+        out[i] = _stop_time_ode(v, kk, cc, gg, estimate)
     return out.reshape(shape)[()]
 
 
-def impact_trajectory(t_s, v0, *, m, k, d1, g=980.0, f0=0.0):
+def _stop_time_ode(v: float, kk: float, cc: float, gg: float, estimate: float) -> float:
+    """First zero of the speed by integration, the horizon grown x4 at most MAX_HORIZON_STEPS times."""
+    horizon = 1.25 * estimate if math.isfinite(estimate) and estimate > 0 else 1.0
+    for _ in range(MAX_HORIZON_STEPS + 1):
+        *_, t_stop = _one_trajectory(np.array([0.0, horizon]), v, kk, cc, gg, with_stop=True,
+                                     check=True)
+        if np.isfinite(t_stop):
+            return float(t_stop)
+        horizon *= 4.0
+    raise SolverBudgetExceeded(
+        f"time_to_stop found no stop within {horizon / 4.0:.6g} s after {MAX_HORIZON_STEPS} "
+        f"horizon extensions (v0 {v:.6g} cm/s, k/m {kk:.6g} 1/s^2, 1/d1 {cc:.6g} 1/cm, "
+        f"G {gg:.6g} cm/s^2)"
+    )
+
+
+def impact_trajectory(t_s, v0, *, m, k, d1, g=G_CM_S2, f0=0.0):
     """Depth and speed of the projectile at times since contact.
 
     Parameters

@@ -127,7 +127,9 @@ def _open_auto(options: dict) -> Camera:
                 return PylonCamera(index.partition(":")[2] or None,
                                    **_real_camera_options(real_options, _REAL_OPTIONS,
                                                           index)).open()
-            except CameraUnavailable as error:
+            except (CameraUnavailable, ValueError) as error:
+                # ValueError: the camera refuses a requested setting (e.g. a
+                # frame rate beyond its maximum); auto says so and moves on
                 reasons.append(str(error))
             continue
         try:

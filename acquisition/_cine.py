@@ -417,6 +417,7 @@ def read_cine(path) -> Recording:
         "timestamp_convention": "mid-exposure = stamp - exposure/2 (stamp at exposure end)"
                                 if STAMP_AT_EXPOSURE_END else "mid-exposure = stamp + exposure/2",
     }
+    has_trigger = bool(frame_ids[0] <= 0 <= frame_ids[-1])
     meta = {
         "source": f"cine:{os.fspath(path)}",
         "file_kind": "cine",
@@ -425,8 +426,7 @@ def read_cine(path) -> Recording:
         "bit_depth": camera["bit_depth"],
         "timestamp_source": timestamp_source,
         "trigger": {"mode": "camera", "frame_id": 0, "timestamp_s": 0.0,
-                    "index": int(np.searchsorted(frame_ids, 0)) if frame_ids[0] <= 0 <= frame_ids[-1]
-                    else None},
+                    "index": int(np.searchsorted(frame_ids, 0)) if has_trigger else None},
         "camera": camera,
         "notes": notes,
     }

@@ -9,7 +9,8 @@ import pyMRAW
 import pytest
 
 import acquisition
-from acquisition import LazyFrames, RecordingFormatError, read_camera_file, read_mraw, read_recording
+from acquisition import (LazyFrames, RecordingFormatError, read_camera_file, read_mraw,
+                         read_recording)
 
 from .cine_writer import pack_12bit
 

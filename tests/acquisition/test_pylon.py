@@ -138,7 +138,8 @@ def test_camera_ticks_to_mid_exposure_seconds_and_dropped_frames():
 
 
 def test_auto_moves_on_when_the_pylon_camera_refuses_a_setting(emulator):
-    with pytest.warns(RuntimeWarning, match=r"refuses AcquisitionFrameRate = 1000000.0 \(for `frame_rate_hz`\)"):
+    refused = r"refuses AcquisitionFrameRate = 1000000.0 \(for `frame_rate_hz`\)"
+    with pytest.warns(RuntimeWarning, match=refused):
         camera = open_camera("auto", devices=("pylon",), frame_rate_hz=1e6, rows=32, cols=8,
                              rod_width_px=4.0)
     with camera:

@@ -6,15 +6,8 @@ May import ``api.core``, ``api.store``, ``api.pipeline`` and ``api.jobs``;
 knows nothing of HTTP or argument parsing.
 """
 
-from ._analysis import (
-                        PAPER_EXPONENTS,
-                        SCALING_LABELS,
-                        CampaignAnalysis,
-                        GroupResult,
-                        TrialResult,
-                        analyse_store,
-                        scaling_fits,
-)
+from ._analysis import (PAPER_EXPONENTS, SCALING_LABELS, CampaignAnalysis, GroupResult,
+                        TrialResult, analyse_store, scaling_fits)
 from ._demo import QUICK_HEIGHTS_CM, campaign_specs, run_campaign, trial_meta_from_recording, within
 from ._figures import FIGURES, figure_png, write_figures
 

@@ -17,7 +17,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import fitting
-from api.core import fitting_projectile
+from api.core import TrialMeta
 from api.jobs import spawn_pool
 from api.pipeline import impact_segment
 from api.store import TrialStore, select_trials
@@ -144,41 +144,28 @@ def trial_materials(meta: dict) -> dict:
     ``projectile`` and ``medium`` dicts (slug, densities, sizes, mass, mu) and
     ``free_fall_cm``.
     """
-    projectile = meta.get("projectile") or {}
-    medium = meta.get("medium") or {}
-    missing = [name for name, holder, key in (
-        ("projectile.diameter_cm", projectile, "diameter_cm"),
-        ("projectile.density_g_cm3", projectile, "density_g_cm3"),
-        ("projectile.mass_g", projectile, "mass_g"),
-        ("medium.density_g_cm3", medium, "density_g_cm3"),
-        ("medium.mu", medium, "mu"),
-    ) if holder.get(key) is None]
-    if missing:
+    record = TrialMeta.from_dict(meta)
+    projectile, medium = record.projectile, record.medium
+    if projectile is None or medium is None or medium.mu is None:
+        missing = [name for name, absent in (("projectile", projectile is None),
+                                             ("medium", medium is None),
+                                             ("medium.mu", medium is not None and medium.mu is None))
+                   if absent]
         raise ValueError(f"trial metadata lacks {', '.join(missing)}")
     return {
-        "projectile": projectile.get("slug"),
-        "medium": medium.get("slug"),
-        "shape": projectile.get("shape") or "sphere",
-        "diameter_cm": float(projectile["diameter_cm"]),
-        "length_cm": projectile.get("length_cm"),
-        "density_g_cm3": float(projectile["density_g_cm3"]),
-        "mass_g": float(projectile["mass_g"]),
-        "medium_density_g_cm3": float(medium["density_g_cm3"]),
-        "mu": float(medium["mu"]),
-        "free_fall_cm": float(meta.get("free_fall_cm") or 0.0),
+        "projectile": projectile.slug,
+        "medium": medium.slug,
+        "shape": projectile.shape,
+        "diameter_cm": float(projectile.diameter_cm),
+        "length_cm": projectile.length_cm,
+        "density_g_cm3": float(projectile.density_g_cm3),
+        "mass_g": float(projectile.mass_g),
+        "effective_diameter_cm": projectile.effective_diameter_cm,
+        "medium_density_g_cm3": float(medium.density_g_cm3),
+        "mu": float(medium.mu),
+        "free_fall_cm": float(record.free_fall_cm or 0.0),
+        "g_cm_s2": float(record.g_cm_s2),
     }
-
-
-def _effective_diameter_cm(meta: dict) -> float:
-    """Dp' of the trial's projectile (3 pi/8 D for cylinders), from ``fitting.Projectile``."""
-
-    projectile = dict(meta["projectile"])
-    if projectile.get("slug"):
-
-        catalogue = fitting.PROJECTILES.get(projectile["slug"])
-        if catalogue is None or catalogue.diameter_cm != projectile.get("diameter_cm"):
-            projectile["slug"] = None  # a size the catalogue entry does not have
-    return float(fitting_projectile(projectile).effective_diameter_cm)
 
 
 def trial_result(store, trial_id: str) -> TrialResult | None:
@@ -192,7 +179,7 @@ def trial_result(store, trial_id: str) -> TrialResult | None:
     track_version = fit.get("track_version")
     segment, impact = impact_segment(
         store.read_track(trial_id, track_version),
-        g=float(trial["meta"].get("g_cm_s2") or 980.0),
+        g=materials["g_cm_s2"],
     )
     return TrialResult(
         trial_id=trial_id,
@@ -200,7 +187,7 @@ def trial_result(store, trial_id: str) -> TrialResult | None:
         medium=materials["medium"],
         shape=materials["shape"],
         diameter_cm=materials["diameter_cm"],
-        effective_diameter_cm=_effective_diameter_cm(trial["meta"]),
+        effective_diameter_cm=materials["effective_diameter_cm"],
         density_g_cm3=materials["density_g_cm3"],
         mass_g=materials["mass_g"],
         medium_density_g_cm3=materials["medium_density_g_cm3"],

@@ -16,8 +16,7 @@ from pathlib import Path
 from tqdm.auto import tqdm
 
 import acquisition
-import fitting
-from api.core import resolve_medium, resolve_projectile
+from api.core import TrialMeta
 from api.jobs import run_reprocess, spawn_pool
 from api.store import TrialStore, select_trials
 
@@ -64,10 +63,7 @@ QUICK_RECORDING_OPTIONS = {**DEFAULT_RECORDING_OPTIONS, "frame_rate_hz": 20_000.
 
 
 def campaign_specs(*, quick: bool = False, seed: int = 0) -> list[TrialSpec]:
-    """The demo campaign (``quick``: 2 projectiles x 2 heights + steel into 1 medium).
-
-    Slugs missing from ``fitting.PROJECTILES`` / ``fitting.MEDIA`` are left out.
-    """
+    """The demo campaign (``quick``: 2 projectiles x 2 heights + steel into 1 medium)."""
 
     projectiles = QUICK_PROJECTILES if quick else DEMO_DENSITY_PROJECTILES
     media = QUICK_MEDIA if quick else DEMO_FRICTION_MEDIA
@@ -76,59 +72,24 @@ def campaign_specs(*, quick: bool = False, seed: int = 0) -> list[TrialSpec]:
     pairs += [(FRICTION_PROJECTILE, m) for m in media]
     specs = []
     for projectile, medium in pairs:
-        if projectile not in fitting.PROJECTILES or medium not in fitting.MEDIA:
-            continue
         for height in heights:
             specs.append(TrialSpec(projectile, medium, float(height), seed + len(specs)))
-    if not specs:
-        raise ValueError("none of the demo's projectiles and media are in the fitting catalogue")
     return specs
 
 
 def trial_meta_from_recording(recording, **extra) -> dict:
     """Trial metadata (the store's layout) from a recording's ``meta``.
 
-    ``projectile`` and ``medium`` dicts (slug, properties), ``free_fall_cm``,
-    ``camera`` (calibration), ``source``, and for synthetic recordings the
-    scalar ``truth`` (k, d1, v0, final depth; arrays stay in the recording).
+    :meth:`api.core.TrialMeta.from_recording`: ``projectile`` and ``medium``
+    (slug, properties), ``free_fall_cm``, ``camera`` (calibration),
+    ``source``, and for synthetic recordings the scalar ``truth`` (k, d1, v0,
+    final depth; arrays stay in the recording); ``extra`` keys are kept.
     """
-
-
-    meta = recording.meta
-    sample = dict(meta.get("sample") or {})
-    slug = sample.get("projectile")
-    projectile = resolve_projectile(slug) if slug in fitting.PROJECTILES else {"slug": None}
-    for key in ("shape", "diameter_cm", "length_cm", "density_g_cm3", "mass_g"):
-        if sample.get(key) is not None:  # the recording's own values win (they made it)
-            projectile[key] = sample[key]
-    slug = sample.get("medium")
-    medium = resolve_medium(slug) if slug in fitting.MEDIA else {"slug": None}
-    for key, source in (("density_g_cm3", "medium_density_g_cm3"), ("mu", "mu")):
-        if sample.get(source) is not None:
-            medium[key] = sample[source]
-    camera = {key: meta.get(key) for key in (
-        "source", "frame_rate_hz", "exposure_s", "bit_depth", "cm_per_px", "stripe_pitch_cm",
-    )}
-    out = {
-        "projectile": projectile,
-        "medium": medium,
-        "free_fall_cm": sample.get("free_fall_cm"),
-        "camera": camera,
-        "source": meta.get("source"),
-    }
-    truth = meta.get("truth")
-    if isinstance(truth, dict):
-        out["truth"] = {
-            key: value for key, value in truth.items()
-            if isinstance(value, (int, float, str, bool)) or value is None
-        }
-    out.update(extra)
-    return out
+    return TrialMeta.from_recording(recording, **extra).to_dict()
 
 
 def record_trial(data_dir: str, spec: TrialSpec, campaign: str, recording_options: dict) -> str:
     """Worker: record one synthetic drop and store it as a trial; return its id."""
-
 
     recording = acquisition.synthetic_recording(
         spec.projectile, spec.medium, free_fall_cm=spec.free_fall_cm, seed=spec.seed,

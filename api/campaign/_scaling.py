@@ -76,7 +76,6 @@ def scaling_fits(groups: list) -> dict[str, ScalingPanel]:
     (rho_p/rho_g)^1/2 for k). Panels without enough groups are left out.
     """
 
-
     usable = [g for g in groups if math.isfinite(g.d1) and g.d1 > 0 and g.k > 0]
     if len(usable) < 2:
         return {}

@@ -114,7 +114,6 @@ def _summary(recording, args) -> dict:
 
 def run(args: argparse.Namespace) -> int:
 
-
     if args.output is None and args.store is None:
         return _fail("give --output FILE and/or --store DIR")
     if args.frames is not None and args.frames < 1:

@@ -44,7 +44,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _fit_file(path: Path, args, settings) -> dict:
 
-
     recording = acquisition.read_recording(path)
     mass_g = args.mass_g if args.mass_g is not None else recording_mass_g(recording)
     if mass_g is None:
@@ -71,7 +70,6 @@ def _fit_trial(store, trial_id: str, args) -> dict:
 
 
 def _joint(results, store, args) -> dict:
-
 
     if all(r["kind"] == "trial" for r in results):
         return fit_stored_trials(store, [r["target"] for r in results],

@@ -135,7 +135,6 @@ def predict(args: argparse.Namespace) -> dict:
 
 def _list_materials() -> str:
 
-
     projectiles = [
         {
             "projectile": slug,

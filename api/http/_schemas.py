@@ -94,12 +94,12 @@ class MaterialRefs(StrictModel):
     @field_validator("projectile")
     @classmethod
     def _known_projectile(cls, value):
-        return _check_slug(value, getattr(fitting, "PROJECTILES", {}), "projectile")
+        return _check_slug(value, fitting.PROJECTILES, "projectile")
 
     @field_validator("medium")
     @classmethod
     def _known_medium(cls, value):
-        return _check_slug(value, getattr(fitting, "MEDIA", {}), "medium")
+        return _check_slug(value, fitting.MEDIA, "medium")
 
 
 class TrialCreate(MaterialRefs):

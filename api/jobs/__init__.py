@@ -7,16 +7,8 @@ HTTP or argument parsing.
 """
 
 from ._pool import spawn_pool
-from ._reprocess import (
-                         ReprocessReport,
-                         TrialOutcome,
-                         default_workers,
-                         journal_path,
-                         read_journal,
-                         reprocess_trial,
-                         run_reprocess,
-                         settings_hash,
-)
+from ._reprocess import (ReprocessReport, TrialOutcome, default_workers, journal_path,
+                         read_journal, reprocess_trial, run_reprocess, settings_hash)
 from ._runner import INTERRUPTED, JOB_ID_PATTERN, JobRunner, list_jobs, read_job
 
 __all__ = [

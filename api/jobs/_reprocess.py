@@ -289,7 +289,6 @@ def run_reprocess(
         interrupted run) or ``failed`` (with the error; retried next time).
     """
 
-
     if not isinstance(n_workers, int) or n_workers < 1:
         raise ValueError(f"`n_workers` must be an integer >= 1, got {n_workers!r}")
     settings = dict(settings or {})

@@ -3,22 +3,22 @@
 from __future__ import annotations
 
 import acquisition
-from api.core import InvalidInput, fitting_medium, fitting_projectile, sample_meta
+from api.core import CALIBRATION_KEYS, InvalidInput, TrialMeta
 
 
 def camera_options(meta: dict, frame_rate_hz: float) -> dict:
     """Keywords of ``acquisition.open_camera`` for a real (or "auto") camera."""
-    camera = meta.get("camera") or {}
+    record = TrialMeta.from_dict(meta)
     options: dict = {"frame_rate_hz": float(frame_rate_hz)}
     try:  # the materials let "auto" fall back to a physics-true synthetic drop
-        options["projectile"] = fitting_projectile(meta["projectile"])
-        options["medium"] = fitting_medium(meta["medium"])
-        options["free_fall_cm"] = float(meta["free_fall_cm"])
-    except (KeyError, TypeError, ValueError):
-        options = {"frame_rate_hz": float(frame_rate_hz), "sample": sample_meta(meta)}
-    for key in ("cm_per_px", "stripe_pitch_cm"):
-        if camera.get(key) is not None:
-            options[key] = float(camera[key])
+        options["projectile"] = record.projectile.to_fitting()
+        options["medium"] = record.medium.to_fitting()
+        options["free_fall_cm"] = float(record.free_fall_cm)
+    except (AttributeError, TypeError, ValueError):
+        options = {"frame_rate_hz": float(frame_rate_hz), "sample": record.sample()}
+    for key in CALIBRATION_KEYS:
+        if getattr(record.camera, key) is not None:
+            options[key] = float(getattr(record.camera, key))
     return options
 
 
@@ -39,14 +39,17 @@ def acquire_into_trial(store, trial_id: str, *, source: str = "synthetic",
     source goes through ``acquisition.open_camera(source)``.
     """
     meta = store.read_trial(trial_id)["meta"]
+    record = TrialMeta.from_dict(meta)
     if progress is not None:
         progress(0.05)
     if source == "synthetic":
-        if meta.get("free_fall_cm") is None:
+        if record.free_fall_cm is None:
             raise InvalidInput("the trial has no `free_fall_cm`; the synthetic camera needs it")
+        if record.projectile is None or record.medium is None:
+            raise InvalidInput("the trial needs `projectile` and `medium` for the synthetic camera")
         recording = acquisition.synthetic_recording(
-            fitting_projectile(meta["projectile"]), fitting_medium(meta["medium"]),
-            free_fall_cm=float(meta["free_fall_cm"]),
+            record.projectile.to_fitting(), record.medium.to_fitting(),
+            free_fall_cm=record.free_fall_cm,
             n_frames=None if n_frames is None else int(n_frames),
             frame_rate_hz=float(frame_rate_hz), seed=int(seed),
             progress=None if progress is None else (
@@ -59,12 +62,8 @@ def acquire_into_trial(store, trial_id: str, *, source: str = "synthetic",
             recording = camera.record(200 if n_frames is None else int(n_frames))
     if progress is not None:
         progress(0.8)
-    rec_meta = dict(recording.meta)
-    camera_meta = meta.get("camera") or {}
-    for key in ("cm_per_px", "stripe_pitch_cm"):
-        if rec_meta.get(key) is None and camera_meta.get(key) is not None:
-            rec_meta[key] = camera_meta[key]
-    rec_meta["sample"] = {**sample_meta(meta), **(rec_meta.get("sample") or {})}
+    rec_meta = record.camera.fill(recording.meta)
+    rec_meta["sample"] = {**record.sample(), **(rec_meta.get("sample") or {})}
     recording = acquisition.Recording(recording.frames, recording.timestamps_s,
                                       recording.frame_ids, rec_meta)
     return store.put_recording(trial_id, recording)

@@ -16,7 +16,6 @@ _TRACK_FIELDS = ("t_s", "z_cm", "v_cm_s", "a_cm_s2", "z_err_cm", "v_err_cm_s", "
 def track_recording(recording, settings: dict | None = None, *, cm_per_px: float | None = None):
     """``velocimetry.track`` on a recording with its own calibration (or ``cm_per_px``)."""
 
-
     calibration = {"cm_per_px": float(cm_per_px)} if cm_per_px else recording_calibration(recording, {})
     return velocimetry.track(
         recording.frames,
@@ -40,7 +39,6 @@ def recording_mass_g(recording) -> float | None:
 
 def fit_segment(track, *, mass_g: float, model: str = "auto", g: float | None = None):
     """Locate the impact in a track and fit the force law; returns (DragFit, segment, impact)."""
-
 
     g = fitting.G_CM_S2 if g is None else float(g)
     segment, impact = impact_segment(track_as_dict(track) if not isinstance(track, dict) else track,

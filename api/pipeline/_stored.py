@@ -16,7 +16,7 @@ import numpy as np
 
 import fitting
 import velocimetry
-from api.core import InvalidInput, json_safe, software_version
+from api.core import CALIBRATION_KEYS, InvalidInput, TrialMeta, json_safe, software_version
 
 ProgressCallback = Callable[[float], None]
 
@@ -29,16 +29,13 @@ def _report(progress: ProgressCallback | None, fraction: float) -> None:
 
 
 def recording_calibration(recording, trial_meta: Mapping) -> dict:
-    """cm_per_px / stripe_pitch_cm: the recording's own, else the trial's camera."""
-    rec_meta = dict(getattr(recording, "meta", {}) or {})
-    camera = dict(trial_meta.get("camera") or {})
-    out = {}
-    for key in ("cm_per_px", "stripe_pitch_cm"):
-        value = rec_meta.get(key)
-        if value is None:
-            value = camera.get(key)
-        if value is not None:
-            out[key] = float(value)
+    """``velocimetry.track``'s scale keywords: the recording's own, else the trial's camera.
+
+    Returns ``{"cm_per_px": ...}`` (an explicit scale wins) or
+    ``{"stripe_pitch_cm": ...}``; InvalidInput when neither is known.
+    """
+    filled = TrialMeta.from_dict(trial_meta).camera.fill(dict(recording.meta or {}))
+    out = {key: float(filled[key]) for key in CALIBRATION_KEYS if filled.get(key) is not None}
     if not out:
         raise InvalidInput(
             "the recording and the trial have neither `cm_per_px` nor `stripe_pitch_cm`;"
@@ -186,6 +183,14 @@ def impact_segment(track: Mapping, *, g: float = fitting.G_CM_S2) -> tuple[dict,
     return segment, json_safe(impact)
 
 
+def _mass_and_gravity(store, trial_id: str) -> tuple[float, float]:
+    """The trial's projectile mass [g] and g [cm/s^2] (InvalidInput without a projectile)."""
+    meta = TrialMeta.from_dict(store.read_trial(trial_id)["meta"])
+    if meta.projectile is None or not meta.projectile.mass_g > 0:
+        raise InvalidInput(f"trial {trial_id!r} has no projectile mass `projectile.mass_g`")
+    return float(meta.projectile.mass_g), float(meta.g_cm_s2)
+
+
 def fit_stored_trial(store, trial_id: str, track_version: int | None = None,
                      model: str = "auto") -> int:
     """Fit the force law to a stored track (latest by default); store a new fit version.
@@ -195,12 +200,7 @@ def fit_stored_trial(store, trial_id: str, track_version: int | None = None,
     ``DragFit.to_dict()`` plus ``impact`` (``locate_impact``'s fields),
     ``track_version``, ``mass_g`` and ``n_points``.
     """
-    trial = store.read_trial(trial_id)
-    meta = trial["meta"]
-    mass_g = (meta.get("projectile") or {}).get("mass_g")
-    if mass_g is None or not mass_g > 0:
-        raise InvalidInput("the trial has no projectile mass `projectile.mass_g`")
-    g = float(meta.get("g_cm_s2") or fitting.G_CM_S2)
+    mass_g, g = _mass_and_gravity(store, trial_id)
     track = store.read_track(trial_id, track_version)
     segment, impact = impact_segment(track, g=g)
     result = fitting.fit_trial(
@@ -231,12 +231,8 @@ def fit_stored_trials(store, trial_ids: list[str], *, track_versions: Mapping | 
     masses, segments, versions = set(), [], []
     g_values = set()
     for trial_id in trial_ids:
-        meta = store.read_trial(trial_id)["meta"]
-        mass_g = (meta.get("projectile") or {}).get("mass_g")
-        if mass_g is None:
-            raise InvalidInput(f"trial {trial_id!r} has no projectile mass")
-        masses.add(round(float(mass_g), 9))
-        g = float(meta.get("g_cm_s2") or fitting.G_CM_S2)
+        mass_g, g = _mass_and_gravity(store, trial_id)
+        masses.add(round(mass_g, 9))
         g_values.add(g)
         track = store.read_track(trial_id, track_versions.get(trial_id))
         segment, _ = impact_segment(track, g=g)

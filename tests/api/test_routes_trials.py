@@ -29,7 +29,7 @@ def expected_meta() -> dict:
         },
         "free_fall_cm": 5.0, "total_drop_cm": None,
         "camera": {"cm_per_px": 0.0035, "stripe_pitch_cm": 0.03, "frame_rate_hz": 20000.0,
-                   "exposure_s": None},
+                   "exposure_s": None, "bit_depth": None, "source": None},
         "g_cm_s2": 980.0, "notes": "test",
     }
 

@@ -41,9 +41,7 @@ def read_health(store: Store, principal: Reader) -> HealthPublic:
 @router.get("/materials", response_model=MaterialsPublic, responses=READ)
 def read_materials(principal: Reader) -> MaterialsPublic:
     """The catalogue of projectiles and granular media (the paper's Tables I and II)."""
-    projectiles = getattr(fitting, "PROJECTILES", {})
-    media = getattr(fitting, "MEDIA", {})
     return MaterialsPublic(
-        projectiles=[describe_projectile(slug, item) for slug, item in sorted(projectiles.items())],
-        media=[describe_medium(slug, item) for slug, item in sorted(media.items())],
+        projectiles=[describe_projectile(slug) for slug in sorted(fitting.PROJECTILES)],
+        media=[describe_medium(slug) for slug in sorted(fitting.MEDIA)],
     )

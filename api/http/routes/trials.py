@@ -7,7 +7,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path, Query, Response, status
 
-from api.core import resolve_medium, resolve_projectile
+from api.core import CameraCalibration, TrialMeta, medium_record, projectile_record
 from api.http._deps import Reader, Store, Writer
 from api.http._responses import READ, WRITE, errors
 from api.http._schemas import TrialCreate, TrialPublic, TrialsPublic
@@ -18,23 +18,23 @@ router = APIRouter(prefix="/api/v1/trials", tags=["trials"])
 TrialId = Annotated[str, Path(pattern=TRIAL_ID_PATTERN, description="Server-generated trial id.")]
 
 
-def trial_meta(body: TrialCreate) -> dict:
+def trial_meta(body: TrialCreate) -> TrialMeta:
     """The metadata a trial stores, with materials resolved (mass_g always present)."""
-    return {
-        "projectile": resolve_projectile(body.projectile),
-        "medium": resolve_medium(body.medium),
-        "free_fall_cm": body.free_fall_cm,
-        "total_drop_cm": body.total_drop_cm,
-        "camera": body.camera.model_dump(),
-        "g_cm_s2": body.g_cm_s2,
-        "notes": body.notes,
-    }
+    return TrialMeta(
+        projectile=projectile_record(body.projectile),
+        medium=medium_record(body.medium),
+        free_fall_cm=body.free_fall_cm,
+        total_drop_cm=body.total_drop_cm,
+        camera=CameraCalibration(**body.camera.model_dump()),
+        g_cm_s2=body.g_cm_s2,
+        notes=body.notes,
+    )
 
 
 @router.post("", status_code=status.HTTP_201_CREATED, response_model=TrialPublic, responses=WRITE)
 def create_trial(body: TrialCreate, store: Store, principal: Writer) -> dict:
     """Create a trial from validated metadata; the server chooses its id."""
-    return store.read_trial(store.create_trial(trial_meta(body)))
+    return store.read_trial(store.create_trial(trial_meta(body).to_dict()))
 
 
 @router.get("", response_model=TrialsPublic, responses=READ)

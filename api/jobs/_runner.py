@@ -18,6 +18,7 @@ from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool as BrokenExecutor
 
 from api.core import NotFound, json_safe, utc_now
+from api.core._errors import public_message
 from api.store import ACTIVE_JOB_STATES, TrialStore
 
 from ._kinds import KINDS
@@ -68,6 +69,8 @@ def _update(store: TrialStore, job_id: str, **fields) -> None:
 
 
 def _fail(store: TrialStore, job_id: str, error: str) -> None:
+    """End an active job as failed (once: a job already ended keeps its state)."""
+    error = public_message(error, str(store.data_dir))
     with store.transaction() as conn:
         conn.execute(
             "UPDATE jobs SET status = 'failed', error = ?, finished = ? "

@@ -38,7 +38,12 @@ Frames are not read at open: 8- and 16-bit images at a constant spacing
 negative stride), so only the pages that are indexed are read; packed
 10/12-bit images (and irregular layouts) are a `LazyFrames` stack that
 decodes the frames it is asked for. Packed images are stored top-down, as
-pims (checked against camera files by its authors) reads them.
+both pims and pycine (checked against camera files by their authors) read
+them. Pixel values are returned as stored: no black/white-level rescaling,
+and packed 10-bit (P10) codes, Phantom's companded encoding of 12-bit
+samples, are not passed through Vision Research's linearization table
+(they are monotonic in intensity, which is what the stripe tracking needs;
+``meta["camera"]["packing"]`` says "P10" so a user can linearize).
 """
 
 from __future__ import annotations
@@ -407,6 +412,7 @@ def read_cine(path) -> Recording:
         "bit_depth": int(setup["real_bpp"] or layout.bits),
         "storage_bits": layout.bits,
         "packed": layout.bits in (10, 12),
+        "packing": {10: "P10", 12: "P12L"}.get(layout.bits, "none"),
         "trigger_time": time64_to_iso(header["trigger_time"]),
         "trigger_time64": int(header["trigger_time"]),
         "first_image_no": int(header["first_image_no"]),

@@ -69,7 +69,8 @@ BI_RGB, BI_PACKED_10, BI_PACKED_12 = 0, 256, 1024
 TAG_TIME_TOTAL, TAG_TIME_ONLY, TAG_EXPOSURE_ONLY, TAG_RANGE_DATA = 1001, 1002, 1003, 1004
 
 # (name, byte offset in SETUP, struct format): the fields used, with their
-# offsets in the published SETUP structure (packed, little-endian).
+# offsets in the published SETUP structure (packed, little-endian); the same
+# offsets follow from pims' field list and from pycine's ctypes SETUP.
 SETUP_FIELDS = (
     ("frame_rate_16", 0, "H"),
     ("shutter_us_16", 2, "H"),

@@ -267,3 +267,32 @@ def test_round_trip_property(tmp_path_factory, bits, n, rows, quads, first, seed
     expected = _expected_times(written)
     assert all(abs(Fraction(float(t)) - e) < Fraction(1, 10**12)
                for t, e in zip(recording.timestamps_s, expected))
+
+
+def test_impactlab_process_and_acquire_read_a_cine(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    drop = acquisition.synthetic_recording("steel_ball_2p54cm", "glass_beads", free_fall_cm=5.0,
+                                           n_frames=300, rows=256, cols=24)
+    path = tmp_path / "drop.cine"
+    write_cine(path, drop.frames, frame_rate_hz=20_000, bits=16, real_bpp=12, first_image_no=0)
+    cm_per_px = str(drop.meta["cm_per_px"])
+
+    def impactlab(*args):
+        done = subprocess.run([sys.executable, "-m", "api", *args], capture_output=True,
+                              text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        return done.stdout
+
+    summary = json.loads(impactlab("process", str(path), "--cm-per-px", cm_per_px,
+                                   "--json"))["summary"]
+    assert (summary["n_frames"], summary["n_valid"]) == (300, 300)
+    v_true = np.abs(drop.meta["truth"]["v_cm_s"]).max()
+    assert summary["max_speed_cm_s"] == pytest.approx(v_true, rel=0.02)
+    impactlab("acquire", "--camera", f"cine:{path}", "--frames", "100", "--output",
+              str(tmp_path / "acq.h5"), "--no-progress")
+    recorded = read_recording(tmp_path / "acq.h5")
+    np.testing.assert_array_equal(recorded.frames, drop.frames[:100])
+    assert recorded.meta["camera"]["model"] == "Phantom v2512"

@@ -144,3 +144,12 @@ def test_auto_moves_on_when_the_pylon_camera_refuses_a_setting(emulator):
                              rod_width_px=4.0)
     with camera:
         assert camera.source == "synthetic"
+
+
+def test_hardware_trigger_waits_for_edges_on_the_line(emulator):
+    with open_camera("pylon", trigger_source="hardware", timeout_s=0.2, bit_depth=8) as camera:
+        assert camera.trigger_source == "Line1"
+        assert camera._node("TriggerMode").ToString() == "On"
+        assert camera._node("TriggerSource").ToString() == "Line1"
+        with pytest.raises(ValueError, match="delivered no frames"):
+            camera.record(3)  # no edge on Line1: every wait times out

@@ -6,6 +6,13 @@ t = -v0/g, falls freely (z = -v0 t - g t^2/2), hits with v0 = sqrt(2 g h),
 penetrates along the exact solution of the force law
 m a = -m g + m v^2/d1 + k|z| (+ f0) from `fitting.impact_trajectory`, and
 rests at the final depth.
+
+With ``shallow=True`` the drag acts on the immersed part of the projectile
+until it is immersed to half its diameter (`fitting.shallow_impact_trajectory`:
+m a = -m g + phi(|z|) (m v^2/d1 + k|z|) (+ f0), phi the immersed fraction of
+the projected area, which needs the projectile's diameter and shape); deeper
+it is the constant-coefficient law. Off by default, so existing recordings
+replay unchanged.
 """
 
 from __future__ import annotations
@@ -33,6 +40,15 @@ class DropScene:
     f0 : float, dyn
         Constant stopping force.
     g : float, cm/s^2
+    shallow : bool
+        Drag on the immersed part while less than half the diameter is in
+        the medium (module docstring); default False (constant coefficients
+        from contact).
+    diameter_cm : float, cm, optional
+        Projectile diameter Dp; required when ``shallow``.
+    shape : {"sphere", "cylinder", "flat"}
+        Projectile shape for ``shallow`` (cylinder: axis horizontal, as the
+        paper's; "flat": a flat face first, full area from contact).
     """
 
     free_fall_cm: float
@@ -41,6 +57,9 @@ class DropScene:
     d1: float
     f0: float = 0.0
     g: float = fitting.G_CM_S2
+    shallow: bool = False
+    diameter_cm: float | None = None
+    shape: str = "sphere"
     t_stop_s: float = field(init=False)
     final_depth_cm: float = field(init=False)
 
@@ -55,10 +74,28 @@ class DropScene:
             raise ValueError(f"`f0` must be >= 0, got {self.f0}")
         if self.v0_cm_s == 0 and self.f0 >= self.mass_g * self.g:
             raise ValueError("the projectile never moves: `f0` >= m g at zero impact speed")
+        if not isinstance(self.shallow, (bool, np.bool_)):
+            raise TypeError(f"`shallow` must be True or False, got {self.shallow!r}")
+        if self.shallow:
+            if self.diameter_cm is None or not (np.isfinite(self.diameter_cm) and self.diameter_cm > 0):
+                raise ValueError(f"`diameter_cm` must be a finite number > 0 when `shallow` is on, "
+                                 f"got {self.diameter_cm!r}")
+            if self.shape not in fitting.SHALLOW_SHAPES:
+                raise ValueError(f"`shape` must be one of {list(fitting.SHALLOW_SHAPES)}, "
+                                 f"got {self.shape!r}")
+            impact = fitting.shallow_impact(self.v0_cm_s, **self._law())
+            object.__setattr__(self, "t_stop_s", float(impact.t_stop_s))
+            object.__setattr__(self, "final_depth_cm", float(impact.final_depth_cm))
+            return
         object.__setattr__(self, "t_stop_s", self._find_stop())
         depth = fitting.final_depth(self.v0_cm_s, m=self.mass_g, k=self.k, d1=self.d1,
                                     g=self.g, f0=self.f0)
         object.__setattr__(self, "final_depth_cm", float(depth))
+
+    def _law(self) -> dict:
+        """Keyword arguments of the shallow law (mass, drag, gravity, size, shape)."""
+        return dict(m=self.mass_g, k=self.k, d1=self.d1, g=self.g, f0=self.f0,
+                    diameter_cm=float(self.diameter_cm), shape=self.shape)
 
     @property
     def v0_cm_s(self) -> float:
@@ -71,6 +108,9 @@ class DropScene:
         return -self.v0_cm_s / self.g
 
     def _penetration(self, t_s: np.ndarray):
+        if self.shallow:
+            depth, speed = fitting.shallow_impact_trajectory(t_s, self.v0_cm_s, **self._law())
+            return np.asarray(depth, dtype=float), np.asarray(speed, dtype=float)
         depth, speed = fitting.impact_trajectory(
             t_s, self.v0_cm_s, m=self.mass_g, k=self.k, d1=self.d1, g=self.g, f0=self.f0
         )
@@ -131,7 +171,7 @@ class DropScene:
         return z, v
 
     def to_dict(self) -> dict:
-        """The true parameters (JSON-safe)."""
+        """The true parameters (JSON-safe); with ``shallow`` also shallow, diameter_cm, shape."""
         return {
             "free_fall_cm": float(self.free_fall_cm),
             "v0_cm_s": self.v0_cm_s,
@@ -144,4 +184,6 @@ class DropScene:
             "final_depth_cm": self.final_depth_cm,
             "total_drop_cm": float(self.free_fall_cm + self.final_depth_cm),
             "penetration_time_s": self.t_stop_s,
+            **({"shallow": True, "diameter_cm": float(self.diameter_cm), "shape": self.shape}
+               if self.shallow else {}),
         }

@@ -99,6 +99,12 @@ class SyntheticCamera(Camera):
         `fitting.predict_drag` (k [g/s^2], d1 [cm]) and add a constant
         force f0 [dyn].
     g : float, cm/s^2
+    shallow : bool
+        Shallow-penetration physics: while the projectile is less than half
+        its diameter deep, the drag acts on the immersed part only
+        (`fitting.shallow_impact_trajectory`, using the projectile's
+        diameter and shape; needs `projectile`). Default False: constant k
+        and d1 from contact, as before (existing recordings are unchanged).
     frame_rate_hz : float, Hz
     exposure_s : float, s, optional
         Default half the frame interval.
@@ -124,7 +130,7 @@ class SyntheticCamera(Camera):
     def __init__(self, projectile=DEFAULT_PROJECTILE, medium=DEFAULT_MEDIUM, *,
                  free_fall_cm: float = 10.0,
                  mass_g=None, k=None, d1=None, f0: float = 0.0, g: float = fitting.G_CM_S2,
-                 frame_rate_hz: float = 20_000.0, exposure_s=None, t_start_s=None,
+                 shallow: bool = False, frame_rate_hz: float = 20_000.0, exposure_s=None, t_start_s=None,
                  optics: Optics | None = None, seed: int = 0, **optics_fields):
         super().__init__()
         if optics is None:
@@ -159,8 +165,13 @@ class SyntheticCamera(Camera):
             k_pred, d1_pred = fitting.predict_drag(proj, med, g=g)
             k = k_pred if k is None else k
             d1 = d1_pred if d1 is None else d1
+        shape_options = {}
+        if shallow:
+            if proj is None:
+                raise ValueError("`shallow` needs the projectile's diameter and shape: give `projectile`")
+            shape_options = dict(shallow=True, diameter_cm=float(proj.diameter_cm), shape=proj.shape)
         self.scene = DropScene(float(free_fall_cm), float(mass_g), float(k), float(d1),
-                               f0=float(f0), g=float(g))
+                               f0=float(f0), g=float(g), **shape_options)
         self.sample = sample_properties(proj, med, free_fall_cm=free_fall_cm, mass_g=float(mass_g))
         if t_start_s is None:
             t_start_s = -max(0.15 * self.scene.t_stop_s, 20.0 / self.frame_rate_hz)
@@ -301,7 +312,7 @@ def synthetic_recording(projectile, medium, *, free_fall_cm: float, n_frames=Non
     seed : int
     progress : callable(done, total), optional
     **options
-        Any other `SyntheticCamera` keyword (mass_g, k, d1, f0, g,
+        Any other `SyntheticCamera` keyword (mass_g, k, d1, f0, g, shallow,
         exposure_s, t_start_s, optics) or `Optics` field (rows, cols,
         cm_per_px, bit_depth, shot_noise, ...).
 

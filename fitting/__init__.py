@@ -22,6 +22,7 @@ from ._materials import (
     predict_drag,
 )
 from ._results import DragFit, JointDragFit
+from ._shallow import SHAPES as SHALLOW_SHAPES
 from ._shallow import ShallowImpact, immersed_fraction, shallow_impact, shallow_impact_trajectory
 from ._scaling import ScalingFit, scaling_exponents, scaling_record
 from ._trajectory import impact_trajectory, time_to_stop
@@ -39,6 +40,7 @@ __all__ = [
     "shallow_impact",
     "shallow_impact_trajectory",
     "ShallowImpact",
+    "SHALLOW_SHAPES",
     "fit_trial",
     "fit_trials",
     "DragFit",

@@ -217,3 +217,36 @@ def test_bad_arguments():
         Optics(cm_per_px=0.0)
     with pytest.raises(ValueError, match="`rows` must be an integer >= 1"):
         Optics(rows=0)
+
+
+def test_shallow_switch_moves_the_rod_by_the_shallow_law(ideal_optics):
+    """shallow=True: the truth follows fitting.shallow_impact_trajectory with the ball's Dp."""
+    wood = fitting.PROJECTILES["wood_ball"]
+    recording = synthetic_recording("wood_ball", BEADS, free_fall_cm=3.0, optics=ideal_optics,
+                                    shallow=True)
+    truth = recording.meta["truth"]
+    assert truth["shallow"] is True and truth["diameter_cm"] == wood.diameter_cm
+    assert truth["shape"] == "sphere"
+    law = dict(m=truth["mass_g"], k=truth["k"], d1=truth["d1"], diameter_cm=wood.diameter_cm)
+    tau = truth["t_s"] - truth["t_contact_s"]
+    after = (tau >= 0) & (truth["t_s"] < truth["t_stop_s"])
+    d_ref, s_ref = fitting.shallow_impact_trajectory(tau[after], truth["v0_cm_s"], **law)
+    np.testing.assert_allclose(-truth["z_cm"][after], d_ref, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(-truth["v_cm_s"][after], s_ref, rtol=1e-9, atol=1e-9)
+    summary = fitting.shallow_impact(truth["v0_cm_s"], **law)
+    assert truth["final_depth_cm"] == pytest.approx(summary.final_depth_cm, rel=1e-12)
+    # deeper than the constant law (less drag before full immersion); default unchanged
+    constant = synthetic_recording("wood_ball", BEADS, free_fall_cm=3.0, optics=ideal_optics)
+    assert "shallow" not in constant.meta["truth"]
+    assert truth["final_depth_cm"] > constant.meta["truth"]["final_depth_cm"] * 1.05
+
+
+def test_shallow_scene_needs_a_diameter():
+    with pytest.raises(ValueError, match="`diameter_cm` must be a finite number > 0 when `shallow`"):
+        DropScene(3.0, 8.15, 2.08e4, 0.934, shallow=True)
+    with pytest.raises(ValueError, match="`shape` must be one of"):
+        DropScene(3.0, 8.15, 2.08e4, 0.934, shallow=True, diameter_cm=2.54, shape="cone")
+    with pytest.raises(ValueError, match="`shallow` needs the projectile's diameter"):
+        SyntheticCamera(None, None, mass_g=8.15, k=2.08e4, d1=0.934, shallow=True)
+    cylinder = DropScene(3.0, 8.15, 2.08e4, 0.934, shallow=True, diameter_cm=1.27, shape="cylinder")
+    assert cylinder.to_dict()["shape"] == "cylinder" and cylinder.t_stop_s > 0

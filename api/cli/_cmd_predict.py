@@ -10,9 +10,9 @@ from __future__ import annotations
 import argparse
 import math
 
-import numpy as np
-
 import fitting
+from api.core import describe_medium, describe_projectile
+from api.pipeline import predict_from_materials, predict_from_parameters
 
 from ._format import dumps, format_number, format_table
 from ._options import fail
@@ -47,90 +47,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def predict(args: argparse.Namespace) -> dict:
-    """The prediction as a JSON-safe-able dict; raises ValueError on bad input."""
-
+    """The prediction (``api.pipeline``'s, the HTTP API's JSON); ValueError on bad input."""
     g = fitting.G_CM_S2 if args.g is None else float(args.g)
-    by_params = [args.m, args.k, args.d1, args.v0]
-    by_materials = [args.projectile, args.medium, args.drop_height]
-    if any(value is not None for value in by_materials):
-        if any(value is not None for value in by_params):
-            raise ValueError("give either --m/--k/--d1/--v0 or --projectile/--medium/--drop-height, not both")
-        if any(value is None for value in by_materials):
-            raise ValueError("--projectile, --medium and --drop-height go together")
+    by_params = {"--m": args.m, "--k": args.k, "--d1": args.d1, "--v0": args.v0}
+    by_materials = {"--projectile": args.projectile, "--medium": args.medium,
+                    "--drop-height": args.drop_height}
+    if args.profile < 0 or args.trajectory < 0:
+        raise ValueError("`--profile` and `--trajectory` must be >= 0")
+    samples = {"n_points": int(args.trajectory), "n_depths": int(args.profile), "g_cm_s2": g}
+    if any(value is not None for value in by_materials.values()):
+        if any(value is not None for value in by_params.values()):
+            raise ValueError("give either --m/--k/--d1/--v0 or --projectile/--medium/--drop-height,"
+                             " not both")
+        missing = [flag for flag, value in by_materials.items() if value is None]
+        if missing:
+            raise ValueError(f"--projectile, --medium and --drop-height go together; missing "
+                             f"{', '.join(missing)}")
         if args.projectile not in fitting.PROJECTILES:
             raise ValueError(
-                f"unknown --projectile {args.projectile!r}; one of {sorted(fitting.PROJECTILES)}"
-            )
+                f"unknown --projectile {args.projectile!r}; one of {sorted(fitting.PROJECTILES)}")
         if args.medium not in fitting.MEDIA:
             raise ValueError(f"unknown --medium {args.medium!r}; one of {sorted(fitting.MEDIA)}")
         if not args.drop_height >= 0:
             raise ValueError(f"`--drop-height` must be >= 0, got {args.drop_height}")
-        projectile = fitting.PROJECTILES[args.projectile]
-        medium = fitting.MEDIA[args.medium]
-        k, d1 = fitting.predict_drag(projectile, medium, g=g)
-        m = float(projectile.mass_g)
-        v0 = math.sqrt(2.0 * g * float(args.drop_height))
-        f0 = 0.0
-        inputs = {
-            "projectile": args.projectile,
-            "medium": args.medium,
-            "free_fall_cm": float(args.drop_height),
-            "mass_g": m,
-            "effective_diameter_cm": float(projectile.effective_diameter_cm),
-            "density_g_cm3": float(projectile.density_g_cm3),
-            "medium_density_g_cm3": float(medium.density_g_cm3),
-            "mu": float(medium.mu),
-        }
-        empirical = float(
-            fitting.empirical_depth(
-                projectile, medium, float(args.drop_height)
-                + float(fitting.predict_depth(projectile, medium, free_fall_cm=args.drop_height, g=g))
-            )
-        )
-    elif all(value is not None for value in by_params):
-        m, k, d1, v0, f0 = (float(args.m), float(args.k), float(args.d1), float(args.v0), float(args.f0))
-        inputs = {"mass_g": m}
-        empirical = None
-    else:
+        result = predict_from_materials(
+            fitting.PROJECTILES[args.projectile], fitting.MEDIA[args.medium],
+            free_fall_cm=float(args.drop_height), **samples)
+        result["projectile"] = describe_projectile(args.projectile)
+        result["medium"] = describe_medium(args.medium)
+        return result
+    missing = [flag for flag, value in by_params.items() if value is None]
+    if missing:
         raise ValueError(
             "give --m, --k, --d1 and --v0 (force-law parameters) or --projectile, "
-            "--medium and --drop-height (scaling laws)"
-        )
-    if args.profile < 0 or args.trajectory < 0:
-        raise ValueError("`--profile` and `--trajectory` must be >= 0")
-    params = {"m": m, "k": k, "d1": d1, "f0": f0}
-    depth_cm = float(fitting.final_depth(v0, g=g, **params))
-    result = {
-        "inputs": inputs,
-        "g_cm_s2": g,
-        "m_g": m,
-        "k": float(k),
-        "d1": float(d1),
-        "f0": f0,
-        "v0_cm_s": v0,
-        "depth_cm": depth_cm,
-    }
-    if empirical is not None:
-        result["empirical_depth_cm"] = empirical
-    if args.profile:
-        if not math.isfinite(depth_cm):
-            raise ValueError("the projectile never stops (infinite depth): no --profile")
-        depths = np.linspace(0.0, depth_cm, args.profile)
-        speeds = fitting.speed_at_depth(depths, v0, g=g, **params)
-        result["profile"] = [
-            {"depth_cm": float(d), "speed_cm_s": float(s)} for d, s in zip(depths, speeds)
-        ]
-    if args.trajectory:
-        if not math.isfinite(depth_cm):
-            raise ValueError("the projectile never stops (infinite depth): no --trajectory")
-        t_end = float(fitting.time_to_stop(v0, g=g, **params))
-        times = np.linspace(0.0, t_end, args.trajectory)
-        depths, speeds = fitting.impact_trajectory(times, v0, g=g, **params)
-        result["trajectory"] = [
-            {"t_s": float(t), "depth_cm": float(d), "speed_cm_s": float(s)}
-            for t, d, s in zip(times, depths, speeds)
-        ]
-    return result
+            f"--medium and --drop-height (scaling laws); missing {', '.join(missing)}")
+    d1 = None if math.isinf(args.d1) and args.d1 > 0 else float(args.d1)
+    return predict_from_parameters(mass_g=float(args.m), k_g_s2=float(args.k), d1_cm=d1,
+                                   v0_cm_s=float(args.v0), f0_dyn=float(args.f0), **samples)
 
 
 def _list_materials() -> str:
@@ -163,42 +116,50 @@ def run(args: argparse.Namespace) -> int:
         return 0
     try:
         result = predict(args)
-    except ValueError as error:
+    except ValueError as error:  # InvalidInput too
         return fail("predict", str(error))
     if args.json:
         print(dumps(result))
         return 0
-    lines = []
-    if "projectile" in result["inputs"]:
-        inp = result["inputs"]
-        lines.append(
-            f"{inp['projectile']} into {inp['medium']} from {format_number(inp['free_fall_cm'])} cm"
-            f" (scaling laws, Eqs. 9-10)"
-        )
-    lines.append(
-        f"m = {format_number(result['m_g'])} g, k = {format_number(result['k'])} g/s^2, "
-        f"d1 = {format_number(result['d1'])} cm, f0 = {format_number(result['f0'])} dyn, "
-        f"v0 = {format_number(result['v0_cm_s'])} cm/s"
-    )
-    lines.append(f"final depth d = {format_number(result['depth_cm'], 6)} cm (Eq. 3)")
-    if "empirical_depth_cm" in result:
-        lines.append(
-            f"empirical d = 0.14/mu (rho_p/rho_g)^1/2 Dp'^2/3 H^1/3 = "
-            f"{format_number(result['empirical_depth_cm'], 4)} cm (Eq. 12)"
-        )
-    print("\n".join(lines))
-    if "profile" in result:
-        print()
-        print(format_table(
-            [{"depth [cm]": format_number(r["depth_cm"], 6), "speed [cm/s]": format_number(r["speed_cm_s"], 6)}
-             for r in result["profile"]],
-            ["depth [cm]", "speed [cm/s]"],
-        ))
-    if "trajectory" in result:
-        print()
-        print(format_table(
-            [{"t [s]": format_number(r["t_s"], 6), "depth [cm]": format_number(r["depth_cm"], 6),
-              "speed [cm/s]": format_number(r["speed_cm_s"], 6)} for r in result["trajectory"]],
-            ["t [s]", "depth [cm]", "speed [cm/s]"],
-        ))
+    print(format_prediction(result))
     return 0
+
+
+def _number(value, digits: int = 4) -> str:
+    """A JSON number for the text table (None is inf here: d1, depth)."""
+    return "inf" if value is None else format_number(value, digits)
+
+
+def format_prediction(result: dict) -> str:
+    """The text form of a prediction (the JSON form's numbers, rounded for reading)."""
+    lines = []
+    if "projectile" in result:
+        lines.append(
+            f"{result['projectile']['slug']} into {result['medium']['slug']} from "
+            f"{format_number(result['free_fall_cm'])} cm (scaling laws, Eqs. 9-10)")
+    lines.append(
+        f"m = {_number(result['mass_g'])} g, k = {_number(result['k_g_s2'])} g/s^2, "
+        f"d1 = {_number(result['d1_cm'])} cm, f0 = {_number(result['f0_dyn'])} dyn, "
+        f"v0 = {_number(result['v0_cm_s'])} cm/s")
+    lines.append(f"final depth d = {_number(result['depth_cm'], 6)} cm (Eq. 3)")
+    if result.get("stop_time_s") is not None:
+        lines.append(f"stop time = {format_number(result['stop_time_s'], 6)} s")
+    if result.get("empirical_depth_cm") is not None:
+        lines.append(
+            f"empirical d = {fitting.EMPIRICAL_DEPTH_PREFACTOR}/mu (rho_p/rho_g)^1/2 Dp'^2/3 "
+            f"H^1/3 = {format_number(result['empirical_depth_cm'], 4)} cm (Eq. 12)")
+    profile = result["speed_at_depth"]
+    if profile["depth_cm"]:
+        lines += ["", format_table(
+            [{"depth [cm]": format_number(d, 6), "speed [cm/s]": format_number(v, 6)}
+             for d, v in zip(profile["depth_cm"], profile["speed_cm_s"])],
+            ["depth [cm]", "speed [cm/s]"])]
+    trajectory = result["trajectory"]
+    if trajectory["t_s"]:
+        lines += ["", format_table(
+            [{"t [s]": format_number(t, 6), "depth [cm]": format_number(d, 6),
+              "speed [cm/s]": format_number(v, 6)}
+             for t, d, v in zip(trajectory["t_s"], trajectory["depth_cm"],
+                                trajectory["speed_cm_s"])],
+            ["t [s]", "depth [cm]", "speed [cm/s]"])]
+    return "\n".join(lines)

@@ -1,4 +1,12 @@
-"""Depth, v(depth) and trajectory predictions from the force law (paper Eq. 1-3)."""
+"""Depth, v(depth) and trajectory predictions from the force law (paper Eqs. 1-3, 9-12).
+
+The one implementation behind ``impactlab predict`` and ``POST
+/api/v1/predictions/*``: the same inputs give the same JSON, with units in
+every key (``mass_g``, ``k_g_s2``, ``d1_cm``, ``v0_cm_s``, ``f0_dyn``,
+``g_cm_s2``, ``depth_cm``, ``stop_time_s``). The final depth and v(depth)
+are closed forms (Eqs. 2-3); the stop time and the trajectory need the
+solver and are computed only when asked for (``n_points > 0``).
+"""
 
 from __future__ import annotations
 
@@ -11,7 +19,7 @@ from api.core import InvalidInput, json_safe
 
 
 def _solver_guard(compute):
-    """Run a prediction; a numerical failure of the solver becomes InvalidInput (422)."""
+    """Run a prediction; an arithmetic failure of the solver becomes InvalidInput (422)."""
 
     def guarded(*args, **kwargs):
         try:
@@ -27,38 +35,79 @@ def _solver_guard(compute):
 
 @_solver_guard
 def predict_from_parameters(*, mass_g: float, k_g_s2: float, d1_cm: float | None,
-                            v0_cm_s: float, f0_dyn: float = 0.0, g_cm_s2: float = fitting.G_CM_S2,
-                            n_points: int = 100, depth_cm: list[float] | None = None) -> dict:
-    """Final depth, stop time, v(depth) at ``depth_cm`` and the trajectory z(t), v(t).
+                            v0_cm_s: float, f0_dyn: float = 0.0,
+                            g_cm_s2: float = fitting.G_CM_S2, n_points: int = 100,
+                            depth_cm: list[float] | None = None,
+                            n_depths: int = 0) -> dict:
+    """Final depth, stop time, v(depth) and the trajectory z(t), v(t) after contact.
 
-    ``d1_cm=None`` means no inertial drag (d1 = inf).
+    Parameters
+    ----------
+    mass_g, k_g_s2, d1_cm, v0_cm_s, f0_dyn, g_cm_s2 : float
+        Force-law parameters [g, g/s^2, cm, cm/s, dyn, cm/s^2];
+        ``d1_cm=None`` means no inertial drag (d1 = inf).
+    n_points : int
+        Trajectory samples from contact to rest, or over 1 s when it never
+        stops (0: no trajectory and no stop time, which need the ODE solver).
+    depth_cm : list of float, cm
+        Depths at which to give the speed (Eq. 2).
+    n_depths : int
+        Alternatively, that many depths evenly from the surface to the
+        final depth (``impactlab predict --profile N``).
+
+    Returns
+    -------
+    dict
+        JSON-safe: the inputs, ``depth_cm`` (None: it never stops),
+        ``stop_time_s``, ``trajectory`` {t_s, depth_cm, speed_cm_s} and
+        ``speed_at_depth`` {depth_cm, speed_cm_s}.
     """
     d1 = math.inf if d1_cm is None else float(d1_cm)
     law = {"m": mass_g, "k": k_g_s2, "d1": d1, "g": g_cm_s2, "f0": f0_dyn}
     depth = float(np.asarray(fitting.final_depth(v0_cm_s, **law)))
-    t_stop = float(fitting.time_to_stop(v0_cm_s, **law)) if math.isfinite(depth) else math.inf
-    t_stop = t_stop if math.isfinite(t_stop) else None
-    t_end = t_stop if t_stop is not None else 1.0
-    t_s = np.linspace(0.0, t_end, int(n_points))
-    traj_depth, traj_speed = fitting.impact_trajectory(t_s, v0_cm_s, **law)
-    speeds = []
-    if depth_cm:
-        speeds = fitting.speed_at_depth(np.asarray(depth_cm, dtype=float), v0_cm_s, **law)
+    stops = math.isfinite(depth)
+    if n_depths and not stops:
+        raise InvalidInput("the projectile never stops (infinite depth): no speeds down to"
+                           " the final depth")
+    trajectory = {"t_s": [], "depth_cm": [], "speed_cm_s": []}
+    t_stop = None
+    if n_points:
+        # a projectile that never stops is followed for 1 s
+        t_stop = float(fitting.time_to_stop(v0_cm_s, **law)) if stops else None
+        t_s = np.linspace(0.0, 1.0 if t_stop is None else t_stop, int(n_points))
+        traj_depth, traj_speed = fitting.impact_trajectory(t_s, v0_cm_s, **law)
+        traj_depth = np.array(traj_depth, dtype=float)
+        traj_speed = np.array(traj_speed, dtype=float)
+        if t_stop is not None:  # the last sample is the stop: at rest at the final depth
+            traj_depth[-1], traj_speed[-1] = depth, 0.0
+        trajectory = {"t_s": t_s, "depth_cm": np.asarray(traj_depth), "speed_cm_s": traj_speed}
+    depths = list(depth_cm or [])
+    if n_depths:
+        depths = list(np.linspace(0.0, depth, int(n_depths)))
+    speeds = (np.atleast_1d(fitting.speed_at_depth(np.asarray(depths, dtype=float),
+                                                   v0_cm_s, **law))
+              if depths else np.zeros(0))
     return json_safe({
-        "mass_g": mass_g, "k_g_s2": k_g_s2, "d1_cm": d1_cm, "v0_cm_s": v0_cm_s, "f0_dyn": f0_dyn,
-        "g_cm_s2": g_cm_s2, "depth_cm": depth, "stop_time_s": t_stop,
-        "trajectory": {"t_s": t_s, "depth_cm": np.asarray(traj_depth),
-                       "speed_cm_s": np.asarray(traj_speed)},
-        "speed_at_depth": {"depth_cm": list(depth_cm or []),
-                           "speed_cm_s": np.atleast_1d(np.asarray(speeds, dtype=float))},
+        "mass_g": mass_g, "k_g_s2": k_g_s2, "d1_cm": d1_cm, "v0_cm_s": v0_cm_s,
+        "f0_dyn": f0_dyn, "g_cm_s2": g_cm_s2, "depth_cm": depth, "stop_time_s": t_stop,
+        "trajectory": trajectory,
+        "speed_at_depth": {"depth_cm": depths, "speed_cm_s": speeds},
+        "free_fall_cm": None, "total_drop_cm": None, "empirical_depth_cm": None,
     })
 
 
 @_solver_guard
-def predict_from_materials(projectile, medium, *, free_fall_cm: float | None,
-                           total_drop_cm: float | None, g_cm_s2: float = fitting.G_CM_S2,
-                           n_points: int = 100, depth_cm: list[float] | None = None) -> dict:
-    """Scaling-law (k, d1), then the exact solution, for a drop height (one of the two)."""
+def predict_from_materials(projectile: fitting.Projectile, medium: fitting.Medium, *,
+                           free_fall_cm: float | None, total_drop_cm: float | None = None,
+                           g_cm_s2: float = fitting.G_CM_S2, n_points: int = 100,
+                           depth_cm: list[float] | None = None, n_depths: int = 0) -> dict:
+    """Scaling-law (k, d1) (Eqs. 9-10), then :func:`predict_from_parameters`.
+
+    One of ``free_fall_cm`` (h) and ``total_drop_cm`` (H = h + d) is given;
+    the answer adds both heights and the empirical depth of Eq. 12 at that H.
+    """
+    if (free_fall_cm is None) == (total_drop_cm is None):
+        raise InvalidInput("give exactly one of `free_fall_cm` and `total_drop_cm`")
     k, d1 = fitting.predict_drag(projectile, medium, g=g_cm_s2)
     depth = float(np.asarray(fitting.predict_depth(
         projectile, medium, free_fall_cm=free_fall_cm, total_drop_cm=total_drop_cm, g=g_cm_s2)))
@@ -66,7 +115,7 @@ def predict_from_materials(projectile, medium, *, free_fall_cm: float | None,
     v0 = math.sqrt(2.0 * g_cm_s2 * max(h, 0.0))
     out = predict_from_parameters(mass_g=projectile.mass_g, k_g_s2=float(k), d1_cm=float(d1),
                                   v0_cm_s=v0, g_cm_s2=g_cm_s2, n_points=n_points,
-                                  depth_cm=depth_cm)
+                                  depth_cm=depth_cm, n_depths=n_depths)
     out["depth_cm"] = json_safe(depth)
     out["free_fall_cm"] = h
     out["total_drop_cm"] = json_safe(h + depth)

@@ -22,14 +22,16 @@ def test_parameters_give_the_force_law_depth(capsys):
                          "--profile", "5"])
     expected = fitting.final_depth(99.0, m=70.5, k=61056.0, d1=8.08)
     assert out["depth_cm"] == pytest.approx(expected, rel=1e-12)
-    profile = out["profile"]
-    assert [row["depth_cm"] for row in profile] == pytest.approx(np.linspace(0, expected, 5))
-    assert profile[0]["speed_cm_s"] == pytest.approx(99.0)
-    assert profile[-1]["speed_cm_s"] == pytest.approx(0.0, abs=1e-6)
+    profile = out["speed_at_depth"]
+    assert profile["depth_cm"] == pytest.approx(np.linspace(0, expected, 5))
+    assert profile["speed_cm_s"][0] == pytest.approx(99.0)
+    assert profile["speed_cm_s"][-1] == pytest.approx(0.0, abs=1e-6)
     # the speed at each depth solves Eq. 2 (substituted back)
-    for row in profile[1:-1]:
-        assert row["speed_cm_s"] == pytest.approx(
-            float(fitting.speed_at_depth(row["depth_cm"], 99.0, m=70.5, k=61056.0, d1=8.08)))
+    for depth, speed in zip(profile["depth_cm"][1:-1], profile["speed_cm_s"][1:-1]):
+        assert speed == pytest.approx(
+            float(fitting.speed_at_depth(depth, 99.0, m=70.5, k=61056.0, d1=8.08)))
+    assert out["trajectory"] == {"t_s": [], "depth_cm": [], "speed_cm_s": []}
+    assert out["stop_time_s"] is None  # not asked for: no solver run
 
 
 def test_f0_deepens_nothing_when_zero_and_shortens_when_positive(capsys):
@@ -45,13 +47,16 @@ def test_trajectory_ends_at_rest_at_the_final_depth(capsys):
     out = _json(capsys, ["--m", "70.5", "--k", "61056", "--d1", "8.08", "--v0", "99",
                          "--trajectory", "40"])
     rows = out["trajectory"]
-    assert rows[0] == {"t_s": 0.0, "depth_cm": 0.0, "speed_cm_s": pytest.approx(99.0)}
-    # the last row is the stop time (fitting.time_to_stop): at rest to solver precision
-    assert rows[-1]["t_s"] == pytest.approx(float(fitting.time_to_stop(
-        99.0, m=70.5, k=61056.0, d1=8.08)), rel=1e-12)
-    assert 0.0 <= rows[-1]["speed_cm_s"] <= 1e-9 * 99.0
-    assert rows[-1]["depth_cm"] == pytest.approx(out["depth_cm"], rel=1e-9)
-    depths = [row["depth_cm"] for row in rows]
+    assert (rows["t_s"][0], rows["depth_cm"][0]) == (0.0, 0.0)
+    assert rows["speed_cm_s"][0] == pytest.approx(99.0)
+    # the last row is the stop time (fitting.time_to_stop), at rest at the final depth
+    assert rows["t_s"][-1] == pytest.approx(float(fitting.time_to_stop(
+        99.0, m=70.5, k=61056.0, d1=8.08)), rel=1e-12) == pytest.approx(out["stop_time_s"])
+    assert rows["speed_cm_s"][-1] == 0.0
+    assert rows["depth_cm"][-1] == out["depth_cm"]
+    # the sample before the stop is the solver's own answer, still moving, shallower
+    assert 0 < rows["speed_cm_s"][-2] and rows["depth_cm"][-2] < out["depth_cm"]
+    depths = rows["depth_cm"]
     assert all(b >= a for a, b in zip(depths, depths[1:]))
 
 
@@ -61,11 +66,12 @@ def test_materials_use_the_scaling_laws(capsys):
     projectile = fitting.PROJECTILES["steel_ball_2p54cm"]
     medium = fitting.MEDIA["glass_beads"]
     k, d1 = fitting.predict_drag(projectile, medium)
-    assert out["k"] == pytest.approx(k) and out["d1"] == pytest.approx(d1)
+    assert out["k_g_s2"] == pytest.approx(k) and out["d1_cm"] == pytest.approx(d1)
     assert out["v0_cm_s"] == pytest.approx(math.sqrt(2 * 980.0 * 20.0))
     assert out["depth_cm"] == pytest.approx(
         fitting.predict_depth(projectile, medium, free_fall_cm=20.0), rel=1e-9)
-    assert out["m_g"] == pytest.approx(projectile.mass_g)
+    assert out["mass_g"] == pytest.approx(projectile.mass_g)
+    assert out["projectile"]["slug"] == "steel_ball_2p54cm"
 
 
 def test_text_output_names_the_depth(capsys):
@@ -112,3 +118,12 @@ def test_report_formatting_known_answers():
     assert format_with_error(8.0931, float("inf")) == "8.093"
     assert format_table([{"a": 1, "bb": "x"}], ["a", "bb"]).splitlines() == [
         "a  bb", "-  --", "1  x"]
+
+
+def test_cli_and_http_give_the_same_prediction(capsys, client):
+    """One implementation: the same inputs give the same JSON on both interfaces."""
+    cli = _json(capsys, ["--m", "66.9", "--k", "6.1e4", "--d1", "8.1", "--v0", "198",
+                         "--trajectory", "20"])
+    http = client.post("/api/v1/predictions/parameters", json={
+        "mass_g": 66.9, "k_g_s2": 6.1e4, "d1_cm": 8.1, "v0_cm_s": 198, "n_points": 20}).json()
+    assert cli == http

@@ -1,4 +1,4 @@
-"""The import arrows of design.md, checked by parsing every module with ``ast``.
+"""The import arrows of docs/architecture.md, checked by parsing every module with ``ast``.
 
     api -> acquisition, velocimetry, fitting;  acquisition -> fitting;
     velocimetry and fitting import no project package.
@@ -11,7 +11,7 @@ a room may import the rooms to its left (and ``api.web``, the browser pages,
 sits beside ``http``); FastAPI and pydantic only in ``http``, ``web`` and
 ``core`` (settings), argparse only in ``cli``.
 
-Third-party rules from style.md: fitting and velocimetry stay pure (no h5py,
+Third-party rules: fitting and velocimetry stay pure (no h5py,
 fastapi, pydantic, starlette, uvicorn; fitting also no cv2); h5py only in
 acquisition and api; HTTP only in api.
 """

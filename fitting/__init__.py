@@ -24,6 +24,7 @@ from ._materials import (
 from ._results import DragFit, JointDragFit
 from ._shallow import SHAPES as SHALLOW_SHAPES
 from ._shallow import ShallowImpact, immersed_fraction, shallow_impact, shallow_impact_trajectory
+from ._scatter import D1_SCATTER, K_SCATTER, DragTruth, scattered_drag
 from ._scaling import ScalingFit, scaling_exponents, scaling_record
 from ._trajectory import impact_trajectory, time_to_stop
 
@@ -57,6 +58,10 @@ __all__ = [
     "predict_drag",
     "empirical_depth",
     "predict_depth",
+    "DragTruth",
+    "scattered_drag",
+    "K_SCATTER",
+    "D1_SCATTER",
     "ScalingFit",
     "scaling_exponents",
     "scaling_record",

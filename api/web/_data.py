@@ -9,6 +9,8 @@ campaign as numbers. Reads only, with the API's own read dependency.
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from datetime import date, timedelta
 from typing import Annotated, Literal
 
@@ -191,42 +193,78 @@ def _decimate(n: int, max_points: int) -> slice:
     return slice(None, None, max(1, math.ceil(n / max_points)))
 
 
-def _curve(store, trial_id: str, version: int, max_points: int) -> dict:
+_SEGMENTS: OrderedDict[tuple, tuple[dict, dict]] = OrderedDict()
+_SEGMENTS_SIZE = 8
+_segments_lock = threading.Lock()
+
+
+def _fit_segment(store, trial_id: str, fit: dict, g: float) -> tuple[dict, dict]:
+    """The samples the fit was made from (``impact_segment`` of its track), cached.
+
+    Locating the impact again costs what the fit did (seconds for a long
+    track); fit and track versions never change, so the answer is kept.
+    """
+    key = (str(store.data_dir), trial_id, int(fit["version"]))
+    with _segments_lock:
+        if key in _SEGMENTS:
+            _SEGMENTS.move_to_end(key)
+            return _SEGMENTS[key]
+    answer = impact_segment(store.read_track(trial_id, fit.get("track_version")), g=g)
+    with _segments_lock:
+        _SEGMENTS[key] = answer
+        while len(_SEGMENTS) > _SEGMENTS_SIZE:
+            _SEGMENTS.popitem(last=False)
+    return answer
+
+
+def _curve(store, trial_id: str, version: int, max_points: int, samples: bool) -> dict:
     trial = store.read_trial(trial_id)
     if version not in trial["fits"]:
         raise NotFound(f"trial {trial_id!r} has no fit version {version}")
     fit = store.read_fit(trial_id, version)
     g = float(fit.get("g_cm_s2") or trial["meta"].get("g_cm_s2") or fitting.G_CM_S2)
-    segment, impact = impact_segment(store.read_track(trial_id, fit.get("track_version")), g=g)
     params = {"m": float(fit["mass_g"]), "k": float(fit["k"]),
               "d1": math.inf if fit.get("d1") is None else float(fit["d1"]),
               "g": g, "f0": float(fit.get("f0") or 0.0)}
     v0 = float(fit["v0"])
-    depth = np.asarray(segment["depth_cm"], dtype=float)
-    speed = np.asarray(segment["speed_cm_s"], dtype=float)
-    model = np.asarray(fitting.speed_at_depth(depth, v0, **params), dtype=float)
     final = float(fitting.final_depth(v0, **params))
-    top = final if math.isfinite(final) else float(np.nanmax(depth))
+    answer = {"trial_id": trial_id, "fit_version": version,
+              "track_version": fit.get("track_version"), "final_depth_cm": final,
+              "impact": fit.get("impact")}
+    if samples:
+        segment, impact = _fit_segment(store, trial_id, fit, g)
+        depth = np.asarray(segment["depth_cm"], dtype=float)
+        speed = np.asarray(segment["speed_cm_s"], dtype=float)
+        model = np.asarray(fitting.speed_at_depth(depth, v0, **params), dtype=float)
+        keep = _decimate(depth.size, max_points)
+        err = segment["speed_err_cm_s"]
+        answer.update({
+            "n_points": int(depth.size), "every": keep.step,
+            "depth_cm": depth[keep], "speed_cm_s": speed[keep],
+            "speed_err_cm_s": None if err is None else np.asarray(err, dtype=float)[keep],
+            "fit_speed_cm_s": model[keep], "residual_cm_s": (speed - model)[keep],
+            "impact": impact,
+        })
+        top = final if math.isfinite(final) else float(np.nanmax(depth))
+    else:
+        impact = fit.get("impact") or {}
+        top = final if math.isfinite(final) else float(impact.get("depth_cm") or 0.0)
     grid = np.linspace(0.0, top, 400)
-    keep = _decimate(depth.size, max_points)
-    err = segment["speed_err_cm_s"]
-    return json_safe({
-        "trial_id": trial_id, "fit_version": version, "track_version": fit.get("track_version"),
-        "n_points": int(depth.size), "every": keep.step,
-        "depth_cm": depth[keep], "speed_cm_s": speed[keep],
-        "speed_err_cm_s": None if err is None else np.asarray(err, dtype=float)[keep],
-        "fit_speed_cm_s": model[keep], "residual_cm_s": (speed - model)[keep],
-        "curve_depth_cm": grid,
-        "curve_speed_cm_s": np.asarray(fitting.speed_at_depth(grid, v0, **params), dtype=float),
-        "final_depth_cm": final, "impact": impact,
-    })
+    answer["curve_depth_cm"] = grid
+    answer["curve_speed_cm_s"] = np.asarray(fitting.speed_at_depth(grid, v0, **params),
+                                            dtype=float)
+    return json_safe(answer)
 
 
 @router.get("/trials/{trial_id}/fits/{version}/curve")
-async def read_fit_curve(trial_id: TrialId, version: Version, store: Store, principal: Reader,
-                         max_points: Annotated[int, Query(ge=10, le=100000)] = 2000) -> dict:
-    """The fitted samples of v(depth) (decimated), the fitted curve and the residuals."""
-    return await run_in_threadpool(_curve, store, trial_id, version, max_points)
+async def read_fit_curve(
+    trial_id: TrialId, version: Version, store: Store, principal: Reader,
+    max_points: Annotated[int, Query(ge=10, le=100000)] = 2000,
+    samples: Annotated[bool, Query(description="Also the fitted samples and residuals "
+                                               "(slow for a long track the first time).")] = True,
+) -> dict:
+    """The fitted curve v(depth), and the fit's own samples (decimated) with residuals."""
+    return await run_in_threadpool(_curve, store, trial_id, version, max_points, samples)
 
 
 def _campaign(store) -> dict:

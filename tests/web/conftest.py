@@ -14,6 +14,7 @@ import os
 import socket
 import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -52,13 +53,13 @@ def _free_port() -> int:
         return sock.getsockname()[1]
 
 
-@pytest.fixture
-def live_server(tmp_path):
-    """The web interface on a fresh store with one write key; stopped afterwards."""
-    data_dir = tmp_path / "data"
+@contextmanager
+def serving(data_dir: Path, max_upload_bytes: int = 64 * 1024 * 1024):
+    """The web interface on the store at ``data_dir`` (one new write key), served by
+    uvicorn in a background thread until the block ends."""
     write_key = create_key(TrialStore(data_dir), "write", "web tests")[1]
     app = create_app(Settings(data_dir=data_dir, job_executor="thread", job_workers=1,
-                              max_upload_bytes=64 * 1024 * 1024))
+                              max_upload_bytes=max_upload_bytes))
     install_web(app)
     install_offline_docs(app)
     port = _free_port()
@@ -71,23 +72,42 @@ def live_server(tmp_path):
         if not thread.is_alive() or time.monotonic() > deadline:
             raise RuntimeError("the test server did not start")
         time.sleep(0.05)
-    yield LiveServer(f"http://127.0.0.1:{port}", data_dir, write_key)
-    server.should_exit = True
-    thread.join(timeout=30.0)
+    try:
+        yield LiveServer(f"http://127.0.0.1:{port}", data_dir, write_key)
+    finally:
+        server.should_exit = True
+        thread.join(timeout=30.0)
+
+
+@pytest.fixture
+def live_server(tmp_path):
+    """The web interface on a fresh store with one write key; stopped afterwards."""
+    with serving(tmp_path / "data") as server:
+        yield server
+
+
+@contextmanager
+def chromium():
+    """Debian's chromium, headless, through Playwright, until the block ends."""
+    from playwright.sync_api import sync_playwright
+
+    if not Path(CHROMIUM).is_file():
+        raise FileNotFoundError(f"{CHROMIUM} is missing: apt-get install -y chromium "
+                                "(.ci/run does)")
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS,
+                                             headless=True)
+        try:
+            yield browser
+        finally:
+            browser.close()
 
 
 @pytest.fixture(scope="session")
 def browser():
-    """Debian's chromium, headless, through Playwright."""
-    from playwright.sync_api import sync_playwright
-
-    if not Path(CHROMIUM).is_file():
-        pytest.fail(f"{CHROMIUM} is missing: apt-get install -y chromium (.ci/run does)")
-    with sync_playwright() as playwright:
-        chromium = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS,
-                                              headless=True)
-        yield chromium
-        chromium.close()
+    """Debian's chromium (a missing /usr/bin/chromium fails the tests, never skips them)."""
+    with chromium() as launched:
+        yield launched
 
 
 @pytest.fixture

@@ -115,6 +115,11 @@ def test_fit_curve_is_the_force_law_at_the_fitted_parameters(fitted):
     assert curve["curve_speed_cm_s"][0] == pytest.approx(fit["v0"], rel=1e-12)
     assert curve["curve_depth_cm"][-1] == pytest.approx(curve["final_depth_cm"], rel=1e-12)
     assert curve["impact"] == fit["impact"]
+    quick = client.get(f"/web/api/trials/{trial_id}/fits/1/curve?samples=false").json()
+    assert sorted(quick) == ["curve_depth_cm", "curve_speed_cm_s", "final_depth_cm",
+                             "fit_version", "impact", "track_version", "trial_id"]
+    assert quick["curve_speed_cm_s"] == curve["curve_speed_cm_s"]
+    assert quick["final_depth_cm"] == curve["final_depth_cm"]
     response = client.get(f"/web/api/trials/{trial_id}/fits/9/curve")
     assert (response.status_code, response.json()) == (
         404, {"detail": f"trial {trial_id!r} has no fit version 9"})

@@ -138,24 +138,47 @@
       series: [{ label: "v", values: track.v_cm_s, err: track.v_err_cm_s }] });
     Plots.draw(document.getElementById("plot-a"), { x: track.t_s, xlabel: "t (s)", ylabel: "a (cm/s²)", marks: marks,
       series: [{ label: "a", values: track.a_cm_s2, err: track.a_err_cm_s2, color: Plots.colors[1] }] });
+    return track;
   }
 
-  async function renderCurve(fit) {
-    const vz = document.getElementById("plot-vz"), res = document.getElementById("plot-res");
-    if (!fit) { vz.textContent = "No fit yet."; res.textContent = ""; return; }
-    vz.textContent = "computing v(z)…";
-    const c = await Lab.api("/web/api/trials/" + id + "/fits/" + fit.version + "/curve?max_points=" + MAX_POINTS);
-    const order = c.depth_cm.map(function (_, i) { return i; }).sort(function (a, b) { return c.depth_cm[a] - c.depth_cm[b]; });
+  // v(z): first the fitted curve over the track's own samples (fast), then the
+  // samples the fit was made from, with the residuals (the server locates the impact again).
+  function drawVz(c, fit, samples) {
+    const vz = document.getElementById("plot-vz");
+    const order = samples.depth.map(function (_, i) { return i; })
+      .filter(function (i) { return samples.depth[i] !== null && samples.speed[i] !== null; })
+      .sort(function (a, b) { return samples.depth[a] - samples.depth[b]; });
     const pick = function (values) { return values ? order.map(function (i) { return values[i]; }) : null; };
-    const depth = pick(c.depth_cm), speed = pick(c.speed_cm_s), err = pick(c.speed_err_cm_s), resid = pick(c.residual_cm_s);
+    const depth = pick(samples.depth), speed = pick(samples.speed), err = pick(samples.err);
     const joined = Plots.joined([[depth, speed], [c.curve_depth_cm, c.curve_speed_cm_s]]);
-    const errJoined = Plots.joined([[depth, err || depth.map(function () { return null; })], [c.curve_depth_cm, c.curve_depth_cm.map(function () { return null; })]]);
+    const errJoined = err ? Plots.joined([[depth, err], [c.curve_depth_cm, c.curve_depth_cm.map(function () { return null; })]]) : null;
     const marks = [{ x: c.final_depth_cm, label: "stop " + Lab.num(c.final_depth_cm, 4) + " cm", color: "#15803d" }];
     Plots.draw(vz, { x: joined[0], xlabel: "depth (cm)", ylabel: "speed (cm/s)", marks: marks, series: [
-      { label: "measured", values: joined[1], err: err ? errJoined[1] : null, points: true },
+      { label: samples.label, values: joined[1], err: errJoined ? errJoined[1] : null, points: true },
       { label: "fit " + fit.model, values: joined[2], spanGaps: true, color: Plots.colors[1] }] });
-    Plots.draw(res, { x: depth, xlabel: "depth (cm)", ylabel: "residual (cm/s)", marks: [], series: [
-      { label: "residual", values: resid, err: err, points: true, color: Plots.colors[2] }] });
+    return { depth: depth, order: order };
+  }
+
+  async function renderCurve(fit, track) {
+    const vz = document.getElementById("plot-vz"), res = document.getElementById("plot-res");
+    if (!fit) { vz.textContent = "No fit yet."; res.textContent = ""; return; }
+    const path = "/web/api/trials/" + id + "/fits/" + fit.version + "/curve?max_points=" + MAX_POINTS;
+    const model = await Lab.api(path + "&samples=false");
+    const impact = fit.impact;
+    if (track && impact && track.version === fit.track_version) {
+      const inside = function (t) { return t >= impact.t_contact_s && (!impact.stopped || t <= impact.t_stop_s); };
+      const keep = track.t_s.map(function (t, i) { return inside(t) && track.valid[i] ? i : -1; }).filter(function (i) { return i >= 0; });
+      drawVz(model, fit, { label: "track samples", depth: keep.map(function (i) { return track.z_cm[i] === null ? null : impact.z_contact_cm - track.z_cm[i]; }),
+                           speed: keep.map(function (i) { return track.v_cm_s[i] === null ? null : -track.v_cm_s[i]; }),
+                           err: keep.map(function (i) { return track.v_err_cm_s[i]; }) });
+      vz.dataset.ready = "model";
+    } else { vz.textContent = "computing v(z)…"; }
+    res.textContent = "computing the residuals…";
+    const c = await Lab.api(path);
+    const drawn = drawVz(c, fit, { label: "fitted samples", depth: c.depth_cm, speed: c.speed_cm_s, err: c.speed_err_cm_s });
+    const pick = function (values) { return values ? drawn.order.map(function (i) { return values[i]; }) : null; };
+    Plots.draw(res, { x: drawn.depth, xlabel: "depth (cm)", ylabel: "residual (cm/s)", marks: [], series: [
+      { label: "residual", values: pick(c.residual_cm_s), err: pick(c.speed_err_cm_s), points: true, color: Plots.colors[2] }] });
     vz.dataset.ready = "true";
   }
 
@@ -254,13 +277,17 @@
       return;
     }
     renderMeta(trial);
-    if (!framesReady && trial.recording) { setupFrames(trial); framesReady = true; }
     try {
-      const fit = await renderProvenance(trial);
+      const fit = trial.fits.length ? await Lab.api(base + "/fits/" + trial.fits[trial.fits.length - 1]) : null;
       renderFit(fit);
-      await renderTrack(trial, fit);
-      await renderCurve(fit);
-    } catch (err) { Lab.error(err); }
+      const track = await renderTrack(trial, fit);
+      // the frames after the plots: the first one reads the whole recording
+      if (!framesReady && trial.recording) { setupFrames(trial); framesReady = true; }
+      await Promise.all([renderCurve(fit, track), renderProvenance(trial)]);
+    } catch (err) {
+      Lab.error(err);
+      if (!framesReady && trial.recording) { setupFrames(trial); framesReady = true; }
+    }
   }
   load();
 })();

@@ -124,7 +124,7 @@ def _run_length_from(z: np.ndarray, tol: np.ndarray, level: float, *, from_end: 
     return int(np.argmin(inside))
 
 
-def locate_impact(t_s, z_cm, *, z_err_cm=None, g=G_CM_S2) -> Impact:
+def locate_impact(t_s, z_cm, *, z_err_cm=None, g=G_CM_S2, scale_rel_err=0.0) -> Impact:
     """Find contact, impact speed and stop in a measured position track.
 
     Parameters
@@ -136,6 +136,17 @@ def locate_impact(t_s, z_cm, *, z_err_cm=None, g=G_CM_S2) -> Impact:
     z_err_cm : float or (n,) ndarray of float, cm, optional
         Position 1-sigma errors; estimated from the data when omitted.
     g : float, cm/s^2
+    scale_rel_err : float, optional
+        Relative 1-sigma uncertainty of the length scale of ``z_cm``
+        (``Track.scale_rel_err``: true z = measured z times ``1 + eps``, one
+        eps for the track). Added to ``v0_err_cm_s`` in quadrature as
+        ``v0 scale_rel_err`` (the impact speed scales with the lengths; the
+        contact time does not). ``z_contact_err_cm`` is left without it: the
+        fit scales the depths as a whole (``fit_trial(scale_rel_err=...)``).
+        Measured slope d ln v0 / d ln scale (re-located rescaled tracks):
+        0.93-1.00 for tracks that start in free fall (the camera's); ~1.2
+        for a held rod, whose v0 = g x fall time with g fixed, so there the
+        term is ~20% short. ``fit_trial``'s v0 error uses re-fits instead.
 
     Returns
     -------
@@ -169,6 +180,10 @@ def locate_impact(t_s, z_cm, *, z_err_cm=None, g=G_CM_S2) -> Impact:
     t = check_finite(t_s, "t_s")
     z = check_finite(z_cm, "z_cm")
     g = float(check_positive(g, "g"))
+    scale_rel_err = float(check_finite(scale_rel_err, "scale_rel_err"))
+    if not 0.0 <= scale_rel_err < 0.5:
+        raise ValueError(f"`scale_rel_err` must be in [0, 0.5) (a relative 1-sigma scale error), "
+                         f"got {scale_rel_err!r}")
     if t.ndim != 1 or z.shape != t.shape:
         raise ValueError(f"`t_s` and `z_cm` must be 1-d of equal length, got {t.shape} and {z.shape}")
     n = t.size
@@ -256,6 +271,7 @@ def locate_impact(t_s, z_cm, *, z_err_cm=None, g=G_CM_S2) -> Impact:
         depth = z_c - z_f
     else:
         t_stop, stop_index, depth = math.inf, n, z_c - float(z[-1])
+    v0_err = math.hypot(v0_err, v0 * scale_rel_err) if scale_rel_err else v0_err
     return Impact(
         t_contact_s=float(t_c), t_contact_err_s=float(t_c_err), z_contact_cm=float(z_c),
         v0_cm_s=float(v0), v0_err_cm_s=float(v0_err), contact_index=contact_index,

@@ -234,3 +234,57 @@ def test_joint_k_lies_within_the_per_trial_spread(seed):
     # the mechanism: the same data with f0 forced in give f0 < 0 and a k far above its parts
     forced = fit_trials(trials, m=WOOD_M, model="inertial+friction+f0")
     assert forced.f0 < 0.0 and forced.k - mean > 2.5 * spread
+
+
+def test_rescaled_noise_free_data_scale_v0_by_exactly_the_factor():
+    """Lengths x (1 + eps): v0 x (1 + eps) (the contact speed is a length rate), d1 ~ x (1 + eps)."""
+    depth = np.linspace(0.0, 0.97 * final_depth(200.0, m=M, k=K, d1=D1), 300)
+    speed = speed_at_depth(depth, 200.0, m=M, k=K, d1=D1)
+    base = fit_trial(depth, speed, m=M, speed_err_cm_s=0.5, model="inertial+friction")
+    for factor in (1.001, 0.999):
+        scaled = fit_trial(depth * factor, speed * factor, m=M, speed_err_cm_s=0.5 * factor,
+                           model="inertial+friction")
+        assert scaled.v0 == pytest.approx(factor * base.v0, rel=1e-6)
+        assert scaled.d1 / base.d1 - 1 == pytest.approx(1.2 * (factor - 1), rel=0.05)
+
+
+def test_scale_error_adds_the_refit_variance(rng):
+    """stderr^2 grows by (d theta / d lambda)^2 scale_rel_err^2, the slope from explicit re-fits."""
+    depth, speed = synthetic_trial(rng, 250.0, m=M, k=K, d1=D1, noise_cm_s=0.3, n_samples=800)
+    base = fit_trial(depth, speed, m=M, speed_err_cm_s=0.3, model="inertial+friction")
+    scale = 2e-3
+    wide = fit_trial(depth, speed, m=M, speed_err_cm_s=0.3, model="inertial+friction",
+                     scale_rel_err=scale)
+    assert (wide.k, wide.d1, wide.v0) == (base.k, base.d1, base.v0)  # estimates unchanged
+    h = 1e-3
+    up = fit_trial(depth * (1 + h), speed * (1 + h), m=M, speed_err_cm_s=0.3 * (1 + h),
+                   model="inertial+friction")
+    down = fit_trial(depth * (1 - h), speed * (1 - h), m=M, speed_err_cm_s=0.3 * (1 - h),
+                     model="inertial+friction")
+    for name in ("v0", "k", "d1"):
+        slope = (getattr(up, name) - getattr(down, name)) / (2 * h)
+        added = wide.stderr[name] ** 2 - base.stderr[name] ** 2
+        assert added == pytest.approx((slope * scale) ** 2, rel=0.02, abs=1e-6 * base.stderr[name] ** 2)
+    assert math.sqrt(wide.stderr["v0"] ** 2 - base.stderr["v0"] ** 2) == pytest.approx(
+        scale * base.v0, rel=0.01)
+
+
+def test_joint_fit_takes_one_scale_error_per_trial(rng):
+    trials = [(*synthetic_trial(rng, v0, m=M, k=K, d1=D1, noise_cm_s=0.3, n_samples=400), 0.3)
+              for v0 in (100.0, 300.0)]
+    plain = fit_trials(trials, m=M, model="inertial+friction")
+    both = fit_trials(trials, m=M, model="inertial+friction", scale_rel_err=[0.0, 3e-3])
+    assert both.k == plain.k and both.v0 == plain.v0
+    # trial 1's scale moves the shared d1, which reaches trial 0's v0 only through the sharing
+    assert both.stderr["v0"][1] > 2 * plain.stderr["v0"][1]
+    assert (both.stderr["v0"][0] - plain.stderr["v0"][0]) < (both.stderr["v0"][1] - plain.stderr["v0"][1])
+    assert both.stderr["d1"] > plain.stderr["d1"]
+    assert both.per_trial[0].stderr == plain.per_trial[0].stderr
+    assert both.per_trial[1].stderr["v0"] == pytest.approx(
+        math.hypot(plain.per_trial[1].stderr["v0"], 3e-3 * plain.per_trial[1].v0), rel=0.02)
+    with pytest.raises(ValueError, match=r"one value or one per trial \(2\), got 3"):
+        fit_trials(trials, m=M, scale_rel_err=[0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match=r"`scale_rel_err\[1\]` must be in \[0, 0.5\)"):
+        fit_trials(trials, m=M, scale_rel_err=[0.0, -1e-3])
+    with pytest.raises(ValueError, match=r"`scale_rel_err` must be in \[0, 0.5\)"):
+        fit_trial(*trials[0][:2], m=M, scale_rel_err=0.7)

@@ -88,3 +88,24 @@ def test_correlated_position_noise_gives_honest_contact_errors():
     for pulls in (np.array(pulls_v0), np.array(pulls_tc)):
         assert np.sqrt(np.mean(pulls**2)) < 1.8
         assert np.abs(pulls).max() < 3.5
+
+
+def test_scale_error_adds_to_the_impact_speed_error(rng):
+    """A common length-scale error moves v0 by v0 eps: added in quadrature; t_contact unchanged.
+
+    The track starts in free fall (as the camera's do): there the measured
+    slope d ln v0 / d ln scale is 0.93-1.0; for a held rod it is ~1.2
+    (the fall time ties v0 = g delta with g fixed), documented in locate_impact.
+    """
+    t, z, v0, _ = synthetic_track(rng, 20.0)
+    falling = t > t[0] + 0.03 + 0.1  # 0.1 s after the release
+    t, z = t[falling], z[falling]
+    plain = locate_impact(t, z, z_err_cm=2e-3)
+    scaled = locate_impact(t, z, z_err_cm=2e-3, scale_rel_err=1e-3)
+    assert scaled.v0_cm_s == plain.v0_cm_s and scaled.t_contact_s == plain.t_contact_s
+    assert scaled.v0_err_cm_s == pytest.approx(math.hypot(plain.v0_err_cm_s, 1e-3 * plain.v0_cm_s),
+                                               rel=1e-12)
+    rescaled = locate_impact(t, z * 1.001, z_err_cm=2e-3 * 1.001)  # what the error stands for
+    assert rescaled.v0_cm_s / plain.v0_cm_s - 1 == pytest.approx(1e-3, rel=0.1)
+    with pytest.raises(ValueError, match=r"`scale_rel_err` must be in \[0, 0.5\)"):
+        locate_impact(t, z, scale_rel_err=-0.1)

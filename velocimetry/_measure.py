@@ -8,10 +8,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _phase, _rodmap, _square, _template
+from . import _phase, _template
 from ._errors import NoStripes
+from ._estimate import evenly
+from ._estimate_phase import estimate_phase
+from ._estimate_rodmap import estimate_rodmap
+from ._estimate_template import estimate_template
 from ._pitch import stripe_pitch_px
-from ._profiles import column_profiles, find_rod, flatten
+from ._profiles import flatten
+from ._derivatives import local_polynomial
+from ._source import FrameSource
 
 _SNR_DEFINITION = "peak-to-peak stripe contrast / per-pixel noise sigma (single frame, before column averaging)"
 
@@ -28,15 +34,12 @@ class Measurement:
     harmonics: int
     reference_index: int
     quality: dict = field(default_factory=dict)
+    scale_rel_err: float = float("nan")  # 1-sigma relative error of pitch_px
+    origin_err_px: float = 0.0  # 1-sigma error of the common origin (shift 0)
+    t_s: np.ndarray | None = None  # the frames' times (a stream's are known only once read)
 
 
-def _evenly(index: np.ndarray, count: int) -> np.ndarray:
-    if index.size <= count:
-        return index
-    return index[np.unique(np.linspace(0, index.size - 1, count).round().astype(int))]
-
-
-def _pixel_noise(frames, roi, picks) -> float:
+def _pixel_noise(source, roi, picks) -> float:
     """Per-pixel noise sigma from differences of neighbouring rod columns.
 
     Stripes run across the rod, so neighbouring columns see the same profile
@@ -47,7 +50,7 @@ def _pixel_noise(frames, roi, picks) -> float:
     r0, r1, c0, c1 = roi
     if c1 - c0 < 2:
         return float("nan")
-    block = frames[picks, r0:r1, c0:c1].astype(float)
+    block = source.take(picks)[:, r0:r1, c0:c1].astype(float)
     profile = block.mean(axis=2)
     diff = np.diff(block, axis=2)  # (m, rows, ncols-1)
     p = profile - profile.mean(axis=1, keepdims=True)
@@ -56,15 +59,6 @@ def _pixel_noise(frames, roi, picks) -> float:
     resid = d - slope[:, None, :] * p[:, :, None]
     dof = max(resid.shape[1] - 2, 1)
     return float(np.sqrt(np.sum(resid**2) / (resid.shape[0] * resid.shape[2] * dof) / 2.0))
-
-
-def _residual_noise_px(shift_px: np.ndarray, t_s: np.ndarray) -> float:
-    """Robust white-noise level of a smooth track from its third differences."""
-    if shift_px.size < 8:
-        return float("nan")
-    # divided third differences rescaled to unit spacing (exact for uniform t)
-    d3 = np.diff(shift_px, 3)
-    return float(1.4826 * np.median(np.abs(d3 - np.median(d3))) / np.sqrt(20.0))
 
 
 def resolvable_harmonics(length: int, pitch_px: float) -> int:
@@ -138,72 +132,52 @@ def _motion_checks(shift_px, err_px, t_s, valid, pitch, settings) -> dict:
     return out
 
 
-def _fit_templates(profiles, index, shift, weights, pitch, harmonics, settings):
-    """Template passes, coarse to fine, on the frames ``index``."""
-    order = settings["illumination_order"]
-    level = profiles[index].mean(axis=1, keepdims=True)
-    data = profiles[index] / np.where(level != 0, level, 1.0)
-    d = shift[index].copy()
-    passes = settings["passes"]
-    schedule = [min(harmonics, 3)] + [harmonics] * (passes - 1) if passes > 1 else [harmonics]
-    refined = None
-    for h_pass in schedule:
-        sub = _evenly(np.arange(index.size), settings["template_frames"])
-        if refined is None:
-            y, w = flatten(profiles[index[sub]], pitch)[0], weights
+def _phasors(profiles: np.ndarray, pitch: float, flat: bool):
+    """The fundamental's phasor of every profile (chunked: no full-size temporaries)."""
+    n, length = profiles.shape
+    phasors = np.empty(n, dtype=complex)
+    ok = np.ones(n, dtype=bool)
+    window = np.hanning(length)
+    for first in range(0, n, 4096):
+        block = np.asarray(profiles[first : first + 4096], dtype=float)
+        if flat:
+            data, ok[first : first + block.shape[0]] = flatten(block, pitch)
         else:
-            y, g2 = _template.unlit(data[sub], refined.offset[sub], refined.gain[sub])
-            w = weights[None, :] * g2
-        template = _template.fit_template(y, d[sub], w, pitch, h_pass)
-        refined = _template.refine(
-            data, d, weights, template, steps=settings["gn_steps"], illumination_order=order, start=refined
-        )
-        d = refined.shift_px
-    return refined, template
+            data = block - block.mean(axis=1, keepdims=True)
+        phasors[first : first + block.shape[0]] = _phase.fundamental(data, pitch, window)
+    return phasors, ok
 
 
-def _fit_square(profiles, index, shift, weights, pitch, settings):
-    """Parametric square-wave template fitted on a subset, then every frame refined."""
-    order = settings["illumination_order"]
-    level = profiles[index].mean(axis=1, keepdims=True)
-    data = profiles[index] / np.where(level != 0, level, 1.0)
-    sub = _evenly(np.arange(index.size), min(settings["template_frames"], 32))
-    template, _, _ = _square.fit_square_template(
-        data[sub], shift[index][sub], weights, pitch, illumination_order=order,
-        maxiter=settings.get("square_maxiter", 80),
-    )
-    # the phase estimate refers to the fundamental; the template is centred on it
-    refined = _template.refine(
-        data, shift[index], weights, template, steps=settings["gn_steps"] + 1, illumination_order=order
-    )
-    return refined, template
+def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Measurement:
+    """Run the displacement pipeline with resolved ``settings`` (see PRESETS).
 
-
-def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measurement:
-    """Run the displacement pipeline with resolved ``settings`` (see PRESETS)."""
-    n = frames.shape[0]
+    ``t_s`` is the times array, or a callable giving it from the frame count
+    (a stream's length is known only once read). ``progress`` (callable of
+    a fraction 0-1) is called as the work advances.
+    """
     notes: list[str] = []
-    if roi is None:
-        roi = find_rod(frames, threshold=settings["rod_threshold"])
+    roi = source.find_roi(roi, settings["rod_threshold"])
     ncols = roi[3] - roi[2]
-    profiles = column_profiles(frames, roi)
-    length = profiles.shape[1]
+    profiles = source.profiles(roi, progress, share=0.3)
+    n, length = profiles.shape
+    if callable(t_s):
+        t_s = t_s(n)
     if settings["pitch_px"] is not None:
         pitch = float(settings["pitch_px"])
     else:
-        picks = _evenly(np.arange(n), settings["pitch_frames"])
-        pitch = stripe_pitch_px(profiles[picks])
+        picks = evenly(np.arange(n), settings["pitch_frames"])
+        pitch = stripe_pitch_px(np.asarray(profiles[picks], dtype=float))
 
     saturated = np.zeros(n, dtype=bool)
-    if frames.dtype.kind in "ui":
-        top = np.iinfo(frames.dtype).max
-        saturated = (profiles >= top).mean(axis=1) > 0.5
-    if settings["flatten"]:
-        data, ok = flatten(profiles, pitch)
-    else:
-        data = profiles - profiles.mean(axis=1, keepdims=True)
-        ok = np.ones(n, dtype=bool)
-    phasors = _phase.fundamental(data, pitch, np.hanning(length))
+    if source.dtype.kind in "ui":
+        top = np.iinfo(source.dtype).max
+        saturated = np.count_nonzero(profiles >= top, axis=1) > 0.5 * length
+    phasors, ok = _phasors(profiles, pitch, settings["flatten"])
+    data = None
+    if settings["estimator"] == "phase":
+        data = np.asarray(profiles, dtype=float) - np.asarray(profiles, dtype=float).mean(axis=1, keepdims=True)
+        if settings["flatten"]:
+            data = flatten(np.asarray(profiles, dtype=float), pitch)[0]
     amplitude = np.abs(phasors)
     reference_amp = np.median(amplitude[ok]) if ok.any() else 0.0
     blank = ~ok | (amplitude < settings["blank_fraction"] * reference_amp) | saturated
@@ -212,6 +186,8 @@ def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measure
         raise NoStripes(f"`frames`: only {int(valid.sum())} frame(s) show the stripes; need 2")
     if blank.any():
         notes.append(f"{int(blank.sum())} blank, saturated or stripe-less frame(s) marked invalid")
+    if progress is not None:
+        progress(0.35)
 
     wrapped = _phase.wrapped_shift_px(phasors, pitch)
     shift = _phase.unwrap_by_prediction(
@@ -221,75 +197,40 @@ def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measure
 
     harmonics = min(int(np.floor(settings["harmonic_cutoff"] * pitch)), resolvable_harmonics(length, pitch))
     harmonics = max(1, harmonics)
+    wanted = max(1, int(np.floor(settings["harmonic_cutoff"] * pitch)))
+    square = harmonics < wanted
     weights = _template.tukey(length, 0.0 if settings["taper_px"] is None else settings["taper_px"])
     index = np.flatnonzero(valid)
     estimator = settings["estimator"]
-    wanted = max(1, int(np.floor(settings["harmonic_cutoff"] * pitch)))
-    if estimator == "template" and harmonics < wanted:
-        estimator = "square-template"
+    if square and estimator != "phase":
         notes.append(
             f"pitch {pitch:.4f} px samples few phases of the period (near-integer or simple-fraction "
             "pitch): a learned template would be degenerate (peak locking), so a printed-square-wave "
             "template (duty, soft edges) was fitted"
         )
-    if estimator == "square-template":
-        refined, template = _fit_square(profiles, index, shift, weights, pitch, settings)
-        shift[index] = refined.shift_px
-        err = np.full(n, np.nan)
-        err[index] = refined.shift_err_px
-    elif estimator == "template":
-        refined, template = _fit_templates(profiles, index, shift, weights, pitch, harmonics, settings)
-        shift[index] = refined.shift_px
-        err = np.full(n, np.nan)
-        err[index] = refined.shift_err_px
-    if estimator != "phase" and settings["rod_map_passes"]:
-        level = profiles[index].mean(axis=1, keepdims=True)
-        data_n = profiles[index] / np.where(level != 0, level, 1.0)
-        for _ in range(settings["rod_map_passes"]):
-            template = _rodmap.rod_map(data_n, refined, template)
-            refined = _template.refine(
-                data_n, refined.shift_px, weights, template, steps=settings["gn_steps"],
-                illumination_order=settings["illumination_order"], start=refined,
-            )
-        shift[index] = refined.shift_px
-        err[index] = refined.shift_err_px
-    if estimator != "phase" and settings["refine_pitch"] and refined.stretch[1] > 0:
-        # the frames' common stretch against the template = the pitch error
-        stretch = refined.stretch[0] / refined.stretch[1]
-        pitch *= 1.0 + stretch
-        shift[index] = refined.shift_px * (1.0 + stretch)
-        refined = dataclasses.replace(refined, shift_px=shift[index])
-    if estimator == "phase" and settings["refine_pitch"]:
-        stretch = _phase.pitch_correction(data[index], pitch)
-        pitch *= 1.0 + stretch
-        shift[index] *= 1.0 + stretch
+    args = (profiles, index, shift, weights, pitch, harmonics, square, settings)
     if estimator == "phase":
-        # SNR from a small template fit on a few frames (same definition)
-        sub = _evenly(index, settings["template_frames"])
-        if harmonics < wanted:
-            # near-integer pitch: the fundamental's phase is peak-locked by
-            # aliased harmonics; its bias versus sub-pixel phase is computed
-            # from a fitted square-wave template and removed
-            quick = dict(settings, gn_steps=1, template_frames=8, square_maxiter=30)
-            refined, template = _fit_square(profiles, sub, shift, weights, pitch, quick)
-            shift[index] = _phase.debias(shift[index], template, length)
-        else:
-            quick = dict(settings, passes=2, gn_steps=2)
-            refined, template = _fit_templates(profiles, sub, shift.copy(), weights, pitch, harmonics, quick)
-        # white noise from the track's third differences; the template
-        # residual also sees the print's irregularities (slow, systematic)
-        sigma = _residual_noise_px(shift[index], t_s[index])
-        systematic = float(np.median(refined.shift_err_px))
-        sigma = systematic if not np.isfinite(sigma) else max(sigma, systematic)
-        err = np.full(n, np.nan)
-        err[index] = sigma * reference_amp / amplitude[index]
-    frames_used = index if estimator != "phase" else sub
-    level = float(np.median(profiles[frames_used].mean(axis=1)))
-    contrast = np.abs(refined.gain[:, 0]) * template.peak_to_peak() * level  # grey levels
-    sigma_pixel = _pixel_noise(frames, roi, _evenly(frames_used, 16))
+        result = estimate_phase(*args, data=data, amplitude=amplitude, reference_amp=reference_amp)
+    elif estimator == "template":
+        result = estimate_template(*args)
+    else:
+        result = estimate_rodmap(*args, progress=None if progress is None else
+                                 (lambda f: progress(0.35 + 0.6 * f)))
+    notes.extend(result.notes)
+    pitch = result.pitch_px
+    shift[index] = result.shift_px
+    err = np.full(n, np.nan)
+    err[index] = result.shift_err_px
+    estimator = result.estimator
+    calibration = 1.0
+    if estimator == "rodmap" and settings["calibrate_errors"]:
+        calibration = float(np.clip(calibrate_errors(shift[index], err[index], t_s[index]), 0.5, 4.0))
+        err[index] *= calibration
+    frames_used = index[result.frames_used]
+    sigma_pixel = _pixel_noise(source, roi, evenly(frames_used, 16))
     if not np.isfinite(sigma_pixel) or sigma_pixel <= 0:
-        sigma_pixel = float(np.median(refined.noise)) * level * np.sqrt(ncols)
-    snr_frames = contrast / sigma_pixel
+        sigma_pixel = float(np.median(result.noise)) * np.sqrt(ncols)
+    snr_frames = result.contrast / sigma_pixel
 
     # isolated spikes (glitches, gross errors) become invalid
     index = np.flatnonzero(valid)
@@ -301,7 +242,8 @@ def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measure
     shift[~valid] = np.nan
     err[~valid] = np.nan
     reference = int(np.flatnonzero(valid)[0])
-    shift = shift - shift[reference]
+    origin, origin_err = _origin(shift, err, t_s, valid, settings)
+    shift = shift - origin
 
     motion = _motion_checks(shift, err, t_s, valid, pitch, settings)
     if motion["aliasing_risk"]:
@@ -341,4 +283,46 @@ def measure(frames: np.ndarray, t_s: np.ndarray, roi, settings: dict) -> Measure
         **motion,
         "warnings": notes,
     }
-    return Measurement(shift, err, valid, pitch, tuple(int(v) for v in roi), harmonics, reference, quality)
+    quality["scale_rel_err"] = result.scale_rel_err
+    quality["error_calibration"] = calibration
+    if progress is not None:
+        progress(0.95)
+    return Measurement(shift, err, valid, pitch, tuple(int(v) for v in roi), harmonics, reference, quality,
+                       scale_rel_err=float(result.scale_rel_err), origin_err_px=origin_err, t_s=t_s)
+
+
+def _origin(shift_px, err_px, t_s, valid, settings):
+    """The first valid frame's position from a local polynomial over its neighbours.
+
+    Displacements are measured from it: its error is ~sqrt(order+1)/sqrt(window)
+    of one frame's, so it barely adds to every frame's (a single frame as the
+    origin would add its whole error, common to all frames).
+    """
+    index = np.flatnonzero(valid)
+    if index.size < settings["sg_order"] + 2:
+        return float(shift_px[index[0]]), float(err_px[index[0]])
+    window = min(settings["sg_window"], index.size)
+    head = index[:window]
+    smooth, _, _, smooth_err, _, _ = local_polynomial(
+        t_s[head], shift_px[head], err_px[head], window=window, order=settings["sg_order"])
+    return float(smooth[0]), float(smooth_err[0])
+
+
+def calibrate_errors(shift_px, err_px, t_s):
+    """Factor that makes per-frame errors match the track's own white noise.
+
+    Third differences of a smooth track are noise (motion contributes
+    ``jerk * dt^3``, negligible); divided by the error they predict from the
+    frames' errors, their robust spread (1.4826 MAD) is the factor by which
+    the errors are off. Returns 1.0 for fewer than 16 frames.
+    """
+    if shift_px.size < 16:
+        return 1.0
+    d3 = shift_px[3:] - 3 * shift_px[2:-1] + 3 * shift_px[1:-2] - shift_px[:-3]
+    e2 = err_px**2
+    predicted = np.sqrt(e2[3:] + 9 * e2[2:-1] + 9 * e2[1:-2] + e2[:-3])
+    z = d3 / predicted
+    z = z[np.isfinite(z)]
+    if z.size < 12:
+        return 1.0
+    return float(1.4826 * np.median(np.abs(z - np.median(z))))

@@ -18,7 +18,11 @@ _COMMON = {
     "taper_px": None,  # cosine taper (px) at the profile ends (template); None = none
     "rod_map_passes": 0,  # ("template") passes learning this rod's own print irregularities
     "refine_pitch": True,  # correct the pitch from all frames' stretch
-    "illumination_order": 2,  # Legendre degree of the fitted offset and gain along the rod
+    "illumination_order": 2,  # ("template") Legendre degree of the fitted offset and gain along the rod
+    "map_knots_per_px": 1,  # ("rodmap") knots per px of the rod's irregularity map
+    "warp_bin_px": 64.0,  # ("rodmap") shift bins of the warp (slow-error) correction
+    "light_degree": 8,  # ("rodmap") Legendre degree of the camera-fixed light along the rows
+    "calibrate_errors": True,  # ("rodmap") scale the errors to the track's own white noise
 }
 
 PRESETS = MappingProxyType(
@@ -26,13 +30,16 @@ PRESETS = MappingProxyType(
         "fast": MappingProxyType(
             {
                 **_COMMON,
-                "estimator": "phase",
-                "pitch_frames": 64,  # frames for the first pitch estimate (then refined from all)
+                "estimator": "rodmap",
+                "pitch_frames": 64,  # frames for the first pitch estimate (then refined from the map)
                 "flatten": False,
-                "harmonic_cutoff": 2.0,
+                "harmonic_cutoff": 1.0,
                 "passes": 1,
-                "gn_steps": 2,
-                "template_frames": 32,
+                "gn_steps": 1,
+                "template_frames": 64,
+                "map_iterations": 1,
+                "map_frames": 256,
+                "cross_fit": False,
                 "sg_window": 15,
                 "sg_order": 2,
             }
@@ -40,13 +47,16 @@ PRESETS = MappingProxyType(
         "balanced": MappingProxyType(
             {
                 **_COMMON,
-                "estimator": "template",
-                "pitch_frames": 2048,
+                "estimator": "rodmap",
+                "pitch_frames": 256,
                 "flatten": False,
                 "harmonic_cutoff": 1.5,
                 "passes": 2,
                 "gn_steps": 2,
-                "template_frames": 128,
+                "template_frames": 256,
+                "map_iterations": 2,
+                "map_frames": 1024,
+                "cross_fit": True,
                 "sg_window": 21,
                 "sg_order": 2,
             }
@@ -54,14 +64,16 @@ PRESETS = MappingProxyType(
         "accurate": MappingProxyType(
             {
                 **_COMMON,
-                "estimator": "template",
-                "rod_map_passes": 4,
-                "pitch_frames": 8192,
+                "estimator": "rodmap",
+                "pitch_frames": 1024,
                 "flatten": False,
-                "harmonic_cutoff": 3.5,
+                "harmonic_cutoff": 1.5,
                 "passes": 3,
-                "gn_steps": 3,
-                "template_frames": 256,
+                "gn_steps": 2,
+                "template_frames": 1024,
+                "map_iterations": 2,
+                "map_frames": 1_000_000_000,
+                "cross_fit": True,
                 "sg_window": 31,
                 "sg_order": 2,
             }
@@ -70,8 +82,21 @@ PRESETS = MappingProxyType(
 )
 """Settings of the presets "fast", "balanced" and "accurate".
 
-estimator : "phase" (phase of the stripe fundamental, Hann window) or
-    "template" (maximum-likelihood fit of a periodic template).
+estimator : "rodmap" (every preset: each frame registered to the rod's own
+    printed profile, learned from the frames; see velocimetry._estimate_rodmap),
+    "phase" (phase of the stripe fundamental, Hann window) or "template"
+    (maximum-likelihood fit of a periodic template).
+map_iterations : ("rodmap") map-learning iterations before the final registration.
+map_frames : ("rodmap") frames (evenly spread) the map is learned and iterated
+    on; every frame is registered to it at the end.
+cross_fit : ("rodmap") register two interleaved halves of the frames each to
+    the map learned from the other (no frame measured against its own noise).
+map_knots_per_px, warp_bin_px, light_degree : ("rodmap") resolution of the
+    irregularity map (knots per px; finer maps can absorb a one-pixel-periodic
+    warp, i.e. peak locking), shift bins of the slow-error (warp) correction,
+    and the Legendre degree of the camera-fixed light.
+calibrate_errors : ("rodmap") scale the per-frame errors by the track's own
+    white noise (robust spread of error-normalised third differences).
 flatten : ("phase") divide out the illumination envelope (two one-pitch boxcars).
 illumination_order : ("template") Legendre degree of the per-frame offset and
     gain fitted with the template (uneven light, flicker).
@@ -111,10 +136,11 @@ direction_margin : the fraction of a pitch a first step may go against
 
 _INT_MIN = {"pitch_frames": 1, "predictor_lag": 1, "passes": 1, "gn_steps": 1,
             "template_frames": 1, "sg_window": 3, "sg_order": 1, "rod_map_passes": 0,
-            "illumination_order": 0}
+            "illumination_order": 0, "map_iterations": 0, "map_frames": 8, "map_knots_per_px": 1,
+            "light_degree": 0}
 _FLOAT_RANGE = {"rod_threshold": (0.0, 1.0), "blank_fraction": (0.0, 1.0),
                 "outlier_sigma": (0.0, float("inf")), "outlier_floor_px": (0.0, float("inf")), "low_snr": (0.0, float("inf")),
-                "harmonic_cutoff": (0.0, float("inf"))}
+                "harmonic_cutoff": (0.0, float("inf")), "warp_bin_px": (0.0, float("inf"))}
 
 
 def resolve_settings(preset: str, overrides: dict) -> dict:
@@ -142,9 +168,9 @@ def resolve_settings(preset: str, overrides: dict) -> dict:
     if isinstance(margin, bool) or not isinstance(margin, numbers.Real) or not 0.0 <= margin < 0.5:
         raise ValueError(f"`direction_margin` must be a number in [0, 0.5), got {margin!r}")
     settings["direction_margin"] = float(margin)
-    if settings["estimator"] not in ("phase", "template"):
-        raise ValueError(f"`estimator` must be 'phase' or 'template', got {settings['estimator']!r}")
-    for name in ("flatten", "refine_pitch"):
+    if settings["estimator"] not in ("phase", "template", "rodmap"):
+        raise ValueError(f"`estimator` must be 'rodmap', 'phase' or 'template', got {settings['estimator']!r}")
+    for name in ("flatten", "refine_pitch", "cross_fit", "calibrate_errors"):
         if not isinstance(settings[name], bool):
             raise TypeError(f"`{name}` must be a bool, got {settings[name]!r}")
     for name in ("pitch_px", "taper_px"):

@@ -7,10 +7,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import check_calibration, check_frames, check_roi, check_times
+from ._checks import check_calibration, check_roi, check_times
 from ._derivatives import local_polynomial
 from ._measure import measure
 from ._presets import resolve_settings
+from ._source import CHUNK_FRAMES, FrameSource
 
 
 @dataclass(frozen=True)
@@ -22,13 +23,17 @@ class Track:
     t_s : (n,) ndarray, s
         The input timestamps (or ``i * frame_interval_s``).
     z_cm : (n,) ndarray, cm
-        Displacement, up positive, since the reference (first valid) frame;
-        NaN only where ``valid`` is False.
+        Displacement, up positive, since the first valid frame (its position
+        taken from a local polynomial over its ``sg_window`` neighbours, so
+        ``z_cm`` there is that frame's noise, not exactly 0); NaN only where
+        ``valid`` is False.
     v_cm_s, a_cm_s2 : (n,) ndarray, cm/s and cm/s^2
         Local-polynomial derivatives of z (settings ``sg_window``, ``sg_order``).
     z_err_cm, v_err_cm_s, a_err_cm_s2 : (n,) ndarray
         1-sigma errors propagated from the per-frame position noise; z_err
-        includes the reference frame's own noise (0 at the reference).
+        includes the origin's error (the local polynomial's at the first
+        valid frame). They do not include the scale error (see
+        ``scale_rel_err``).
     valid : (n,) ndarray of bool
         Frames that were measured (not blank, saturated or outliers).
     quality : dict
@@ -40,6 +45,18 @@ class Track:
         JSON-safe: every setting used, with preset, roi, pitch_px, cm_per_px.
     cm_per_px : float
         The scale used.
+    scale_rel_err : float
+        1-sigma relative error of ``cm_per_px`` when it was derived from
+        ``stripe_pitch_cm`` (``cm_per_px = stripe_pitch_cm / pitch_px``): the
+        relative error of the measured pitch in px, from the stripes' phases
+        along the whole rod map (the printing errors, independent from stripe
+        to stripe, set it). It scales every displacement, velocity and
+        acceleration by the same unknown factor ``1 + e``, ``e ~ N(0,
+        scale_rel_err^2)``, fully correlated across samples, so it is not in
+        the per-sample errors. 0.0 when ``cm_per_px`` was given (the caller
+        owns that scale's error); NaN when it could not be estimated
+        (estimators other than the rod map). The printed pitch itself
+        (``stripe_pitch_cm``) is taken as exact.
     """
 
     t_s: np.ndarray
@@ -53,6 +70,7 @@ class Track:
     quality: dict
     settings: dict
     cm_per_px: float
+    scale_rel_err: float = float("nan")
 
     def to_dict(self) -> dict:
         """JSON-safe dict: arrays as lists, NaN and inf as None."""
@@ -68,6 +86,7 @@ class Track:
         out["quality"] = _json_safe(self.quality)
         out["settings"] = _json_safe(self.settings)
         out["cm_per_px"] = float(self.cm_per_px)
+        out["scale_rel_err"] = None if not math.isfinite(self.scale_rel_err) else float(self.scale_rel_err)
         return out
 
 
@@ -95,12 +114,36 @@ def _dropped_frames(t_s: np.ndarray) -> int:
     return int(np.sum(np.rint(dt[gaps] / step) - 1))
 
 
-def _prepare(frames, frame_interval_s, timestamps_s, roi, preset, overrides):
-    frames = check_frames(frames)
-    t_s = check_times(frames.shape[0], frame_interval_s, timestamps_s)
-    roi = None if roi is None else check_roi(roi, frames.shape[1:])
+def _prepare(frames, frame_interval_s, timestamps_s, roi, preset, overrides, chunk_frames=CHUNK_FRAMES):
+    source = FrameSource(frames, chunk_frames=chunk_frames)
+    if source.streamed:
+        if (frame_interval_s is None) == (timestamps_s is None):
+            check_times(2, frame_interval_s, timestamps_s)  # raises the usual message
+        if frame_interval_s is not None:
+            check_times(2, frame_interval_s, None)
+
+        def t_s(n):
+            return check_times(n, frame_interval_s, timestamps_s)
+    else:
+        t_s = check_times(source.n, frame_interval_s, timestamps_s)
+    roi = None if roi is None else check_roi(roi, (source.rows, source.cols))
     settings = resolve_settings(preset, overrides)
-    return frames, t_s, roi, settings
+    return source, t_s, roi, settings
+
+
+def _check_progress(progress):
+    if progress is not None and not callable(progress):
+        raise TypeError(f"`progress` must be callable(fraction) or None, got {type(progress).__name__}")
+    if progress is None:
+        return None
+    last = [0.0]
+
+    def report(fraction):  # monotonic, in [0, 1]
+        value = min(1.0, max(last[0], float(fraction)))
+        last[0] = value
+        progress(value)
+
+    return report
 
 
 def displacements_px(
@@ -126,7 +169,8 @@ def displacements_px(
     Returns
     -------
     shift_px, shift_err_px : ndarray, px
-        Shift since the first valid frame (NaN where not measured) and its
+        Shift since the first valid frame (its position from a local
+        polynomial over its neighbours; NaN where not measured) and its
         independent per-frame 1-sigma error (for ``pairwise``, the two
         frames' errors combined).
 
@@ -136,11 +180,11 @@ def displacements_px(
     >>> x = np.arange(256)[None, :, None] - 0.3 * np.arange(5)[:, None, None]
     >>> frames = np.broadcast_to(100 + 60 * np.cos(2 * np.pi * x / 7.3), (5, 256, 4))
     >>> shift, err = displacements_px(frames, frame_interval_s=1e-5)
-    >>> bool(np.allclose(shift, 0.3 * np.arange(5), atol=1e-6))
+    >>> bool(np.allclose(shift, 0.3 * np.arange(5), atol=1e-3))  # the learned map is a regularised spline
     True
     """
-    frames, t_s, roi, settings = _prepare(frames, frame_interval_s, timestamps_s, roi, preset, overrides)
-    result = measure(frames, t_s, roi, settings)
+    source, t_s, roi, settings = _prepare(frames, frame_interval_s, timestamps_s, roi, preset, overrides)
+    result = measure(source, t_s, roi, settings)
     shift, err = result.shift_px, result.shift_err_px
     if pairwise:
         return np.diff(shift), np.hypot(err[1:], err[:-1])
@@ -156,6 +200,8 @@ def track(
     stripe_pitch_cm=None,
     preset="balanced",
     roi=None,
+    progress=None,
+    chunk_frames=CHUNK_FRAMES,
     **overrides,
 ) -> Track:
     """Track the striped rod: z(t), v(t), a(t) with per-sample errors.
@@ -172,9 +218,16 @@ def track(
 
     Parameters
     ----------
-    frames : (n, rows, cols) ndarray, integer or float dtype
+    frames : (n, rows, cols) ndarray, array-like or iterable of frames
         n >= 2 frames, the rod along rows, row 0 at the top (a falling rod
-        moves toward larger rows).
+        moves toward larger rows), integer or float dtype. Besides an
+        ndarray: any object with ``shape``, ``dtype`` and slicing along the
+        first axis (an h5py Dataset, a memmap), read ``chunk_frames`` at a
+        time, or an iterable of (rows, cols) frames, read once (the rod is
+        then found on its first ``chunk_frames`` frames unless ``roi`` is
+        given). Only the (n, rows) column profiles are kept, so a recording
+        larger than memory is processed in chunks, with results identical
+        to the in-memory path for the same input (and ``roi``, for a stream).
     frame_interval_s : float, s, optional
         Constant frame interval; or give ``timestamps_s``.
     timestamps_s : (n,) array_like of float, s, optional
@@ -187,6 +240,12 @@ def track(
         See :data:`PRESETS`.
     roi : (row_start, row_stop, col_start, col_stop) or (col_start, col_stop), optional
         Region of the rod; found automatically (:func:`find_rod`) if omitted.
+    progress : callable(fraction), optional
+        Called as the work advances with a non-decreasing fraction in
+        [0, 1], ending with 1.0.
+    chunk_frames : int
+        Frames read and reduced at a time (memory: one chunk of frames plus
+        the float profiles, 4 or 8 bytes per row per frame).
     **overrides
         Any field of the preset (e.g. ``sg_window=41``, ``pitch_px=8.0``).
         ``direction`` ("down" default: the falling rod moves toward larger
@@ -229,15 +288,24 @@ def track(
     >>> x = np.arange(256)[None, :, None] - d[:, None, None]
     >>> frames = np.broadcast_to(100 + 60 * np.cos(2 * np.pi * x / 7.3), (40, 256, 4))
     >>> tr = track(frames, frame_interval_s=1e-4, cm_per_px=0.01)
-    >>> bool(np.allclose(tr.z_cm, -0.01 * d, atol=1e-7))
+    >>> bool(np.allclose(tr.z_cm, -0.01 * d, atol=1e-5))  # 1e-3 px
     True
     """
-    frames, t_s, roi, settings = _prepare(frames, frame_interval_s, timestamps_s, roi, preset, overrides)
+    if isinstance(chunk_frames, bool) or not isinstance(chunk_frames, int) or chunk_frames < 1:
+        raise ValueError(f"`chunk_frames` must be an integer >= 1, got {chunk_frames!r}")
+    progress = _check_progress(progress)
+    source, t_s, roi, settings = _prepare(frames, frame_interval_s, timestamps_s, roi, preset, overrides,
+                                          chunk_frames)
     cm_per_px, stripe_pitch_cm = check_calibration(cm_per_px, stripe_pitch_cm)
-    result = measure(frames, t_s, roi, settings)
+    if progress is not None:
+        progress(0.0)
+    result = measure(source, t_s, roi, settings, progress=progress)
+    t_s = result.t_s
+    scale_rel_err = 0.0
     if cm_per_px is None:
         cm_per_px = stripe_pitch_cm / result.pitch_px
-    n = frames.shape[0]
+        scale_rel_err = result.scale_rel_err
+    n = t_s.size
     valid = result.valid
     index = np.flatnonzero(valid)
     z_px = -result.shift_px
@@ -251,8 +319,7 @@ def track(
     )
     v[index], a[index] = dz * cm_per_px, d2z * cm_per_px
     v_err[index], a_err[index] = dz_err * cm_per_px, d2z_err * cm_per_px
-    z_err_px = np.hypot(err_px, err_px[result.reference_index])
-    z_err_px[result.reference_index] = 0.0
+    z_err_px = np.hypot(err_px, result.origin_err_px)
     quality = dict(result.quality)
     quality["dropped_frames"] = _dropped_frames(t_s)
     used = dict(settings)
@@ -264,7 +331,7 @@ def track(
         stripe_pitch_cm=stripe_pitch_cm,
         calibration="cm_per_px" if stripe_pitch_cm is None else "stripe_pitch_cm",
     )
-    return Track(
+    track_result = Track(
         t_s=t_s,
         z_cm=z_px * cm_per_px,
         v_cm_s=v,
@@ -276,4 +343,8 @@ def track(
         quality=_json_safe(quality),
         settings=_json_safe(used),
         cm_per_px=float(cm_per_px),
+        scale_rel_err=float(scale_rel_err),
     )
+    if progress is not None:
+        progress(1.0)
+    return track_result

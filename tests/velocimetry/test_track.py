@@ -281,11 +281,11 @@ def test_integer_pitch_is_reported(rng):
     frames = _frames(np.linspace(0.0, 3.0, 60), rng, pitch=8.0, snr=20.0, dtype=np.float32)
     with pytest.warns(RuntimeWarning, match="few phases of the period"):
         tr = track(frames, frame_interval_s=1e-5, cm_per_px=1.0, preset="balanced")
-    assert tr.quality["estimator"] == "square-template"
+    assert tr.quality["estimator"] == "rodmap:square-template"
 
 
 def test_rod_map_removes_print_irregularities(rng):
-    """accurate learns the rod's own printing errors; balanced is bounded by them."""
+    """The presets learn the rod's own printing errors; a periodic template is bounded by them."""
     n = 500
     shifts = 0.37 * np.arange(n)
     frames = render_stripes(
@@ -293,8 +293,10 @@ def test_rod_map_removes_print_irregularities(rng):
         noise_sigma=1.0, rng=rng, edge_jitter_px=0.15, edge_sigma_px=0.5, dtype=np.float32,
     )
     rms = {}
-    for preset in ("balanced", "accurate"):
-        shift, _ = displacements_px(frames, frame_interval_s=1e-5, preset=preset)
+    for name, kw in {"periodic": dict(preset="balanced", estimator="template"),
+                     "balanced": dict(preset="balanced"), "accurate": dict(preset="accurate")}.items():
+        shift, _ = displacements_px(frames, frame_interval_s=1e-5, **kw)
         e = shift - shifts
-        rms[preset] = float(np.std(e - e.mean()))
-    assert rms["accurate"] < 0.4 * rms["balanced"]
+        rms[name] = float(np.std(e - e.mean()))
+    assert rms["accurate"] < 0.4 * rms["periodic"]
+    assert rms["balanced"] < 0.4 * rms["periodic"]

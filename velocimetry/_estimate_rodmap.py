@@ -1,0 +1,275 @@
+"""The rod-map estimator (all presets): register every frame to the rod's own print.
+
+From the first pass's shifts, the rod's printed profile is learned in rod
+coordinates and every frame registered to its slice of it (see
+:mod:`._register`):
+
+1. the camera-fixed light ``I(x)`` from the profiles' one-pitch envelopes;
+2. a periodic template of the stripes ``T`` (Fourier series of the pitch,
+   harmonics above Nyquist resolved by the non-integer pitch; for a
+   (near) integer pitch a printed-square-wave template) on a subset of
+   frames, which fixes the pattern at sub-pixel scale: a map free at that
+   scale could absorb any one-pixel-periodic warp together with a matching
+   per-frame error (peak locking);
+3. the rod's irregularities ``Delta(u)`` (edge errors, duty, ink) as a
+   coarse spline (1 knot/px) in rod coordinates, learned from all frames'
+   residuals; the rod map is ``R = T + Delta`` (for a near-integer pitch,
+   where the frames sample only a few phases of the period, ``Delta`` is
+   left out: it could take part in peak locking);
+4. Gauss-Newton on (offset, gain, shift) of every frame against the map;
+5. the map learns a slowly varying error of the first pass along with the
+   print (the rod is only seen through a window); each frame's stretch
+   against the map measures its derivative, and the stretch integrated along
+   the rod is removed from the shifts;
+6. the light is re-fitted, and steps 2-6 repeated ``map_iterations`` times;
+7. the final shifts cross-fitted: the frames in two interleaved halves, each
+   registered to the map learned from the other, so no frame is measured
+   against its own noise (honest residuals and errors).
+
+The pitch (and its error, the scale uncertainty) comes from the learned map:
+the stripes' phases along the whole seen rod, fitted by a straight line.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _register, _square, _template
+from ._estimate import Estimate, evenly, normalised
+from ._profiles import envelope
+
+
+def _initial_light(profiles: np.ndarray, pitch_px: float, degree: int) -> np.ndarray:
+    sub = evenly(np.arange(profiles.shape[0]), 256)
+    env = envelope(profiles[sub], pitch_px)
+    level = env.mean(axis=1, keepdims=True)
+    light = np.mean(env / np.where(level != 0, level, 1.0), axis=0)
+    s = np.linspace(-1.0, 1.0, light.size)
+    light = np.polynomial.legendre.Legendre.fit(s, light, min(degree, light.size - 1))(s)
+    return light / light.mean()
+
+
+def _periodic_template(profiles, shift, offset, gain, light, weights, pitch, harmonics, square, settings):
+    """The periodic (or square-wave) template on a subset of the frames."""
+    sub = evenly(np.arange(profiles.shape[0]), settings["template_frames"])
+    scale = gain[sub, None] * light[None, :]
+    y = (profiles[sub] - offset[sub, None]) / np.where(np.abs(scale) > 1e-12, scale, 1e-12)
+    if square:
+        template, _, _ = _square.fit_square_template(
+            normalised(profiles[evenly(sub, 32)]), shift[evenly(sub, 32)], weights, pitch,
+            illumination_order=settings["illumination_order"], maxiter=settings.get("square_maxiter", 80),
+        )
+        # fitted on level-normalised profiles: rescale to y's units by least squares
+        model, _ = template.evaluate(shift[sub], _template.centred_x(profiles.shape[1]))
+        yc = y - y.mean(axis=1, keepdims=True)
+        amp = float(np.sum(yc * model) / max(np.sum(model * model), 1e-300))
+        return _Scaled(template, amp)
+    return binned_template(y, shift[sub], weights, pitch, harmonics)
+
+
+def binned_template(flat, shift_px, weights, pitch_px, harmonics, *, bins_per_px=32):
+    """Least-squares Fourier-series template, from the profiles binned by stripe phase.
+
+    As `_template.fit_template` (same coefficients' convention and tiny
+    curvature penalty), but the samples are first summed in bins of
+    1/``bins_per_px`` px of the phase u mod p, so any number of frames
+    costs one bincount and the fit is on the bins.
+    """
+    m, length = flat.shape
+    x = _template.centred_x(length)
+    nbins = int(np.ceil(pitch_px * bins_per_px))
+    phase = np.mod(x[None, :] - shift_px[:, None], pitch_px)
+    which = np.minimum((phase * (nbins / pitch_px)).astype(np.int64), nbins - 1).ravel()
+    w = np.broadcast_to(weights, flat.shape).ravel()
+    sums = np.bincount(which, weights=(flat * weights).ravel(), minlength=nbins)
+    counts = np.bincount(which, weights=w, minlength=nbins)
+    centres = (np.arange(nbins) + 0.5) * (pitch_px / nbins)
+    h = np.arange(1, harmonics + 1)
+    ht = np.outer(2.0 * np.pi * centres / pitch_px, h)
+    design = np.concatenate([np.ones((nbins, 1)), np.cos(ht), np.sin(ht)], axis=1)
+    normal = design.T @ (design * counts[:, None])
+    rhs = design.T @ sums
+    scale = np.trace(normal) / normal.shape[0]
+    penalty = np.concatenate([[0.0], (h / max(harmonics, 1)) ** 4, (h / max(harmonics, 1)) ** 4])
+    normal[np.diag_indices_from(normal)] += 1e-7 * scale * penalty + 1e-12 * scale
+    solution = np.linalg.solve(normal, rhs)
+    coefficients = np.empty(harmonics + 1, dtype=complex)
+    coefficients[1:] = solution[1 : harmonics + 1] - 1j * solution[harmonics + 1 :]
+    coefficients[0] = 0.0
+    return _template.Template(coefficients, float(pitch_px))
+
+
+class _Scaled:
+    """A template times a constant."""
+
+    def __init__(self, template, amplitude):
+        self.template, self.amplitude = template, amplitude
+        self.pitch_px = template.pitch_px
+
+    def evaluate(self, shift_px, x):
+        model, slope = self.template.evaluate(shift_px, x)
+        return self.amplitude * model, self.amplitude * slope
+
+    def peak_to_peak(self):
+        return abs(self.amplitude) * self.template.peak_to_peak()
+
+
+def _template_on_knots(template, u_px: np.ndarray, length: int) -> np.ndarray:
+    """Template value at rod coordinates u (the map's convention: u = x - d, x from row 0)."""
+    out = np.empty(u_px.size)
+    centre = (length - 1) / 2.0
+    for first in range(0, u_px.size, 8192):
+        u = u_px[first : first + 8192]
+        model, _ = template.evaluate(centre - u, np.zeros(1))
+        out[first : first + u.size] = model[:, 0]
+    return out
+
+
+def map_pitch(rodmap: _register.RodMap, seen: np.ndarray, pitch_px: float):
+    """Pitch (px) and its relative 1-sigma error from the stripes' phases along the map.
+
+    The map is cut into one-pitch windows where it was seen; each window's
+    fundamental phase against ``pitch_px`` gives that stripe's position; a
+    straight line through them (unwrapped) gives the true stripe frequency,
+    with the ordinary least-squares error from their scatter (printing
+    errors are independent from stripe to stripe).
+    """
+    k = rodmap.knots_per_px
+    u = _register.knot_u(rodmap.origin_px, k, rodmap.coef.size)
+    good = seen > 0.5 * np.median(seen[seen > 0]) if np.any(seen > 0) else seen > 0
+    if good.sum() < 4 * pitch_px * k:
+        return pitch_px, float("nan")
+    lo, hi = u[good].min() + 2.0, u[good].max() - 2.0
+    starts = np.arange(lo, hi - pitch_px, pitch_px)
+    if starts.size < 6:
+        return pitch_px, float("nan")
+    grid = np.arange(0.0, pitch_px, 0.25)
+    points = starts[:, None] + grid[None, :]
+    values = rodmap.evaluate_u(points)
+    values -= values.mean(axis=1, keepdims=True)
+    phasor = np.sum(values * np.exp(-2j * np.pi * points / pitch_px), axis=1)
+    ok = np.abs(phasor) > 0.2 * np.median(np.abs(phasor))
+    centre = starts[ok] + 0.5 * pitch_px
+    phase = np.unwrap(np.angle(phasor[ok]))
+    if centre.size < 6:
+        return pitch_px, float("nan")
+    design = np.stack([np.ones_like(centre), centre - centre.mean()], axis=1)
+    coef, resid, *_ = np.linalg.lstsq(design, phase, rcond=None)
+    dof = centre.size - 2
+    sigma2 = float(np.sum((phase - design @ coef) ** 2) / dof)
+    slope_err = np.sqrt(sigma2 / np.sum((centre - centre.mean()) ** 2))
+    # phase(u) = 2 pi u (1/p_true - 1/p) + const
+    freq = 1.0 / pitch_px + coef[1] / (2.0 * np.pi)
+    pitch = 1.0 / freq
+    return float(pitch), float(slope_err / (2.0 * np.pi) / freq)
+
+
+def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, settings, *,
+                    progress=None) -> Estimate:
+    """Shifts of the frames ``index`` by registration to the learned rod map.
+
+    Parameters
+    ----------
+    profiles : (n, rows) ndarray
+        Column profiles of all frames.
+    index : (m,) ndarray of int
+        The frames to measure (valid).
+    shift : (n,) ndarray, px
+        First-pass shifts (unwrapped), used from ``index``.
+    weights : (rows,) ndarray
+        Row weights (taper).
+    pitch, harmonics, square
+        Stripe pitch (px), template harmonics and whether the pitch needs
+        the printed-square-wave template.
+    settings : dict
+        Resolved settings: map_iterations, map_frames (the map is learned
+        and iterated on up to this many frames, evenly spread; all frames
+        are registered at the end), gn_steps, template_frames, cross_fit,
+        map_knots_per_px, warp_bin_px, light_degree.
+    progress : callable(fraction), optional
+    """
+    p = profiles if index.size == profiles.shape[0] else profiles[index]
+    m, length = p.shape
+    d = np.asarray(shift[index], dtype=float).copy()
+    degree = settings["light_degree"]
+    learn = evenly(np.arange(m), settings["map_frames"])
+    light = _initial_light(np.asarray(p[evenly(learn, 256)], dtype=float), pitch, degree)
+    offset = np.zeros(m)
+    gain = np.empty(m)
+    for first in range(0, m, 8192):
+        gain[first : first + 8192] = np.asarray(p[first : first + 8192], dtype=float).mean(axis=1)
+    gain /= np.mean(light)
+    coarse = settings["map_knots_per_px"]
+    fine = 32 if square else 8  # knots/px of the sampled map (kinks of sharp square waves: finer)
+    steps = settings["gn_steps"]
+    iterations = settings["map_iterations"]
+    pl = p if learn.size == m else p[learn]
+    start_learn = d[learn].copy()
+    template = combined = None
+    err = np.empty(m)
+    noise = np.empty(m)
+    for iteration in range(iterations + 1):
+        final = iteration == iterations
+        if final and learn.size < m:
+            # carry the learning frames' corrections to the others (smooth in time), then all frames
+            moved = d[learn] - start_learn
+            others = np.setdiff1d(np.arange(m), learn)
+            d[others] += np.interp(others, learn, moved)
+            gain[others] = np.interp(others, learn, gain[learn])
+            offset[others] = np.interp(others, learn, offset[learn])
+        dl, al, gl = d[learn], offset[learn], gain[learn]
+        origin_c, size_c = _register.map_extent(d, length, coarse)
+        origin_f = origin_c
+        size_f = (size_c - 4) * fine // coarse + 8
+        if template is None or not final:
+            template = _periodic_template(pl, dl, al, gl, light, weights, pitch, harmonics, square, settings)
+        u_fine = _register.knot_u(origin_f, fine, size_f)
+        base_values = _template_on_knots(template, u_fine, length)
+        base = _register.spline_map(base_values, origin_f, fine)
+        halves = [np.arange(0, learn.size, 2), np.arange(1, learn.size, 2)]
+        if not (final and settings["cross_fit"] and learn.size >= 8):
+            halves = [np.arange(learn.size)]
+        maps = []
+        for half in halves:
+            irregular = _register.learn_map(pl[half], dl[half], al[half], gl[half], light, origin_c, size_c,
+                                            coarse, base=base)
+            # at a (near) integer pitch even the coarse map could take part in peak locking
+            # (the frames sample a few phases of the period): the square wave alone is fitted
+            values = base_values if square else base_values + irregular.evaluate_u(u_fine)
+            seen = np.interp(u_fine, _register.knot_u(origin_c, coarse, size_c), irregular.seen)
+            maps.append(_register.RodMap(origin_f, fine, _register.spline_map(values, origin_f, fine).coef, seen,
+                                         seen / (seen + 1.0)))
+        if not final:
+            targets, rodmaps = [learn], maps
+        elif len(maps) == 1:
+            targets, rodmaps = [np.arange(m)], maps
+        else:
+            # each half against the other's map; frames not learned from alternate between the maps
+            owner = np.arange(m) % 2
+            owner[learn[halves[0]]] = 0
+            owner[learn[halves[1]]] = 1
+            targets = [np.flatnonzero(owner == 1), np.flatnonzero(owner == 0)]
+            rodmaps = maps
+        stretch = np.zeros(m)
+        for target, rodmap in zip(targets, rodmaps):
+            for first in range(0, target.size, 16384):
+                sel = target[first : first + 16384]
+                reg = _register.register(p[sel], d[sel], offset[sel], gain[sel], light, rodmap,
+                                         steps=steps, weights=weights)
+                d[sel], offset[sel], gain[sel] = reg.shift_px, reg.offset, reg.gain
+                err[sel], noise[sel], stretch[sel] = reg.shift_err_px, reg.noise, reg.frame_stretch
+        combined = maps[0]
+        if progress is not None:
+            progress((iteration + 1) / (iterations + 1))
+        if final:
+            break
+        d[learn] += _register.warp_correction(d[learn], stretch[learn], 0, bin_px=settings["warp_bin_px"])
+        light = _register.update_light(pl, d[learn], offset[learn], gain[learn], [combined],
+                                       [np.arange(learn.size)], degree=degree)
+    refined, scale_err = map_pitch(combined, combined.seen, pitch)
+    contrast = np.abs(gain) * template.peak_to_peak() * light.mean()
+    return Estimate(
+        shift_px=d, shift_err_px=err, contrast=contrast, noise=noise, pitch_px=refined,
+        scale_rel_err=scale_err, estimator="rodmap:square-template" if square else "rodmap",
+        frames_used=learn, notes=[],
+    )

@@ -1,0 +1,331 @@
+"""The rod-map estimator: the rod's own print, learned once, every frame registered to it.
+
+Each column profile is modelled as
+
+    P_i(x) = a_i + g_i * I(x) * R(x - d_i)
+
+with ``I(x)`` the illumination along the rows, fixed in the camera frame (lamp
+fall-off, tilt, vignetting), ``R(u)`` the rod's printed pattern in rod
+coordinates (the rod map: a cubic B-spline with ``knots_per_px`` knots per
+px, learned from the frames, printing errors, duty and ink variations
+included), ``a_i``/``g_i`` a per-frame offset and gain (background,
+flicker) and ``d_i`` the shift toward larger rows. The print moves through
+the light, so the two separate once the rod has moved; then every frame is
+registered to its slice of the map by Gauss-Newton on (a_i, g_i, d_i),
+vectorised over frames. Because every row of a frame sees the map at the
+same sub-knot phase, the spline's four weights are per frame and the model
+is four strided gathers of the coefficients.
+
+Frames are split in two interleaved halves, each registered to the map
+learned from the other (cross-fitting): a frame's own noise is never in the
+map it is measured against, so the residuals and the errors stay honest.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solveh_banded
+
+_CHUNK = 512
+
+
+def _weights(t: np.ndarray):
+    """Uniform cubic B-spline weights (4, n) and their t-derivatives at phase t in [0, 1)."""
+    t2, t3 = t * t, t * t * t
+    s = 1.0 - t
+    w = np.stack([s * s * s / 6.0, (3 * t3 - 6 * t2 + 4) / 6.0, (-3 * t3 + 3 * t2 + 3 * t + 1) / 6.0, t3 / 6.0])
+    dw = np.stack([-0.5 * s * s, 1.5 * t2 - 2.0 * t, -1.5 * t2 + t + 0.5, 0.5 * t2])
+    return w, dw
+
+
+@dataclass(frozen=True)
+class RodMap:
+    """The rod's printed profile R(u) in rod coordinates u = x - d (px).
+
+    A uniform cubic B-spline: ``R(u) = sum_a c[j - 1 + a] w_a(t)`` with
+    ``v = (u - origin_px) * knots_per_px``, ``j = floor(v)``, ``t = v - j``.
+    ``seen`` counts the profile samples that taught each coefficient.
+    """
+
+    origin_px: float
+    knots_per_px: int
+    coef: np.ndarray
+    seen: np.ndarray  # frames that saw each knot
+    confidence: np.ndarray | None = None  # per knot: weight N / (N + 1) of a sample there
+
+    def _base(self, shift_px: np.ndarray):
+        v0 = -(np.asarray(shift_px, dtype=float) + self.origin_px) * self.knots_per_px
+        base = np.floor(v0)
+        return base.astype(np.int64), v0 - base
+
+    def sample(self, shift_px: np.ndarray, length: int):
+        """R(x - d_i) and dR/du at rows x = 0..length-1: two (n, length) arrays."""
+        base, t = self._base(shift_px)
+        w, dw = _weights(t)
+        k = self.knots_per_px
+        reach = k * (length - 1)
+        # rows of a strided view: view[j, x] = coef[j + k x] (no index arrays)
+        rows = np.clip(base - 1, 0, self.coef.size - 4 - reach)
+        view = np.lib.stride_tricks.as_strided(
+            self.coef, shape=(self.coef.size - reach, length), strides=(self.coef.strides[0], k * self.coef.strides[0]),
+            writeable=False)
+        c = view[rows]
+        value = w[0][:, None] * c
+        slope = dw[0][:, None] * c
+        for a in range(1, 4):
+            c = view[rows + a]
+            value += w[a][:, None] * c
+            slope += dw[a][:, None] * c
+        slope *= k
+        return value, slope
+
+    def sample_confidence(self, shift_px: np.ndarray, length: int):
+        """The map's confidence at each row (n, length), or None."""
+        if self.confidence is None:
+            return None
+        base, _ = self._base(shift_px)
+        reach = self.knots_per_px * (length - 1)
+        rows = np.clip(base, 0, self.confidence.size - 1 - reach)
+        view = np.lib.stride_tricks.as_strided(
+            self.confidence, shape=(self.confidence.size - reach, length),
+            strides=(self.confidence.strides[0], self.knots_per_px * self.confidence.strides[0]), writeable=False)
+        return view[rows]
+
+    def evaluate_u(self, u_px: np.ndarray) -> np.ndarray:
+        """R at arbitrary rod coordinates (any shape; 0 outside the map's knots)."""
+        v = (np.asarray(u_px, dtype=float) - self.origin_px) * self.knots_per_px
+        j = np.floor(v).astype(np.int64)
+        w, _ = _weights((v - j).ravel())
+        j = np.clip(j.ravel() - 1, 0, self.coef.size - 4)
+        return sum(w[a] * self.coef[j + a] for a in range(4)).reshape(np.shape(u_px))
+
+
+def spline_map(values: np.ndarray, origin_px: float, knots_per_px: int) -> RodMap:
+    """The interpolating cubic B-spline through ``values`` at the knots u = origin + j / K."""
+    from scipy.ndimage import spline_filter1d
+
+    coef = spline_filter1d(np.asarray(values, dtype=float), order=3, mode="mirror")
+    return RodMap(float(origin_px), int(knots_per_px), coef, np.ones(coef.size))
+
+
+def knot_u(origin_px: float, knots_per_px: int, size: int) -> np.ndarray:
+    """Rod coordinates of the knots."""
+    return origin_px + np.arange(size) / knots_per_px
+
+
+def map_extent(shift_px: np.ndarray, length: int, knots_per_px: int) -> tuple[float, int]:
+    """Origin (px) and coefficient count covering every frame's rod coordinates."""
+    origin = float(np.floor(-np.max(shift_px))) - 2.0
+    span = (length - 1) - float(np.min(shift_px)) - origin + 2.0
+    return origin, int(np.ceil(span * knots_per_px)) + 4
+
+
+def _deposit(target: np.ndarray, values: np.ndarray, start: int) -> None:
+    """target[start + j] += values[j] where inside target."""
+    lo = max(0, -start)
+    hi = min(values.size, target.size - start)
+    if hi > lo:
+        target[start + lo : start + hi] += values[lo:hi]
+
+
+def learn_map(profiles, shift_px, offset, gain, light, origin_px, size, knots_per_px, *, ridge=1e-6,
+              base=None):
+    """Least-squares rod map from profiles at known shift, offset, gain and light.
+
+    With ``base`` (a RodMap), the map learned is the correction to it.
+
+    Minimises ``sum_ix (P_ix - a_i - g_i I_x R(x - d_i))^2`` plus a tiny
+    second-difference penalty (``ridge`` x the largest diagonal) that keeps
+    coefficients no frame has seen defined. The normal matrix is banded
+    (bandwidth 3) and is built by bincounts; one banded Cholesky solves it.
+    """
+    n, length = profiles.shape
+    k = knots_per_px
+    bands = np.zeros((4, size))
+    rhs = np.zeros(size)
+    x_index = k * np.arange(length)
+    light2 = light * light
+    origin_map = RodMap(origin_px, k, np.zeros(size), np.zeros(size))
+    # frames with the same knot and phase weights deposit I(x)^2 along the same rows:
+    # the matrix bands are a histogram over frames convolved with I^2 (per a, b)
+    knot_all, t_all = origin_map._base(shift_px)
+    w_all, _ = _weights(t_all)
+    lo_knot = int(knot_all.min())
+    hist_index = knot_all - lo_knot
+    span = int(hist_index.max()) + 1
+    kernel = np.zeros(k * (length - 1) + 1)
+    kernel[::k] = light2
+    for a in range(4):
+        for b in range(a, 4):
+            hist = np.bincount(hist_index, weights=w_all[a] * w_all[b] * gain * gain, minlength=span)
+            full = np.convolve(hist, kernel)  # row r of full = knot index lo_knot + r - 1 + a
+            start = lo_knot - 1 + a
+            _deposit(bands[3 - (b - a)], full, start)
+    frames_seen = np.zeros(size)
+    _deposit(frames_seen, np.convolve(np.bincount(hist_index, minlength=span), kernel > 0), lo_knot)
+    for first in range(0, n, _CHUNK):
+        sl = slice(first, min(first + _CHUNK, n))
+        knot, t = knot_all[sl], t_all[sl]
+        w = w_all[:, sl]
+        index = (knot[:, None] - 1 + x_index[None, :]).ravel()
+        ok = (index >= 0) & (index <= size - 4)
+        index = np.where(ok, index, 0)
+        g = gain[sl]
+        resid = profiles[sl] - offset[sl][:, None]
+        if base is not None:
+            model, _ = base.sample(shift_px[sl], length)
+            resid = resid - g[:, None] * light[None, :] * model
+        resid = resid * light[None, :]  # I_x (P - a - g I T)
+        for a in range(4):
+            rhs_w = ((w[a] * g)[:, None] * resid).ravel() * ok
+            rhs += np.bincount(index + a, weights=rhs_w, minlength=size + 4)[:size]
+    lam = ridge * max(float(bands[3].max()), 1e-300)
+    # second-difference penalty D^T D, stored by row i for columns i, i+1, i+2
+    diag = np.full(size, 6.0)
+    diag[[0, -1]], diag[[1, -2]] = 1.0, 5.0
+    off1 = np.full(size, -4.0)
+    off1[[0, -2]] = -2.0
+    bands[3] += lam * diag
+    bands[2, :-1] += lam * off1[:-1]
+    bands[1, :-2] += lam
+    # solveh_banded's upper form stores A[i, i + off] at [3 - off, i + off]
+    upper = np.zeros_like(bands)
+    upper[3] = bands[3]
+    for off in (1, 2, 3):
+        upper[3 - off, off:] = bands[3 - off, : size - off]
+    coef = solveh_banded(upper, rhs, check_finite=False)
+    return RodMap(origin_px, k, coef, frames_seen)
+
+
+@dataclass(frozen=True)
+class Registered:
+    """Per-frame registration to the rod map."""
+
+    shift_px: np.ndarray
+    shift_err_px: np.ndarray  # 1-sigma from the residual noise
+    offset: np.ndarray
+    gain: np.ndarray
+    noise: np.ndarray  # residual rms of each profile
+    stretch: float  # pooled relative stretch of the frames against the map (map scale error)
+    frame_stretch: np.ndarray  # (n,) each frame's own stretch against the map
+
+
+def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2, weights=None,
+             max_step_px=0.3):
+    """Gauss-Newton on (a_i, g_i, d_i) of every profile against its slice of the map."""
+    n, length = profiles.shape
+    w_rows = np.ones(length) if weights is None else np.asarray(weights, dtype=float)
+    weighted = rodmap.confidence is not None or not np.all(w_rows == 1.0)
+    x = np.arange(length) - (length - 1) / 2.0
+    d_out = np.array(shift_px, dtype=float)
+    a_out = np.array(offset, dtype=float)
+    g_out = np.array(gain, dtype=float)
+    err = np.empty(n)
+    noise = np.empty(n)
+    st_num = st_den = 0.0
+    frame_stretch = np.empty(n)
+    for first in range(0, n, _CHUNK):
+        sl = slice(first, min(first + _CHUNK, n))
+        p = profiles[sl]
+        d, a, g = d_out[sl].copy(), a_out[sl].copy(), g_out[sl].copy()
+        for step in range(steps + 1):
+            value, slope = rodmap.sample(d, length)
+            if step == 0:
+                conf = rodmap.sample_confidence(d, length)
+                w = w_rows[None, :] if conf is None else conf * w_rows[None, :]
+                sum_w = np.broadcast_to(w, p.shape).sum(axis=1)
+            m = value
+            m *= light
+            jd = slope
+            jd *= light
+            jd *= -g[:, None]  # d model / d shift
+            r = p - a[:, None]
+            r -= g[:, None] * m
+            mw = m * w if weighted else m
+            jw = jd * w if weighted else jd
+            s_m, s_mm = mw.sum(1), np.einsum("ij,ij->i", mw, m)
+            s_j, s_mj, s_jj = jw.sum(1), np.einsum("ij,ij->i", mw, jd), np.einsum("ij,ij->i", jw, jd)
+            normal = np.empty((d.size, 3, 3))
+            normal[:, 0, 0] = sum_w
+            normal[:, 0, 1] = normal[:, 1, 0] = s_m
+            normal[:, 0, 2] = normal[:, 2, 0] = s_j
+            normal[:, 1, 1] = s_mm
+            normal[:, 1, 2] = normal[:, 2, 1] = s_mj
+            normal[:, 2, 2] = s_jj
+            if step == steps:
+                break
+            rw = r * w if weighted else r
+            grad = np.stack([rw.sum(1), np.einsum("ij,ij->i", rw, m), np.einsum("ij,ij->i", rw, jd)], axis=1)
+            delta = np.linalg.solve(normal, grad[..., None])[..., 0]
+            a += delta[:, 0]
+            g += delta[:, 1]
+            d += np.clip(delta[:, 2], -max_step_px, max_step_px)
+        eff = np.broadcast_to(w > 0, p.shape).sum(axis=1)
+        sigma2 = np.einsum("ij,ij->i", r * w if weighted else r, r) / np.maximum(eff - 3.0, 1.0)
+        inv = np.linalg.inv(normal)
+        err[sl] = np.sqrt(np.maximum(inv[:, 2, 2] * sigma2, 0.0))
+        noise[sl] = np.sqrt(sigma2)
+        # stretch: the residual's projection on x * jd, pooled (a map scale error)
+        xj = jd * x[None, :] * w
+        num_i, den_i = np.einsum("ij,ij->i", xj, r), np.einsum("ij,ij->i", xj * x[None, :], jd)
+        frame_stretch[sl] = num_i / np.where(den_i > 0, den_i, np.inf)
+        st_num += float(num_i.sum())
+        st_den += float(den_i.sum())
+        d_out[sl], a_out[sl], g_out[sl] = d, a, g
+    stretch = st_num / st_den if st_den > 0 else 0.0
+    return Registered(d_out, err, a_out, g_out, noise, stretch, frame_stretch)
+
+
+def update_light(profiles, shift_px, offset, gain, maps, halves, *, degree=8):
+    """Camera-fixed light I(x): per-row least squares over frames, then a
+    Legendre polynomial of ``degree`` (light is slow: a free per-row light
+    would absorb stripe-periodic errors), mean 1."""
+    n, length = profiles.shape
+    num = np.zeros(length)
+    den = np.zeros(length)
+    for rodmap, idx in zip(maps, halves):
+        for first in range(0, idx.size, _CHUNK):
+            sel = idx[first : first + _CHUNK]
+            value, _ = rodmap.sample(shift_px[sel], length)
+            gv = gain[sel][:, None] * value
+            num += np.sum(gv * (profiles[sel] - offset[sel][:, None]), axis=0)
+            den += np.sum(gv * gv, axis=0)
+    light = num / np.where(den > 0, den, 1.0)
+    s = np.linspace(-1.0, 1.0, length)
+    fit = np.polynomial.legendre.Legendre.fit(s, light, degree, w=np.sqrt(den / max(den.max(), 1e-300)))
+    light = fit(s)
+    return light / np.mean(light)
+
+
+def warp_correction(shift_px: np.ndarray, frame_stretch: np.ndarray, reference: int, *, bin_px: float = 64.0,
+                    weights=None) -> np.ndarray:
+    """Per-frame shift correction from the frames' stretch against the map.
+
+    A slowly varying error of the shifts (the map learned it: it is warped
+    along the rod) shows as a stretch of each frame against the map; the
+    correction is the stretch integrated along the rod,
+    ``C(d) = int_{d_ref}^{d} stretch(s) ds``, with the stretch averaged in
+    bins of ``bin_px`` of shift. A constant stretch (a scale error) gives
+    ``C = stretch (d - d_ref)``.
+    """
+    d = np.asarray(shift_px, dtype=float)
+    lo, hi = float(d.min()), float(d.max())
+    nbins = max(1, int(np.ceil((hi - lo) / bin_px)))
+    edges = lo + (hi - lo) * np.arange(nbins + 1) / nbins if hi > lo else np.array([lo, lo + 1.0])
+    which = np.clip(np.searchsorted(edges, d, side="right") - 1, 0, edges.size - 2)
+    w = np.ones_like(d) if weights is None else weights
+    num = np.bincount(which, weights=w * frame_stretch, minlength=edges.size - 1)
+    den = np.bincount(which, weights=w, minlength=edges.size - 1)
+    filled = den > 0
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    if not filled.any():
+        return np.zeros_like(d)
+    rate = np.interp(centres, centres[filled], num[filled] / den[filled])
+    # integrate the piecewise-linear stretch on a fine grid of shift
+    grid = np.linspace(edges[0], edges[-1], 8 * (edges.size - 1) + 1)
+    values = np.interp(grid, centres, rate)
+    integral = np.concatenate([[0.0], np.cumsum(0.5 * (values[1:] + values[:-1]) * np.diff(grid))])
+    correction = np.interp(d, grid, integral)
+    return correction - correction[reference]

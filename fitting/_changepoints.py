@@ -8,14 +8,75 @@ Used by :func:`fitting.locate_impact` for its first, robust estimates.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
 
 __all__ = [
-    "Linear", "contact_model", "profile_minimum", "curvature_sigma", "coarse_contact",
-    "refine_contact", "refine_held", "refine_stop",
+    "Linear", "ContactModelFit", "ContactSearch", "HeldContact", "contact_model",
+    "profile_minimum", "curvature_sigma", "coarse_contact", "refine_contact", "refine_held",
+    "refine_stop",
 ]
+
+
+@dataclass(frozen=True)
+class ContactModelFit:
+    """The free fall + penetration model at one contact time (:func:`contact_model`).
+
+    Attributes
+    ----------
+    sse : float
+        Weighted residual sum of squares over the window.
+    v_contact : float, cm/s
+        Velocity at contact (signed, < 0 while falling).
+    z_contact : float, cm
+        Position at contact.
+    var_v : float, (cm/s)^2
+        Linear variance of ``v_contact`` (0 for a held rod: v is tied to the fall time).
+    n_after : int
+        Window samples at or after the contact.
+    """
+
+    sse: float
+    v_contact: float
+    z_contact: float
+    var_v: float
+    n_after: int
+
+
+@dataclass(frozen=True)
+class ContactSearch:
+    """The bounded change-point search for the contact (:func:`refine_contact`).
+
+    Attributes: ``t_contact`` [s], ``sse``, ``v_contact`` [cm/s, signed],
+    ``z_contact`` [cm], ``var_v`` [(cm/s)^2] and the sample ``window`` used.
+    """
+
+    t_contact: float
+    sse: float
+    v_contact: float
+    z_contact: float
+    var_v: float
+    window: slice
+
+
+@dataclass(frozen=True)
+class HeldContact:
+    """Joint (release, contact) change points of a held rod (:func:`refine_held`).
+
+    Attributes: ``t_release``, ``t_contact``, ``t_contact_err`` [s], ``sse``,
+    ``v0``, ``v0_err`` [cm/s, downward, v0 = g (t_contact - t_release)] and
+    ``z_contact`` [cm].
+    """
+
+    t_release: float
+    t_contact: float
+    sse: float
+    v0: float
+    v0_err: float
+    t_contact_err: float
+    z_contact: float
 
 
 class Linear:
@@ -34,10 +95,13 @@ class Linear:
         return float(resid @ resid), coef, cov
 
 
-def contact_model(t, z, w, t_c, t_r, g):
-    """Design of the free fall + penetration model at contact time ``t_c``.
+def contact_model(t, z, w, t_c, t_r, g) -> ContactModelFit:
+    """Fit the free fall + penetration model with the contact at ``t_c``.
 
-    Returns (sse, v_contact, z_contact, var_v) for the window samples.
+    Free fall with fixed ``g`` (untied, or tied to rest at the release
+    ``t_r`` when it is not NaN) plus ``c2 tau^2 + c3 tau^3 + c4 tau^4`` after
+    the contact (module docstring of :mod:`fitting._impact`), weighted linear
+    least squares over the window samples ``t, z, w``.
     """
     tau = np.clip(t - t_c, 0.0, None)
     post = t >= t_c
@@ -50,13 +114,13 @@ def contact_model(t, z, w, t_c, t_r, g):
         sse, coef, cov = Linear.solve(design, target, w)
         z_c = coef[0] - 0.5 * g * t_c * t_c
         v_c = coef[1] - g * t_c
-        return sse, v_c, z_c, float(cov[1, 1]), int(post.sum())
+        return ContactModelFit(float(sse), float(v_c), float(z_c), float(cov[1, 1]), int(post.sum()))
     fall = np.clip(t - t_r, 0.0, None)
     target = z + 0.5 * g * fall * fall
     design = np.column_stack([np.ones_like(t)] + columns)
     sse, coef, cov = Linear.solve(design, target, w)
     dt = max(t_c - t_r, 0.0)
-    return sse, -g * dt, coef[0] - 0.5 * g * dt * dt, 0.0, int(post.sum())
+    return ContactModelFit(float(sse), -g * dt, float(coef[0] - 0.5 * g * dt * dt), 0.0, int(post.sum()))
 
 
 def profile_minimum(func, lo: float, hi: float, n_grid: int = 60):
@@ -114,8 +178,12 @@ def coarse_contact(t, y, w, first, i_rest, held) -> int:
     return first + max(int(bad[0]) - 1, 0)
 
 
-def refine_contact(t, z, w, g, t_r, first, j0, i_rest, sigma):
-    """Bounded change-point search for the contact; two passes re-centre the window."""
+def refine_contact(t, z, w, g, t_r, first, j0, i_rest) -> ContactSearch:
+    """Bounded change-point search for the contact; up to two passes re-centre the window.
+
+    ``first``/``i_rest`` bound the moving samples, ``j0`` is the coarse
+    contact index, ``t_r`` the release time (NaN when not held).
+    """
     n = t.size
     moving = max(i_rest - first, 4)
     lo_t = t[first] if math.isnan(t_r) else t_r
@@ -130,7 +198,7 @@ def refine_contact(t, z, w, g, t_r, first, j0, i_rest, sigma):
         sl = slice(start, min(stop, n))
 
         def chi2(tc, sl=sl):
-            return contact_model(t[sl], z[sl], w[sl], tc, t_r, g)[0]
+            return contact_model(t[sl], z[sl], w[sl], tc, t_r, g).sse
 
         back = max(centre - max(6, 2 * half_post), start + (2 if math.isnan(t_r) else 0))
         lo = max(t[min(back, n - 1)], lo_t)
@@ -138,8 +206,8 @@ def refine_contact(t, z, w, g, t_r, first, j0, i_rest, sigma):
         if hi <= lo:
             hi = lo + 1e-12 * max(abs(lo), 1.0)
         t_c, sse = profile_minimum(chi2, lo, hi)
-        _, v_c, z_c, var_v, _ = contact_model(t[sl], z[sl], w[sl], t_c, t_r, g)
-        result = (t_c, sse, v_c, z_c, var_v, sl)
+        at = contact_model(t[sl], z[sl], w[sl], t_c, t_r, g)
+        result = ContactSearch(t_c, sse, at.v_contact, at.z_contact, at.var_v, sl)
         new_centre = int(np.searchsorted(t, t_c))
         if abs(new_centre - centre) <= 1:
             break
@@ -147,15 +215,15 @@ def refine_contact(t, z, w, g, t_r, first, j0, i_rest, sigma):
     return result
 
 
-def refine_held(t, z, w, g, t_r, t_c, dt):
+def refine_held(t, z, w, g, t_r, t_c, dt) -> HeldContact:
     """Joint (release, contact) change points for a held rod; v0 = g (t_c - t_r).
 
-    Returns (t_r, t_c, chi2, v0, v0_err, t_c_err, z_c); errors from the
-    numerical Hessian of chi2 in (t_r, t_c - t_r).
+    Errors from the numerical Hessian of chi2 in (t_r, t_c - t_r); ``dt``
+    is the sample interval [s] (simplex and Hessian steps).
     """
 
     def chi2(p):
-        return contact_model(t, z, w, p[0] + abs(p[1]), p[0], g)[0]
+        return contact_model(t, z, w, p[0] + abs(p[1]), p[0], g).sse
 
     x0 = np.array([t_r, max(t_c - t_r, 0.0)])
     simplex = np.array([x0, x0 + [dt, 0.0], x0 + [0.0, dt]])
@@ -183,8 +251,9 @@ def refine_held(t, z, w, g, t_r, t_c, dt):
         var_tc = var_tc if var_tc > 0 else math.inf
     except np.linalg.LinAlgError:
         var_delta = var_tc = math.inf
-    z_c = contact_model(t, z, w, t_r + delta, t_r, g)[2]
-    return t_r, t_r + delta, f0, g * delta, g * math.sqrt(var_delta), math.sqrt(var_tc), z_c
+    z_c = contact_model(t, z, w, t_r + delta, t_r, g).z_contact
+    return HeldContact(t_release=t_r, t_contact=t_r + delta, sse=f0, v0=g * delta,
+                       v0_err=g * math.sqrt(var_delta), t_contact_err=math.sqrt(var_tc), z_contact=z_c)
 
 
 def refine_stop(t, z, w, i_rest, contact_index, *, z_contact):

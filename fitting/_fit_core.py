@@ -133,7 +133,14 @@ def _w_and_grad(s, p, kappa, c, grav, m):
 
 def solve_problem(problem: Problem, trials: list[Trial], masks: list[np.ndarray], x0: np.ndarray,
                   m: float, g: float):
-    """Least squares on the masked samples; returns (result, per-trial residual arrays)."""
+    """Least squares on the masked samples (LM, analytic Jacobian, at most 2000 evaluations).
+
+    Returns ``(result, sizes)``: scipy's ``OptimizeResult`` (``x``, ``fun``,
+    ``jac``, ``cost``, ``success``, ``message``, ``nfev``; a fit that hits
+    the evaluation budget says so in ``success``/``message``) and the number
+    of fitted samples of each trial (the row blocks of ``fun`` and ``jac``,
+    followed by one prior row per trial when depth offsets are fitted).
+    """
     depth = [tr.depth[mk] for tr, mk in zip(trials, masks)]
     speed = [tr.speed[mk] for tr, mk in zip(trials, masks)]
     inv_err = [1.0 / tr.err[mk] for tr, mk in zip(trials, masks)]

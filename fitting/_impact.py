@@ -38,7 +38,7 @@ from ._changepoints import (
 )
 from ._checks import check_finite, check_positive
 from ._errors import ImpactNotFound
-from ._impact_refine import force_law_refinement
+from ._impact_refine import ContactGuess, MovingTrack, force_law_refinement
 
 __all__ = ["Impact", "locate_impact"]
 
@@ -236,29 +236,36 @@ def locate_impact(t_s, z_cm, *, z_err_cm=None, g=G_CM_S2, scale_rel_err=0.0) -> 
     j0 = coarse_contact(t, y, w, first, i_rest, held)
 
     # --- refined contact in a window of samples around the coarse estimate
-    t_c, sse, v_c, z_c, var_v, sl = refine_contact(t, z, w, g, t_r, first, j0, i_rest, sigma)
+    search = refine_contact(t, z, w, g, t_r, first, j0, i_rest)
+    t_c, sse, z_c, sl = search.t_contact, search.sse, search.z_contact, search.window
     span = t[min(sl.stop, n) - 1] - t[sl.start]
     if held:
-        t_r, t_c, sse, v0, v0_err, t_c_err, z_c = refine_held(t[sl], z[sl], w[sl], g, t_r, t_c,
-                                                            float(np.median(np.diff(t))))
+        found = refine_held(t[sl], z[sl], w[sl], g, t_r, t_c, float(np.median(np.diff(t))))
+        t_r, t_c, sse, v0 = found.t_release, found.t_contact, found.sse, found.v0
+        v0_err, t_c_err, z_c = found.v0_err, found.t_contact_err, found.z_contact
     else:
         def contact_chi2(tc):
-            return contact_model(t[sl], z[sl], w[sl], tc, t_r, g)[0]
+            return contact_model(t[sl], z[sl], w[sl], tc, t_r, g).sse
 
         t_c_err = curvature_sigma(contact_chi2, t_c, sse, 1e-4 * span)
-        v0 = -v_c
+        v0 = -search.v_contact
         h = 1e-6 * span
-        dv = (contact_model(t[sl], z[sl], w[sl], t_c + h, t_r, g)[1]
-              - contact_model(t[sl], z[sl], w[sl], t_c - h, t_r, g)[1]) / (2 * h)
-        v0_err = math.sqrt(var_v + (dv * t_c_err) ** 2) if math.isfinite(t_c_err) else math.inf
+        dv = (contact_model(t[sl], z[sl], w[sl], t_c + h, t_r, g).v_contact
+              - contact_model(t[sl], z[sl], w[sl], t_c - h, t_r, g).v_contact) / (2 * h)
+        v0_err = (math.sqrt(search.var_v + (dv * t_c_err) ** 2) if math.isfinite(t_c_err)
+                  else math.inf)
     v0 = max(v0, 0.0)
-    refined = force_law_refinement(t, z, w, g, t_c, z_c, v0, t_r if held else math.nan,
-                                    first, i_rest, z_end, estimated_noise=z_err_cm is None)
+    refined = force_law_refinement(
+        MovingTrack(t, z, w, g, first, i_rest, z_end, estimated_noise=z_err_cm is None),
+        ContactGuess(t_c, z_c, v0, t_r if held else math.nan),
+    )
     z_c_err = math.nan
     if refined is not None:
-        t_c, z_c, v0, v0_err, t_c_err, t_r_fit, sse, n_window, z_c_err = refined
+        t_c, z_c, v0, v0_err = refined.t_contact, refined.z_contact, refined.v0, refined.v0_err
+        t_c_err, sse, n_window, z_c_err = (refined.t_contact_err, refined.chi2, refined.n_window,
+                                           refined.z_contact_err)
         if held:
-            t_r = t_r_fit
+            t_r = refined.t_release
     else:
         n_window = sl.stop - sl.start
     contact_index = int(np.searchsorted(t, t_c, side="left"))

@@ -8,6 +8,7 @@ whose parameters (k/m, 1/d1) are nuisance parameters here.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -15,21 +16,91 @@ from scipy.optimize import least_squares
 from ._fit import _noise_inflation, integrated_autocorrelation
 from ._trajectory import _one_trajectory
 
-__all__ = ["force_law_refinement"]
+__all__ = ["MovingTrack", "ContactGuess", "RefinedContact", "force_law_refinement"]
 
 
-def force_law_refinement(t, z, w, g, t_c, z_c, v0, t_r, first, i_rest, z_end, *,
-                          estimated_noise):
+@dataclass(frozen=True)
+class MovingTrack:
+    """A track as the refinement sees it.
+
+    Attributes
+    ----------
+    t, z, w : (n,) ndarray
+        Times [s], positions [cm] and weights 1/sigma [1/cm].
+    g : float, cm/s^2
+    first : int
+        First moving sample (after an initial rest).
+    i_rest : int
+        First sample of the final rest (n if none).
+    z_end : float, cm
+        Rest level at the end.
+    estimated_noise : bool
+        Whether the position errors were estimated (not given).
+    """
+
+    t: np.ndarray
+    z: np.ndarray
+    w: np.ndarray
+    g: float
+    first: int
+    i_rest: int
+    z_end: float
+    estimated_noise: bool
+
+
+@dataclass(frozen=True)
+class ContactGuess:
+    """Change-point estimates that start the refinement (``t_release`` NaN if not held)."""
+
+    t_contact: float
+    z_contact: float
+    v0: float
+    t_release: float = math.nan
+
+
+@dataclass(frozen=True)
+class RefinedContact:
+    """The force-law refinement's contact.
+
+    Attributes
+    ----------
+    t_contact, t_contact_err : float, s
+    z_contact, z_contact_err : float, cm
+        ``z_contact_err`` scaled by the residuals' integrated autocorrelation
+        time (velocimetry's position errors are correlated by print
+        irregularities).
+    v0, v0_err : float, cm/s
+    t_release : float, s
+        NaN when the rod was not held.
+    chi2 : float
+        Weighted residual sum of squares.
+    n_window : int
+        Samples in the fitted window.
+    """
+
+    t_contact: float
+    z_contact: float
+    v0: float
+    v0_err: float
+    t_contact_err: float
+    t_release: float
+    chi2: float
+    n_window: int
+    z_contact_err: float
+
+
+def force_law_refinement(track: MovingTrack, guess: ContactGuess) -> RefinedContact | None:
     """Least-squares fit of free fall + exact force-law penetration + rest.
 
     Parameters are ``(t_c, z_c, v0 or delta, ln(k/m), c L)``; the free fall is
     untied (``z_c + v_c tau - g tau^2/2``) or, for a held rod, tied to rest at
-    ``t_r = t_c - delta`` with ``v0 = g delta``. Returns
-    ``(t_c, z_c, v0, v0_err, t_c_err, t_r, chi2, n, z_c_err)`` or None on
-    failure. ``z_c_err`` is scaled by the residuals' integrated
-    autocorrelation time (velocimetry's position errors are correlated by
-    print irregularities).
+    ``t_r = t_c - delta`` with ``v0 = g delta``. Returns None when every
+    start fails.
     """
+    t, z, w, g = track.t, track.z, track.w, track.g
+    first, i_rest, z_end = track.first, track.i_rest, track.z_end
+    estimated_noise = track.estimated_noise
+    t_c, z_c, v0, t_r = guess.t_contact, guess.z_contact, guess.v0, guess.t_release
     n = t.size
     held = not math.isnan(t_r)
     i_c = int(np.searchsorted(t, t_c))
@@ -138,7 +209,8 @@ def force_law_refinement(t, z, w, g, t_c, z_c, v0, t_r, first, i_rest, z_end, *,
         tr = math.nan
         zc_var = cov[1, 1]
     zc_err = math.sqrt(max(zc_var, cov[1, 1], 0.0))
-    return tc, zc, v0_fit, v0_err, tc_err, tr, chi2, tt.size, zc_err
+    return RefinedContact(t_contact=tc, z_contact=zc, v0=v0_fit, v0_err=v0_err, t_contact_err=tc_err,
+                          t_release=tr, chi2=chi2, n_window=int(tt.size), z_contact_err=zc_err)
 
 
 def _profile_half_width(residual, best, bounds, x_scale, chi2_min: float, dt: float) -> float:

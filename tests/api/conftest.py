@@ -1,17 +1,21 @@
-"""Fixtures of the api tests: a fresh store per test, clients, keys, recordings."""
+"""Fixtures of the api tests: a fresh store per test, clients, keys, the quick campaign.
+
+Builders and constants that test modules import live in ``tests/api/support.py``.
+"""
 
 from __future__ import annotations
 
-import numpy as np
+import shutil
+from pathlib import Path
+
 import pytest
-from fastapi.testclient import TestClient
 
-import acquisition
-from api import Settings, TrialStore, create_app, get_settings
+from api import Settings, TrialStore
 from api.store import create_key
+from tests.api.support import (BEADS, STEEL, TRIAL_BODY, build_quick_campaign, drop_recording,
+                               make_client, tiny_recording)
 
-STEEL = "steel_ball_2p54cm"
-BEADS = "glass_beads"
+__all__ = ["BEADS", "STEEL", "TRIAL_BODY", "drop_recording", "make_client", "tiny_recording"]
 
 
 @pytest.fixture
@@ -30,12 +34,6 @@ def settings(store_path):
 @pytest.fixture
 def store(store_path):
     return TrialStore(store_path)
-
-
-def make_client(settings: Settings) -> TestClient:
-    app = create_app()
-    app.dependency_overrides[get_settings] = lambda: settings
-    return TestClient(app)
 
 
 @pytest.fixture
@@ -61,23 +59,10 @@ def auth(write_key):
     return {"Authorization": f"Bearer {write_key}"}
 
 
-def tiny_recording(n_frames: int = 6, rows: int = 12, cols: int = 5, seed: int = 0):
-    """A few random uint16 frames as an acquisition.Recording."""
-    frames = np.random.default_rng(seed).integers(0, 4096, (n_frames, rows, cols), dtype=np.uint16)
-    return acquisition.Recording(frames, np.arange(n_frames) * 1e-3, np.arange(n_frames),
-                                 {"source": "test", "cm_per_px": 0.01, "frame_rate_hz": 1000.0})
-
-
-def drop_recording(free_fall_cm: float = 5.0, seed: int = 1):
-    """A small physics-true synthetic drop (steel ball into glass beads)."""
-    return acquisition.synthetic_recording(STEEL, BEADS, free_fall_cm=free_fall_cm, rows=64,
-                                           cols=16, frame_rate_hz=20000.0, seed=seed)
-
-
-TRIAL_BODY = {
-    "projectile": STEEL,
-    "medium": BEADS,
-    "free_fall_cm": 5.0,
-    "camera": {"cm_per_px": 0.0035, "stripe_pitch_cm": 0.03, "frame_rate_hz": 20000.0},
-    "notes": "test",
-}
+@pytest.fixture
+def quick_campaign(tmp_path_factory, tmp_path) -> tuple[Path, dict]:
+    """A private copy of the quick demo store and the demo's JSON output."""
+    source, output = build_quick_campaign(tmp_path_factory.getbasetemp())
+    copy = tmp_path / "store"
+    shutil.copytree(source, copy)
+    return copy, output

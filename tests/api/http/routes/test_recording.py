@@ -9,7 +9,7 @@ import pytest
 import tifffile
 
 import acquisition
-from tests.api.conftest import TRIAL_BODY, tiny_recording
+from tests.api.support import TRIAL_BODY, tiny_recording
 
 NO_RATE = {**TRIAL_BODY, "camera": {"cm_per_px": 0.0035}}
 

@@ -15,9 +15,9 @@ import pytest
 
 from api import Conflict, NotFound, TrialStore
 from api.store import TRIAL_ID_RE
-from tests.api.conftest import tiny_recording
+from tests.api.support import tiny_recording
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 META = {"projectile": {"slug": "steel_ball_2p54cm", "mass_g": 66.0}, "medium": {"slug": "rice"},
         "free_fall_cm": 10.0}
 

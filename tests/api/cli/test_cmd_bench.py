@@ -56,7 +56,7 @@ def test_missing_scripts_are_reported(tmp_path, capsys):
 
 
 def test_default_directory_is_the_checkout(monkeypatch):
-    checkout = Path(__file__).resolve().parents[2]
+    checkout = Path(__file__).resolve().parents[3]
     monkeypatch.chdir(checkout)  # editable install: beside api/; installed: ./benchmarks
     assert default_benchmarks_dir() == checkout / "benchmarks"
 

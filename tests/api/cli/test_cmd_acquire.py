@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from acquisition import read_recording
-from api._cli import main
+from api.cli import main
 
 SMALL = ["--rows", "32", "--cols", "8", "--no-progress"]
 
@@ -59,7 +59,7 @@ def test_file_camera_into_a_store(tmp_path, capsys):
                  "--no-progress"])
     assert code == 0
     summary = json.loads(capsys.readouterr().out)
-    from api._store import TrialStore
+    from api.store import TrialStore
 
     stored = TrialStore(store_dir).read_recording(summary["trial_id"])
     np.testing.assert_array_equal(stored.frames, read_recording(source).frames)

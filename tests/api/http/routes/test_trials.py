@@ -8,7 +8,7 @@ import pytest
 
 import fitting
 from api import software_version
-from tests.api.conftest import BEADS, STEEL, TRIAL_BODY
+from tests.api.support import BEADS, STEEL, TRIAL_BODY
 
 STEEL_BALL = fitting.PROJECTILES[STEEL]
 GLASS = fitting.MEDIA[BEADS]
@@ -98,7 +98,8 @@ def test_explicit_properties_resolve_mass(client, auth):
     assert meta["projectile"] == {"slug": None, "name": None, "shape": "cylinder",
                                   "diameter_cm": 1.0, "length_cm": 2.0,
                                   "density_g_cm3": pytest.approx(10.0 / (math.pi / 2)),
-                                  "mass_g": 10.0}
+                                  "mass_g": 10.0,
+                                  "effective_diameter_cm": pytest.approx(3 * math.pi / 8)}
     assert meta["medium"] == {"slug": None, "name": None, "density_g_cm3": 1.5, "mu": 1.0,
                               "repose_angle_deg": pytest.approx(45.0), "grain_size_mm": None}
 

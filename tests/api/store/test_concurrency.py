@@ -9,7 +9,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from tests.api.conftest import TRIAL_BODY, tiny_recording
+from tests.api.support import TRIAL_BODY, tiny_recording
 
 N_TRIALS = 8
 

@@ -11,9 +11,8 @@ import pytest
 import acquisition
 from api import cli as _cli
 from api.store import TrialStore
-from tests.api.test_workflow_support import quick_campaign  # noqa: F401  (fixture)
 
-SAMPLE_FILES = sorted((Path(__file__).resolve().parents[2] / "sample_frames").glob("*.h5"))
+SAMPLE_FILES = sorted((Path(__file__).resolve().parents[3] / "sample_frames").glob("*.h5"))
 
 
 @pytest.fixture

@@ -9,7 +9,6 @@ import pytest
 from api import cli as _cli
 from api.campaign import QUICK_HEIGHTS_CM, campaign_specs
 from api.store import TrialStore
-from tests.api.test_workflow_support import quick_campaign  # noqa: F401  (fixture)
 
 
 def _close(value, truth, error, *, n_sigma=4.0, rtol=0.02):

@@ -23,7 +23,6 @@ from api.jobs import journal_path, read_journal, run_reprocess, settings_hash
 from api.cli._options import parse_overrides
 from api.store import select_trials
 from api.store import TrialStore
-from tests.api.test_workflow_support import quick_campaign  # noqa: F401  (fixture)
 
 FAST = {"preset": "fast"}
 

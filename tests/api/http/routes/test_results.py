@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.api.conftest import TRIAL_BODY
+from tests.api.support import TRIAL_BODY
 
 T = [0.0, 0.001, 0.002, 0.003]
 

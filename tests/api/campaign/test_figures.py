@@ -12,7 +12,6 @@ from api.campaign import _figures_data as data
 from api.campaign import CampaignAnalysis, GroupResult, TrialResult, analyse_store, scaling_fits
 from api.campaign import FIGURES, figure_png, write_figures
 from api.store import TrialStore
-from tests.api.test_workflow_support import quick_campaign  # noqa: F401  (fixture)
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -167,7 +167,7 @@ def learn_map(profiles, shift_px, offset, gain, light, origin_px, size, knots_pe
     _deposit(frames_seen, np.convolve(np.bincount(hist_index, minlength=span), kernel > 0), lo_knot)
     for first in range(0, n, _CHUNK):
         sl = slice(first, min(first + _CHUNK, n))
-        knot, t = knot_all[sl], t_all[sl]
+        knot = knot_all[sl]
         w = w_all[:, sl]
         index = (knot[:, None] - 1 + x_index[None, :]).ravel()
         ok = (index >= 0) & (index <= size - 4)

@@ -1,16 +1,87 @@
-"""``impactlab serve``: run the HTTP service with uvicorn."""
+"""``impactlab serve``: run the HTTP service with uvicorn.
+
+One server per data directory: the directory's lock (``server.lock``) is
+taken before the port is bound, and a second server is refused with the
+first one's pid. Slow clients cannot hold sockets: request headers must be
+complete within ``--header-timeout`` seconds (also before each further
+request on a kept-alive connection), idle connections close after
+``--keep-alive`` seconds, body chunks must arrive within the settings'
+``body_timeout_s`` (the request guards), and a header block is at most
+64 KiB (h11's incomplete-event limit).
+"""
 
 from __future__ import annotations
 
 import argparse
 import logging
+import socket
+import sys
 from pathlib import Path
 
 import uvicorn
+from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from api.core import Settings
+from api.core._errors import DataDirBusy
 from api.http import create_app
 from api.store import TrialStore
+from api.store._lock import acquire_server_lock, release_server_lock
+
+MAX_HEADER_BYTES = 64 * 1024
+_WILDCARD_HOSTS = ("0.0.0.0", "::", "")
+
+
+class HeaderTimeoutH11Protocol(H11Protocol):
+    """uvicorn's h11 protocol with a deadline for each request's headers."""
+
+    header_timeout_s = 10.0
+
+    def connection_made(self, transport) -> None:  # noqa: D102 (uvicorn's interface)
+        super().connection_made(transport)
+        self._timed_cycle = None
+        self._arm_header_timer()
+
+    def _arm_header_timer(self) -> None:
+        self._cancel_header_timer()
+        self._header_timer = self.loop.call_later(self.header_timeout_s, self._header_timeout)
+
+    def _cancel_header_timer(self) -> None:
+        timer = getattr(self, "_header_timer", None)
+        if timer is not None:
+            timer.cancel()
+        self._header_timer = None
+
+    def _header_timeout(self) -> None:
+        self._header_timer = None
+        if not self.transport.is_closing():
+            self.logger.info("closing a connection whose request headers took over %g s",
+                             self.header_timeout_s)
+            self.transport.close()
+
+    def data_received(self, data: bytes) -> None:  # noqa: D102
+        super().data_received(data)
+        if self.cycle is not None and self.cycle is not self._timed_cycle:
+            self._timed_cycle = self.cycle  # a new request's headers are complete
+            self._cancel_header_timer()
+
+    def on_response_complete(self) -> None:  # noqa: D102
+        super().on_response_complete()
+        if not self.transport.is_closing():
+            self._arm_header_timer()
+
+    def connection_lost(self, exc) -> None:  # noqa: D102
+        self._cancel_header_timer()
+        super().connection_lost(exc)
+
+
+def _trusted_hosts(settings: Settings, host: str, extra: list[str]) -> tuple[str, ...]:
+    """The settings' trusted hosts plus the bound interface (or this machine's names)."""
+    hosts = list(settings.trusted_hosts) + list(extra)
+    if host in _WILDCARD_HOSTS:
+        hosts += [socket.gethostname(), socket.getfqdn()]
+    else:
+        hosts.append(host)
+    return tuple(dict.fromkeys(h.lower() for h in hosts if h))
 
 HELP = "Run the HTTP service (FastAPI + uvicorn) over a trial store."
 
@@ -26,12 +97,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Job worker processes (default IMPACTLAB_JOB_WORKERS or 1).")
     parser.add_argument("--max-upload-bytes", type=int, default=None,
                         help="Largest accepted recording upload [bytes].")
+    parser.add_argument("--trusted-host", action="append", default=[], metavar="NAME",
+                        help=("Also accept this Host header (repeatable; the bound --host and "
+                              "IMPACTLAB_TRUSTED_HOSTS are accepted already)."))
+    parser.add_argument("--header-timeout", type=float, default=10.0, metavar="S",
+                        help="Seconds a client has to send a request's headers (default 10).")
+    parser.add_argument("--keep-alive", type=float, default=5.0, metavar="S",
+                        help="Seconds an idle kept-alive connection stays open (default 5).")
     parser.add_argument("--log-level", default="info",
                         choices=["critical", "error", "warning", "info", "debug"])
 
 
 def run(args: argparse.Namespace) -> int:
-
 
     values = Settings.from_env().model_dump()
     if args.data_dir is not None:
@@ -43,8 +120,15 @@ def run(args: argparse.Namespace) -> int:
     if args.max_upload_bytes is not None:
         values["max_upload_bytes"] = args.max_upload_bytes
     settings = Settings.model_validate(values)
+    settings = settings.model_copy(
+        update={"trusted_hosts": _trusted_hosts(settings, args.host, args.trusted_host)})
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
     log = logging.getLogger("impactlab.serve")
+    try:
+        acquire_server_lock(settings.data_dir)
+    except DataDirBusy as busy:
+        print(f"impactlab serve: {busy}", file=sys.stderr)
+        return 1
     TrialStore(settings.data_dir)
     if settings.open_mode:
         log.warning("=" * 72)
@@ -53,5 +137,12 @@ def run(args: argparse.Namespace) -> int:
         log.warning("=" * 72)
     app = create_app(settings)
     log.info("serving %s on http://%s:%d (docs at /docs)", settings.data_dir, args.host, args.port)
-    uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level)
+    protocol = type("ServeH11Protocol", (HeaderTimeoutH11Protocol,),
+                    {"header_timeout_s": float(args.header_timeout)})
+    try:
+        uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level,
+                    http=protocol, timeout_keep_alive=args.keep_alive,
+                    timeout_graceful_shutdown=10, h11_max_incomplete_event_size=MAX_HEADER_BYTES)
+    finally:
+        release_server_lock(settings.data_dir)
     return 0

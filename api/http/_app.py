@@ -9,6 +9,7 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
 from api.core import Settings, get_settings, software_version
+from api.store._lock import release_server_lock
 
 from ._guards import RequestGuards
 from ._handlers import install_exception_handlers
@@ -21,8 +22,13 @@ log = logging.getLogger("impactlab.api")
 async def _lifespan(app: FastAPI):
     yield
     for _, runner in list(app.state.services.values()):
-        runner.shutdown()
+        # a thread pool finishes its running jobs; a process pool's workers are
+        # left to exit (their jobs go back to the queue for the next server)
+        runner.shutdown(wait=runner.settings.job_executor == "thread")
     app.state.services.clear()
+    for data_dir in getattr(app.state, "locks", []):
+        release_server_lock(data_dir)
+    app.state.locks = []
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

@@ -12,6 +12,8 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from api.core import Settings, get_settings
 from api.jobs import JobRunner
 from api.store import Principal, TrialStore, authenticate, count_keys
+from api.store._lock import acquire_server_lock, release_server_lock
+from api.store._recovery import ORPHAN_GRACE_S, recover_store
 
 log = logging.getLogger("impactlab.api")
 
@@ -35,19 +37,31 @@ def _service(request: Request, settings: Settings) -> tuple[TrialStore, JobRunne
 def services(app, settings: Settings) -> tuple[TrialStore, JobRunner]:
     """The store and job runner of ``settings.data_dir`` in this app, made once.
 
-    The first use recovers the store after a crash and marks jobs a previous
-    server left queued or running as failed.
+    The first use takes the data directory's server lock (:class:`DataDirBusy`,
+    503, while another server holds it), recovers the store after a crash
+    (keeping young orphan directories a live writer may still be filling),
+    fails the jobs a previous server left running and queues again those it
+    left queued.
     """
     services = app.state.services
     key = str(settings.data_dir.resolve())
     with _lock:
         if key not in services:
-            store = TrialStore(settings.data_dir)
-            for action in store.recover():
-                log.warning("store recovery: %s", action)
-            runner = JobRunner(store, settings)
-            for job_id in runner.fail_interrupted():
+            acquire_server_lock(settings.data_dir)
+            try:
+                store = TrialStore(settings.data_dir)
+                for action in recover_store(store, orphan_grace_s=ORPHAN_GRACE_S):
+                    log.warning("store recovery: %s", action)
+                runner = JobRunner(store, settings)
+                failed, requeued = runner.resume()
+            except BaseException:
+                release_server_lock(settings.data_dir)
+                raise
+            for job_id in failed:
                 log.warning("job %s was interrupted by a server restart", job_id)
+            for job_id in requeued:
+                log.warning("job %s left queued by the previous server runs now", job_id)
+            app.state.locks = [*getattr(app.state, "locks", []), settings.data_dir]
             services[key] = (store, runner)
             if settings.open_mode:
                 log.warning("OPEN MODE: writes are accepted WITHOUT an API key (data dir %s)", key)

@@ -37,7 +37,11 @@ from starlette.responses import JSONResponse
 from starlette.routing import Match
 from starlette.types import ASGIApp, Receive, Scope, Send
 
+from api.core._errors import DataDirBusy
+
 from ._deps import app_settings, check_principal, require_read, require_write, services
+
+DATA_DIR_BUSY = "another impactlab server is using this data directory"
 
 WRITE_METHODS = frozenset({"POST", "PUT", "PATCH", "DELETE"})
 _SETTINGS_KEY = "impactlab.settings"
@@ -162,6 +166,10 @@ class RequestGuards:
                 except HTTPException as refusal:
                     await JSONResponse({"detail": refusal.detail}, status_code=refusal.status_code,
                                        headers=refusal.headers)(scope, receive, send)
+                    return
+                except DataDirBusy:
+                    await JSONResponse({"detail": DATA_DIR_BUSY}, status_code=503,
+                                       headers={"Retry-After": "30"})(scope, receive, send)
                     return
             if route.body_field is not None:
                 declared = headers.get("content-length", "")

@@ -163,6 +163,30 @@ class JobsPublic(BaseModel):
     data: list[JobPublic]
 
 
+# Bounds of the velocimetry settings a job may override: what drives the cost
+# (passes, orders, frame counts) is capped so that no request can buy a run
+# many times the presets' (velocimetry checks everything else on its own).
+INTEGER_SETTING_BOUNDS = {
+    "passes": (1, 6), "gn_steps": (1, 10), "illumination_order": (0, 6),
+    "rod_map_passes": (0, 8), "pitch_frames": (1, 16384), "template_frames": (1, 4096),
+    "predictor_lag": (1, 256), "sg_window": (3, 501), "sg_order": (1, 6),
+    "map_iterations": (0, 8), "map_frames": (8, 10**9), "map_knots_per_px": (1, 8),
+    "light_degree": (0, 16),
+}
+NUMBER_SETTING_BOUNDS = {
+    "harmonic_cutoff": (0.0, 10.0), "pitch_px": (0.0, 1e4), "taper_px": (0.0, 1e4),
+    "warp_bin_px": (0.0, 1e4), "outlier_sigma": (0.0, 1e3), "outlier_floor_px": (0.0, 1e3),
+    "low_snr": (0.0, 1e6), "rod_threshold": (0.0, 1.0), "blank_fraction": (0.0, 1.0),
+    "direction_margin": (0.0, 0.5),
+}
+
+
+def _settable() -> set[str]:
+    import velocimetry  # the settable fields are the presets' (velocimetry._presets)
+
+    return {name for preset in velocimetry.PRESETS.values() for name in preset}
+
+
 class ProcessCreate(StrictModel):
     """A processing run: a velocimetry preset plus optional field-by-field overrides."""
 
@@ -170,7 +194,36 @@ class ProcessCreate(StrictModel):
     roi: list[int] | None = Field(None, min_length=2, max_length=4,
                                   description="Region of interest passed to velocimetry.track [px].")
     overrides: dict[str, float | int | bool | str] = Field(
-        default_factory=dict, description="Extra velocimetry.track settings.")
+        default_factory=dict, max_length=64, description=(
+            "Extra velocimetry.track settings (the presets' fields). Bounded: "
+            + ", ".join(f"{name} {low}-{high}" for name, (low, high) in
+                        INTEGER_SETTING_BOUNDS.items()) + "."))
+
+    @field_validator("roi")
+    @classmethod
+    def _roi(cls, value: list[int] | None) -> list[int] | None:
+        if value is not None and any(not 0 <= item <= 100000 for item in value):
+            raise ValueError("`roi` entries must be pixel indices from 0 to 100000")
+        return value
+
+    @field_validator("overrides")
+    @classmethod
+    def _bounded(cls, value: dict) -> dict:
+        unknown = sorted(set(value) - _settable())
+        if unknown:
+            raise ValueError(f"unknown setting(s) {unknown}; known: {sorted(_settable())}")
+        for name, item in value.items():
+            if name in INTEGER_SETTING_BOUNDS:
+                low, high = INTEGER_SETTING_BOUNDS[name]
+                if isinstance(item, bool) or not isinstance(item, int) or not low <= item <= high:
+                    raise ValueError(f"`{name}` must be an integer from {low} to {high}, "
+                                     f"got {item!r}")
+            elif name in NUMBER_SETTING_BOUNDS:
+                low, high = NUMBER_SETTING_BOUNDS[name]
+                if isinstance(item, (bool, str)) or not low <= item <= high:
+                    raise ValueError(f"`{name}` must be a number from {low} to {high}, "
+                                     f"got {item!r}")
+        return value
 
     def as_settings(self) -> dict:
         settings = {"preset": self.preset, **self.overrides}

@@ -1,24 +1,37 @@
 """Jobs: a table in the SQLite index and a process pool that works it off.
 
 A job is inserted as ``queued``; a worker process opens the store itself,
-marks it ``running``, writes its progress (0-1) to the table and ends it
-``succeeded`` (with the result's URL) or ``failed`` (with the error). Jobs a
-previous server left ``queued`` or ``running`` are marked failed with the
-reason "interrupted by server restart" (:meth:`JobRunner.fail_interrupted`).
+claims it (``queued`` -> ``running``, atomically), writes its progress (0-1)
+to the table and ends it ``succeeded`` (with the result's URL) or ``failed``
+(with the error). Every end is written once: only a ``running`` job can
+succeed and only an active one can fail, so a late worker never rewrites a
+job that was cancelled, timed out or declared interrupted.
+
+Bounds: at most ``max_queued_jobs`` queued (``max_queued_jobs_per_key`` per
+caller), else :class:`TooManyJobs` (429 with Retry-After); each job runs at
+most ``job_timeout_s``; ``DELETE /jobs/{id}`` cancels (:meth:`JobRunner.cancel`).
+A worker process stops a cancelled or timed-out job within a second
+(SIGALRM ticks in its main thread) and exits when the server process is
+gone (a parent-pid watchdog thread), so no orphan outlives a killed server.
+On start (:meth:`JobRunner.resume`) jobs a previous server left ``queued``
+run again; jobs it left ``running`` are failed "interrupted by server
+restart".
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import os
 import secrets
+import signal
 import threading
 import time
 from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool as BrokenExecutor
 
 from api.core import NotFound, json_safe, utc_now
-from api.core._errors import public_message
+from api.core._errors import Conflict, TooManyJobs, public_message
 from api.store import ACTIVE_JOB_STATES, TrialStore
 
 from ._kinds import KINDS
@@ -62,64 +75,159 @@ def list_jobs(store: TrialStore, *, trial_id: str | None = None, status: str | N
     return [_job_dict(row) for row in rows]
 
 
-def _update(store: TrialStore, job_id: str, **fields) -> None:
+CANCELLED = "cancelled by request"
+
+
+class JobStopped(Exception):
+    """A running job that was cancelled or timed out: stop working on it."""
+
+
+def _update(store: TrialStore, job_id: str, only_if: str, **fields) -> bool:
+    """Set ``fields`` of a job whose status is ``only_if``; whether it was."""
     names = ", ".join(f"{name} = ?" for name in fields)
     with store.transaction() as conn:
-        conn.execute(f"UPDATE jobs SET {names} WHERE job_id = ?", (*fields.values(), job_id))
+        cursor = conn.execute(f"UPDATE jobs SET {names} WHERE job_id = ? AND status = ?",
+                              (*fields.values(), job_id, only_if))
+        return cursor.rowcount == 1
 
 
-def _fail(store: TrialStore, job_id: str, error: str) -> None:
+def _fail(store: TrialStore, job_id: str, error: str) -> bool:
     """End an active job as failed (once: a job already ended keeps its state)."""
     error = public_message(error, str(store.data_dir))
     with store.transaction() as conn:
-        conn.execute(
+        cursor = conn.execute(
             "UPDATE jobs SET status = 'failed', error = ?, finished = ? "
             "WHERE job_id = ? AND status IN (?, ?)",
             (error[:2000], utc_now(), job_id, *ACTIVE_JOB_STATES),
         )
+        return cursor.rowcount == 1
+
+
+def _status(store: TrialStore, job_id: str) -> str | None:
+    with store.connect() as conn:
+        row = conn.execute("SELECT status FROM jobs WHERE job_id = ?", (job_id,)).fetchone()
+    return None if row is None else row[0]
 
 
 class _Progress:
-    """Progress callback writing to the job table at most every 0.2 s."""
+    """Progress callback: writes to the job table at most every 0.2 s, and stops a job
+    that is no longer running (cancelled) or over its time budget."""
 
-    def __init__(self, store: TrialStore, job_id: str) -> None:
-        self.store, self.job_id, self.last = store, job_id, 0.0
+    def __init__(self, store: TrialStore, job_id: str, deadline: float) -> None:
+        self.store, self.job_id, self.deadline, self.last = store, job_id, deadline, 0.0
 
     def __call__(self, fraction: float) -> None:
         now = time.monotonic()
+        if now > self.deadline:
+            raise JobStopped("timed out")
         if fraction >= 1.0 or now - self.last >= 0.2:
             self.last = now
-            _update(self.store, self.job_id, progress=min(max(float(fraction), 0.0), 1.0))
+            if not _update(self.store, self.job_id, "running",
+                           progress=min(max(float(fraction), 0.0), 1.0)):
+                raise JobStopped("cancelled")
 
 
-def run_job(data_dir: str, job_id: str) -> None:
-    """Work off one job (runs in a worker process; opens the store itself)."""
+# -- worker-process side ---------------------------------------------------------
+_watchdog_started = False
 
+
+def _watch_parent(parent_pid: int, period_s: float = 0.5) -> None:
+    """Exit this worker process as soon as the server (its parent) is gone."""
+    while True:
+        if os.getppid() != parent_pid:
+            os._exit(70)
+        time.sleep(period_s)
+
+
+def _start_watchdog(parent_pid: int) -> None:
+    global _watchdog_started
+    if _watchdog_started or os.getpid() == parent_pid:
+        return
+    if os.getppid() != parent_pid:  # the server died before this worker started
+        os._exit(70)
+    threading.Thread(target=_watch_parent, args=(parent_pid,), name="impactlab-parent-watch",
+                     daemon=True).start()
+    _watchdog_started = True
+
+
+class _Ticks:
+    """In a worker's main thread: SIGALRM every second, raising :class:`JobStopped` when
+    the job was cancelled or is over its deadline. A no-op in other threads."""
+
+    def __init__(self, store: TrialStore, job_id: str, deadline: float) -> None:
+        self.store, self.job_id, self.deadline = store, job_id, deadline
+        self.active = threading.current_thread() is threading.main_thread() and hasattr(
+            signal, "setitimer")
+
+    def _tick(self, signum, frame) -> None:
+        if time.monotonic() > self.deadline:
+            raise JobStopped("timed out")
+        if _status(self.store, self.job_id) != "running":
+            raise JobStopped("cancelled")
+
+    def __enter__(self) -> "_Ticks":
+        if self.active:
+            self.previous = signal.signal(signal.SIGALRM, self._tick)
+            signal.setitimer(signal.ITIMER_REAL, 1.0, 1.0)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.active:
+            signal.setitimer(signal.ITIMER_REAL, 0.0)
+            signal.signal(signal.SIGALRM, self.previous)
+
+
+def run_job(data_dir: str, job_id: str, parent_pid: int | None = None,
+            timeout_s: float = 3600.0) -> None:
+    """Work off one job (in a worker process, or a thread in tests; opens the store itself).
+
+    Parameters
+    ----------
+    data_dir, job_id : str
+        The store and the job (claimed only if still ``queued``).
+    parent_pid : int, optional
+        The server's pid: a worker process exits when it is gone.
+    timeout_s : float
+        Time budget of the job [s]; past it the job fails "timed out".
+    """
+    if parent_pid is not None:
+        _start_watchdog(parent_pid)
     store = TrialStore(data_dir)
     with store.connect() as conn:
         row = conn.execute("SELECT * FROM jobs WHERE job_id = ?", (job_id,)).fetchone()
-    if row is None or row["status"] != "queued":
-        return
-    _update(store, job_id, status="running", started=utc_now(), progress=0.0)
+    if row is None or not _update(store, job_id, "queued", status="running",
+                                  started=utc_now(), progress=0.0):
+        return  # cancelled while queued, or taken by another worker
+    deadline = time.monotonic() + timeout_s
     try:
-        result_url = KINDS[row["kind"]](store, job_id, row["trial_id"], json.loads(row["params"]),
-                                        _Progress(store, job_id))
+        with _Ticks(store, job_id, deadline):
+            result_url = KINDS[row["kind"]](store, job_id, row["trial_id"],
+                                            json.loads(row["params"]),
+                                            _Progress(store, job_id, deadline))
+    except JobStopped as stop:
+        if str(stop) == "timed out":
+            _fail(store, job_id, f"timed out after {timeout_s:g} s (job_timeout_s)")
+        log.info("job %s stopped: %s", job_id, stop)
+        return
     except Exception as error:  # a worker reports every failure in the job table
         log.info("job %s failed: %r", job_id, error)
         _fail(store, job_id, f"{type(error).__name__}: {error}")
         return
-    _update(store, job_id, status="succeeded", progress=1.0, finished=utc_now(),
+    _update(store, job_id, "running", status="succeeded", progress=1.0, finished=utc_now(),
             result_url=result_url)
 
 
+# -- server side -------------------------------------------------------------------
 class JobRunner:
-    """Submits jobs of one store to a process (or thread) pool."""
+    """Submits jobs of one store to a process (or thread) pool, within the queue limits."""
 
     def __init__(self, store: TrialStore, settings) -> None:
         self.store = store
         self.settings = settings
         self._executor: Executor | None = None
         self._lock = threading.Lock()
+        self._closing = False
+        self._owners: dict[str, str] = {}  # active job id -> who submitted it
 
     def _pool(self) -> Executor:
         with self._lock:
@@ -131,8 +239,30 @@ class JobRunner:
                     self._executor = spawn_pool(self.settings.job_workers)
             return self._executor
 
-    def submit(self, kind: str, trial_id: str | None, params: dict) -> dict:
-        """Queue a job; return its public fields (status ``queued``)."""
+    def _check_queue(self, owner: str) -> None:
+        with self.store.connect() as conn:
+            queued = int(conn.execute(
+                "SELECT COUNT(*) FROM jobs WHERE status = 'queued'").fetchone()[0])
+        workers = self.settings.job_workers
+        retry = max(1, min(60, queued // workers))
+        if queued >= self.settings.max_queued_jobs:
+            raise TooManyJobs(f"the job queue is full ({queued} queued, max_queued_jobs = "
+                              f"{self.settings.max_queued_jobs}); retry later", retry)
+        with self._lock:
+            mine = sum(1 for who in self._owners.values() if who == owner)
+        if mine >= self.settings.max_queued_jobs_per_key:
+            raise TooManyJobs(f"this caller has {mine} active jobs (max_queued_jobs_per_key = "
+                              f"{self.settings.max_queued_jobs_per_key}); retry when one ends",
+                              retry)
+
+    def submit(self, kind: str, trial_id: str | None, params: dict, *,
+               owner: str = "anonymous") -> dict:
+        """Queue a job; return its public fields (status ``queued``).
+
+        Raises :class:`TooManyJobs` when the queue (or ``owner``'s share of
+        it) is full.
+        """
+        self._check_queue(owner)
         job_id = secrets.token_hex(8)
         with self.store.transaction() as conn:
             conn.execute(
@@ -141,21 +271,62 @@ class JobRunner:
                 (job_id, kind, trial_id, json.dumps(json_safe(params), allow_nan=False), utc_now()),
             )
         job = read_job(self.store, job_id)
+        self._dispatch(job_id, owner)
+        return job
+
+    def _dispatch(self, job_id: str, owner: str) -> None:
+        with self._lock:
+            self._owners[job_id] = owner
+        args = (run_job, str(self.store.data_dir), job_id, os.getpid(),
+                float(self.settings.job_timeout_s))
         try:
-            future = self._pool().submit(run_job, str(self.store.data_dir), job_id)
+            future = self._pool().submit(*args)
         except BrokenExecutor:  # a worker died earlier: start a fresh pool, once
             log.warning("job pool broken (a worker died); starting a new one")
             with self._lock:
                 self._executor = None
-            future = self._pool().submit(run_job, str(self.store.data_dir), job_id)
+            future = self._pool().submit(*args)
         future.add_done_callback(lambda done, job_id=job_id: self._finished(done, job_id))
-        return job
 
     def _finished(self, future: Future, job_id: str) -> None:
-        error = future.exception() if not future.cancelled() else None
-        if future.cancelled() or error is not None:
-            reason = "cancelled" if future.cancelled() else f"worker died: {error!r}"
-            _fail(self.store, job_id, reason)
+        with self._lock:
+            self._owners.pop(job_id, None)
+        if future.cancelled():
+            if not self._closing:
+                _fail(self.store, job_id, "cancelled")
+            return  # a clean shutdown leaves it queued: the next server runs it
+        error = future.exception()
+        if error is not None:
+            _fail(self.store, job_id, f"worker died: {error!r}")
+
+    def cancel(self, job_id: str) -> dict:
+        """Cancel a queued or running job (a running one stops within about a second).
+
+        Raises :class:`NotFound` for an unknown id and :class:`Conflict` for a
+        job that already ended.
+        """
+        job = read_job(self.store, job_id)
+        if not _fail(self.store, job_id, CANCELLED):
+            job = read_job(self.store, job_id)
+            raise Conflict(f"job {job_id!r} already ended ({job['status']})")
+        return read_job(self.store, job_id)
+
+    def resume(self) -> tuple[list[str], list[str]]:
+        """After a restart: fail jobs left running, queue again those left queued.
+
+        Returns ``(failed ids, re-queued ids)``.
+        """
+        with self.store.transaction() as conn:
+            running = [r[0] for r in conn.execute(
+                "SELECT job_id FROM jobs WHERE status = 'running'")]
+            conn.execute(
+                "UPDATE jobs SET status = 'failed', error = ?, finished = ? "
+                "WHERE status = 'running'", (INTERRUPTED, utc_now()))
+            queued = [r[0] for r in conn.execute(
+                "SELECT job_id FROM jobs WHERE status = 'queued' ORDER BY created")]
+        for job_id in queued:
+            self._dispatch(job_id, "resumed")
+        return running, queued
 
     def fail_interrupted(self) -> list[str]:
         """Mark jobs left queued/running by an earlier server as failed; return their ids."""
@@ -176,9 +347,11 @@ class JobRunner:
                 return job
             time.sleep(0.02)
 
-    def shutdown(self) -> None:
-        """Stop the pool (running jobs finish first)."""
+    def shutdown(self, wait: bool = True) -> None:
+        """Stop the pool: queued jobs stay queued (the next server runs them); running
+        jobs finish first when ``wait``."""
         with self._lock:
-            if self._executor is not None:
-                self._executor.shutdown(wait=True, cancel_futures=True)
-                self._executor = None
+            self._closing = True
+            executor, self._executor = self._executor, None
+        if executor is not None:
+            executor.shutdown(wait=wait, cancel_futures=True)

@@ -163,11 +163,11 @@ def inspect_hdf5(path: Path, max_decoded_bytes: int, *, max_objects: int = 10000
             raise InvalidInput(f"body: the HDF5 file has a user block ({handle.userblock_size} "
                                "bytes); upload a plain HDF5 recording")
         seen: set = set()
-        pending: list[tuple[str, h5py.Group]] = [("/", handle)]
-        while pending:
+        pending: list[tuple[str, h5py.Group]] = [("", handle)]
+        while pending:  # names relative to the root ("entry/sample"), as in the layout
             prefix, group = pending.pop()
             for name in group:
-                full = prefix.rstrip("/") + "/" + name
+                full = f"{prefix}/{name}" if prefix else name
                 link = group.get(name, getlink=True)
                 if isinstance(link, h5py.ExternalLink):
                     raise InvalidInput(f"body: {full!r} is an external link (to another file); "

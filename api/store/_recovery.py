@@ -6,6 +6,7 @@ import json
 import re
 import shutil
 import sqlite3
+import time
 from pathlib import Path
 
 import acquisition
@@ -14,6 +15,9 @@ from api.core import json_safe, remove_stale_temporaries
 from ._trackfile import read_track_file
 
 VERSIONED_RE = re.compile(r"^(track|fit)-([1-9][0-9]{0,8})\.(h5|json)$")
+# a trial directory is made just before its index row: one younger than this
+# may belong to a live writer (a command-line run) and is kept
+ORPHAN_GRACE_S = 600.0
 
 
 def recording_summary(recording, size_bytes: int) -> dict:
@@ -70,12 +74,15 @@ def check_store(store) -> list[str]:
                                 f"{'not indexed' if item in found else 'missing on disk'}")
     return problems
 
-def recover_store(store) -> list[str]:
+def recover_store(store, *, orphan_grace_s: float = 0.0) -> list[str]:
     """Bring the index in line with the files after a crash; return what was done.
 
-    Removes stale temporaries and orphan directories, indexes published
+    Removes stale temporaries (their writer's pid is gone) and orphan
+    directories older than ``orphan_grace_s`` seconds, indexes published
     recordings, tracks and fits the index missed, and drops index rows
-    whose file is missing. Run it before serving (no writer may be active).
+    whose file is missing. A server runs it holding the data directory's
+    lock (no other server is writing) with ``ORPHAN_GRACE_S``, so that a
+    trial a command-line writer has just begun is not taken for debris.
     """
     actions = [f"removed {p.name}" for p in remove_stale_temporaries(store.data_dir)]
     for path in store.trials_dir.iterdir():
@@ -84,8 +91,12 @@ def recover_store(store) -> list[str]:
             actions.append(f"removed {path.name}")
     with store.transaction() as conn:
         rows = {r["trial_id"]: r for r in conn.execute("SELECT * FROM trials")}
+        now = time.time()
         for path in store.trials_dir.iterdir():
             if path.is_dir() and not path.name.startswith(".") and path.name not in rows:
+                if now - path.stat().st_mtime < orphan_grace_s:
+                    actions.append(f"kept young orphan directory {path.name}")
+                    continue
                 shutil.rmtree(path, ignore_errors=True)
                 actions.append(f"removed orphan directory {path.name}")
         for trial_id, row in rows.items():

@@ -10,7 +10,7 @@ import pytest
 
 from api.core._errors import public_message
 from api.store import TrialStore
-from tests.api.conftest import TRIAL_BODY
+from tests.api.support import TRIAL_BODY
 
 DISK_FULL = {"detail": "insufficient storage: the data directory's disk is full (or over "
                        "quota); nothing was written, reads still work"}

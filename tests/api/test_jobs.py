@@ -11,7 +11,8 @@ import pytest
 import fitting
 from api.jobs import INTERRUPTED, JobRunner
 from api.core import utc_now
-from tests.api.conftest import TRIAL_BODY, make_client, tiny_recording
+from api.store import create_key
+from tests.api.support import TRIAL_BODY, make_client, tiny_recording
 
 PREFIX = "/api/v1"
 
@@ -122,7 +123,7 @@ def test_failing_job_reports_its_error(client, auth, store):
     trial_id = client.post(f"{PREFIX}/trials", json=TRIAL_BODY, headers=auth).json()["trial_id"]
     store.put_recording(trial_id, tiny_recording())  # noise: no stripes to track
     response = client.post(f"{PREFIX}/trials/{trial_id}/tracks",
-                           json={"overrides": {"no_such_setting": 1}}, headers=auth)
+                           json={"overrides": {"sg_window": 5, "sg_order": 5}}, headers=auth)
     job = wait_job(client, response.json()["job_id"])
     assert job["status"] == "failed" and job["result_url"] is None
     assert job["error"].split(":")[0] in {"TypeError", "ValueError", "NoStripes"}
@@ -131,21 +132,28 @@ def test_failing_job_reports_its_error(client, auth, store):
     assert listed == [job]
 
 
-def test_restart_marks_unfinished_jobs_failed(settings, store):
+def test_restart_fails_running_jobs_and_runs_queued_ones(settings, store, auth):
     trial_id = store.create_trial({"projectile": {}, "medium": {}})
+    with make_client(settings) as client:  # the previous server
+        acquire_into = client.post(f"{PREFIX}/trials", json=TRIAL_BODY,
+                                   headers=auth).json()["trial_id"]
+    params = '{"source": "synthetic", "rows": 64, "cols": 16, "seed": 1, "n_frames": 40}'
     with store.transaction() as conn:
-        for job_id, status in (("00000000000000aa", "running"), ("00000000000000bb", "queued"),
-                               ("00000000000000cc", "succeeded")):
+        for job_id, kind, trial, status, job_params in (
+                ("00000000000000aa", "process", trial_id, "running", "{}"),
+                ("00000000000000bb", "acquire", acquire_into, "queued", params),
+                ("00000000000000cc", "process", trial_id, "succeeded", "{}")):
             conn.execute("INSERT INTO jobs (job_id, kind, trial_id, status, progress, params,"
-                         " created) VALUES (?, 'process', ?, ?, 0.5, '{}', ?)",
-                         (job_id, trial_id, status, utc_now()))
+                         " created) VALUES (?, ?, ?, ?, 0.5, ?, ?)",
+                         (job_id, kind, trial, status, job_params, utc_now()))
     with make_client(settings) as client:
         running = client.get(f"{PREFIX}/jobs/00000000000000aa").json()
-        queued = client.get(f"{PREFIX}/jobs/00000000000000bb").json()
+        queued = wait_job(client, "00000000000000bb")
         done = client.get(f"{PREFIX}/jobs/00000000000000cc").json()
         assert (running["status"], running["error"]) == ("failed", INTERRUPTED)
-        assert (queued["status"], queued["error"]) == ("failed", INTERRUPTED)
         assert running["finished"] is not None
+        assert (queued["status"], queued["error"]) == ("succeeded", None), queued
+        assert store.read_trial(acquire_into)["recording"]["n_frames"] == 40
         assert (done["status"], done["error"]) == ("succeeded", None)
         # the trial is no longer locked by the dead jobs
         assert client.delete(f"/api/v1/trials/{trial_id}", headers={}).status_code == 401
@@ -230,3 +238,162 @@ def test_auto_source_falls_back_to_synthetic_and_says_so(client, auth, store):
     assert recording.meta["source"] == "synthetic"
     assert recording.meta["fallback"]["requested"] == "auto"
     assert recording.frames.shape[0] == 20
+
+
+# -- bounds, cancellation, queue limits, time budget ------------------------------
+def recorded_trial(client, auth, store) -> str:
+    trial_id = client.post(f"{PREFIX}/trials", json=TRIAL_BODY, headers=auth).json()["trial_id"]
+    store.put_recording(trial_id, tiny_recording())
+    return trial_id
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    ({"passes": 200}, "`passes` must be an integer from 1 to 6, got 200"),
+    ({"illumination_order": 300}, "`illumination_order` must be an integer from 0 to 6, got 300"),
+    ({"passes": 2.5}, "`passes` must be an integer from 1 to 6, got 2.5"),
+    ({"harmonic_cutoff": 1e9}, "`harmonic_cutoff` must be a number from 0.0 to 10.0, got "
+                               "1000000000.0"),
+    ({"no_such_setting": 1}, "unknown setting(s) ['no_such_setting']"),
+])
+def test_job_settings_are_bounded(client, auth, store, overrides, message):
+    trial_id = recorded_trial(client, auth, store)
+    response = client.post(f"{PREFIX}/trials/{trial_id}/tracks", json={"overrides": overrides},
+                           headers=auth)
+    assert response.status_code == 422
+    [issue] = response.json()["detail"]
+    assert issue["loc"] == ["body", "overrides"] and message in issue["msg"]
+    assert client.get(f"{PREFIX}/jobs").json()["data"] == []
+
+
+def test_presets_lie_within_the_bounds():
+    import velocimetry
+    from api.http._schemas import INTEGER_SETTING_BOUNDS, NUMBER_SETTING_BOUNDS
+
+    for preset in velocimetry.PRESETS.values():
+        for name, (low, high) in {**INTEGER_SETTING_BOUNDS, **NUMBER_SETTING_BOUNDS}.items():
+            assert name in preset, name
+            assert preset[name] is None or low <= preset[name] <= high, (name, preset[name])
+
+
+@pytest.fixture
+def paused_runner(monkeypatch):
+    """Jobs queue but no worker starts them (the pool never runs submissions)."""
+    class Paused:
+        def submit(self, *args):
+            from concurrent.futures import Future
+            return Future()
+
+        def shutdown(self, wait=True, cancel_futures=False):
+            pass
+
+    monkeypatch.setattr(JobRunner, "_pool", lambda self: Paused())
+
+
+def test_cancel_a_queued_job(client, auth, store, paused_runner):
+    trial_id = recorded_trial(client, auth, store)
+    job = client.post(f"{PREFIX}/trials/{trial_id}/tracks", json={}, headers=auth).json()
+    assert client.delete(f"{PREFIX}/jobs/{job['job_id']}").status_code == 401
+    response = client.delete(f"{PREFIX}/jobs/{job['job_id']}", headers=auth)
+    assert response.status_code == 200
+    body = response.json()
+    assert (body["status"], body["error"]) == ("failed", "cancelled by request")
+    again = client.delete(f"{PREFIX}/jobs/{job['job_id']}", headers=auth)
+    assert (again.status_code, again.json()) == (
+        409, {"detail": f"job '{job['job_id']}' already ended (failed)"})
+    missing = client.delete(f"{PREFIX}/jobs/0123456789abcdef", headers=auth)
+    assert missing.status_code == 404
+    # a worker that picks it up later does nothing
+    from api.jobs._runner import run_job
+    run_job(str(store.data_dir), job["job_id"])
+    assert client.get(f"{PREFIX}/jobs/{job['job_id']}").json() == body
+    assert store.list_tracks(trial_id) == []
+
+
+def test_queue_limit_is_429_with_retry_after(store_path, auth, store, paused_runner):
+    from api import Settings
+    settings = Settings(data_dir=store_path, job_executor="thread", max_queued_jobs=3,
+                        max_queued_jobs_per_key=2)
+    with make_client(settings) as client:
+        trial_id = recorded_trial(client, auth, store)
+        codes = [client.post(f"{PREFIX}/trials/{trial_id}/fits", json={}, headers=auth)
+                 for _ in range(3)]
+        assert [r.status_code for r in codes] == [409, 409, 409]  # no track yet
+        store.add_track(trial_id, {"t_s": [0.0, 1.0], "z_cm": [0.0, 0.0], "v_cm_s": [0.0, 0.0]},
+                        {})
+        answers = [client.post(f"{PREFIX}/trials/{trial_id}/fits", json={}, headers=auth)
+                   for _ in range(3)]
+        assert [r.status_code for r in answers] == [202, 202, 429]
+        assert answers[2].headers["retry-after"] == "2"
+        assert answers[2].json() == {"detail": "this caller has 2 active jobs "
+                                               "(max_queued_jobs_per_key = 2); retry when one "
+                                               "ends"}
+        other = create_key(store, "write", "other")[1]
+        other_auth = {"Authorization": f"Bearer {other}"}
+        assert client.post(f"{PREFIX}/trials/{trial_id}/fits", json={},
+                           headers=other_auth).status_code == 202
+        full = client.post(f"{PREFIX}/trials/{trial_id}/fits", json={}, headers=other_auth)
+        assert full.status_code == 429
+        assert full.json() == {"detail": "the job queue is full (3 queued, max_queued_jobs = 3); "
+                                         "retry later"}
+        assert full.headers["retry-after"] == "3"
+
+
+def test_a_job_over_its_time_budget_fails(store, settings, monkeypatch):
+    """Thread workers check the budget at each progress report."""
+    from api.jobs import _kinds
+
+    def slow(store, job_id, trial_id, params, progress):
+        for step in range(1000):
+            time.sleep(0.01)
+            progress(step / 1000)
+        return "/never"
+
+    monkeypatch.setitem(_kinds.KINDS, "process", slow)
+    trial_id = store.create_trial({"projectile": {}, "medium": {}})
+    runner = JobRunner(store, settings.model_copy(update={"job_timeout_s": 0.05}))
+    try:
+        job = runner.wait(runner.submit("process", trial_id, {})["job_id"], timeout_s=60)
+    finally:
+        runner.shutdown()
+    assert (job["status"], job["error"]) == ("failed", "timed out after 0.05 s (job_timeout_s)")
+
+
+def test_cancel_stops_a_running_job(store, settings, monkeypatch):
+    from api.jobs import _kinds
+
+    started, steps = [], []
+
+    def endless(store, job_id, trial_id, params, progress):
+        started.append(job_id)
+        while True:
+            time.sleep(0.01)
+            steps.append(1)
+            progress(0.5)
+
+    monkeypatch.setitem(_kinds.KINDS, "process", endless)
+    trial_id = store.create_trial({"projectile": {}, "medium": {}})
+    runner = JobRunner(store, settings)
+    try:
+        job_id = runner.submit("process", trial_id, {})["job_id"]
+        while not started:
+            time.sleep(0.01)
+        cancelled = runner.cancel(job_id)
+        assert (cancelled["status"], cancelled["error"]) == ("failed", "cancelled by request")
+    finally:
+        runner.shutdown()  # returns only once the job's thread stopped
+    assert runner.wait(job_id)["status"] == "failed"
+
+
+def test_a_final_state_is_written_once(store, settings):
+    """A job that was failed meanwhile (restart, cancel) is never turned into succeeded."""
+    from api.jobs._runner import _update, run_job
+
+    trial_id = store.create_trial({"projectile": {}, "medium": {}})
+    with store.transaction() as conn:
+        conn.execute("INSERT INTO jobs (job_id, kind, trial_id, status, progress, params,"
+                     " created) VALUES ('00000000000000ee', 'process', ?, 'failed', 0, '{}', ?)",
+                     (trial_id, utc_now()))
+    assert not _update(store, "00000000000000ee", "running", status="succeeded")
+    run_job(str(store.data_dir), "00000000000000ee")
+    with store.connect() as conn:
+        assert conn.execute("SELECT status FROM jobs").fetchone()[0] == "failed"

@@ -9,7 +9,7 @@ import json
 import pytest
 
 from api import Settings, create_app, get_settings
-from tests.api.conftest import TRIAL_BODY, make_client
+from tests.api.support import TRIAL_BODY, make_client
 
 
 def asgi_call(app, method, path, headers, chunks, *, delay_s=0.0):

@@ -18,7 +18,7 @@ import tifffile
 
 import acquisition
 from api import Settings
-from tests.api.conftest import TRIAL_BODY, make_client, tiny_recording
+from tests.api.support import TRIAL_BODY, make_client, tiny_recording
 
 CAMERA = "entry/instrument/camera"
 SECRET = b"root:x:0:0:secret-outside-the-store\n" * 8  # 296 bytes
@@ -72,9 +72,9 @@ def test_external_raw_storage_is_refused(client, auth, tmp_path, secret, store):
     trial_id = new_trial(client, auth)
     response = put(client, trial_id, path.read_bytes(), auth)
     assert_refused(client, trial_id, response, "external raw storage",
-                   "'/entry/instrument/camera/data'")
+                   "'entry/instrument/camera/data'")
     assert response.json()["detail"] == (
-        "body: dataset '/entry/instrument/camera/data' has external raw storage (its data "
+        "body: dataset 'entry/instrument/camera/data' has external raw storage (its data "
         "lives in other files); an uploaded recording must be self-contained")
     assert str(secret) not in response.text
     assert store.check() == []
@@ -92,7 +92,7 @@ def test_external_link_is_refused(client, auth, tmp_path, secret):
     response = put(client, trial_id, path.read_bytes(), auth)
     assert_refused(client, trial_id, response, "external link")
     assert response.json()["detail"] == (
-        "body: '/entry/instrument/camera' is an external link (to another file); an uploaded "
+        "body: 'entry/instrument/camera' is an external link (to another file); an uploaded "
         "recording must be self-contained")
 
 
@@ -116,7 +116,7 @@ def test_soft_link_is_refused(client, auth, tmp_path):
         h5["entry/truth"] = h5py.SoftLink("/" + CAMERA)
     trial_id = new_trial(client, auth)
     response = put(client, trial_id, path.read_bytes(), auth)
-    assert_refused(client, trial_id, response, "soft link", "'/entry/truth'")
+    assert_refused(client, trial_id, response, "soft link", "'entry/truth'")
 
 
 def test_user_block_is_refused(client, auth, tmp_path):

@@ -12,7 +12,7 @@ from pathlib import Path
 import httpx
 
 from api.cli import main
-from tests.api.conftest import TRIAL_BODY
+from tests.api.support import TRIAL_BODY
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -82,3 +82,41 @@ def test_open_mode_is_loud(tmp_path):
     finally:
         err = _stop(process)
     assert "OPEN MODE" in err and "WITHOUT an API key" in err
+
+
+def test_a_second_server_on_one_data_dir_is_refused(tmp_path):
+    data_dir = tmp_path / "data"
+    process, base = _serve(data_dir, "--open")
+    try:
+        second = subprocess.run(
+            [sys.executable, "-m", "api", "serve", "--port", str(_free_port()), "--data-dir",
+             str(data_dir), "--log-level", "warning"],
+            cwd=ROOT, capture_output=True, text=True, timeout=120)
+        assert second.returncode == 1
+        assert (f"impactlab serve: another impactlab server is using {data_dir.resolve()} "
+                f"(pid {process.pid}); stop it or choose another --data-dir") in second.stderr
+        assert httpx.get(f"{base}/api/v1/health").status_code == 200
+    finally:
+        _stop(process)
+
+
+def test_slow_clients_do_not_hold_sockets(tmp_path):
+    """Partial headers are cut off after --header-timeout; a bound host is trusted."""
+    process, base = _serve(tmp_path / "data", "--header-timeout", "0.5")
+    port = int(base.rsplit(":", 1)[1])
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=30) as sock:
+            sock.sendall(b"GET /api/v1/health HTTP/1.1\r\nHost: 127.0.0.1\r\n")  # never ends
+            assert sock.recv(1024) == b""  # the server closed it
+        with socket.create_connection(("127.0.0.1", port), timeout=30) as sock:
+            sock.sendall(b"GET /api/v1/health HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+            answer = b""
+            while not answer.endswith(b"}"):  # the whole JSON answer
+                answer += sock.recv(4096)
+            assert answer.startswith(b"HTTP/1.1 200")
+            sock.sendall(b"GET /api/v1/health HTTP/1.1\r\n")  # kept alive, then stalls
+            assert sock.recv(1024) == b""
+        rebound = httpx.get(f"{base}/api/v1/health", headers={"Host": "evil.example"})
+        assert rebound.status_code == 400
+    finally:
+        _stop(process)

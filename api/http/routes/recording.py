@@ -26,6 +26,7 @@ from api.pipeline._ingest import check_decoded_bytes
 _RENDER_BYTES_PER_PX = 8
 _DEFAULT_ROWS, _DEFAULT_COLS = 512, 48  # acquisition.Optics defaults
 
+from .results import QUEUE_FULL
 from .trials import TrialId
 
 router = APIRouter(prefix="/api/v1/trials", tags=["recordings"])
@@ -104,7 +105,7 @@ def download_recording(trial_id: TrialId, store: Store, principal: Reader) -> Fi
     "/{trial_id}/acquisitions",
     status_code=status.HTTP_202_ACCEPTED,
     response_model=JobPublic,
-    responses={**WRITE, **errors(404, 409, 503)},
+    responses={**WRITE, **errors(404, 409, 503), **QUEUE_FULL},
 )
 def create_acquisition(trial_id: TrialId, body: AcquisitionCreate, store: Store,
                        runner: Runner, principal: Writer, response: Response,
@@ -128,4 +129,5 @@ def create_acquisition(trial_id: TrialId, body: AcquisitionCreate, store: Store,
                         f"body: an acquisition of n_frames x rows x cols = {n_frames} x {rows} x "
                         f"{cols} ({_RENDER_BYTES_PER_PX} bytes per pixel while rendering)",
                         settings.max_decoded_bytes)
-    return accepted(response, runner.submit("acquire", trial_id, body.model_dump()))
+    return accepted(response, runner.submit("acquire", trial_id, body.model_dump(),
+                                            owner=principal.key_id or principal.scope))

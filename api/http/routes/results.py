@@ -12,6 +12,7 @@ from api.core import Conflict, NotFound, json_safe
 from api.http._deps import Reader, Runner, Store, Writer
 from api.http._responses import READ, WRITE, accepted, errors
 from api.http._schemas import (
+    ErrorBody,
     FitCreate,
     FitPublic,
     JobPublic,
@@ -34,6 +35,15 @@ JobId = Annotated[str, Path(pattern=JOB_ID_PATTERN, description="Job id.")]
 Format = Annotated[Literal["json", "csv"], Query(description="Answer as JSON or CSV.")]
 _CSV = {"text/csv": {"schema": {"type": "string"}}}
 _SERIES = ("t_s", "z_cm", "v_cm_s", "a_cm_s2", "z_err_cm", "v_err_cm_s", "a_err_cm_s2")
+QUEUE_FULL = {429: {"model": ErrorBody, "description": (
+    "The job queue (or this caller's share of it) is full; retry after Retry-After seconds."),
+    "headers": {"Retry-After": {"schema": {"type": "integer"},
+                                "description": "Seconds to wait before retrying."}}}}
+
+
+def owner(principal) -> str:
+    """Whose job it is, for the per-caller queue share (key id, or 'open'/'anonymous')."""
+    return principal.key_id or principal.scope
 
 
 def _csv_cell(value) -> str:
@@ -50,7 +60,7 @@ def _csv(header: list[str], rows) -> Response:
 
 
 @router.post("/trials/{trial_id}/tracks", status_code=status.HTTP_202_ACCEPTED,
-             response_model=JobPublic, responses={**WRITE, **errors(404, 409)})
+             response_model=JobPublic, responses={**WRITE, **errors(404, 409), **QUEUE_FULL})
 def create_track(trial_id: TrialId, store: Store, runner: Runner, principal: Writer,
                  response: Response,
                  body: ProcessCreate | None = None) -> dict:
@@ -58,7 +68,8 @@ def create_track(trial_id: TrialId, store: Store, runner: Runner, principal: Wri
     if store.read_trial(trial_id)["recording"] is None:
         raise Conflict(f"trial {trial_id!r} has no recording yet; upload or acquire one first")
     settings = (body or ProcessCreate()).as_settings()
-    return accepted(response, runner.submit("process", trial_id, {"settings": settings}))
+    return accepted(response, runner.submit("process", trial_id, {"settings": settings},
+                                            owner=owner(principal)))
 
 
 @router.get("/trials/{trial_id}/tracks", response_model=VersionsPublic,
@@ -96,7 +107,7 @@ def read_track(
 
 
 @router.post("/trials/{trial_id}/fits", status_code=status.HTTP_202_ACCEPTED,
-             response_model=JobPublic, responses={**WRITE, **errors(404, 409)})
+             response_model=JobPublic, responses={**WRITE, **errors(404, 409), **QUEUE_FULL})
 def create_fit(trial_id: TrialId, store: Store, runner: Runner, principal: Writer,
                response: Response,
                body: FitCreate | None = None) -> dict:
@@ -107,7 +118,8 @@ def create_fit(trial_id: TrialId, store: Store, runner: Runner, principal: Write
         raise NotFound(f"trial {trial_id!r} has no track version {body.track_version}")
     if not tracks:
         raise Conflict(f"trial {trial_id!r} has no track yet; POST .../tracks first")
-    return accepted(response, runner.submit("fit", trial_id, body.model_dump()))
+    return accepted(response, runner.submit("fit", trial_id, body.model_dump(),
+                                            owner=owner(principal)))
 
 
 @router.get("/trials/{trial_id}/fits", response_model=VersionsPublic,
@@ -137,6 +149,13 @@ def read_job_status(job_id: JobId, store: Store, principal: Reader) -> dict:
     return read_job(store, job_id)
 
 
+@router.delete("/jobs/{job_id}", response_model=JobPublic,
+               responses={**WRITE, **errors(404, 409)})
+def cancel_job(job_id: JobId, runner: Runner, principal: Writer) -> dict:
+    """Cancel a queued or running job: it ends failed, "cancelled by request" (409 if ended)."""
+    return runner.cancel(job_id)
+
+
 @router.get("/jobs", response_model=JobsPublic, responses=READ)
 def list_job_status(
     store: Store, principal: Reader,
@@ -150,14 +169,15 @@ def list_job_status(
 
 
 @router.post("/joint-fits", status_code=status.HTTP_202_ACCEPTED, response_model=JobPublic,
-             responses={**WRITE, **errors(404, 409)})
+             responses={**WRITE, **errors(404, 409), **QUEUE_FULL})
 def create_joint_fit(body: JointFitCreate, store: Store, runner: Runner,
                      principal: Writer, response: Response) -> dict:
     """Start a joint fit (shared k, d1; v0 per trial) over trials with tracks; 202 + job."""
     for trial_id in body.trial_ids:
         if not store.read_trial(trial_id)["tracks"]:
             raise Conflict(f"trial {trial_id!r} has no track yet")
-    return accepted(response, runner.submit("joint_fit", None, body.model_dump()))
+    return accepted(response, runner.submit("joint_fit", None, body.model_dump(),
+                                            owner=owner(principal)))
 
 
 @router.get("/joint-fits/{job_id}", response_model=JointFitPublic,

@@ -19,6 +19,7 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 import acquisition
+import fitting
 from api.core import (
     Conflict,
     InvalidInput,
@@ -70,6 +71,8 @@ def _domain_status() -> list[tuple[type[BaseException], int]]:
         (InvalidInput, 422), (InsufficientStorage, 507),
     ]
     pairs += [(acquisition.CameraUnavailable, 503), (acquisition.TriggerTimeout, 503)]
+    # a solver past its iteration budget: the input is too expensive to answer
+    pairs.append((fitting.SolverBudgetExceeded, 422))
     # NoRealDepth, ImpactNotFound, NoStripes, RecordingFormatError and the
     # argument checks of every package are ValueErrors: the input has no answer.
     pairs.append((ValueError, 422))

@@ -220,7 +220,7 @@ def group_result(trials: list[TrialResult], *, model: str = "auto") -> GroupResu
     """Joint fit (k, d1 shared; v0 per trial) of one projectile into one medium.
 
     Uses the trials' impact segments already located (no second
-    ``locate_impact``), in the way ``api.pipeline._stored.fit_stored_trials`` does.
+    ``locate_impact``), in the way ``api.pipeline.fit_stored_trials`` does.
     """
 
     first = trials[0]

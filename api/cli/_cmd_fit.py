@@ -48,7 +48,8 @@ def _fit_file(path: Path, args, settings) -> dict:
     mass_g = args.mass_g if args.mass_g is not None else recording_mass_g(recording)
     if mass_g is None:
         raise ValueError("the recording has no projectile mass; give --mass-g")
-    track = track_recording(recording, settings, cm_per_px=args.cm_per_px)
+    track = track_recording(recording, settings,
+                            calibration={"cm_per_px": float(args.cm_per_px)} if args.cm_per_px else None)
     fit, segment, impact = fit_segment(track, mass_g=mass_g, model=args.model)
     truth = recording.meta.get("truth") or {}
     return {

@@ -45,7 +45,8 @@ def summarize_track(arrays: dict) -> dict:
 
 def _process_file(path: Path, settings: dict, cm_per_px) -> dict:
 
-    track = track_recording(acquisition.read_recording(path), settings, cm_per_px=cm_per_px)
+    track = track_recording(acquisition.read_recording(path), settings,
+                           calibration={"cm_per_px": float(cm_per_px)} if cm_per_px else None)
     return {"target": str(path), "kind": "file", "summary": summarize_track(track_as_dict(track)),
             "track": track.to_dict()}
 

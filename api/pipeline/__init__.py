@@ -8,11 +8,12 @@ or argument parsing.
 """
 
 from ._acquire import acquire_into_trial, camera_options, probe_camera
-from ._files import fit_segment, recording_mass_g, track_as_dict, track_recording
+from ._fit import (fit_segment, fit_stored_trial, fit_stored_trials, recording_mass_g,
+                   track_as_dict)
 from ._ingest import MEDIA_TYPES, check_frames, discard, media_type, parse_upload, receive_to_file
 from ._predict import predict_from_materials, predict_from_parameters
-from ._stored import (fit_stored_trial, fit_stored_trials, impact_segment, process_trial,
-                      recording_calibration)
+from ._segment import impact_segment
+from ._track import process_trial, recording_calibration, track_recording
 
 __all__ = [
     "MEDIA_TYPES", "acquire_into_trial", "recording_calibration", "camera_options", "check_frames",

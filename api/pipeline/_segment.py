@@ -1,0 +1,102 @@
+"""The impact segment of a track: depth and speed between contact and stop."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+import fitting
+import velocimetry
+from api.core import InvalidInput, json_safe
+
+_SPEED_ORDER = 3
+"""Local-polynomial order of the fit's speeds. On a symmetric window the
+derivative of a cubic equals the quartic's, whose curvature bias is far below
+the noise, unlike the track's own quadratic ``v_cm_s`` (see ``impact_segment``)."""
+_DEFAULT_WINDOW = 21
+
+
+def _filter_window(track: Mapping) -> int:
+    """The track's local-polynomial window (samples): ``sg_window`` of its settings."""
+    settings = track.get("settings") if isinstance(track, Mapping) else None
+    window = settings.get("sg_window") if isinstance(settings, Mapping) else None
+    try:
+        window = int(window)
+    except (TypeError, ValueError):
+        return _DEFAULT_WINDOW
+    return window if window >= 5 else _DEFAULT_WINDOW
+
+
+def _fit_speeds(t_s, z_cm, z_err_cm, window: int):
+    """Downward speed and its error from z by a cubic local polynomial (``window`` samples).
+
+    ``z_err_cm`` includes the reference frame's error (common to every
+    sample, so absent from derivatives; zero at the reference): with equal
+    per-frame errors each frame's own error is ``z_err / sqrt(2)``. Returns
+    ``(speed_cm_s, speed_err_cm_s or None)``.
+    """
+    good = np.isfinite(z_err_cm) & (z_err_cm > 0)
+    err = None
+    if good.any():
+        err = np.where(good, z_err_cm, np.median(z_err_cm[good])) / math.sqrt(2.0)
+    window = min(window, t_s.size)
+    _, dz_dt, _, _, dz_dt_err, _ = velocimetry.local_polynomial(
+        t_s, z_cm, err, window=window, order=min(_SPEED_ORDER, window - 1))
+    return -dz_dt, (None if err is None else dz_dt_err)
+
+
+def impact_segment(track: Mapping, *, g: float = fitting.G_CM_S2) -> tuple[dict, dict]:
+    """Depth and speed after contact and before stop from a stored track.
+
+    Returns ``(segment, impact)``: ``segment`` has depth_cm, speed_cm_s and
+    speed_err_cm_s (or None) arrays and depth_err_cm (the contact position's
+    1-sigma error, or None: pass it as ``fit_trial(depth_err_cm=...)`` or as
+    the fourth element of a ``fit_trials`` tuple); ``impact`` the JSON-safe
+    Impact fields.
+
+    The speeds are re-derived from ``z_cm`` with a cubic local polynomial on
+    the track's window (``settings["sg_window"]``, default 21): the track's
+    quadratic ``v_cm_s`` is biased where the deceleration changes fast
+    (measured: up to ~25 speed errors right after contact on synthetic
+    drops, a coherent ~1-sigma bias of k and d1). Samples whose window
+    straddles the contact or the stop (the acceleration jumps there) are left
+    out, half a window on each side. On 48 synthetic-camera drops this took
+    the k and 1/d1 pulls from mean +0.9 and -1.1 (1-sigma coverage 0.46 and
+    0.21) to mean ~0 and std ~1.
+    """
+    valid = np.asarray(track["valid"], dtype=bool) & np.isfinite(np.asarray(track["z_cm"], float))
+    if valid.sum() < 5:
+        raise InvalidInput(f"the track has {int(valid.sum())} valid samples; at least 5 are needed")
+    t_s = np.asarray(track["t_s"], dtype=float)[valid]
+    z_cm = np.asarray(track["z_cm"], dtype=float)[valid]
+    z_err = np.asarray(track["z_err_cm"], dtype=float)[valid]
+    z_err_arg = z_err if np.all(np.isfinite(z_err)) and np.all(z_err > 0) else None
+    impact = fitting.locate_impact(t_s, z_cm, z_err_cm=z_err_arg, g=g)
+    window = _filter_window(track)
+    speed_all, speed_err_all = _fit_speeds(t_s, z_cm, z_err, window)
+    half = window // 2
+    start = int(impact.contact_index) + half
+    stop = int(impact.stop_index) - (half if impact.stopped else 0)
+    if stop - start < 8:  # too short to trim: keep the whole segment
+        start, stop = int(impact.contact_index), int(impact.stop_index)
+    depth_cm = float(impact.z_contact_cm) - z_cm[start:stop]
+    speed_cm_s = speed_all[start:stop]
+    keep = np.isfinite(depth_cm) & np.isfinite(speed_cm_s)
+    speed_err = None if speed_err_all is None else speed_err_all[start:stop]
+    if speed_err is not None and not (np.all(np.isfinite(speed_err[keep]))
+                                      and np.all(speed_err[keep] > 0)):
+        speed_err = None
+    depth_err = float(impact.z_contact_err_cm)
+    segment = {
+        "depth_cm": depth_cm[keep],
+        "speed_cm_s": speed_cm_s[keep],
+        "speed_err_cm_s": None if speed_err is None else speed_err[keep],
+        "depth_err_cm": depth_err if math.isfinite(depth_err) and depth_err > 0 else None,
+    }
+    if segment["depth_cm"].size < 3:
+        raise InvalidInput(
+            f"only {segment['depth_cm'].size} samples between contact and stop; cannot fit"
+        )
+    return segment, json_safe(impact)

@@ -14,7 +14,7 @@ import fitting
 
 from ._analysis import DENSITY_SERIES_MEDIUM, CampaignAnalysis, GroupResult
 
-EMPIRICAL_PREFACTOR = 0.14
+EMPIRICAL_PREFACTOR = fitting.EMPIRICAL_DEPTH_PREFACTOR
 """Prefactor of the empirical penetration-depth law, Eq. (12)."""
 
 

@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     materials.add_argument(
         "--drop-height", type=float, help="free-fall height above the surface [cm]"
     )
-    parser.add_argument("--g", type=float, default=None, help="gravity [cm/s^2] (980)")
+    parser.add_argument("--g", type=float, default=None, help=f"gravity [cm/s^2] (default {fitting.G_CM_S2:g})")
     parser.add_argument(
         "--profile", type=int, default=0, metavar="N",
         help="also print speed at N depths from the surface to the final depth",

@@ -186,11 +186,7 @@ def _run_lock(path: Path):
 class _SerialExecutor:
     """Runs each call at submit time (no pool): deterministic, for n_workers=1."""
 
-    def __init__(self):
-        self._futures = []
-
     def submit(self, fn, *args):
-
         future = Future()
         try:
             future.set_result(fn(*args))

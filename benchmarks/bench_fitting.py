@@ -8,7 +8,9 @@ Prints three tables side by side with their baselines:
    a literal scipy.special.lambertw transcription of Eq. 3;
 2. fits of one trial (5,000 samples): time and parameter error, fit_trial
    versus a plain scipy.optimize.curve_fit of Eq. 2;
-3. coverage of the 1-sigma intervals of k and d1 over >= 300 seeded trials.
+3. coverage of the 1-sigma intervals of k and d1 over >= 300 seeded trials;
+4. stop time: fitting.time_to_stop (quadrature) against the ODE with a growing
+   horizon that it replaced (calls per second, wall and per CPU-second).
 """
 
 from __future__ import annotations
@@ -27,10 +29,9 @@ from scipy.special import lambertw
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from fitting import MEDIA, PROJECTILES, final_depth, fit_trial, predict_drag  # noqa: E402
-from fitting import speed_at_depth  # noqa: E402
-from tests.fitting.reference import reference_depth, reference_speed  # noqa: E402
+from fitting import speed_at_depth, time_to_stop  # noqa: E402
+from tests.fitting.conftest import load_reference  # noqa: E402
 from tests.fitting.synth import DENSE, LIGHT, random_case, synthetic_trial  # noqa: E402
-from tests.fitting.test_depth import CASES  # noqa: E402
 
 G = 980.0
 
@@ -75,8 +76,11 @@ def depth_table(n_points):
         rows.append([name, rate])
     # accuracy on the mpmath table (finite positive depths with k > 0, d1 finite
     # for the literal form; every case for ours)
-    ref = np.array([reference_depth(v, m=mm, k=kk, d1=dd, f0=ff) for v, mm, kk, dd, ff in CASES])
-    par = np.array(CASES)
+    table = load_reference()  # tests/fitting/data/force_law_reference.json (make_reference.py)
+    rows_ref = [row for section in ("grid", "materials", "branch") for row in table[section]]
+    cases = [(p["v0"], p["m"], p["k"], p["d1"], p["f0"]) for p, _, _ in rows_ref]
+    ref = np.array([depth for _, depth, _ in rows_ref])
+    par = np.array(cases)
     ok = np.isfinite(ref) & (ref > 0)
     for row, func in zip(rows, (final_depth, literal_depth)):
         got = func(par[:, 0], m=par[:, 1], k=par[:, 2], d1=par[:, 3], f0=par[:, 4])
@@ -85,18 +89,14 @@ def depth_table(n_points):
         row += [float(np.nanmax(np.where(bad, np.nan, rel))), int(bad.sum()),
                 int((rel > 1e-13).sum()), int(ok.sum())]
     print(f"\n1. Final depth: {n_points:.0e} vectorised evaluations (material-like parameters),"
-          f" accuracy on the {len(CASES)}-case mpmath table ({int(ok.sum())} finite > 0 depths)")
+          f" accuracy on the {len(cases)}-case mpmath table ({int(ok.sum())} finite > 0 depths)")
     print(f"{'implementation':26s} {'evals/s':>12s} {'max rel err':>12s} {'NaN/inf':>8s} {'>1e-13':>8s}")
     for name, rate, err, nbad, nover, _ in rows:
         print(f"{name:26s} {rate:12.3e} {err:12.2e} {nbad:8d} {nover:8d}")
     # speed at 0, 0.1, 0.5, 0.9, 0.99 of the reference depth
     ours, literal = [], []
-    for (v, mm, kk, dd, ff), d in zip(CASES, ref):
-        if not (math.isfinite(d) and d > 0):
-            continue
-        for frac in (0.0, 0.1, 0.5, 0.9, 0.99):
-            s = frac * d
-            expected = reference_speed(s, v, m=mm, k=kk, d1=dd, f0=ff)
+    for (v, mm, kk, dd, ff), (_, _, speeds) in zip(cases, rows_ref):
+        for s, expected in speeds:
             if expected == 0:
                 continue
             got = speed_at_depth(s, v, m=mm, k=kk, d1=dd, f0=ff)
@@ -174,6 +174,36 @@ def coverage_table(n_trials, n_samples):
             print(f"{model:18s} {label:22s} {len(sub):5d} {cols[0]:7.3f} {cols[1]:7.3f} {cols[2]:7.3f} {cols[3]:10.3f}")
 
 
+def stop_time_table(n_cases):
+    """time_to_stop (quadrature of ds/u, ODE fallback) against the horizon-doubling ODE baseline."""
+    from fitting._trajectory import _one_trajectory
+
+    rng = np.random.default_rng(4)
+    v0, m, k, d1 = _material_points(n_cases, rng)
+
+    def ode_baseline(v, mm, kk, dd):
+        horizon = 1.0
+        for _ in range(60):
+            *_, t_stop = _one_trajectory(np.array([0.0, horizon]), v, kk / mm, 1.0 / dd, G, with_stop=True)
+            if math.isfinite(t_stop):
+                return t_stop
+            horizon *= 4.0
+        return math.nan
+
+    rows, answers = [], []
+    for name, func in (("fitting.time_to_stop", lambda v, mm, kk, dd: float(
+            time_to_stop(v, m=mm, k=kk, d1=dd))), ("ODE + horizon x4 (before)", ode_baseline)):
+        wall, cpu = time.perf_counter(), time.process_time()
+        answers.append([func(*row) for row in zip(v0, m, k, d1)])
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        rows.append((name, n_cases / wall, n_cases / cpu))
+    rel = np.abs(np.array(answers[0]) / np.array(answers[1]) - 1)
+    print(f"\n4. Stop time: {n_cases} material-like drops (max rel difference {np.nanmax(rel):.1e})")
+    print(f"{'implementation':28s} {'calls/s wall':>13s} {'calls/CPU-s':>12s}")
+    for name, wall_rate, cpu_rate in rows:
+        print(f"{name:28s} {wall_rate:13.1f} {cpu_rate:12.1f}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smaller sizes (smoke run)")
@@ -182,6 +212,7 @@ def main(argv=None):
     depth_table(10**5 if args.quick else 10**6)
     fit_table(5 if args.quick else 30, 5000)
     coverage_table(30 if args.quick else 300, 1000)
+    stop_time_table(50 if args.quick else 300)
 
 
 if __name__ == "__main__":

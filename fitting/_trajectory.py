@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -128,6 +129,12 @@ def _one_trajectory(t_s: np.ndarray, v0: float, kappa: float, c: float, grav: fl
     return depth, speed
 
 
+@functools.lru_cache(maxsize=1)
+def _gauss_legendre():
+    """Nodes and weights of the 64- and 128-point rules (computed once)."""
+    return tuple(np.polynomial.legendre.leggauss(n) for n in _QUADRATURE_NODES)
+
+
 def _stop_time_quadrature(v0: float, kappa: float, c: float, grav: float, stop: float):
     """``t_stop = int_0^d ds / u(s)`` by Gauss-Legendre in ``s = d (1 - cos theta) / 2``.
 
@@ -137,8 +144,8 @@ def _stop_time_quadrature(v0: float, kappa: float, c: float, grav: float, stop: 
     converged meaning the 64- and 128-node rules agree to 1e-10.
     """
     values = []
-    for n in _QUADRATURE_NODES:
-        nodes, weights = np.polynomial.legendre.leggauss(n)
+    for nodes, weights in _gauss_legendre():
+        n = nodes.size
         theta = 0.5 * math.pi * (nodes + 1.0)
         depth = stop * np.sin(0.5 * theta) ** 2  # = d (1 - cos theta) / 2, no cancellation
         params = (np.full(n, v0), np.full(n, kappa), np.full(n, c), np.full(n, grav))

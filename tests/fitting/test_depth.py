@@ -1,4 +1,8 @@
-"""Final depth and speed versus depth against a 50-digit mpmath table."""
+"""Final depth and speed versus depth against the frozen 50-digit mpmath table.
+
+The table is tests/fitting/data/force_law_reference.json, made by
+tests/fitting/make_reference.py.
+"""
 
 from __future__ import annotations
 
@@ -12,55 +16,23 @@ from scipy.integrate import solve_ivp
 
 import fitting
 from fitting import MEDIA, PROJECTILES, final_depth, predict_drag, speed_at_depth
-from tests.fitting.reference import reference_depth, reference_speed
+from tests.fitting.make_reference import branch_point_cases, grid_cases, material_cases
 
 
-def _extreme_cases():
-    """(v0, m, k, d1, f0) covering every extreme of issue 3."""
-    cases = []
-    for v0 in (0.0, 1e-8, 1e-3, 1.0, 50.0, 400.0, 1e4, 1e8):
-        for m, k in ((1.0, 1e5), (50.0, 4e5), (0.3, 1e2), (500.0, 1e9), (1.0, 1e-8), (1.0, 0.0)):
-            for d1 in (1e-4, 0.01, 1.0, 5.0, 100.0, 1e3, 1e6, 1e10, math.inf):
-                for f0 in (0.0, m * 980.0, 1.5 * m * 980.0):
-                    cases.append((v0, m, k, d1, f0))
-    return cases
-
-
-def _material_cases():
-    cases = []
-    for projectile in PROJECTILES.values():
-        for medium in MEDIA.values():
-            k, d1 = predict_drag(projectile, medium)
-            for v0 in (0.0, 1e-8, 10.0, 100.0, 250.0, 400.0):
-                cases.append((v0, projectile.mass_g, k, d1, 0.0))
-    return cases
-
-
-def _branch_point_cases():
-    """Lambert-W argument within 1e-3 ... 1e-16 of -1/e: slow, dense, weak gravity."""
-    cases = []
-    for v0 in (0.0, 1e-8, 1e-5, 1e-2):
-        for d1 in (1e2, 1e4, 1e6):
-            cases.append((v0, 100.0, 1e6, d1, 0.0))
-    return cases
-
-
-CASES = _extreme_cases() + _material_cases() + _branch_point_cases()
+SECTIONS = ("grid", "materials", "branch")
 
 
 @pytest.fixture(scope="module")
-def table():
-    """Reference depths and speeds at 0, 0.1, 0.5, 0.9, 0.99 of the depth."""
-    rows = []
-    for v0, m, k, d1, f0 in CASES:
-        depth = reference_depth(v0, m=m, k=k, d1=d1, f0=f0)
-        speeds = []
-        if math.isfinite(depth) and depth > 0:
-            for frac in (0.0, 0.1, 0.5, 0.9, 0.99):
-                s = frac * depth
-                speeds.append((s, reference_speed(s, v0, m=m, k=k, d1=d1, f0=f0)))
-        rows.append(((v0, m, k, d1, f0), depth, speeds))
-    return rows
+def table(reference_table):
+    """Reference rows ``((v0, m, k, d1, f0), depth, [(s, speed)])`` of the frozen table."""
+    return [((p["v0"], p["m"], p["k"], p["d1"], p["f0"]), depth, speeds)
+            for section in SECTIONS for p, depth, speeds in reference_table[section]]
+
+
+def test_table_holds_the_generator_cases(table):
+    """The data file was made from make_reference.py's current case lists (regenerate if not)."""
+    cases = grid_cases() + material_cases() + branch_point_cases()
+    assert [row[0] for row in table] == [tuple(float(x) for x in case) for case in cases]
 
 
 def test_depth_matches_mpmath_everywhere(table):

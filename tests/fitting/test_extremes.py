@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fitting import final_depth, impact_trajectory, speed_at_depth, time_to_stop
-from tests.fitting.reference import reference_depth
+from tests.fitting.make_reference import EXTREMES, extreme_params
 
 BASE = dict(m=60.0, k=5e5, d1=4.0)
 STIFF = "`d1` must be >= 0.0001 x the depth scale"
@@ -61,22 +61,16 @@ def test_invalid_input_raises_not_warns(name, value, match):
             func(150.0, **kwargs)
 
 
-EXTREMES = [dict(k=1e-300), dict(k=0.0), dict(d1=1e-300), dict(d1=1e300), dict(m=1e-300), dict(m=1e300),
-            dict(v0=1e150), dict(g=1e-300), dict(v0=1e150, d1=1e-300), dict(m=1e-300, d1=1e300),
-            dict(k=1e-300, d1=1e-300), dict(k=1e300), dict(k=1e300, d1=1e-300), dict(v0=1e-300),
-            dict(v0=1e-300, d1=1e-300), dict(v0=1e-200, k=1e-290, g=-1.0), dict(v0=1e150, f0=120.0 * 980)]
-
-
-@pytest.mark.parametrize("extra", EXTREMES, ids=str)
-def test_extremes_are_warning_free_and_right(extra):
+@pytest.mark.parametrize("index", range(len(EXTREMES)), ids=[str(e) for e in EXTREMES])
+def test_extremes_are_warning_free_and_right(index, reference_table):
+    extra = EXTREMES[index]
     params = {**BASE, "v0": 150.0, **extra}
     v0 = params.pop("v0")
     depth = final_depth(v0, **params)
-    # at d1 = 1e300 the 50-digit Lambert W is at its branch point; the harmonic limit is exact there
-    try:
-        expected = reference_depth(v0, **dict(params, d1=math.inf if params["d1"] > 1e100 else params["d1"]))
-    except AssertionError:  # the 50-digit Lambert W itself is inaccurate there
-        expected = None
+    # the table's row (at d1 = 1e300 evaluated as inf: the harmonic limit is exact there;
+    # None where the 50-digit Lambert W itself is inaccurate)
+    reference, expected, _ = reference_table["extremes"][index]
+    assert reference == extreme_params(extra)
     if expected is not None:
         assert depth == expected or depth == pytest.approx(expected, rel=1e-12)
     speeds = speed_at_depth(np.array([0.0, 0.5 * depth, depth]) if math.isfinite(depth) else

@@ -112,6 +112,7 @@ def test_joint_of_one_trial_equals_fit_trial(rng):
     assert joint.consistency_dof == 0 and joint.consistent
 
 
+@pytest.mark.slow
 def test_uncertainty_coverage_is_honest():
     """1-sigma intervals of k and d1 cover the truth 68% (binomial 3-sigma tolerance).
 

@@ -66,6 +66,7 @@ def test_bad_input():
         locate_impact(t, np.zeros_like(t), z_err_cm=1e-3)
 
 
+@pytest.mark.slow
 def test_correlated_position_noise_gives_honest_contact_errors():
     """Velocimetry's errors on real prints are correlated (tau ~ 10-80 samples).
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from fitting import final_depth, fit_trial, fit_trials, speed_at_depth
 
@@ -15,6 +16,7 @@ def _trial(rng, v0, offset_cm, noise=0.2, n=200):
     return s + offset_cm, u  # measured depth with a wrong origin
 
 
+@pytest.mark.slow
 def test_depth_offset_prior_makes_k_and_d1_errors_honest(rng):
     # origins wrong by N(0, 0.02 cm): with depth_err_cm the (ln k, c) pulls
     # have mean square ~1 (chi2_60 0.999 quantile / 60 = 1.7); a 10x smaller
@@ -54,8 +56,6 @@ def test_joint_weights_each_trial_by_its_own_noise(rng):
 
 
 def test_bad_depth_error_raises(rng):
-    import pytest
-
     s, u = _trial(rng, 150.0, 0.0)
     with pytest.raises(ValueError, match="depth_err_cm"):
         fit_trial(s, u, m=M, depth_err_cm=-1.0)

@@ -1,29 +1,36 @@
-"""Speed versus accuracy of velocimetry's presets against OpenPIV and a 1-D FFT baseline.
+"""Speed versus accuracy of velocimetry's presets on realistic prints, beside OpenPIV and a 1-D FFT baseline.
 
-For SNR 5, 20 and 100 (SNR = peak-to-peak stripe contrast / per-pixel noise
-sigma, 8-bit frames 512 x 48, rod 24 columns wide, pitch 8.37 px, sharp
-area-integrated stripes) it measures, per method:
+The scenes are `acquisition.realistic_scenes` (seeded printed rods, not
+perfect gratings: per-edge printing errors of 1-2 % of the pitch, duty
+0.45-0.55, ink darkness varying stripe to stripe, camera-fixed light
+gradient, 0.5 % flicker, shot + read noise, 8/12-bit, SNR 5-100, motion
+blur, dropped frames, rods travelling several fields of view, a rod held at
+rest then released; 512 x 48 frames). For every preset, `track` is run end
+to end (everything it does) and, in the same run, a 1-D FFT
+cross-correlation of column profiles and OpenPIV (pairwise displacements
+summed into positions). Per scene and method it prints:
 
-- bias and RMS (px) of the displacement between consecutive frames (true
-  displacements 0.05-1.5 px, all sub-pixel phases), and RMS / CRLB, where
-  the bound for a pair is sqrt(2) x the single-frame bound
-  sigma / sqrt(n_cols * sum (dI/dd)^2) of the column-averaged profile
-  (uint8 rounding counted as noise, sigma^2 + 1/12);
-- frames (pairs) per second, steady state, on this machine, timed on the
-  drift set (OpenPIV: on the first --openpiv-pairs pairs);
-- drift: the accumulated position error after 10,000 frames of an
-  accelerating fall (mean of the last 100 frames' error minus the first
-  100's). velocimetry measures every frame against a fixed reference; the
-  baselines sum pairwise displacements.
+- RMS/CRLB: RMS position error (common offset removed: the origin is any
+  method's own first frame) over the RMS per-frame Cramer-Rao bound kept
+  with the scene;
+- max |error| and drift (largest |running mean over 101 frames| of the
+  error), mpx;
+- honesty (velocimetry only): RMS(actual error) / RMS(z_err), and the
+  fraction of frames within +-1 z_err (the error as reported, origin
+  included);
+- frames/s wall clock and per CPU-second (the machine is shared).
 
-A second table shows temporal aliasing: a fall at 0.3-0.95 pitch per frame
-tracked with direction "any" and "down" (max position error, px).
+It writes ``frontier.png`` (RMS/CRLB against frames per CPU-second, both
+log, one point per preset and peer, one panel per scene family) into
+``--out`` (default bench-output/) and, with ``--markdown``, the README table.
+``--quick`` (used by ``impactlab bench --quick``) runs one scene per family
+with 600 frames (under 2 minutes). ``--grating`` adds the earlier tables
+on perfect area-integrated gratings (pair errors, drift, aliasing).
 
 OpenPIV is the optional ``bench`` extra: imported lazily, its rows are
-skipped with a note when it is absent. Prints a table and writes
-``speed_accuracy.png`` into ``--out`` (default bench-output/).
+skipped with a note when it is absent.
 
-    python benchmarks/bench_velocimetry.py [--out DIR] [--drift-frames 10000]
+    python benchmarks/bench_velocimetry.py [--quick] [--out DIR] [--frames 2000] [--markdown]
 """
 
 from __future__ import annotations
@@ -157,17 +164,9 @@ def aliasing_table(rng, n_frames, snr=20.0):
     print("direction='down' (default) starts in [-0.1, 0.9) pitch/frame (direction_margin 0.1); 'any' in [-0.5, 0.5).")
 
 
-def main(argv=None) -> int:
+def grating_tables(args) -> None:
+    """The earlier tables on perfect area-integrated gratings (pair errors, drift, aliasing)."""
     global PITCH
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="bench-output", help="directory for the PNG")
-    parser.add_argument("--pairs", type=int, default=1000, help="frames of the accuracy set")
-    parser.add_argument("--drift-frames", type=int, default=10000)
-    parser.add_argument("--openpiv-pairs", type=int, default=300, help="pairs for OpenPIV (slow)")
-    parser.add_argument("--seed", type=int, default=20261213)
-    parser.add_argument("--pitch", type=float, default=PITCH, help="stripe pitch in px (8.0: integer case)")
-    parser.add_argument("--aliasing-frames", type=int, default=200, help="frames per aliasing run (0: skip)")
-    args = parser.parse_args(argv)
     PITCH = args.pitch
     rng = np.random.default_rng(args.seed)
 
@@ -250,9 +249,231 @@ def main(argv=None) -> int:
     ax.set_title(f"stripe velocimetry, pitch {PITCH} px, 512x48 uint8")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    path = out / "speed_accuracy.png"
+    path = out / "speed_accuracy_grating.png"
     fig.savefig(path, dpi=120)
     print(f"wrote {path}")
+
+
+
+
+# --- realistic scenes: track end to end, beside the pairwise baselines ------------------
+
+QUICK_SCENES = ("steel-40cm", "steel-5cm-dropped", "steel-rest-release", "steel-40cm-snr6")
+
+
+def fft_positions(frames, roi, pitch_px):
+    """1-D FFT cross-correlation of consecutive column profiles, peak searched within
+    half a pitch of the previous displacement (3-point Gaussian), summed into positions."""
+    prof = column_profiles(frames, roi)
+    prof = prof - prof.mean(axis=1, keepdims=True)
+    rows = prof.shape[1]
+    spec = np.fft.rfft(prof, n=2 * rows, axis=1)
+    corr = np.fft.irfft(spec[1:] * np.conj(spec[:-1]), axis=1)
+    half = max(1, int(pitch_px // 2) - 1)
+    steps = np.empty(len(corr))
+    previous = 0.0
+    for i, c in enumerate(corr):
+        centre = int(round(previous))
+        lags = np.arange(centre - half, centre + half + 1)
+        window = c[lags % (2 * rows)]
+        k = int(np.clip(np.argmax(window), 1, lags.size - 2))
+        lo, mid, hi = (max(window[k + j], 1e-12 * abs(window[k]) + 1e-300) for j in (-1, 0, 1))
+        l0, l1, l2 = np.log(lo), np.log(mid), np.log(hi)
+        denominator = 2 * (l0 - 2 * l1 + l2)
+        frac = (l0 - l2) / denominator if denominator != 0 else 0.0
+        steps[i] = lags[k] + frac
+        previous = steps[i]
+    return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def openpiv_positions(frames, roi):  # pragma: no cover - optional
+    """OpenPIV extended_search_area_piv on the rod (square windows of the rod's width,
+    circular correlation, Gaussian peak), the second frame shifted by the previous
+    displacement's integer part (window shifting: without it the loss of overlap biases
+    shifts of several px toward zero by ~0.4 px), median over windows, summed."""
+    from openpiv import pyprocess
+
+    r0, r1, c0, c1 = roi
+    width = c1 - c0
+    crop = frames[:, r0:r1, c0:c1].astype(np.int32)
+    steps = np.empty(len(frames) - 1)
+    previous = 0.0
+    for i in range(len(frames) - 1):
+        offset = int(round(previous))
+        u, v, _ = pyprocess.extended_search_area_piv(
+            crop[i], np.roll(crop[i + 1], -offset, axis=0), window_size=width, overlap=0,
+            correlation_method="circular", subpixel_method="gaussian", sig2noise_method=None,
+        )
+        steps[i] = np.nanmedian(v[1:-1]) + offset  # positive toward larger rows here; edge windows wrap
+        previous = steps[i]
+    return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def _timed(fn, *args, **kwargs):
+    start, cpu = time.perf_counter(), time.process_time()
+    result = fn(*args, **kwargs)
+    return result, time.perf_counter() - start, time.process_time() - cpu
+
+
+def scene_metrics(estimate_px, truth_px, crlb_px, z_err_px=None):
+    """RMS/CRLB, max |error|, drift (offset removed) and honesty of one method on one scene."""
+    err = estimate_px - truth_px
+    ok = np.isfinite(err)
+    e = err[ok]
+    centred = e - np.mean(e)
+    run = np.convolve(centred, np.ones(101) / 101, mode="valid") if e.size > 101 else centred
+    out = {
+        "rms_crlb": float(np.sqrt(np.mean(centred**2)) / np.sqrt(np.mean(crlb_px[ok] ** 2))),
+        "max_mpx": float(np.max(np.abs(centred)) * 1e3),
+        "drift_mpx": float(np.max(np.abs(run)) * 1e3),
+        "honesty": float("nan"),
+        "within": float("nan"),
+        "valid": float(ok.mean()),
+    }
+    if z_err_px is not None:
+        zerr = z_err_px[ok]
+        out["honesty"] = float(np.sqrt(np.mean(e**2)) / np.sqrt(np.mean(zerr**2)))
+        out["within"] = float(np.mean(np.abs(e) <= zerr))
+    return out
+
+
+def realistic_tables(args) -> list:
+    """Every method on every scene; prints the table and returns its rows."""
+    from acquisition import SCENES, realistic_scene
+    from velocimetry import find_rod, stripe_pitch_px, track
+
+    names = list(QUICK_SCENES) if args.quick else list(args.scenes or SCENES)
+    have_openpiv = True
+    try:
+        import openpiv  # noqa: F401
+    except ImportError:
+        have_openpiv = False
+        print("note: openpiv not installed (optional 'bench' extra): its rows are skipped")
+    rows = []
+    for name in names:
+        start = time.perf_counter()
+        scene = realistic_scene(name, seed=args.seed, n_frames=args.frames)
+        rec = scene.recording
+        frames, t_s = rec.frames, rec.timestamps_s
+        truth = scene.shift_px
+        print(f"  {name}: rendered {len(frames)} frames in {time.perf_counter() - start:.1f} s", file=sys.stderr)
+        for preset in PRESETS:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                track(frames[:200], timestamps_s=t_s[:200], cm_per_px=scene.cm_per_px, preset=preset)  # warm
+                tr, wall, cpu = _timed(track, frames, timestamps_s=t_s, cm_per_px=scene.cm_per_px,
+                                       preset=preset)
+            estimate = -tr.z_cm / scene.cm_per_px
+            metrics = scene_metrics(estimate, truth, scene.crlb_px, tr.z_err_cm / scene.cm_per_px)
+            rows.append(dict(scene=name, family=scene.family, method=preset, n=len(frames),
+                             fps=len(frames) / wall, cpu_fps=len(frames) / max(cpu, 1e-9), **metrics))
+        roi = find_rod(frames[:: max(1, len(frames) // 16)])
+        pitch = stripe_pitch_px(frames[:64], roi=roi)
+        positions, wall, cpu = _timed(fft_positions, frames, roi, pitch)
+        rows.append(dict(scene=name, family=scene.family, method="fft-xcorr", n=len(frames), fps=len(frames) / wall,
+                         cpu_fps=len(frames) / max(cpu, 1e-9), **scene_metrics(positions, truth, scene.crlb_px)))
+        if have_openpiv:
+            count = min(len(frames), args.openpiv_pairs + 1)
+            positions, wall, cpu = _timed(openpiv_positions, frames[:count], roi)
+            rows.append(dict(scene=name, family=scene.family, method="openpiv", n=count, fps=count / wall,
+                             cpu_fps=count / max(cpu, 1e-9),
+                             **scene_metrics(positions, truth[:count], scene.crlb_px[:count])))
+        print(f"  {name}: done in {time.perf_counter() - start:.1f} s", file=sys.stderr)
+    header = (f"{'scene':22s} {'method':10s} {'RMS/CRLB':>9s} {'max mpx':>8s} {'drift mpx':>9s} "
+              f"{'honesty':>8s} {'within':>7s} {'frames/s':>9s} {'per CPU s':>9s}")
+    print(f"realistic printed rods, 512x48, {args.frames} frames per scene (OpenPIV: first "
+          f"{args.openpiv_pairs + 1}), seed {args.seed}; track end to end")
+    print(header)
+    print("-" * len(header))
+    for r in rows:
+        hon = "" if not np.isfinite(r["honesty"]) else f"{r['honesty']:8.2f} {r['within']:7.2f}"
+        print(f"{r['scene']:22s} {r['method']:10s} {r['rms_crlb']:9.2f} {r['max_mpx']:8.1f} {r['drift_mpx']:9.2f} "
+              f"{hon:>16s} {r['fps']:9.0f} {r['cpu_fps']:9.0f}")
+    print("RMS/CRLB, max, drift: position error with the common offset removed (drift: largest |running mean "
+          "over 101 frames|). honesty: RMS(actual)/RMS(z_err), within: fraction of frames with |error| <= z_err "
+          "(origin included). frames/s: wall clock; per CPU s: frames per second of this process's CPU time.")
+    return rows
+
+
+def frontier_png(rows, out: Path) -> Path:
+    """RMS/CRLB against frames per CPU-second, one panel per scene family."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    families = list(dict.fromkeys(r["family"] for r in rows))
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    markers = dict(zip(methods, "osD^vP*"))
+    fig, axes = plt.subplots(1, len(families), figsize=(4.2 * len(families), 4.0), squeeze=False)
+    for ax, family in zip(axes[0], families):
+        for method in methods:
+            sel = [r for r in rows if r["family"] == family and r["method"] == method]
+            if sel:
+                ax.scatter([r["cpu_fps"] for r in sel], [r["rms_crlb"] for r in sel], marker=markers[method],
+                           label=method)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.axhline(1.0, color="k", lw=0.8, ls=":")
+        ax.set_title(family)
+        ax.set_xlabel("frames per CPU second")
+    axes[0][0].set_ylabel("RMS / CRLB (position)")
+    axes[0][-1].legend(fontsize=8)
+    fig.suptitle("velocimetry presets vs peers on realistic printed rods (512x48)")
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "frontier.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def markdown_table(rows) -> str:
+    """The README's table: per method, the range over scenes."""
+    lines = ["| method | RMS/CRLB (median, worst) | max error, mpx (worst) | drift, mpx (worst) | "
+             "honesty RMS ratio (range) | within +-1 z_err (range) | frames/s wall (median) | "
+             "frames per CPU-s (median) |", "|---|---|---|---|---|---|---|---|"]
+    for method in dict.fromkeys(r["method"] for r in rows):
+        sel = [r for r in rows if r["method"] == method]
+        ratio = [r["rms_crlb"] for r in sel]
+        hon = [r["honesty"] for r in sel if np.isfinite(r["honesty"])]
+        within = [r["within"] for r in sel if np.isfinite(r["within"])]
+        hon_txt = f"{min(hon):.2f}-{max(hon):.2f}" if hon else "n/a"
+        within_txt = f"{min(within):.2f}-{max(within):.2f}" if within else "n/a"
+        lines.append(
+            f"| {method} | {np.median(ratio):.2f}, {max(ratio):.2f} | {max(r['max_mpx'] for r in sel):.1f} | "
+            f"{max(r['drift_mpx'] for r in sel):.2f} | {hon_txt} | {within_txt} | "
+            f"{np.median([r['fps'] for r in sel]):,.0f} | {np.median([r['cpu_fps'] for r in sel]):,.0f} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="bench-output", help="directory for the PNG")
+    parser.add_argument("--quick", action="store_true", help="one scene per family, 600 frames (< 2 minutes)")
+    parser.add_argument("--frames", type=int, default=None, help="frames per scene (default 2000; quick 600)")
+    parser.add_argument("--scenes", nargs="*", default=None, help="scene names (default: all)")
+    parser.add_argument("--seed", type=int, default=20261215)
+    parser.add_argument("--openpiv-pairs", type=int, default=None, help="pairs for OpenPIV (slow; default 300, quick 60)")
+    parser.add_argument("--markdown", action="store_true", help="also print the README table")
+    parser.add_argument("--grating", action="store_true", help="also the perfect-grating tables (pairs, drift, aliasing)")
+    parser.add_argument("--pairs", type=int, default=1000, help="(--grating) frames of the accuracy set")
+    parser.add_argument("--drift-frames", type=int, default=10000, help="(--grating) frames of the drift set")
+    parser.add_argument("--pitch", type=float, default=PITCH, help="(--grating) pitch in px")
+    parser.add_argument("--aliasing-frames", type=int, default=200, help="(--grating) frames per aliasing run")
+    args = parser.parse_args(argv)
+    if args.frames is None:
+        args.frames = 600 if args.quick else 2000
+    if args.openpiv_pairs is None:
+        args.openpiv_pairs = 60 if args.quick else 300
+    rows = realistic_tables(args)
+    path = frontier_png(rows, Path(args.out))
+    print(f"wrote {path}")
+    if args.markdown:
+        print()
+        print(markdown_table(rows))
+    if args.grating:
+        grating_tables(argparse.Namespace(**{**vars(args), "seed": 20261213}))
     return 0
 
 

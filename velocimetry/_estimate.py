@@ -31,6 +31,10 @@ class Estimate:
         Positions (in the measured frames) of the frames its model was learned on.
     notes : list of str
         Warnings to pass on.
+    slow_err_px : (m,) ndarray or None, px
+        A slowly varying error common to neighbouring frames (not in the
+        track's third differences), added to ``shift_err_px`` after the
+        errors are calibrated to the track's white noise.
     """
 
     shift_px: np.ndarray
@@ -42,6 +46,7 @@ class Estimate:
     estimator: str
     frames_used: np.ndarray
     notes: list = field(default_factory=list)
+    slow_err_px: np.ndarray | None = None
 
 
 def evenly(index: np.ndarray, count: int) -> np.ndarray:

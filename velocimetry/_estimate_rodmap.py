@@ -24,7 +24,9 @@ coordinates and every frame registered to its slice of it (see
 6. the light is re-fitted, and steps 2-6 repeated ``map_iterations`` times;
 7. the final shifts cross-fitted: the frames in two interleaved halves, each
    registered to the map learned from the other, so no frame is measured
-   against its own noise (honest residuals and errors).
+   against its own noise (honest residuals and errors). The last warp
+   correction's own uncertainty (its stretch means' errors, accumulated
+   along the rod from the first frame) is the slow error ``slow_err_px``.
 
 The pitch (and its error, the scale uncertainty) comes from the learned map:
 the stripes' phases along the whole seen rod, fitted by a straight line.
@@ -114,15 +116,18 @@ class _Scaled:
         return abs(self.amplitude) * self.template.peak_to_peak()
 
 
-def _template_on_knots(template, u_px: np.ndarray, length: int) -> np.ndarray:
-    """Template value at rod coordinates u (the map's convention: u = x - d, x from row 0)."""
-    out = np.empty(u_px.size)
+def _template_on_knots(template, u_px: np.ndarray, length: int, *, per_period: int = 4096) -> np.ndarray:
+    """Template value at rod coordinates u (the map's convention: u = x - d, x from row 0).
+
+    The template is periodic: it is evaluated on ``per_period`` points of
+    one period and interpolated (error ~ (p / per_period)^2 / 8 x its
+    curvature, below 1e-6 of the contrast).
+    """
+    p = template.pitch_px
     centre = (length - 1) / 2.0
-    for first in range(0, u_px.size, 8192):
-        u = u_px[first : first + 8192]
-        model, _ = template.evaluate(centre - u, np.zeros(1))
-        out[first : first + u.size] = model[:, 0]
-    return out
+    grid = np.arange(per_period + 1) * (p / per_period)
+    model, _ = template.evaluate(-grid, np.zeros(1))  # T at phase grid: x - d = grid
+    return np.interp(np.mod(u_px - centre, p), grid, model[:, 0])
 
 
 def map_pitch(rodmap: _register.RodMap, seen: np.ndarray, pitch_px: float):
@@ -263,13 +268,16 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
             progress((iteration + 1) / (iterations + 1))
         if final:
             break
-        d[learn] += _register.warp_correction(d[learn], stretch[learn], 0, bin_px=settings["warp_bin_px"])
+        correction, slow_learn = _register.warp_correction(d[learn], stretch[learn], 0,
+                                                           bin_px=settings["warp_bin_px"], with_error=True)
+        d[learn] += correction
         light = _register.update_light(pl, d[learn], offset[learn], gain[learn], [combined],
                                        [np.arange(learn.size)], degree=degree)
+    slow = np.zeros(m) if iterations == 0 else np.interp(np.arange(m), learn, slow_learn)
     refined, scale_err = map_pitch(combined, combined.seen, pitch)
     contrast = np.abs(gain) * template.peak_to_peak() * light.mean()
     return Estimate(
-        shift_px=d, shift_err_px=err, contrast=contrast, noise=noise, pitch_px=refined,
+        shift_px=d, shift_err_px=err, contrast=contrast, noise=noise, pitch_px=refined, slow_err_px=slow,
         scale_rel_err=scale_err, estimator="rodmap:square-template" if square else "rodmap",
         frames_used=learn, notes=[],
     )

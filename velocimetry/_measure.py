@@ -225,6 +225,8 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
     if estimator == "rodmap" and settings["calibrate_errors"]:
         calibration = float(np.clip(calibrate_errors(shift[index], err[index], t_s[index]), 0.5, 4.0))
         err[index] *= calibration
+    if result.slow_err_px is not None:
+        err[index] = np.hypot(err[index], result.slow_err_px)
     frames_used = index[result.frames_used]
     sigma_pixel = _pixel_noise(source, roi, evenly(frames_used, 16))
     if not np.isfinite(sigma_pixel) or sigma_pixel <= 0:
@@ -290,21 +292,34 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
                        scale_rel_err=float(result.scale_rel_err), origin_err_px=origin_err, t_s=t_s)
 
 
-def _origin(shift_px, err_px, t_s, valid, settings):
-    """The first valid frame's position from a local polynomial over its neighbours.
+def _origin(shift_px, err_px, t_s, valid, settings, *, longest=201):
+    """The first valid frame's position from a polynomial over its neighbours.
 
-    Displacements are measured from it: its error is ~sqrt(order+1)/sqrt(window)
-    of one frame's, so it barely adds to every frame's (a single frame as the
-    origin would add its whole error, common to all frames).
+    Displacements are measured from it, so its error is common to every
+    frame: the fit (degree ``sg_order``) uses the widest window of valid
+    frames, from ``longest`` down to ``sg_window`` (halving), whose residuals
+    are consistent with their errors (reduced chi-square < 1.5: no impact
+    or release inside). Its error is ~3/sqrt(window) of one frame's for a
+    quadratic.
     """
     index = np.flatnonzero(valid)
-    if index.size < settings["sg_order"] + 2:
+    order = settings["sg_order"]
+    if index.size < order + 2:
         return float(shift_px[index[0]]), float(err_px[index[0]])
-    window = min(settings["sg_window"], index.size)
-    head = index[:window]
-    smooth, _, _, smooth_err, _, _ = local_polynomial(
-        t_s[head], shift_px[head], err_px[head], window=window, order=settings["sg_order"])
-    return float(smooth[0]), float(smooth_err[0])
+    window = min(longest, index.size)
+    while True:
+        head = index[:window]
+        t = t_s[head] - t_s[head[0]]
+        scale = max(float(t[-1]), 1e-300)
+        basis = np.vander(t / scale, order + 1, increasing=True)
+        w = 1.0 / np.maximum(err_px[head], 1e-12)
+        coef, *_ = np.linalg.lstsq(basis * w[:, None], shift_px[head] * w, rcond=None)
+        chi2 = float(np.sum(((basis @ coef - shift_px[head]) * w) ** 2)) / max(window - order - 1, 1)
+        if chi2 < 1.5 or window <= settings["sg_window"]:
+            break
+        window = max(settings["sg_window"], window // 2)
+    cov = np.linalg.pinv((basis * w[:, None]).T @ (basis * w[:, None]))
+    return float(coef[0]), float(np.sqrt(cov[0, 0] * max(1.0, chi2)))
 
 
 def calibrate_errors(shift_px, err_px, t_s):

@@ -37,7 +37,7 @@ PRESETS = MappingProxyType(
                 "passes": 1,
                 "gn_steps": 1,
                 "template_frames": 64,
-                "map_iterations": 1,
+                "map_iterations": 2,
                 "map_frames": 256,
                 "cross_fit": False,
                 "sg_window": 15,

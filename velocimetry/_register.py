@@ -300,7 +300,7 @@ def update_light(profiles, shift_px, offset, gain, maps, halves, *, degree=8):
 
 
 def warp_correction(shift_px: np.ndarray, frame_stretch: np.ndarray, reference: int, *, bin_px: float = 64.0,
-                    weights=None) -> np.ndarray:
+                    weights=None, with_error: bool = False):
     """Per-frame shift correction from the frames' stretch against the map.
 
     A slowly varying error of the shifts (the map learned it: it is warped
@@ -308,7 +308,10 @@ def warp_correction(shift_px: np.ndarray, frame_stretch: np.ndarray, reference: 
     correction is the stretch integrated along the rod,
     ``C(d) = int_{d_ref}^{d} stretch(s) ds``, with the stretch averaged in
     bins of ``bin_px`` of shift. A constant stretch (a scale error) gives
-    ``C = stretch (d - d_ref)``.
+    ``C = stretch (d - d_ref)``. With ``with_error``, also the 1-sigma
+    error of C at each frame: the bins' stretch means have the spread of the
+    frames' stretches over sqrt(count); their errors add up along the rod
+    from the reference (a random walk: the slow error's own uncertainty).
     """
     d = np.asarray(shift_px, dtype=float)
     lo, hi = float(d.min()), float(d.max())
@@ -321,11 +324,21 @@ def warp_correction(shift_px: np.ndarray, frame_stretch: np.ndarray, reference: 
     filled = den > 0
     centres = 0.5 * (edges[:-1] + edges[1:])
     if not filled.any():
-        return np.zeros_like(d)
-    rate = np.interp(centres, centres[filled], num[filled] / den[filled])
+        return (np.zeros_like(d), np.zeros_like(d)) if with_error else np.zeros_like(d)
+    mean = np.where(filled, num / np.where(filled, den, 1.0), 0.0)
+    rate = np.interp(centres, centres[filled], mean[filled])
     # integrate the piecewise-linear stretch on a fine grid of shift
     grid = np.linspace(edges[0], edges[-1], 8 * (edges.size - 1) + 1)
     values = np.interp(grid, centres, rate)
     integral = np.concatenate([[0.0], np.cumsum(0.5 * (values[1:] + values[:-1]) * np.diff(grid))])
     correction = np.interp(d, grid, integral)
-    return correction - correction[reference]
+    correction = correction - correction[reference]
+    if not with_error:
+        return correction
+    square = np.bincount(which, weights=w * frame_stretch**2, minlength=edges.size - 1)
+    count = np.bincount(which, minlength=edges.size - 1)
+    spread = np.sqrt(np.maximum(square / np.where(filled, den, 1.0) - mean**2, 0.0))
+    var_bin = np.where(count > 1, (spread * np.diff(edges)) ** 2 / np.maximum(count - 1, 1), 0.0)
+    walk = np.concatenate([[0.0], np.cumsum(var_bin)])  # variance accumulated up to each edge
+    at = np.interp(d, edges, walk)
+    return correction, np.sqrt(np.abs(at - at[reference]))

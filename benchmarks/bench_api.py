@@ -1,11 +1,19 @@
-"""HTTP service throughput and latency against a live ``impactlab serve`` (loopback only).
+"""HTTP service throughput and latency against a live ``impactlab serve`` (loopback only),
+beside a trivial FastAPI app measured in the same run (the ceiling).
 
-Starts ``impactlab serve`` on 127.0.0.1 with a temporary data directory (open
-mode), then for predictions and trial reads with 1 and 16 concurrent clients
-(threads, one httpx.Client each) measures requests/s and p50/p99 latency.
-Bounded: at most ``--requests`` requests and ``--max-seconds`` per cell.
+Starts ``impactlab serve`` on 127.0.0.1 over a temporary data directory (open
+mode, 50 trials, one with a track) and, on another port with the same uvicorn
+options, a trivial app with one async and one sync endpoint. Each endpoint is
+driven by ``--clients`` concurrent clients (threads, one httpx.Client each)
+for at most ``--seconds`` (and ``--requests``); the table gives requests/s,
+p50/p99 latency, the server's CPU time per request (its user + system time
+from /proc, so the rate per server CPU-second is robust to the machine's
+load) and the rate as a fraction of the async ceiling.
 
-    python benchmarks/bench_api.py [--requests 400] [--max-seconds 10]
+    python benchmarks/bench_api.py [--clients 16] [--seconds 5] [--requests 20000]
+
+Job submissions (POST .../fits) queue real jobs: the server runs with a
+large queue limit and one worker, so the cell measures the submission path.
 """
 
 from __future__ import annotations
@@ -18,6 +26,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import textwrap
 import threading
 import time
 from pathlib import Path
@@ -25,9 +34,26 @@ from pathlib import Path
 import httpx
 import numpy as np
 
+ROOT = Path(__file__).resolve().parents[1]
 PREDICTION = {"mass_g": 66.9, "k_g_s2": 1.0e5, "d1_cm": 5.0, "v0_cm_s": 300.0, "n_points": 100}
 TRIAL = {"projectile": "steel_ball_2p54cm", "medium": "glass_beads", "free_fall_cm": 10.0,
          "camera": {"cm_per_px": 0.0035}}
+CEILING_APP = textwrap.dedent("""
+    import sys, uvicorn
+    from fastapi import FastAPI
+    app = FastAPI()
+
+    @app.get("/async")
+    async def ping_async():
+        return {"status": "ok"}
+
+    @app.get("/sync")
+    def ping_sync():
+        return {"status": "ok"}
+
+    uvicorn.run(app, host="127.0.0.1", port=int(sys.argv[1]), log_level="warning",
+                timeout_keep_alive=5)
+""")
 
 
 def free_port() -> int:
@@ -36,31 +62,35 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
-def start_server(data_dir: Path, port: int) -> subprocess.Popen:
-    command = [sys.executable, "-m", "api", "serve", "--host", "127.0.0.1", "--port", str(port),
-               "--data-dir", str(data_dir), "--open", "--log-level", "warning"]
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                               cwd=Path(__file__).resolve().parents[1])
-    deadline = time.monotonic() + 30
+def wait_up(url: str, process: subprocess.Popen) -> None:
+    deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         try:
-            if httpx.get(f"http://127.0.0.1:{port}/api/v1/health", timeout=1).status_code == 200:
-                return process
+            if httpx.get(url, timeout=1).status_code == 200:
+                return
         except httpx.HTTPError:
             time.sleep(0.1)
     process.kill()
-    raise RuntimeError("impactlab serve did not come up within 30 s")
+    raise RuntimeError(f"{url} did not come up within 60 s")
 
 
-def run_cell(base: str, request, clients: int, n_requests: int, max_seconds: float):
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process and its finished children [s] (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    ticks = sum(int(value) for value in fields[11:13])  # utime, stime
+    return ticks / os.sysconf("SC_CLK_TCK")
+
+
+def run_cell(base: str, request, clients: int, n_requests: int, seconds: float, pid: int):
+    """Drive ``request`` from ``clients`` threads; return the cell's measurements."""
     latencies: list[float] = []
+    statuses: dict[int, int] = {}
     lock = threading.Lock()
     counter = iter(range(n_requests))
-    deadline = time.monotonic() + max_seconds
-    errors = []
+    deadline = time.monotonic() + seconds
 
     def worker():
-        with httpx.Client(base_url=base, timeout=30) as http:
+        with httpx.Client(base_url=base, timeout=60) as http:
             while time.monotonic() < deadline:
                 with lock:
                     if next(counter, None) is None:
@@ -70,53 +100,108 @@ def run_cell(base: str, request, clients: int, n_requests: int, max_seconds: flo
                 elapsed = time.perf_counter() - start
                 with lock:
                     latencies.append(elapsed)
-                    if response.status_code >= 400:
-                        errors.append(response.status_code)
+                    statuses[response.status_code] = statuses.get(response.status_code, 0) + 1
 
     threads = [threading.Thread(target=worker) for _ in range(clients)]
-    wall = time.perf_counter()
+    cpu0, client0, wall = cpu_seconds(pid), time.process_time(), time.perf_counter()
     for thread in threads:
         thread.start()
     for thread in threads:
         thread.join()
     wall = time.perf_counter() - wall
+    server_cpu, client_cpu = cpu_seconds(pid) - cpu0, time.process_time() - client0
     lat_ms = np.asarray(latencies) * 1e3
-    return len(latencies), len(latencies) / wall, np.percentile(lat_ms, 50), \
-        np.percentile(lat_ms, 99), len(errors)
+    n = len(latencies)
+    return {"n": n, "rate": n / wall, "p50": np.percentile(lat_ms, 50),
+            "p99": np.percentile(lat_ms, 99), "cpu_ms": 1e3 * server_cpu / max(n, 1),
+            "client_cpu_ms": 1e3 * client_cpu / max(n, 1),
+            "errors": sum(c for s, c in statuses.items() if s >= 400),
+            "statuses": statuses}
+
+
+def seed_store(data_dir: Path, n_trials: int) -> tuple[list[str], str]:
+    """Trials made through the store (before the server starts); the first has a track."""
+    from api.store import TrialStore
+
+    store = TrialStore(data_dir)
+    ids = [store.create_trial({**TRIAL, "notes": f"bench {i}"}) for i in range(n_trials)]
+    t_s = np.arange(200) * 5e-5
+    store.add_track(ids[0], {"t_s": t_s, "z_cm": -300.0 * t_s, "v_cm_s": np.full(200, -300.0)},
+                    {})
+    return ids, ids[0]
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--requests", type=int, default=400, help="Requests per cell (max).")
-    parser.add_argument("--max-seconds", type=float, default=10.0, help="Seconds per cell (max).")
+    parser.add_argument("--clients", type=int, default=16, help="Concurrent clients.")
+    parser.add_argument("--seconds", type=float, default=5.0, help="Seconds per cell (max).")
+    parser.add_argument("--requests", type=int, default=20000, help="Requests per cell (max).")
+    parser.add_argument("--only", default=None, help="Only endpoints containing this text.")
     args = parser.parse_args()
     data_dir = Path(tempfile.mkdtemp(prefix="impactlab-bench-"))
-    port = free_port()
-    base = f"http://127.0.0.1:{port}"
-    server = start_server(data_dir, port)
+    ids, tracked = seed_store(data_dir, 50)
+    port, ceiling_port = free_port(), free_port()
+    base, ceiling_base = f"http://127.0.0.1:{port}", f"http://127.0.0.1:{ceiling_port}"
+    env = {**os.environ, "IMPACTLAB_MAX_QUEUED_JOBS": "100000000",
+           "IMPACTLAB_MAX_QUEUED_JOBS_PER_KEY": "100000000"}
+    server = subprocess.Popen(
+        [sys.executable, "-m", "api", "serve", "--port", str(port), "--data-dir", str(data_dir),
+         "--open", "--workers", "1", "--log-level", "warning"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT, env=env)
+    ceiling = subprocess.Popen([sys.executable, "-c", CEILING_APP, str(ceiling_port)],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
     try:
-        trial_id = httpx.post(f"{base}/api/v1/trials", json=TRIAL).json()["trial_id"]
-        cells = {
-            "POST /predictions/parameters": lambda http: http.post(
-                "/api/v1/predictions/parameters", json=PREDICTION),
-            "GET /trials/{id}": lambda http: http.get(f"/api/v1/trials/{trial_id}"),
-        }
-        print(f"impactlab serve on {base}, {os.cpu_count()} CPUs, uvicorn 1 process")
-        print(f"{'endpoint':32s} {'clients':>7s} {'requests':>8s} {'req/s':>8s} "
-              f"{'p50 ms':>8s} {'p99 ms':>8s} {'errors':>6s}")
-        for name, request in cells.items():
-            request(httpx.Client(base_url=base))  # warm up
-            for clients in (1, 16):
-                n, rate, p50, p99, errors = run_cell(base, request, clients, args.requests,
-                                                     args.max_seconds)
-                print(f"{name:32s} {clients:7d} {n:8d} {rate:8.1f} {p50:8.2f} {p99:8.2f} "
-                      f"{errors:6d}")
+        wait_up(f"{base}/api/v1/health", server)
+        wait_up(f"{ceiling_base}/async", ceiling)
+        job_id = httpx.post(f"{base}/api/v1/trials/{tracked}/fits", json={}).json()["job_id"]
+        cells = [
+            ("ceiling: trivial async GET", ceiling_base, ceiling.pid,
+             lambda http: http.get("/async")),
+            ("ceiling: trivial sync GET", ceiling_base, ceiling.pid,
+             lambda http: http.get("/sync")),
+            ("GET /health", base, server.pid, lambda http: http.get("/api/v1/health")),
+            ("GET /materials", base, server.pid, lambda http: http.get("/api/v1/materials")),
+            ("GET /trials (50 trials)", base, server.pid,
+             lambda http: http.get("/api/v1/trials")),
+            ("GET /trials/{id}", base, server.pid,
+             lambda http: http.get(f"/api/v1/trials/{ids[7]}")),
+            ("GET /trials/{id}/tracks/1", base, server.pid,
+             lambda http: http.get(f"/api/v1/trials/{tracked}/tracks/1")),
+            ("GET /jobs/{id}", base, server.pid, lambda http: http.get(f"/api/v1/jobs/{job_id}")),
+            ("POST /predictions/parameters", base, server.pid,
+             lambda http: http.post("/api/v1/predictions/parameters", json=PREDICTION)),
+            ("POST /predictions/parameters (depth)", base, server.pid,
+             lambda http: http.post("/api/v1/predictions/parameters",
+                                    json={**PREDICTION, "n_points": 2})),
+            ("POST /trials/{id}/fits (submit)", base, server.pid,
+             lambda http: http.post(f"/api/v1/trials/{tracked}/fits", json={})),
+        ]
+        if args.only:
+            cells = [cell for cell in cells if "ceiling" in cell[0] or args.only in cell[0]]
+        print(f"impactlab serve on {base}, {os.cpu_count()} CPUs, uvicorn 1 process, "
+              f"{args.clients} clients, <= {args.seconds:g} s per cell")
+        print(f"{'endpoint':38s} {'requests':>8s} {'req/s':>8s} {'p50 ms':>8s} {'p99 ms':>8s} "
+              f"{'srv CPU ms/req':>14s} {'req/srv-CPU-s':>13s} {'vs async':>8s} {'errors':>6s}")
+        ceiling_rate = None
+        for name, url, pid, request in cells:
+            with httpx.Client(base_url=url) as warm:
+                request(warm)
+            cell = run_cell(url, request, args.clients, args.requests, args.seconds, pid)
+            if ceiling_rate is None:
+                ceiling_rate = cell["rate"]
+            per_cpu = 1e3 / cell["cpu_ms"] if cell["cpu_ms"] > 0 else float("inf")
+            print(f"{name:38s} {cell['n']:8d} {cell['rate']:8.1f} {cell['p50']:8.2f} "
+                  f"{cell['p99']:8.2f} {cell['cpu_ms']:14.3f} {per_cpu:13.0f} "
+                  f"{cell['rate'] / ceiling_rate:8.2f} {cell['errors']:6d}")
+            if cell["errors"]:
+                print(f"{'':38s} statuses {cell['statuses']}")
     finally:
-        server.send_signal(signal.SIGINT)
-        try:
-            server.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            server.kill()
+        for process in (server, ceiling):
+            process.send_signal(signal.SIGINT)
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
         shutil.rmtree(data_dir, ignore_errors=True)
     return 0
 

@@ -22,6 +22,7 @@ import uvicorn
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from api.core import Settings
+from api.core._settings import configure_settings
 from api.core._errors import DataDirBusy
 from api.http import create_app
 from api.store import TrialStore
@@ -135,7 +136,8 @@ def run(args: argparse.Namespace) -> int:
         log.warning("OPEN MODE: anyone who can reach %s:%d may WRITE without an API key",
                     args.host, args.port)
         log.warning("=" * 72)
-    app = create_app(settings)
+    configure_settings(settings)  # no dependency_overrides: the fast path of FastAPI
+    app = create_app()
     log.info("serving %s on http://%s:%d (docs at /docs)", settings.data_dir, args.host, args.port)
     protocol = type("ServeH11Protocol", (HeaderTimeoutH11Protocol,),
                     {"header_timeout_s": float(args.header_timeout)})

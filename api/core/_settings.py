@@ -91,7 +91,22 @@ class Settings(BaseModel):
         return cls.model_validate(values)
 
 
+_configured: list[Settings] = []  # set by configure_settings (impactlab serve)
+
+
+def configure_settings(settings: Settings) -> None:
+    """Make :func:`get_settings` return ``settings`` in this process (``impactlab serve``).
+
+    The server then needs no ``dependency_overrides``; FastAPI rebuilds every
+    dependency of every request while any override is set.
+    """
+    if not isinstance(settings, Settings):
+        raise TypeError(f"`settings` must be Settings, got {type(settings).__name__}")
+    _configured[:] = [settings]
+    get_settings.cache_clear()
+
+
 @lru_cache
 def get_settings() -> Settings:
-    """Return the process-wide settings, read from the environment once."""
-    return Settings.from_env()
+    """Return the process-wide settings: those configured, else the environment's (once)."""
+    return _configured[0] if _configured else Settings.from_env()

@@ -7,6 +7,7 @@ import threading
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, status
+from fastapi.concurrency import run_in_threadpool
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from api.core import Settings, get_settings
@@ -23,6 +24,7 @@ bearer = HTTPBearer(
 )
 
 _lock = threading.Lock()
+ANONYMOUS = Principal(key_id=None, scope="anonymous")
 
 
 def app_settings(app) -> Settings:
@@ -68,14 +70,28 @@ def services(app, settings: Settings) -> tuple[TrialStore, JobRunner]:
         return services[key]
 
 
-def get_store(request: Request, settings: Annotated[Settings, Depends(get_settings)]) -> TrialStore:
-    """The trial store of the configured data directory."""
-    return _service(request, settings)[0]
+async def _services_async(request: Request) -> tuple[TrialStore, JobRunner]:
+    """:func:`services` without a thread hop once they exist (the first use does I/O)."""
+    settings = app_settings(request.app)
+    made = request.app.state.services.get(str(settings.data_dir.resolve()))
+    if made is not None:
+        return made
+    return await run_in_threadpool(services, request.app, settings)
 
 
-def get_runner(request: Request, settings: Annotated[Settings, Depends(get_settings)]) -> JobRunner:
+async def get_store(request: Request) -> TrialStore:
+    """The trial store of the configured data directory.
+
+    The dependencies here are ``async`` and read the settings through
+    :func:`app_settings` (which honours ``dependency_overrides[get_settings]``):
+    a sync dependency costs a thread-pool round trip on every request.
+    """
+    return (await _services_async(request))[0]
+
+
+async def get_runner(request: Request) -> JobRunner:
     """The job runner of the configured data directory."""
-    return _service(request, settings)[1]
+    return (await _services_async(request))[1]
 
 
 def _unauthorized(detail: str) -> HTTPException:
@@ -124,14 +140,17 @@ def check_principal(store: TrialStore, settings: Settings, authorization: str | 
 
 
 def _requirement(needed: str, doc: str):
-    def dependency(
+    async def dependency(
         request: Request,
         store: Annotated[TrialStore, Depends(get_store)],
-        settings: Annotated[Settings, Depends(get_settings)],
         credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
     ) -> Principal:
         # ``bearer`` documents the scheme in OpenAPI; the header itself is read here
-        return check_principal(store, settings, request.headers.get("authorization"), needed)
+        settings = app_settings(request.app)
+        authorization = request.headers.get("authorization")
+        if authorization is None and needed == "read" and not settings.require_key_for_reads:
+            return ANONYMOUS  # no I/O: answered on the event loop
+        return await run_in_threadpool(check_principal, store, settings, authorization, needed)
 
     dependency.__name__ = dependency.__qualname__ = f"require_{needed}"
     dependency.__doc__ = doc

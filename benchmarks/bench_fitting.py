@@ -127,7 +127,7 @@ def fit_table(n_trials, n_samples):
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                popt, _ = curve_fit(lambda s, a, b, c: literal_speed(s, a, b, c, m=m), depth, speed,
+                popt, _ = curve_fit(lambda s, a, b, c, m=m: literal_speed(s, a, b, c, m=m), depth, speed,
                                     p0=(max(v0, 1.0) * 1.1, 1.5 * k, 0.7 * d1), sigma=np.full(depth.size, noise),
                                     absolute_sigma=True, maxfev=5000)
             ok = bool(np.all(np.isfinite(popt)))

@@ -262,7 +262,7 @@ def refine_stop(t, z, w, i_rest, contact_index, *, z_contact):
     z_f0 = float(np.median(z[i_rest:]))
     travel = max(abs(z_contact - z_f0), 1e-300)
     # samples within ~5% of the travel before the rest, plus the rest
-    near = np.flatnonzero((np.abs(z[contact_index:i_rest] - z_f0) <= 0.05 * travel))
+    near = np.flatnonzero(np.abs(z[contact_index:i_rest] - z_f0) <= 0.05 * travel)
     start = contact_index + (int(near[0]) if near.size else max(i_rest - contact_index - 6, 0))
     start = max(min(start, i_rest - 4), contact_index)
     sl = slice(start, n)

@@ -8,8 +8,9 @@ import numpy as np
 from scipy.stats import chi2 as chi2_dist
 
 from ._constants import G_CM_S2
-from ._checks import as_float_array, check_finite, check_positive
+from ._checks import check_finite, check_positive
 from ._fit_core import STOP_SIGMAS, Problem, Trial, noise_estimate, solve_problem
+from ._fit_scale import add_scale_covariance, check_scale_err, scale_errs_per_trial
 from ._results import DragFit, JointDragFit
 
 __all__ = ["fit_trial", "fit_trials"]
@@ -191,50 +192,6 @@ def _solve_variant(problem, trials, masks, m, g, *, recut: bool, x_start=None):
     return _Solution(problem, trials, masks, best, m, g)
 
 
-_SCALE_STEP = 1e-4  # relative step of the scale Jacobian (central differences)
-
-
-def _scaled(trial: Trial, factor: float) -> Trial:
-    """The trial with every length (depth, speed, errors, origin error) times ``factor``."""
-    return Trial(trial.depth * factor, trial.speed * factor, trial.err * factor, trial.err_given,
-                 cut_err=None if trial.cut_err is None else trial.cut_err * factor,
-                 depth_err=None if trial.depth_err is None else trial.depth_err * factor)
-
-
-def _add_scale_covariance(sol: _Solution, trials: list[Trial], scale_errs, m: float, g: float) -> None:
-    """Add ``sum_i s_i^2 J_i J_i^T`` to ``sol.covar``: each trial's length scale uncertain.
-
-    ``J_i = d x / d lambda_i`` at ``lambda_i = 1``, where trial i's depths
-    and speeds are multiplied by ``lambda_i = 1 + eps_i`` (``eps_i ~
-    N(0, s_i^2)``, one per trial, common to all its samples), by central
-    differences of re-fits on the same samples from the solution (step
-    1e-4). First order in ``s_i``: ``v0 -> lambda v0``, ``d1 -> lambda d1``
-    (Eq. 1 in scaled lengths) and k nearly unchanged (g is fixed, so the
-    re-fit, not the analytic map, is used).
-    """
-    extra = np.zeros_like(sol.covar)
-    for i, err in enumerate(scale_errs):
-        if err == 0.0:
-            continue
-        ends = []
-        for sign in (1.0, -1.0):
-            shifted = list(trials)
-            shifted[i] = _scaled(trials[i], 1.0 + sign * _SCALE_STEP)
-            result, _ = solve_problem(sol.problem, shifted, sol.masks, sol.x, m, g)
-            ends.append(result.x)
-        jac = (ends[0] - ends[1]) / (2.0 * _SCALE_STEP)
-        extra += err * err * np.outer(jac, jac)
-    sol.covar = sol.covar + extra
-
-
-def _check_scale_err(value, name: str = "scale_rel_err") -> float:
-    """A relative scale error: finite, in [0, 0.5)."""
-    value = float(as_float_array(value, name))
-    if not (math.isfinite(value) and 0.0 <= value < 0.5):
-        raise ValueError(f"`{name}` must be in [0, 0.5) (a relative 1-sigma scale error), got {value!r}")
-    return value
-
-
 def _errors(sol: _Solution, m: float) -> dict:
     """stderr dict from the covariance of (ln kappa, c, f0, p_i)."""
     names = sol.problem.names
@@ -331,7 +288,7 @@ def _single_fit(trial: Trial, first_mask, model: str, m: float, g: float,
     chosen = _choose(solutions) if model == "auto" else model
     sol = solutions[chosen]
     if scale_rel_err:
-        _add_scale_covariance(sol, [trial], [scale_rel_err], m, g)
+        add_scale_covariance(sol, [trial], [scale_rel_err], m, g)
     info = _summary(sol, full, m)
     stderr = dict(info["stderr"])
     stderr["v0"], stderr["v0_sq"] = stderr["v0"][0], stderr["v0_sq"][0]
@@ -416,19 +373,9 @@ def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=G
     m = float(check_positive(m, "m"))
     g = float(check_positive(g, "g"))
     _check_model(model, _SINGLE_MODELS, "fit_trial")
-    scale_rel_err = _check_scale_err(scale_rel_err)
+    scale_rel_err = check_scale_err(scale_rel_err)
     trial, first_mask = _as_trial(depth_cm, speed_cm_s, speed_err_cm_s, None, depth_err_cm)
     return _single_fit(trial, first_mask, model, m, g, scale_rel_err)
-
-
-def _scale_errs(scale_rel_err, n: int) -> list[float]:
-    """One relative scale error per trial from a scalar or a length-n sequence."""
-    if np.ndim(scale_rel_err) == 0:
-        return [_check_scale_err(scale_rel_err)] * n
-    values = list(np.asarray(scale_rel_err, dtype=object).ravel())
-    if len(values) != n:
-        raise ValueError(f"`scale_rel_err` must be one value or one per trial ({n}), got {len(values)}")
-    return [_check_scale_err(v, f"scale_rel_err[{i}]") for i, v in enumerate(values)]
 
 
 def _own_dispersion(trials: list[Trial], masks, m: float, g: float):
@@ -517,7 +464,7 @@ def fit_trials(trials, *, m, model="auto", g=G_CM_S2, scale_rel_err=0.0) -> Join
         parsed.append(trial)
         masks.append(mask)
     n = len(parsed)
-    scale_errs = _scale_errs(scale_rel_err, n)
+    scale_errs = scale_errs_per_trial(scale_rel_err, n)
     if n == 1 and "f0" in model:
         raise ValueError("`model` cannot include f0 for a single trial (f0 is degenerate with d1)")
     parsed, masks = _own_dispersion(parsed, masks, m, g)
@@ -537,7 +484,7 @@ def fit_trials(trials, *, m, model="auto", g=G_CM_S2, scale_rel_err=0.0) -> Join
                      physical_only=model == "auto")
     sol = solutions[chosen]
     if any(scale_errs):
-        _add_scale_covariance(sol, parsed, scale_errs, m, g)
+        add_scale_covariance(sol, parsed, scale_errs, m, g)
     info = _summary(sol, full, m)
     # per-trial fits (no f0: degenerate with d1 in one trial) on the same samples
     per_trial, chi_sum, n_per_trial_params, inflations = [], 0.0, 0, []
@@ -550,7 +497,7 @@ def fit_trials(trials, *, m, model="auto", g=G_CM_S2, scale_rel_err=0.0) -> Join
         n_per_trial_params += single.nvarys
         inflations.append((single.inflation, single.ndata))
         if scale_errs[i]:
-            _add_scale_covariance(single, [trial], [scale_errs[i]], m, g)
+            add_scale_covariance(single, [trial], [scale_errs[i]], m, g)
         fit_info = _summary(single, single if problem.inertial else None, m)
         stderr = dict(fit_info["stderr"])
         stderr["v0"], stderr["v0_sq"] = stderr["v0"][0], stderr["v0_sq"][0]

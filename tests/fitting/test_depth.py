@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 import fitting
-from fitting import MEDIA, PROJECTILES, final_depth, predict_drag, speed_at_depth
+from fitting import final_depth, speed_at_depth
 from tests.fitting.make_reference import branch_point_cases, grid_cases, material_cases
 
 

@@ -239,12 +239,11 @@ class JobRunner:
                     self._executor = spawn_pool(self.settings.job_workers)
             return self._executor
 
-    def _check_queue(self, owner: str) -> None:
-        with self.store.connect() as conn:
-            queued = int(conn.execute(
-                "SELECT COUNT(*) FROM jobs WHERE status = 'queued'").fetchone()[0])
-        workers = self.settings.job_workers
-        retry = max(1, min(60, queued // workers))
+    def _check_queue(self, conn, owner: str) -> None:
+        """Raise :class:`TooManyJobs` when the queue, or ``owner``'s share, is full."""
+        queued = int(conn.execute("SELECT COUNT(*) FROM jobs WHERE status = 'queued'")
+                     .fetchone()[0])
+        retry = max(1, min(60, queued // self.settings.job_workers))
         if queued >= self.settings.max_queued_jobs:
             raise TooManyJobs(f"the job queue is full ({queued} queued, max_queued_jobs = "
                               f"{self.settings.max_queued_jobs}); retry later", retry)
@@ -260,17 +259,20 @@ class JobRunner:
         """Queue a job; return its public fields (status ``queued``).
 
         Raises :class:`TooManyJobs` when the queue (or ``owner``'s share of
-        it) is full.
+        it) is full. The check and the insert are one transaction.
         """
-        self._check_queue(owner)
         job_id = secrets.token_hex(8)
+        created = utc_now()
         with self.store.transaction() as conn:
+            self._check_queue(conn, owner)
             conn.execute(
                 "INSERT INTO jobs (job_id, kind, trial_id, status, progress, params, created)"
                 " VALUES (?, ?, ?, 'queued', 0, ?, ?)",
-                (job_id, kind, trial_id, json.dumps(json_safe(params), allow_nan=False), utc_now()),
+                (job_id, kind, trial_id, json.dumps(json_safe(params), allow_nan=False), created),
             )
-        job = read_job(self.store, job_id)
+        job = {"job_id": job_id, "kind": kind, "trial_id": trial_id, "status": "queued",
+               "progress": 0.0, "created": created, "started": None, "finished": None,
+               "result_url": None, "error": None}
         self._dispatch(job_id, owner)
         return job
 

@@ -27,7 +27,7 @@ import secrets
 import signal
 import threading
 import time
-from concurrent.futures import Executor, Future, ThreadPoolExecutor
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool as BrokenExecutor
 
 from api.core import NotFound, json_safe, utc_now
@@ -350,10 +350,27 @@ class JobRunner:
             time.sleep(0.02)
 
     def shutdown(self, wait: bool = True) -> None:
-        """Stop the pool: queued jobs stay queued (the next server runs them); running
-        jobs finish first when ``wait``."""
+        """Stop the pool; queued jobs stay queued (the next server runs them).
+
+        With ``wait`` running jobs finish first. Without it (a server going
+        down) the jobs this runner has running go back to ``queued`` and a
+        process pool's workers are terminated at once, so the server exits
+        promptly and the next one runs those jobs again (their partial
+        files are temporaries that recovery removes).
+        """
         with self._lock:
             self._closing = True
             executor, self._executor = self._executor, None
-        if executor is not None:
-            executor.shutdown(wait=wait, cancel_futures=True)
+            owned = list(self._owners)
+        if executor is None:
+            return
+        if not wait and owned:
+            with self.store.transaction() as conn:
+                conn.executemany(
+                    "UPDATE jobs SET status = 'queued', started = NULL, progress = 0 "
+                    "WHERE job_id = ? AND status = 'running'", [(job_id,) for job_id in owned])
+        executor.shutdown(wait=wait, cancel_futures=True)
+        if not wait and isinstance(executor, ProcessPoolExecutor):
+            # no public way before Python 3.14 (terminate_workers)
+            for process in list((executor._processes or {}).values()):
+                process.terminate()

@@ -397,3 +397,37 @@ def test_a_final_state_is_written_once(store, settings):
     run_job(str(store.data_dir), "00000000000000ee")
     with store.connect() as conn:
         assert conn.execute("SELECT status FROM jobs").fetchone()[0] == "failed"
+
+
+def test_a_server_going_down_requeues_its_running_jobs(store, settings, monkeypatch):
+    """shutdown(wait=False): the running job goes back to queued, its worker stops without
+    ending it, and the next runner runs it to the end."""
+    from api.jobs import _kinds
+
+    started, release = [], []
+
+    def slow(store, job_id, trial_id, params, progress):
+        started.append(job_id)
+        while not release:
+            time.sleep(0.01)
+            progress(0.5)
+        return "/api/v1/done"
+
+    monkeypatch.setitem(_kinds.KINDS, "process", slow)
+    trial_id = store.create_trial({"projectile": {}, "medium": {}})
+    runner = JobRunner(store, settings)
+    job_id = runner.submit("process", trial_id, {})["job_id"]
+    while not started:
+        time.sleep(0.01)
+    runner.shutdown(wait=False)
+    assert runner.wait(job_id, timeout_s=0)["status"] == "queued"
+    time.sleep(0.5)  # the old worker's next progress report stops it
+    assert runner.wait(job_id, timeout_s=0)["status"] == "queued"
+    release.append(True)
+    again = JobRunner(store, settings)
+    try:
+        assert again.resume() == ([], [job_id])
+        done = again.wait(job_id, timeout_s=60)
+    finally:
+        again.shutdown()
+    assert (done["status"], done["result_url"]) == ("succeeded", "/api/v1/done")

@@ -5,7 +5,7 @@ Everything that touches cameras and frame files. Imports ``fitting`` only.
 Public API
 ----------
 Recording, LazyFrames, read_recording, write_recording
-    Frames + timestamps + frame ids + meta; HDF5 in design.md's layout
+    Frames + timestamps + frame ids + meta; HDF5 in the layout of docs/architecture.md
     (written chunk by chunk; LazyFrames: frames decoded from a file on demand).
 read_cine, read_mraw, read_camera_file
     High-speed camera files: Phantom .cine (own reader, exact integer

@@ -1,4 +1,4 @@
-"""Recordings to and from HDF5 in the NeXus-style layout of design.md.
+"""Recordings to and from HDF5 in the NeXus-style layout of docs/architecture.md.
 
 ::
 
@@ -94,12 +94,17 @@ def _software_version() -> str:
         return "0+unknown"
 
 
-def _jsonable(value):
-    """Convert numpy scalars/arrays (recursively) to plain Python for JSON."""
+def _plain(value):
+    """Numpy scalars/arrays (recursively) as plain Python, for the file's attributes.
+
+    Not the JSON rule for clients (``fitting.json_safe``: NaN and inf as
+    null): a recording file must give back what was written, so a true
+    ``d1 = inf`` stays inf (Python's json reads its ``Infinity`` back).
+    """
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): _plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [_plain(v) for v in value]
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):
@@ -130,7 +135,7 @@ def _write_mapping(group: h5py.Group, mapping: dict) -> None:
             dataset.attrs["units"] = units_for(name)
         elif isinstance(value, str):
             group.attrs[name] = value
-    group.attrs["meta_json"] = json.dumps(_jsonable(rest), default=str)
+    group.attrs["meta_json"] = json.dumps(_plain(rest), default=str)
 
 
 def _read_mapping(group: h5py.Group) -> dict:
@@ -192,13 +197,13 @@ def _write_file(recording: Recording, handle, compression: str, level: int = 4) 
         frame_id = camera.create_dataset("frame_id", data=recording.frame_ids)
         frame_id.attrs["units"] = "1"
         for name in _CAMERA_ATTRS:
-            value = _jsonable(meta.get(name))
+            value = _plain(meta.get(name))
             if value is not None:
                 camera.attrs[name] = value
         for name, value in _camera_file_attrs(meta.get("camera")).items():
             camera.attrs[name] = value
         camera_meta = {k: v for k, v in meta.items() if k not in ("sample", "truth")}
-        camera.attrs["meta_json"] = json.dumps(_jsonable(camera_meta), default=str)
+        camera.attrs["meta_json"] = json.dumps(_plain(camera_meta), default=str)
         if meta.get("truth"):
             truth = entry.create_group("truth")
             truth.attrs["NX_class"] = "NXcollection"
@@ -211,7 +216,7 @@ def _camera_file_attrs(camera) -> dict:
         return {}
     attrs = {}
     for key, name in _CAMERA_FILE_ATTRS.items():
-        value = _jsonable(camera.get(key))
+        value = _plain(camera.get(key))
         if isinstance(value, (str, int, float)) and not isinstance(value, bool):
             attrs[name] = value
     return attrs
@@ -219,7 +224,7 @@ def _camera_file_attrs(camera) -> dict:
 
 def write_recording(recording: Recording, path, *, compression: str = "gzip",
                     compression_level: int = 4) -> None:
-    """Write a `Recording` to an HDF5 file in the layout of design.md.
+    """Write a `Recording` to an HDF5 file in the layout of docs/architecture.md.
 
     Frames are written 64 at a time, so a recording read lazily from a
     camera file (memory-mapped or `LazyFrames`) is converted without being

@@ -21,7 +21,7 @@ from ._materials import (
     predict_depth,
     predict_drag,
 )
-from ._results import DragFit, JointDragFit
+from ._results import DragFit, JointDragFit, json_safe
 from ._shallow import SHAPES as SHALLOW_SHAPES
 from ._shallow import ShallowImpact, immersed_fraction, shallow_impact, shallow_impact_trajectory
 from ._scatter import D1_SCATTER, K_SCATTER, DragTruth, scattered_drag
@@ -29,6 +29,7 @@ from ._scaling import ScalingFit, scaling_exponents, scaling_record
 from ._trajectory import impact_trajectory, time_to_stop
 
 __all__ = [
+    "json_safe",
     "G_CM_S2",
     "EMPIRICAL_DEPTH_PREFACTOR",
     "D1_PREFACTOR",

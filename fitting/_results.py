@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, is_dataclass
 
 import numpy as np
 
@@ -11,8 +12,20 @@ __all__ = ["DragFit", "JointDragFit", "json_safe"]
 
 
 def json_safe(value):
-    """Plain JSON types: arrays to lists, inf/NaN to None, numpy scalars to Python."""
-    if isinstance(value, dict):
+    """``value`` in plain JSON types, by the project's one rule.
+
+    Mappings and sequences recursively (keys as strings), numpy arrays as
+    lists, numpy scalars as Python numbers, **NaN and +-inf as None** (strict
+    JSON has neither: an infinite d1 or depth reads as null), objects with
+    ``to_dict()`` and dataclasses by their fields, paths and anything else as
+    their string.
+
+    Examples
+    --------
+    >>> json_safe({"d1": float("inf"), "k": np.float64(2.5), "n": np.arange(2)})
+    {'d1': None, 'k': 2.5, 'n': [0, 1]}
+    """
+    if isinstance(value, Mapping):
         return {str(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [json_safe(v) for v in value]
@@ -25,9 +38,13 @@ def json_safe(value):
     if isinstance(value, (float, np.floating)):
         value = float(value)
         return value if math.isfinite(value) else None
+    if value is None or isinstance(value, str):
+        return value
     if hasattr(value, "to_dict"):
-        return value.to_dict()
-    return value
+        return json_safe(value.to_dict())
+    if is_dataclass(value) and not isinstance(value, type):
+        return json_safe({f.name: getattr(value, f.name) for f in fields(value)})
+    return str(value)
 
 
 def _c_interval_to_d1(c: float, c_err: float, nsigma: float):

@@ -1,31 +1,12 @@
-"""Conversion of results (numpy arrays, dataclasses, non-finite floats) to strict JSON."""
+"""The JSON rule of the application layer: ``fitting.json_safe``, the project's one.
 
-from __future__ import annotations
+NaN and +-inf become null, numpy becomes Python, dataclasses and results
+become dicts. It lives in ``fitting`` (the bottom layer that ``acquisition``
+and ``api`` both import) so that every layer applies the same rule;
+``velocimetry``, which imports no project package, keeps a private copy that
+``tests/test_json_rule.py`` holds to the same answers.
+"""
 
-import dataclasses
-import math
-from collections.abc import Mapping
+from fitting import json_safe
 
-import numpy as np
-
-
-def json_safe(value: object) -> object:
-    """Return ``value`` as plain JSON types; NaN and +-inf become ``None``."""
-    if isinstance(value, Mapping):
-        return {str(key): json_safe(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(item) for item in value]
-    if isinstance(value, np.ndarray):
-        return json_safe(value.tolist())
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        number = float(value)
-        return number if math.isfinite(number) else None
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return json_safe({f.name: getattr(value, f.name) for f in dataclasses.fields(value)})
-    if value is None or isinstance(value, str):
-        return value
-    return str(value)
+__all__ = ["json_safe"]

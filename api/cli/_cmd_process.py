@@ -3,6 +3,13 @@
 A TARGET that is an existing file is read with ``acquisition.read_recording``
 and tracked with its own calibration; any other TARGET is a trial id in the
 store (``--data-dir``), which gets a new track version.
+
+Every track carries a verdict (``status``: ok, warning, failed; ``reasons``:
+aliasing risk, frame rate implausible for the motion, too few samples,
+synthetic source), shown in the table. ``--json`` prints
+``{"results": [{"target", "kind", "status", "reasons", "summary", "track", ...}]}``
+whatever the number of targets. Exit codes: 0 every track ok or warning,
+1 some target failed, 2 usage or input error.
 """
 
 from __future__ import annotations
@@ -13,12 +20,12 @@ from pathlib import Path
 import numpy as np
 
 import acquisition
-from api.core import StoreError
-from api.pipeline import process_trial, track_as_dict, track_recording
+from api.core import StoreError, TrialMeta
+from api.pipeline import judge_track, process_trial, track_as_dict, track_recording
 from api.store import TrialStore
 
-from ._format import dumps, format_number, format_table
-from ._options import add_json, add_targets, data_dir, fail, track_settings
+from ._format import dumps, exit_status, format_number, format_reasons, format_table, verdict_cell
+from ._options import add_json, add_targets, as_flags, data_dir, fail, track_settings
 
 HELP = "Track the striped rod in recordings (files) or stored trials (adds a track version)."
 
@@ -45,17 +52,22 @@ def summarize_track(arrays: dict) -> dict:
 
 def _process_file(path: Path, settings: dict, cm_per_px) -> dict:
 
-    track = track_recording(acquisition.read_recording(path), settings,
-                           calibration={"cm_per_px": float(cm_per_px)} if cm_per_px else None)
-    return {"target": str(path), "kind": "file", "summary": summarize_track(track_as_dict(track)),
-            "track": track.to_dict()}
+    recording = acquisition.read_recording(path)
+    calibration = {"cm_per_px": float(cm_per_px)} if cm_per_px else None
+    track = track_recording(recording, settings, calibration=calibration)
+    verdict = judge_track(track, recording, TrialMeta.from_recording(recording).to_dict(),
+                          calibration).to_dict()
+    return {"target": str(path), "kind": "file", **verdict,
+            "summary": summarize_track(track_as_dict(track)), "track": track.to_dict()}
 
 
 def _process_trial(store, trial_id: str, settings: dict) -> dict:
 
     version = process_trial(store, trial_id, settings=settings)
     track = store.read_track(trial_id, version)
-    return {"target": trial_id, "kind": "trial", "track_version": version,
+    verdict = track.get("verdict") or {}
+    return {"target": trial_id, "kind": "trial", "status": verdict.get("status"),
+            "reasons": verdict.get("reasons") or [], "track_version": version,
             "summary": summarize_track(track), "track": track}
 
 
@@ -68,8 +80,9 @@ def run(args: argparse.Namespace) -> int:
     store = None
     results = []
     for target in args.targets:
+        is_file = Path(target).is_file()
         try:
-            if Path(target).is_file():
+            if is_file:
                 results.append(_process_file(Path(target), settings, args.cm_per_px))
             else:
                 if store is None:
@@ -78,16 +91,29 @@ def run(args: argparse.Namespace) -> int:
                         return fail("process", f"{target!r} is not a file and there is no trial store at {directory}")
                     store = TrialStore(directory)
                 results.append(_process_trial(store, target, settings))
-        except (StoreError, ValueError, OSError) as error:
-            return fail("process", f"{target}: {error}", code=1)
+        except (StoreError, ValueError, OSError, acquisition.RecordingFormatError) as error:
+            message = as_flags(f"{target}: {error}")
+            results.append({"target": target, "kind": "file" if is_file else "trial",
+                            "status": "failed", "error": message, "summary": None,
+                            "reasons": [{"code": "not_tracked", "severity": "failed",
+                                         "message": message}]})
     if args.json:
-        print(dumps(results if len(results) > 1 else results[0]))
-        return 0
-    rows = [{
-        "target": r["target"], "version": r.get("track_version", "-"),
-        "frames": r["summary"]["n_frames"], "valid": r["summary"]["n_valid"],
-        "z range [cm]": f"{format_number(r['summary']['z_min_cm'])} .. {format_number(r['summary']['z_max_cm'])}",
-        "max |v| [cm/s]": format_number(r["summary"]["max_speed_cm_s"]),
-    } for r in results]
-    print(format_table(rows, ["target", "version", "frames", "valid", "z range [cm]", "max |v| [cm/s]"]))
-    return 0
+        print(dumps({"results": results}))
+        return exit_status(results)
+    rows = []
+    for r in results:
+        summary = r["summary"] or {}
+        rows.append({
+            "target": r["target"], "version": r.get("track_version", "-"),
+            "status": verdict_cell(r),
+            "frames": summary.get("n_frames", "-"), "valid": summary.get("n_valid", "-"),
+            "z range [cm]": (f"{format_number(summary.get('z_min_cm'))} .. "
+                             f"{format_number(summary.get('z_max_cm'))}"),
+            "max |v| [cm/s]": format_number(summary.get("max_speed_cm_s")),
+        })
+    print(format_table(rows, ["target", "version", "status", "frames", "valid", "z range [cm]",
+                              "max |v| [cm/s]"]))
+    reasons = format_reasons(results)
+    if reasons:
+        print("\n" + reasons)
+    return exit_status(results)

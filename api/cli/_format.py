@@ -29,11 +29,41 @@ def format_number(value: float | None, digits: int = 4) -> str:
 
 
 def format_with_error(value: float | None, error: float | None, digits: int = 4) -> str:
-    """``value ± error`` (error omitted when unknown)."""
-    text = format_number(value, digits)
-    if error is None or not math.isfinite(float(error)):
-        return text
+    """``value ± error`` (error omitted when unknown), the value never rounded coarser
+    than the error's second significant digit."""
+    if error is None or not math.isfinite(float(error)) or float(error) <= 0:
+        return format_number(value, digits)
+    if value is not None and math.isfinite(float(value)) and float(value) != 0:
+        needed = math.floor(math.log10(abs(float(value)))) - math.floor(
+            math.log10(float(error))) + 2
+        text = f"{float(value):#.{max(1, min(needed, 15))}g}".rstrip(".")
+    else:
+        text = format_number(value, digits)
     return f"{text} ± {format_number(error, 2)}"
+
+
+def verdict_cell(result: Mapping[str, Any]) -> str:
+    """A table cell for a result's verdict: ``ok``, ``warning (codes)``, ``FAILED (codes)``."""
+    status = result.get("status") or "-"
+    codes = sorted({r["code"] for r in result.get("reasons") or []
+                    if r.get("severity") in ("warning", "failed")})
+    label = "FAILED" if status == "failed" else status
+    return f"{label} ({', '.join(codes)})" if codes else label
+
+
+def format_reasons(results: Sequence[Mapping[str, Any]]) -> str:
+    """One line per warning or failure reason: ``target: severity: message``."""
+    lines = []
+    for result in results:
+        for reason in result.get("reasons") or []:
+            if reason.get("severity") in ("warning", "failed"):
+                lines.append(f"{result.get('target')}: {reason['severity']}: {reason['message']}")
+    return "\n".join(lines)
+
+
+def exit_status(results: Sequence[Mapping[str, Any]]) -> int:
+    """1 when any result's status is ``failed``, else 0 (the documented exit codes)."""
+    return 1 if any(result.get("status") == "failed" for result in results) else 0
 
 
 def format_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> str:

@@ -1,15 +1,24 @@
-"""Arguments shared by the workflow commands (data dir, track settings, output)."""
+"""Arguments shared by the workflow commands (data dir, track settings, output).
+
+How errors are reported and the exit codes are in ``api.cli._errors``.
+"""
 
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
-import sys
 from collections.abc import Iterable
 from pathlib import Path
 
 import velocimetry
 from api.core import Settings
+
+from ._errors import (EXIT_FAILED, EXIT_OK, EXIT_USAGE, FLAG_NAMES, as_flags, fail,
+                      set_json_errors)
+
+__all__ = ["EXIT_FAILED", "EXIT_OK", "EXIT_USAGE", "FLAG_NAMES", "as_flags", "fail",
+           "set_json_errors"]  # re-exported for the command modules
 
 
 def add_data_dir(parser: argparse.ArgumentParser, default_help: str | None = None) -> None:
@@ -40,7 +49,7 @@ def add_track_settings(parser: argparse.ArgumentParser) -> None:
 
 def track_settings(args: argparse.Namespace) -> dict:
     """``{"preset": ..., **overrides}`` from ``--preset`` and ``--set`` (ValueError if bad)."""
-    
+
     settings = {}
     if args.preset is not None:
 
@@ -48,7 +57,13 @@ def track_settings(args: argparse.Namespace) -> dict:
         if presets is not None and args.preset not in presets:
             raise ValueError(f"unknown --preset {args.preset!r}; one of {sorted(presets)}")
         settings["preset"] = args.preset
-    settings.update(parse_overrides(args.overrides))
+    overrides = parse_overrides(args.overrides)
+    known = known_track_settings()
+    unknown = sorted(set(overrides) - set(known))
+    if unknown:
+        raise ValueError(f"unknown `--set` setting {', '.join(map(repr, unknown))}; known: "
+                         f"{', '.join(known)}")
+    settings.update(overrides)
     return settings
 
 
@@ -66,10 +81,16 @@ def add_json(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print JSON (for scripts)")
 
 
-def fail(command: str, message: str, code: int = 2) -> int:
-    """Print ``impactlab <command>: error: <message>`` to stderr; return ``code``."""
-    print(f"impactlab {command}: error: {message}", file=sys.stderr)
-    return code
+def known_track_settings() -> list[str]:
+    """The settings ``--set`` accepts: every preset field and ``velocimetry.track``'s keywords."""
+    names = set()
+    for preset in getattr(velocimetry, "PRESETS", {}).values():
+        names.update(preset)
+    parameters = inspect.signature(velocimetry.track).parameters
+    names.update(name for name, p in parameters.items() if p.kind is p.KEYWORD_ONLY)
+    names -= {"frame_interval_s", "timestamps_s", "cm_per_px", "stripe_pitch_cm", "progress",
+              "preset"}
+    return sorted(names)
 
 
 def parse_overrides(pairs: Iterable[str]) -> dict:

@@ -114,6 +114,41 @@ class TrialCreate(MaterialRefs):
     notes: str = Field("", max_length=10000, description="Free text.")
 
 
+class TrialUpdate(StrictModel):
+    """Corrections to a trial's metadata: only the fields given change (a new metadata version)."""
+
+    projectile: ProjectileRef | None = Field(
+        None, description="Catalogue slug (GET /api/v1/materials) or explicit properties.")
+    medium: MediumRef | None = Field(None, description="Catalogue slug or explicit properties.")
+    free_fall_cm: float | None = Field(
+        None, ge=0, le=1e5, description="Free-fall height of the tip above the surface [cm].")
+    total_drop_cm: float | None = Field(
+        None, gt=0, le=1e5, description="Total drop distance H = free fall + depth [cm].")
+    camera: CameraMeta | None = Field(None, description="Calibration fields to change.")
+    g_cm_s2: float | None = Field(None, gt=0, le=1e5, description="Gravity [cm/s^2].")
+    notes: str | None = Field(None, max_length=10000, description="Free text.")
+
+    @field_validator("projectile")
+    @classmethod
+    def _known_projectile(cls, value):
+        return value if value is None else _check_slug(value, fitting.PROJECTILES, "projectile")
+
+    @field_validator("medium")
+    @classmethod
+    def _known_medium(cls, value):
+        return value if value is None else _check_slug(value, fitting.MEDIA, "medium")
+
+
+class MetaVersionPublic(BaseModel):
+    meta_version: int = Field(ge=1)
+    replaced: str | None = Field(description="When this version was superseded (null: current).")
+    meta: dict[str, Any]
+
+
+class MetaHistoryPublic(BaseModel):
+    data: list[MetaVersionPublic] = Field(description="Every metadata version, oldest first.")
+
+
 class RecordingSummary(BaseModel):
     n_frames: int
     rows: int
@@ -135,7 +170,11 @@ class TrialPublic(BaseModel):
     recording: RecordingSummary | None
     tracks: list[int] = Field(description="Track versions.")
     fits: list[int] = Field(description="Fit versions.")
-    latest_fit: dict[str, Any] | None
+    latest_fit: dict[str, Any] | None = Field(description=(
+        "Summary of the latest fit: k, d1, v0, f0, model, success, status (ok, warning, "
+        "failed), track_version, meta_version and stale (the metadata changed since)."))
+    meta_version: int = Field(1, ge=1, description="Version of the metadata (1, 2, ... per edit).")
+    synthetic: bool = Field(False, description="The recording comes from the synthetic camera.")
 
 
 class TrialsPublic(BaseModel):
@@ -271,6 +310,18 @@ class AcquisitionCreate(StrictModel):
 
 
 # -- tracks and fits -----------------------------------------------------------
+VerdictStatus = Literal["ok", "warning", "failed"]
+
+
+class VerdictReason(BaseModel):
+    """One reason of a verdict (``api.pipeline._verdicts`` lists the codes)."""
+
+    code: str = Field(description="not_converged, poor_fit, unidentifiable, too_few_samples, "
+                      "aliasing_risk, frame_rate_implausible, free_fall_not_g, synthetic_source, ...")
+    severity: Literal["info", "warning", "failed"]
+    message: str
+
+
 class TrackPublic(BaseModel):
     trial_id: str
     version: int
@@ -288,6 +339,11 @@ class TrackPublic(BaseModel):
     settings: dict[str, Any]
     quality: dict[str, Any]
     provenance: dict[str, Any]
+    status: VerdictStatus | None = Field(None, description=(
+        "The track's verdict: ok, warning or failed (null for tracks made before verdicts)."))
+    reasons: list[VerdictReason] = Field(default_factory=list, description="Why (code, severity, message).")
+    meta_version: int = Field(1, description="The trial metadata version the track used.")
+    stale: bool = Field(False, description="The trial's metadata changed since this track.")
 
 
 class VersionSummary(BaseModel):
@@ -312,6 +368,10 @@ class FitPublic(BaseModel):
     model: str
     version: int | None = None
     trial_id: str | None = None
+    status: VerdictStatus | None = Field(None, description=(
+        "The fit's verdict: ok, warning or failed (null for fits made before verdicts)."))
+    reasons: list[VerdictReason] = Field(default_factory=list, description="Why (code, severity, message).")
+    stale: bool = Field(False, description="The trial's metadata changed since this fit.")
 
 
 class JointFitPublic(BaseModel):

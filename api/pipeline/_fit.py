@@ -15,6 +15,7 @@ import fitting
 from api.core import InvalidInput, TrialMeta, json_safe, software_version
 
 from ._segment import impact_segment
+from ._verdicts import Verdict, fit_verdict
 
 _TRACK_FIELDS = ("t_s", "z_cm", "v_cm_s", "a_cm_s2", "z_err_cm", "v_err_cm_s", "a_err_cm_s2",
                  "valid")
@@ -44,6 +45,41 @@ def fit_segment(track, *, mass_g: float, model: str = "auto", g: float | None = 
     return fit, segment, impact
 
 
+def judged_fit(track, *, mass_g: float, model: str = "auto", g: float | None = None,
+               recording_meta: Mapping | None = None, free_fall_cm: float | None = None,
+               track_verdict: Mapping | None = None) -> tuple[dict, dict]:
+    """:func:`fit_segment` and its verdict: ``(fit, segment)``.
+
+    ``fit`` is ``DragFit.to_dict()`` plus ``impact``, ``n_points``,
+    ``mass_g``, ``g_cm_s2``, ``status`` and ``reasons`` (the fit's own
+    verdict merged with ``track_verdict``, the verdict of the track it was
+    made from: a fit of a failed track is failed).
+    """
+    g = fitting.G_CM_S2 if g is None else float(g)
+    arrays = track if isinstance(track, Mapping) else {
+        **track_as_dict(track), "quality": getattr(track, "quality", {}),
+        "cm_per_px": getattr(track, "cm_per_px", None)}
+    result, segment, impact = fit_segment(arrays, mass_g=mass_g, model=model, g=g)
+    fit = dict(result.to_dict())
+    n_points = int(segment["depth_cm"].size)
+    verdict = fit_verdict(fit, track=arrays, impact=impact, n_points=n_points,
+                          recording_meta=recording_meta, free_fall_cm=free_fall_cm, g=g)
+    if track_verdict:
+        verdict = Verdict(tuple(track_verdict.get("reasons") or ())) + verdict
+    fit.update({"impact": impact, "n_points": n_points, "mass_g": float(mass_g), "g_cm_s2": g,
+                **verdict.to_dict()})
+    return fit, segment
+
+
+def _recording_meta(trial: Mapping) -> dict:
+    """What the index knows of a trial's recording, with the trial's camera filling gaps."""
+    record = TrialMeta.from_dict(trial["meta"])
+    meta = record.camera.fill(dict(trial.get("recording") or {}))
+    if meta.get("source") is None:
+        meta["source"] = record.source or record.camera.source
+    return meta
+
+
 def _mass_and_gravity(store, trial_id: str) -> tuple[float, float]:
     """The trial's projectile mass [g] and g [cm/s^2] (InvalidInput without a projectile)."""
     meta = TrialMeta.from_dict(store.read_trial(trial_id)["meta"])
@@ -52,28 +88,47 @@ def _mass_and_gravity(store, trial_id: str) -> tuple[float, float]:
     return float(meta.projectile.mass_g), float(meta.g_cm_s2)
 
 
+def _same_fit(store, trial_id: str, track_version: int, model: str,
+              meta_version: int | None) -> int | None:
+    """The latest stored fit made from the same track version, model and metadata version."""
+    for summary in reversed(store.track_summaries(trial_id, "fits")):
+        if (summary.get("track_version") == track_version and summary.get("model_requested",
+                                                                           "auto") == model
+                and summary.get("meta_version") == meta_version):
+            return int(summary["version"])
+    return None
+
+
 def fit_stored_trial(store, trial_id: str, track_version: int | None = None,
-                     model: str = "auto") -> int:
+                     model: str = "auto", *, reuse: bool = True) -> int:
     """Fit the force law to a stored track (latest by default); store a new fit version.
 
     The projectile mass is the trial's ``projectile.mass_g`` [g]; gravity its
     ``g_cm_s2`` (default ``fitting.G_CM_S2``). The stored fit is
-    ``DragFit.to_dict()`` plus ``impact`` (``locate_impact``'s fields),
-    ``track_version``, ``mass_g`` and ``n_points``.
+    :func:`judged_fit`'s (``DragFit.to_dict()``, ``impact``, ``n_points``,
+    ``mass_g``, ``status``, ``reasons``) plus ``track_version``,
+    ``model_requested`` and ``meta_version`` (the trial metadata version it
+    used). With ``reuse`` (default), a stored fit of the same track version,
+    model and metadata version is returned instead of writing an identical
+    new version.
     """
+    trial = store.read_trial(trial_id)
     mass_g, g = _mass_and_gravity(store, trial_id)
     track = store.read_track(trial_id, track_version)
-    result, segment, impact = fit_segment(track, mass_g=mass_g, model=model, g=g)
-    fit = dict(result.to_dict())
-    fit.update({
-        "impact": impact,
-        "track_version": int(track["version"]),
-        "mass_g": float(mass_g),
-        "g_cm_s2": g,
-        "n_points": int(segment["depth_cm"].size),
-    })
+    meta_version = trial.get("meta_version", 1)
+    if reuse:
+        same = _same_fit(store, trial_id, int(track["version"]), model, meta_version)
+        if same is not None:
+            return same
+    record = TrialMeta.from_dict(trial["meta"])
+    fit, _ = judged_fit(track, mass_g=mass_g, model=model, g=g,
+                        recording_meta=_recording_meta(trial), free_fall_cm=record.free_fall_cm,
+                        track_verdict=track.get("verdict"))
+    fit.update({"track_version": int(track["version"]), "model_requested": model,
+                "meta_version": meta_version})
     provenance = {"software_version": software_version(), "step": "fit_stored_trial",
-                  "model": model, "track_version": int(track["version"])}
+                  "model": model, "track_version": int(track["version"]),
+                  "meta_version": meta_version}
     return store.add_fit(trial_id, fit, provenance)
 
 

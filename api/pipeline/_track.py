@@ -14,6 +14,8 @@ import numpy as np
 import velocimetry
 from api.core import CALIBRATION_KEYS, InvalidInput, TrialMeta, json_safe, software_version
 
+from ._verdicts import Verdict, track_verdict
+
 ProgressCallback = Callable[[float], None]
 
 
@@ -66,6 +68,26 @@ def track_recording(recording, settings: dict | None = None, *,
     )
 
 
+def judge_track(track, recording, trial_meta: Mapping | None = None,
+                calibration: Mapping | None = None) -> Verdict:
+    """The verdict on a track of ``recording`` (a ``velocimetry.Track`` or its dict).
+
+    The trial's metadata (``trial_meta``) give the drop height and g, and
+    fill the calibration the recording lacks; ``calibration`` is the scale
+    the track was made with.
+    """
+    record = TrialMeta.from_dict(trial_meta or {})
+    meta = record.camera.fill(dict(getattr(recording, "meta", {}) or {}))
+    meta.update({key: value for key, value in (calibration or {}).items() if value is not None})
+    arrays = track if isinstance(track, Mapping) else {
+        "t_s": track.t_s, "v_cm_s": track.v_cm_s, "valid": track.valid,
+        "quality": getattr(track, "quality", {}), "cm_per_px": getattr(track, "cm_per_px", None)}
+    free_fall = record.free_fall_cm
+    if free_fall is None:
+        free_fall = (meta.get("sample") or {}).get("free_fall_cm")
+    return track_verdict(arrays, recording_meta=meta, free_fall_cm=free_fall, g=record.g_cm_s2)
+
+
 def process_trial(store, trial_id: str, settings: dict | None = None,
                   progress: ProgressCallback | None = None) -> int:
     """Track a stored trial's recording and store the result as a new version.
@@ -83,7 +105,8 @@ def process_trial(store, trial_id: str, settings: dict | None = None,
     Returns
     -------
     version : int
-        The new track version.
+        The new track version; its verdict (:func:`judge_track`) is stored
+        with it (``read_track(...)["verdict"]``).
     """
     settings = dict(settings or {})
     _report(progress, 0.0)
@@ -101,7 +124,9 @@ def process_trial(store, trial_id: str, settings: dict | None = None,
         "requested_settings": json_safe(settings),
         "calibration": calibration,
         "recording_source": (getattr(recording, "meta", {}) or {}).get("source"),
+        "meta_version": trial.get("meta_version", 1),
     }
-    version = store.add_track(trial_id, result, provenance)
+    verdict = judge_track(result, recording, trial["meta"], calibration)
+    version = store.add_track(trial_id, result, provenance, verdict=verdict.to_dict())
     _report(progress, 1.0)
     return version

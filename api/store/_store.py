@@ -56,7 +56,15 @@ CREATE TABLE IF NOT EXISTS trials (
     free_fall_cm REAL,
     mass_g REAL,
     meta TEXT NOT NULL,
-    recording TEXT
+    recording TEXT,
+    meta_version INTEGER NOT NULL DEFAULT 1
+);
+CREATE TABLE IF NOT EXISTS trial_meta_history (
+    trial_id TEXT NOT NULL REFERENCES trials (trial_id) ON DELETE CASCADE,
+    meta_version INTEGER NOT NULL,
+    replaced TEXT NOT NULL,
+    meta TEXT NOT NULL,
+    PRIMARY KEY (trial_id, meta_version)
 );
 CREATE INDEX IF NOT EXISTS trials_created ON trials (created);
 CREATE TABLE IF NOT EXISTS tracks (
@@ -99,6 +107,15 @@ CREATE TABLE IF NOT EXISTS api_keys (
 ACTIVE_JOB_STATES = ("queued", "running")
 
 
+def _is_synthetic(meta: dict, recording_json: str | None) -> bool:
+    """Whether a trial's recording (or, before one, its metadata) comes from the synthetic camera."""
+    if recording_json:
+        source = (json.loads(recording_json) or {}).get("source")
+    else:
+        source = meta.get("source") or (meta.get("camera") or {}).get("source")
+    return str(source or "").startswith("synthetic")
+
+
 def check_trial_id(trial_id: object) -> str:
     """Return ``trial_id`` if it is a well-formed id, else raise :class:`NotFound`."""
     if not isinstance(trial_id, str) or TRIAL_ID_RE.fullmatch(trial_id) is None:
@@ -121,6 +138,10 @@ class TrialStore(VersionedResults):
         with self.connect() as conn:
             conn.execute("PRAGMA journal_mode=WAL")
             conn.executescript(_SCHEMA)
+            columns = {row[1] for row in conn.execute("PRAGMA table_info(trials)")}
+            if "meta_version" not in columns:  # an index made before metadata versions
+                conn.execute("ALTER TABLE trials ADD COLUMN meta_version INTEGER NOT NULL"
+                             " DEFAULT 1")
 
     # -- index plumbing -------------------------------------------------------
     @contextmanager
@@ -196,15 +217,72 @@ class TrialStore(VersionedResults):
             "SELECT summary FROM fits WHERE trial_id = ? ORDER BY version DESC LIMIT 1",
             (trial_id,),
         ).fetchone()
+        meta_version = int(row["meta_version"])
+        latest_fit = json.loads(latest[0]) if latest else None
+        if latest_fit is not None:
+            latest_fit["stale"] = latest_fit.get("meta_version", 1) != meta_version
+        meta = json.loads(row["meta"])
         return {
             "trial_id": trial_id,
             "created": row["created"],
-            "meta": json.loads(row["meta"]),
+            "meta": meta,
+            "meta_version": meta_version,
+            "synthetic": _is_synthetic(meta, row["recording"]),
             "recording": json.loads(row["recording"]) if row["recording"] else None,
             "tracks": tracks,
             "fits": fits,
-            "latest_fit": json.loads(latest[0]) if latest else None,
+            "latest_fit": latest_fit,
         }
+
+    def update_trial_meta(self, trial_id: str, meta: dict) -> int:
+        """Replace a trial's metadata, keeping the previous version; return the new version.
+
+        The previous metadata go to the history (:meth:`meta_history`);
+        tracks and fits made under them are then ``stale`` (409 while a job
+        works on the trial).
+        """
+        meta = json_safe(meta)
+        projectile = meta.get("projectile") or {}
+        medium = meta.get("medium") or {}
+        with self.transaction() as conn:
+            row = self._require_trial(conn, trial_id)
+            self._refuse_busy(conn, trial_id)
+            version = int(row["meta_version"])
+            conn.execute(
+                "INSERT INTO trial_meta_history (trial_id, meta_version, replaced, meta)"
+                " VALUES (?, ?, ?, ?)", (trial_id, version, utc_now(), row["meta"]))
+            conn.execute(
+                "UPDATE trials SET meta = ?, meta_version = ?, projectile = ?, medium = ?,"
+                " free_fall_cm = ?, mass_g = ? WHERE trial_id = ?",
+                (json.dumps(meta, allow_nan=False), version + 1,
+                 projectile.get("slug") if isinstance(projectile, dict) else None,
+                 medium.get("slug") if isinstance(medium, dict) else None,
+                 meta.get("free_fall_cm"),
+                 projectile.get("mass_g") if isinstance(projectile, dict) else None, trial_id))
+        return version + 1
+
+    def meta_history(self, trial_id: str) -> list[dict]:
+        """Every metadata version of a trial, oldest first: meta_version, meta, replaced
+        (when it was superseded; None for the current one)."""
+        with self.connect() as conn:
+            row = self._require_trial(conn, trial_id)
+            old = conn.execute(
+                "SELECT meta_version, replaced, meta FROM trial_meta_history WHERE trial_id = ?"
+                " ORDER BY meta_version", (trial_id,)).fetchall()
+        history = [{"meta_version": r["meta_version"], "replaced": r["replaced"],
+                    "meta": json.loads(r["meta"])} for r in old]
+        history.append({"meta_version": int(row["meta_version"]), "replaced": None,
+                        "meta": json.loads(row["meta"])})
+        return history
+
+    @staticmethod
+    def _refuse_busy(conn: sqlite3.Connection, trial_id: str) -> None:
+        busy = conn.execute(
+            "SELECT job_id FROM jobs WHERE trial_id = ? AND status IN (?, ?)",
+            (trial_id, *ACTIVE_JOB_STATES),
+        ).fetchone()
+        if busy is not None:
+            raise Conflict(f"trial {trial_id!r} has an active job {busy[0]!r}")
 
     def read_trial(self, trial_id: str) -> dict:
         """A trial's id, creation time, metadata, recording summary and versions."""
@@ -225,7 +303,15 @@ class TrialStore(VersionedResults):
         for name, value in filters.items():
             if value is None:
                 continue
-            if name == "has_recording":
+            if name == "fit_status":  # the latest fit's verdict
+                clauses.append(
+                    "(SELECT json_extract(f.summary, '$.status') FROM fits f WHERE f.trial_id"
+                    " = trials.trial_id ORDER BY f.version DESC LIMIT 1) IS ?")
+                values.append(value)
+            elif name == "synthetic":
+                clauses.append("COALESCE(json_extract(recording, '$.source'), json_extract(meta,"
+                               " '$.source'), '') " + ("" if value else "NOT ") + "LIKE 'synthetic%'")
+            elif name == "has_recording":
                 clauses.append("recording IS NOT NULL" if value else "recording IS NULL")
             elif name in columns:
                 clauses.append(columns[name])
@@ -237,8 +323,8 @@ class TrialStore(VersionedResults):
 
     def list_trials(self, *, limit: int = 100, offset: int = 0, **filters) -> list[dict]:
         """Trials matching ``filters`` (projectile, medium, created_after,
-        created_before, free_fall_min_cm, free_fall_max_cm, has_recording),
-        oldest first."""
+        created_before, free_fall_min_cm, free_fall_max_cm, has_recording,
+        fit_status: the latest fit's verdict, synthetic), oldest first."""
         where, values = self._filters(filters)
         with self.connect() as conn:
             rows = conn.execute(
@@ -257,12 +343,7 @@ class TrialStore(VersionedResults):
         """Delete a trial, its files and index rows (409 while a job works on it)."""
         with self.transaction() as conn:
             self._require_trial(conn, trial_id)
-            busy = conn.execute(
-                "SELECT job_id FROM jobs WHERE trial_id = ? AND status IN (?, ?)",
-                (trial_id, *ACTIVE_JOB_STATES),
-            ).fetchone()
-            if busy is not None:
-                raise Conflict(f"trial {trial_id!r} has an active job {busy[0]!r}")
+            self._refuse_busy(conn, trial_id)
             conn.execute("DELETE FROM trials WHERE trial_id = ?", (trial_id,))
         directory = self.trial_dir(trial_id)
         if directory.exists():

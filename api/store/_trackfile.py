@@ -1,7 +1,7 @@
 """Track files (``track-<n>.h5``) in NeXus layout: /entry/process with units.
 
     /entry               NXentry: trial_id, created, software_version, track_version
-    /entry/process       NXprocess: settings, quality, provenance (JSON strings),
+    /entry/process       NXprocess: settings, quality, provenance, verdict (JSON strings),
                          t (s), z (cm), v (cm/s), a (cm/s^2), valid, cm_per_px
     /entry/process/errors  NXcollection: z (cm), v (cm/s), a (cm/s^2)
 """
@@ -57,8 +57,13 @@ def track_arrays(track: object) -> dict[str, np.ndarray]:
     return arrays
 
 
-def write_track_file(path: Path, track: object, *, header: dict, provenance: dict) -> dict:
-    """Write ``track`` to ``path`` (a new file); return its summary for the index."""
+def write_track_file(path: Path, track: object, *, header: dict, provenance: dict,
+                     verdict: dict | None = None) -> dict:
+    """Write ``track`` to ``path`` (a new file); return its summary for the index.
+
+    ``verdict`` is ``{"status", "reasons"}`` (``api.pipeline``'s judgement of
+    the track); the summary repeats its status.
+    """
     arrays = track_arrays(track)
     settings = json_safe(_field(track, "settings", {}) or {})
     quality = json_safe(_field(track, "quality", {}) or {})
@@ -75,6 +80,8 @@ def write_track_file(path: Path, track: object, *, header: dict, provenance: dic
         process.create_dataset("settings", data=json.dumps(settings, allow_nan=False))
         process.create_dataset("quality", data=json.dumps(quality, allow_nan=False))
         process.create_dataset("provenance", data=json.dumps(json_safe(provenance), allow_nan=False))
+        if verdict is not None:
+            process.create_dataset("verdict", data=json.dumps(json_safe(verdict), allow_nan=False))
         if cm_per_px is not None:
             process.attrs["cm_per_px"] = float(cm_per_px)
         for key, name, units in _SERIES:
@@ -92,6 +99,7 @@ def write_track_file(path: Path, track: object, *, header: dict, provenance: dic
         "t_start_s": json_safe(arrays["t_s"][0]),
         "t_end_s": json_safe(arrays["t_s"][-1]),
         "preset": settings.get("preset") if isinstance(settings, dict) else None,
+        "status": (verdict or {}).get("status"),
     }
 
 
@@ -106,7 +114,10 @@ def read_track_file(path: Path) -> dict:
         for key, name, _ in _ERRORS:
             out[key] = process["errors"][name][()]
         out["valid"] = process["valid"][()].astype(bool)
-        for name in ("settings", "quality", "provenance"):
+        for name in ("settings", "quality", "provenance", "verdict"):
+            if name not in process:  # files written before verdicts
+                out[name] = {"status": None, "reasons": []}
+                continue
             raw = process[name][()]
             out[name] = json.loads(raw.decode() if isinstance(raw, bytes) else raw)
         out["cm_per_px"] = float(process.attrs["cm_per_px"]) if "cm_per_px" in process.attrs else None

@@ -47,15 +47,21 @@ class VersionedResults:
             version_key: version,
         }
 
-    def add_track(self, trial_id: str, track, provenance: dict) -> int:
-        """Store a new processing run of a trial; return its version (1, 2, ...)."""
+    def add_track(self, trial_id: str, track, provenance: dict, verdict: dict | None = None) -> int:
+        """Store a new processing run of a trial; return its version (1, 2, ...).
+
+        ``verdict`` (``{"status", "reasons"}``) is kept in the file and its
+        status in the index summary.
+        """
         with self.transaction() as conn:
             self._require_trial(conn, trial_id)
             version = self._next_version(conn, "tracks", trial_id)
             header = self._header(trial_id, "track_version", version)
             final = self.trial_dir(trial_id) / f"track-{version}.h5"
             with atomic_path(final) as tmp:
-                summary = write_track_file(tmp, track, header=header, provenance=provenance)
+                summary = write_track_file(tmp, track, header=header, provenance=provenance,
+                                           verdict=verdict)
+            summary["meta_version"] = provenance.get("meta_version", 1)
             conn.execute(
                 "INSERT INTO tracks (trial_id, version, created, summary) VALUES (?, ?, ?, ?)",
                 (trial_id, version, header["created"], json.dumps(summary, allow_nan=False)),
@@ -93,20 +99,35 @@ class VersionedResults:
                 " ORDER BY version",
                 (trial_id,),
             ).fetchall()
-        return [
-            {"version": r["version"], "created": r["created"], **json.loads(r["summary"])}
-            for r in rows
-        ]
+            current = int(self._require_trial(conn, trial_id)["meta_version"])
+        out = []
+        for r in rows:
+            summary = {"version": r["version"], "created": r["created"], **json.loads(r["summary"])}
+            summary["stale"] = summary.get("meta_version", 1) != current
+            out.append(summary)
+        return out
+
+    def _current_meta_version(self, trial_id: str) -> int:
+        with self.connect() as conn:
+            return int(self._require_trial(conn, trial_id)["meta_version"])
 
     def read_track(self, trial_id: str, version: int | None = None) -> dict:
         """A track (latest if ``version`` is None): arrays t_s, z_cm, v_cm_s,
         a_cm_s2, z_err_cm, v_err_cm_s, a_err_cm_s2, valid, plus settings,
-        quality, provenance, cm_per_px, version, created, trial_id."""
+        quality, provenance, verdict, cm_per_px, version, created, trial_id,
+        meta_version (of the trial metadata it used) and stale (they changed since)."""
         version = self._resolve_version("tracks", trial_id, version)
-        return read_track_file(self.trial_dir(trial_id) / f"track-{version}.h5")
+        track = read_track_file(self.trial_dir(trial_id) / f"track-{version}.h5")
+        track["meta_version"] = (track.get("provenance") or {}).get("meta_version", 1)
+        track["stale"] = track["meta_version"] != self._current_meta_version(trial_id)
+        return track
 
     def add_fit(self, trial_id: str, fit: dict, provenance: dict) -> int:
-        """Store a new fit of a trial (a JSON-safe dict); return its version."""
+        """Store a new fit of a trial (a JSON-safe dict); return its version.
+
+        The index summary keeps k, d1, v0, f0, model, success, status (the
+        verdict, ``ok``/``warning``/``failed``) and the track version.
+        """
         fit = json_safe(fit)
         if not isinstance(fit, dict):
             raise InvalidInput("`fit` must be a dict")
@@ -118,7 +139,10 @@ class VersionedResults:
                         "trial_id": trial_id, "software_version": header["software_version"],
                         "provenance": json_safe(provenance)}
             write_json_atomic(self.trial_dir(trial_id) / f"fit-{version}.json", document)
-            summary = {key: fit.get(key) for key in ("k", "d1", "v0", "f0", "model", "success")}
+            summary = {key: fit.get(key) for key in ("k", "d1", "v0", "f0", "model", "success",
+                                                     "status")}
+            summary.update({key: fit[key] for key in ("track_version", "model_requested",
+                                                      "meta_version") if key in fit})
             summary["version"] = version
             conn.execute(
                 "INSERT INTO fits (trial_id, version, created, summary) VALUES (?, ?, ?, ?)",
@@ -135,6 +159,8 @@ class VersionedResults:
         f0, stderr, model, ...) plus version, created, trial_id, provenance."""
         version = self._resolve_version("fits", trial_id, version)
         path = self.trial_dir(trial_id) / f"fit-{version}.json"
-        return json.loads(path.read_text(encoding="utf-8"))
+        fit = json.loads(path.read_text(encoding="utf-8"))
+        fit["stale"] = fit.get("meta_version", 1) != self._current_meta_version(trial_id)
+        return fit
 
 

@@ -103,7 +103,15 @@ def read_track(
         "every": every, **columns, "cm_per_px": json_safe(track["cm_per_px"]),
         "settings": json_safe(track["settings"]), "quality": json_safe(track["quality"]),
         "provenance": json_safe(track["provenance"]),
+        **_verdict_fields(track),
     }
+
+
+def _verdict_fields(track: dict) -> dict:
+    """A track's verdict (status, reasons) and whether the trial's metadata changed since."""
+    verdict = track.get("verdict") or {}
+    return {"status": verdict.get("status"), "reasons": verdict.get("reasons") or [],
+            "meta_version": track.get("meta_version", 1), "stale": bool(track.get("stale"))}
 
 
 @router.post("/trials/{trial_id}/fits", status_code=status.HTTP_202_ACCEPTED,

@@ -1,16 +1,18 @@
-"""Trials: create, list/search, read, delete."""
+"""Trials: create, list/search, read, correct (PATCH, versioned), delete."""
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
-from typing import Annotated
+from dataclasses import replace
+from datetime import datetime, UTC
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, Path, Query, Response, status
 
 from api.core import CameraCalibration, TrialMeta, medium_record, projectile_record
 from api.http._deps import Reader, Store, Writer
 from api.http._responses import READ, WRITE, errors
-from api.http._schemas import TrialCreate, TrialPublic, TrialsPublic
+from api.http._schemas import (MetaHistoryPublic, TrialCreate, TrialPublic, TrialsPublic,
+                               TrialUpdate)
 from api.store import TRIAL_ID_PATTERN
 
 router = APIRouter(prefix="/api/v1/trials", tags=["trials"])
@@ -50,15 +52,20 @@ def list_trials(
     free_fall_max_cm: Annotated[float | None, Query(ge=0, allow_inf_nan=False,
                                                     description="Highest drop height [cm].")] = None,
     has_recording: bool | None = None,
+    fit_status: Annotated[Literal["ok", "warning", "failed"] | None, Query(
+        description="Only trials whose latest fit has this verdict.")] = None,
+    synthetic: Annotated[bool | None, Query(
+        description="Only trials from (true) or not from (false) the synthetic camera.")] = None,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
     offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
 ) -> dict:
-    """List trials, oldest first, filtered by materials, date and drop height."""
+    """List trials, oldest first, filtered by materials, date, drop height, the latest fit's
+    verdict and the synthetic flag."""
     filters = {
         "projectile": projectile, "medium": medium,
         "created_after": _utc(created_after), "created_before": _utc(created_before),
         "free_fall_min_cm": free_fall_min_cm, "free_fall_max_cm": free_fall_max_cm,
-        "has_recording": has_recording,
+        "has_recording": has_recording, "fit_status": fit_status, "synthetic": synthetic,
     }
     return {
         "data": store.list_trials(limit=limit, offset=offset, **filters),
@@ -73,7 +80,7 @@ def _utc(moment: datetime | None) -> str | None:
         return None
     if moment.tzinfo is not None:
 
-        moment = moment.astimezone(timezone.utc)
+        moment = moment.astimezone(UTC)
     return moment.replace(tzinfo=None).isoformat(timespec="microseconds") + "+00:00"
 
 
@@ -81,6 +88,40 @@ def _utc(moment: datetime | None) -> str | None:
 def read_trial(trial_id: TrialId, store: Store, principal: Reader) -> dict:
     """A trial: metadata, recording summary, track and fit versions, latest fit."""
     return store.read_trial(trial_id)
+
+
+def updated_meta(current: dict, body: TrialUpdate) -> TrialMeta:
+    """The trial's metadata with the fields of ``body`` that were given replaced."""
+    record = TrialMeta.from_dict(current)
+    given = body.model_fields_set
+    changes: dict = {}
+    if "projectile" in given and body.projectile is not None:
+        changes["projectile"] = projectile_record(body.projectile)
+    if "medium" in given and body.medium is not None:
+        changes["medium"] = medium_record(body.medium)
+    for name in ("free_fall_cm", "total_drop_cm", "notes", "g_cm_s2"):
+        if name in given and (getattr(body, name) is not None or name == "free_fall_cm"):
+            changes[name] = getattr(body, name)
+    if "camera" in given and body.camera is not None:
+        camera = body.camera.model_dump(include=body.camera.model_fields_set)
+        changes["camera"] = replace(record.camera, **camera)
+    return replace(record, **changes)
+
+
+@router.patch("/{trial_id}", response_model=TrialPublic,
+              responses={**WRITE, **errors(404, 409)})
+def update_trial(trial_id: TrialId, body: TrialUpdate, store: Store, principal: Writer) -> dict:
+    """Correct a trial's metadata (a new metadata version; earlier tracks and fits become stale)."""
+    current = store.read_trial(trial_id)["meta"]
+    store.update_trial_meta(trial_id, updated_meta(current, body).to_dict())
+    return store.read_trial(trial_id)
+
+
+@router.get("/{trial_id}/history", response_model=MetaHistoryPublic,
+            responses={**READ, **errors(404)})
+def read_trial_history(trial_id: TrialId, store: Store, principal: Reader) -> dict:
+    """Every version of a trial's metadata, oldest first."""
+    return {"data": store.meta_history(trial_id)}
 
 
 @router.delete("/{trial_id}", status_code=status.HTTP_204_NO_CONTENT,

@@ -36,7 +36,11 @@ def _run_json(capsys, *argv):
 def test_file_fit_recovers_the_truth(tmp_path, capsys):
     path = _record(tmp_path / "drop.h5", 20.0, 1)
     out = _run_json(capsys, str(path))
-    fit, truth = out["fit"], out["truth"]
+    (result,) = out["results"]
+    assert out["joint"] is None
+    fit, truth = result["fit"], result["truth"]
+    assert result["status"] == fit["status"] == "warning"
+    assert [r["code"] for r in result["reasons"]] == ["synthetic_source"]
     assert _close(fit["k"], truth["k"], fit["stderr"]["k"])
     assert _close(fit["d1"], truth["d1"], fit["stderr"]["d1"])
     assert fit["v0"] == pytest.approx(truth["v0_cm_s"], rel=0.01)
@@ -46,8 +50,8 @@ def test_file_fit_recovers_the_truth(tmp_path, capsys):
 def test_joint_fit_of_files(tmp_path, capsys):
     paths = [str(_record(tmp_path / f"drop{i}.h5", h, i)) for i, h in enumerate((5.0, 30.0))]
     out = _run_json(capsys, *paths, "--joint")
-    assert [f["target"] for f in out["fits"]] == paths
-    joint, truth = out["joint"], out["fits"][0]["truth"]
+    assert [f["target"] for f in out["results"]] == paths
+    joint, truth = out["joint"], out["results"][0]["truth"]
     assert _close(joint["k"], truth["k"], joint["stderr"]["k"])
     assert _close(joint["d1"], truth["d1"], joint["stderr"]["d1"])
     assert len(joint["v0"]) == 2
@@ -59,9 +63,10 @@ def test_stored_trials_are_fitted_and_joined(quick_campaign, capsys):
     trials = [t for t in store.list_trials() if t["meta"]["projectile"]["slug"] == "delrin_ball"]
     ids = [t["trial_id"] for t in trials]
     out = _run_json(capsys, *ids, "--data-dir", str(data_dir), "--joint")
-    assert [f["fit_version"] for f in out["fits"]] == [2, 2]
+    # the demo fitted the same track with the same model: no identical new version
+    assert [f["fit_version"] for f in out["results"]] == [1, 1]
     for tid in ids:
-        assert store.list_fits(tid) == [1, 2]
+        assert store.list_fits(tid) == [1]
     truth = trials[0]["meta"]["truth"]
     assert _close(out["joint"]["k"], truth["k"], out["joint"]["stderr"]["k"])
     assert out["joint"]["trial_ids"] == ids
@@ -72,6 +77,7 @@ def test_text_output_lists_fit_and_truth(tmp_path, capsys):
     assert _cli.main(["fit", str(path)]) == 0
     out = capsys.readouterr().out
     assert "k [g/s^2]" in out and "d1 truth" in out
+    assert "warning (synthetic_source)" in out
     truth = acquisition.read_recording(path).meta["truth"]
     assert f"{truth['k']:.4g}" in out
 
@@ -83,10 +89,13 @@ def test_missing_mass_needs_the_option(tmp_path, capsys):
     bare = acquisition.Recording(recording.frames, recording.timestamps_s, recording.frame_ids, meta)
     bare.save(tmp_path / "bare.h5")
     assert _cli.main(["fit", str(tmp_path / "bare.h5")]) == 1
-    assert "no projectile mass; give --mass-g" in capsys.readouterr().err
+    out = capsys.readouterr().out
+    assert "FAILED (not_fitted)" in out
+    assert "bare.h5: failed: the recording has no projectile mass; give --mass-g" in out
     out = _run_json(capsys, str(tmp_path / "bare.h5"), "--mass-g",
                     str(recording.meta["sample"]["mass_g"]))
-    assert _close(out["fit"]["k"], recording.meta["truth"]["k"], out["fit"]["stderr"]["k"])
+    fit = out["results"][0]["fit"]
+    assert _close(fit["k"], recording.meta["truth"]["k"], fit["stderr"]["k"])
 
 
 @pytest.mark.parametrize("path", SAMPLE_FILES, ids=[p.name for p in SAMPLE_FILES])
@@ -94,6 +103,6 @@ def test_sample_frames_fit_their_truth(path, capsys):
     recording = acquisition.read_recording(path)
     truth = recording.meta.get("truth") or {}
     assert "k" in truth and recording.meta["sample"]["mass_g"] > 0
-    out = _run_json(capsys, str(path))
-    assert np.isfinite(out["fit"]["k"])
-    assert _close(out["fit"]["k"], truth["k"], out["fit"]["stderr"]["k"], rtol=0.1)
+    fit = _run_json(capsys, str(path))["results"][0]["fit"]
+    assert np.isfinite(fit["k"])
+    assert _close(fit["k"], truth["k"], fit["stderr"]["k"], rtol=0.1)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import acquisition
+import velocimetry
 from api import cli as _cli
 from api.store import TrialStore
 
@@ -29,7 +30,8 @@ def _run_json(capsys, *argv):
     code = _cli.main(["process", *argv, "--json"])
     captured = capsys.readouterr()
     assert code == 0, captured.err
-    return json.loads(captured.out)
+    (result,) = json.loads(captured.out)["results"]
+    return result
 
 
 def test_file_track_follows_the_true_motion(recording_file, capsys):
@@ -46,14 +48,16 @@ def test_file_track_follows_the_true_motion(recording_file, capsys):
 
 def test_preset_and_overrides_reach_velocimetry(recording_file, capsys):
     out = _run_json(capsys, str(recording_file), "--preset", "fast", "--set", "sg_window=9")
-    assert out["track"]["settings"]["estimator"] == "phase"  # the fast preset
+    fast = velocimetry.PRESETS["fast"]
+    assert out["track"]["settings"]["pitch_frames"] == fast["pitch_frames"]  # the fast preset
     assert out["track"]["settings"]["sg_window"] == 9
 
 
 def test_text_output_is_a_table(recording_file, capsys):
     assert _cli.main(["process", str(recording_file)]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0].split()[:4] == ["target", "version", "frames", "valid"]
+    assert lines[0].split()[:5] == ["target", "version", "status", "frames", "valid"]
+    assert "warning (synthetic_source)" in lines[2]
     assert lines[2].startswith(str(recording_file))
 
 
@@ -90,7 +94,8 @@ def test_unknown_target_without_store(tmp_path, capsys, monkeypatch):
 def test_unknown_trial_id(quick_campaign, capsys):
     data_dir, _ = quick_campaign
     assert _cli.main(["process", "ffffffffffffffff", "--data-dir", str(data_dir)]) == 1
-    assert "unknown trial 'ffffffffffffffff'" in capsys.readouterr().err
+    assert "ffffffffffffffff: failed: ffffffffffffffff: unknown trial 'ffffffffffffffff'" in (
+        capsys.readouterr().out)
 
 
 def test_sample_frames_are_present():

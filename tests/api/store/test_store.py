@@ -56,12 +56,37 @@ def test_tracks_and_fits_are_versioned(store):
     fit = store.read_fit(trial_id)
     assert fit == {"k": 1.0, "d1": None, "v0": 2.0, "f0": 0.0, "model": "inertial+friction",
                    "version": 1, "created": fit["created"], "trial_id": trial_id,
-                   "software_version": fit["software_version"], "provenance": {"p": 1}}
+                   "software_version": fit["software_version"], "provenance": {"p": 1},
+                   "stale": False}
     with pytest.raises(NotFound, match="no track version 3"):
         store.read_track(trial_id, 3)
     other = store.create_trial(META)
     with pytest.raises(NotFound, match="has no fits"):
         store.read_fit(other)
+    assert store.check() == []
+
+
+def test_metadata_edits_are_versioned_and_make_results_stale(store):
+    trial_id = store.create_trial(META)
+    store.add_track(trial_id, a_track(), {"run": 1, "meta_version": 1},
+                    verdict={"status": "ok", "reasons": []})
+    store.add_fit(trial_id, {"k": 1.0, "model": "friction", "status": "ok", "meta_version": 1},
+                  {})
+    assert store.read_trial(trial_id)["meta_version"] == 1
+    assert store.read_track(trial_id)["verdict"] == {"status": "ok", "reasons": []}
+    assert store.track_summaries(trial_id)[0]["status"] == "ok"
+    edited = {**META, "notes": "corrected"}
+    assert store.update_trial_meta(trial_id, edited) == 2
+    trial = store.read_trial(trial_id)
+    assert (trial["meta_version"], trial["meta"]["notes"]) == (2, "corrected")
+    assert trial["latest_fit"]["stale"] is True
+    assert store.read_track(trial_id)["stale"] is True and store.read_fit(trial_id)["stale"] is True
+    assert [(h["meta_version"], h["meta"].get("notes")) for h in store.meta_history(trial_id)] == [
+        (1, META.get("notes")), (2, "corrected")]
+    assert store.list_trials(fit_status="ok")[0]["trial_id"] == trial_id
+    assert store.list_trials(fit_status="failed") == []
+    with pytest.raises(NotFound):
+        store.update_trial_meta("ffffffffffffffff", META)
     assert store.check() == []
 
 
@@ -114,7 +139,7 @@ def test_recover_indexes_published_files_and_drops_orphans(store):
     with store.transaction() as conn:  # as if the writer died after the rename
         conn.execute("DELETE FROM tracks")
     (store.trials_dir / "fedcba9876543210").mkdir()
-    assert store.check() == [f"directory without index row: fedcba9876543210",
+    assert store.check() == ["directory without index row: fedcba9876543210",
                              f"trial {trial_id}: tracks version 1 not indexed"]
     actions = store.recover()
     assert actions == ["removed orphan directory fedcba9876543210",

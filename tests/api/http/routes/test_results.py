@@ -32,7 +32,8 @@ def test_track_versions_and_json(client, stored, store):
     created = store.read_track(stored)["created"]
     assert listing.json() == {"data": [{"version": 1, "created": created, "n_samples": 4,
                                         "n_valid": 3, "t_start_s": 0.0, "t_end_s": 0.003,
-                                        "preset": "fast"}]}
+                                        "preset": "fast", "status": None, "meta_version": 1,
+                                        "stale": False}]}
     response = client.get(f"/api/v1/trials/{stored}/tracks/1")
     assert response.status_code == 200
     assert response.json() == {
@@ -40,7 +41,8 @@ def test_track_versions_and_json(client, stored, store):
         "z_cm": [0.0, -0.1, None, -0.3], "v_cm_s": [-100.0, -100.0, None, -100.0],
         "a_cm_s2": [0.0] * 4, "z_err_cm": [0.001] * 4, "v_err_cm_s": [0.5] * 4,
         "a_err_cm_s2": [2.0] * 4, "valid": [True, True, False, True], "cm_per_px": 0.0035,
-        "settings": {"preset": "fast"}, "quality": {"snr": 9.5}, "provenance": {"step": "test"}}
+        "settings": {"preset": "fast"}, "quality": {"snr": 9.5}, "provenance": {"step": "test"},
+        "status": None, "reasons": [], "meta_version": 1, "stale": False}
     every = client.get(f"/api/v1/trials/{stored}/tracks/1", params={"every": 2}).json()
     assert (every["every"], every["t_s"], every["valid"]) == (2, [0.0, 0.002], [True, False])
 
@@ -59,14 +61,16 @@ def test_fit_json_and_csv(client, stored, store):
     fit = store.read_fit(stored)
     listing = client.get(f"/api/v1/trials/{stored}/fits").json()
     assert listing == {"data": [{"version": 1, "created": fit["created"], "k": 1.0e5, "d1": None,
-                                 "v0": 99.0, "f0": 0.0, "model": "friction", "success": None}]}
+                                 "v0": 99.0, "f0": 0.0, "model": "friction", "success": None,
+                                 "status": None, "stale": False}]}
     response = client.get(f"/api/v1/trials/{stored}/fits/1")
     assert response.status_code == 200
     assert response.json() == {
         "k": 1.0e5, "d1": None, "v0": 99.0, "f0": 0.0,
         "stderr": {"k": 10.0, "d1": None, "v0": 0.1, "f0": 0.0}, "model": "friction",
         "version": 1, "trial_id": stored, "created": fit["created"],
-        "software_version": fit["software_version"], "provenance": {"step": "test"}}
+        "software_version": fit["software_version"], "provenance": {"step": "test"},
+        "status": None, "reasons": [], "stale": False}
     csv = client.get(f"/api/v1/trials/{stored}/fits/1", params={"format": "csv"}).text
     assert csv == ("parameter,value,stderr,units\nk,100000.0,10.0,g/s^2\nd1,,,cm\n"
                    "v0,99.0,0.1,cm/s\nf0,0.0,0.0,dyn\n")

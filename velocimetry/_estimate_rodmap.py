@@ -40,6 +40,8 @@ from . import _register, _square, _template
 from ._estimate import Estimate, evenly, normalised
 from ._profiles import envelope
 
+FINE_KNOTS = 8
+
 
 def _initial_light(profiles: np.ndarray, pitch_px: float, degree: int) -> np.ndarray:
     sub = evenly(np.arange(profiles.shape[0]), 256)
@@ -205,7 +207,7 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
         gain[first : first + 8192] = np.asarray(p[first : first + 8192], dtype=float).mean(axis=1)
     gain /= np.mean(light)
     coarse = settings["map_knots_per_px"]
-    fine = 32 if square else 8  # knots/px of the sampled map (kinks of sharp square waves: finer)
+    fine = 32 if square else FINE_KNOTS  # knots/px of the sampled map (kinks of sharp square waves: finer)
     steps = settings["gn_steps"]
     iterations = settings["map_iterations"]
     pl = p if learn.size == m else p[learn]

@@ -100,15 +100,19 @@ calibrate_errors : ("rodmap") scale the per-frame errors by the track's own
 flatten : ("phase") divide out the illumination envelope (two one-pitch boxcars).
 illumination_order : ("template") Legendre degree of the per-frame offset and
     gain fitted with the template (uneven light, flicker).
-harmonic_cutoff : template harmonics up to this many cycles/px (h / pitch).
-passes, gn_steps : template passes (coarse to fine) and Gauss-Newton steps.
-template_frames : frames used to build the template.
+harmonic_cutoff : periodic-template harmonics up to this many cycles/px (h / pitch).
+passes : ("template") template passes (coarse to fine).
+gn_steps : Gauss-Newton steps per registration (per template pass).
+template_frames : frames used to build the periodic template.
 sg_window, sg_order : samples and degree of the local polynomial for v, a.
 rod_map_passes : ("template") passes that learn this rod's own printing
-    irregularities from the aligned residuals (accurate: 4).
-refine_pitch : correct the pitch from all frames (template: their common
-    stretch; phase: the two half-windows' phase offset), so that a pitch
-    error does not scale the displacement.
+    irregularities from the aligned residuals (0 in every preset: the
+    "rodmap" estimator learns them).
+refine_pitch : ("template", "phase") correct the pitch from all frames
+    (template: their common stretch; phase: the two half-windows' phase
+    offset), so that a pitch error does not scale the displacement. The
+    "rodmap" estimator's shifts are in image px whatever the pitch; it
+    measures the pitch from the learned map (with its error).
 pitch_px : a fixed pitch in px instead of the estimate (still refined).
 outlier_sigma, outlier_floor_px : isolated spikes beyond
     outlier_sigma * max(error, outlier_floor_px) are marked invalid.

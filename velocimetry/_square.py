@@ -91,7 +91,16 @@ class SquareTemplate:
 
 
 def fit_square_template(data, shift_px, weights, pitch_px, *, steps=3, illumination_order=2, maxiter=80):
-    """Duty and edge softness of :func:`square_template` by least squares over frames."""
+    """A :class:`SquareTemplate` whose duty and edge softness minimise the residual.
+
+    Nelder-Mead over (duty, edge sigma) from the best of six starts; each
+    cost is the mean squared residual of a Gauss-Newton fit of every frame
+    in ``data`` (profiles divided by their level) to the template.
+
+    Returns
+    -------
+    template, duty, edge_sigma_px
+    """
     from scipy import optimize
 
     def cost(params):
@@ -101,7 +110,7 @@ def fit_square_template(data, shift_px, weights, pitch_px, *, steps=3, illuminat
         fit = refine(data, shift_px, weights, template, steps=steps, illumination_order=illumination_order)
         return float(np.mean(fit.noise**2))
 
-    best = min(((cost((d0, s0)), (d0, s0)) for d0 in (0.3, 0.5, 0.7) for s0 in (0.1, 0.6)))[1]
+    best = min((cost((d0, s0)), (d0, s0)) for d0 in (0.3, 0.5, 0.7) for s0 in (0.1, 0.6))[1]
     result = optimize.minimize(cost, best, method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-12, "maxiter": maxiter})
     duty = float(np.clip(result.x[0], 0.02, 0.98))
     return SquareTemplate(float(pitch_px), duty, float(abs(result.x[1]))), duty, float(abs(result.x[1]))

@@ -15,7 +15,6 @@ from ._estimate_rodmap import estimate_rodmap
 from ._estimate_template import estimate_template
 from ._pitch import stripe_pitch_px
 from ._profiles import flatten
-from ._derivatives import local_polynomial
 from ._source import FrameSource
 
 _SNR_DEFINITION = "peak-to-peak stripe contrast / per-pixel noise sigma (single frame, before column averaging)"

@@ -259,7 +259,7 @@ def _curve(store, trial_id: str, version: int, max_points: int, samples: bool) -
 @router.get("/trials/{trial_id}/fits/{version}/curve")
 async def read_fit_curve(
     trial_id: TrialId, version: Version, store: Store, principal: Reader,
-    max_points: Annotated[int, Query(ge=10, le=100000)] = 2000,
+    max_points: Annotated[int, Query(ge=10, le=10**7)] = 2000,
     samples: Annotated[bool, Query(description="Also the fitted samples and residuals "
                                                "(slow for a long track the first time).")] = True,
 ) -> dict:

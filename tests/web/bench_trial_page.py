@@ -50,7 +50,11 @@ def _load(page, url: str) -> dict:
             ("model", "document.querySelector('#plot-vz[data-ready] canvas') !== null"),
             ("frame", "document.getElementById('frame-image').naturalWidth > 0"),
             ("residuals", "document.querySelector('#plot-vz[data-ready=true]') !== null")):
-        page.wait_for_function(condition, timeout=300_000, polling=20)
+        try:
+            page.wait_for_function(condition, timeout=300_000, polling=20)
+        except Exception:
+            print(f"timed out waiting for {name}; page messages: {page.inner_text('#messages')!r}")
+            raise
         times[name] = page.evaluate("performance.now()") / 1e3
     page.wait_for_load_state("networkidle")
     times["cpu"] = time.process_time() - cpu

@@ -24,7 +24,9 @@ Plots.markers = function (marks) {
           ctx.setLineDash([]);
           ctx.fillStyle = mark.color || "#444";
           ctx.font = (11 * devicePixelRatio) + "px sans-serif";
-          ctx.fillText(mark.label, x + 4 * devicePixelRatio, u.bbox.top + 12 * devicePixelRatio);
+          const nearRight = x > u.bbox.left + u.bbox.width - ctx.measureText(mark.label).width - 8 * devicePixelRatio;
+          ctx.textAlign = nearRight ? "right" : "left";
+          ctx.fillText(mark.label, x + (nearRight ? -4 : 4) * devicePixelRatio, u.bbox.top + 12 * devicePixelRatio);
         });
         ctx.restore();
       }],

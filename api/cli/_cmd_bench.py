@@ -9,6 +9,7 @@ for a script without one).
 from __future__ import annotations
 
 import argparse
+import json
 import subprocess
 import sys
 import time
@@ -34,6 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         action="append", default=[], help="only this benchmark (repeatable)")
     parser.add_argument("--benchmarks-dir", type=Path, default=None,
                         help="directory of the benchmark scripts (default: the checkout's benchmarks/)")
+    parser.add_argument("--json", action="store_true",
+                        help='print JSON: {"benchmarks": [{"name", "exit_code", "seconds", "output"}]}')
 
 
 # Short-run options for scripts that have no --quick flag (option -> value).
@@ -67,18 +70,29 @@ def run(args: argparse.Namespace) -> int:
     directory = args.benchmarks_dir or default_benchmarks_dir()
     names = [n for n in BENCHMARKS
              if not args.only or n.removesuffix(".py").removeprefix("bench_") in args.only]
-    status = 0
+    status, runs = 0, []
     for name in names:
         script = directory / name
-        print(f"== {name}{' (quick)' if args.quick else ''}")
+        if not args.json:
+            print(f"== {name}{' (quick)' if args.quick else ''}")
         if not script.is_file():
-            print(f"impactlab bench: error: {script} not found (benchmarks ship with the source"
-                  " checkout)", file=sys.stderr)
+            message = f"{script} not found (benchmarks ship with the source checkout)"
+            if args.json:
+                runs.append({"name": name, "exit_code": None, "seconds": None, "output": "",
+                             "error": message})
+            else:
+                print(f"impactlab bench: error: {message}", file=sys.stderr)
             status = 1
             continue
         code, output, seconds = run_benchmark(script, quick=args.quick)
-        print(output.rstrip())
-        print(f"-- {name}: exit {code}, {seconds:.1f} s\n")
+        if args.json:
+            runs.append({"name": name, "exit_code": code, "seconds": round(seconds, 3),
+                         "output": output.rstrip()})
+        else:
+            print(output.rstrip())
+            print(f"-- {name}: exit {code}, {seconds:.1f} s\n")
         status = status or (1 if code else 0)
+    if args.json:
+        print(json.dumps({"benchmarks": runs, "quick": bool(args.quick)}, indent=2))
     sys.stdout.flush()
     return status

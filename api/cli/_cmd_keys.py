@@ -9,6 +9,9 @@ from pathlib import Path
 from api.core import NotFound, Settings
 from api.store import TrialStore, create_key, list_keys, revoke_key
 
+from ._errors import fail
+from ._format import dumps
+
 HELP = "Create, list or revoke API keys (the key is printed once, stored hashed)."
 
 
@@ -19,6 +22,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     # keeps an earlier ``keys --data-dir D create`` from being overwritten
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--data-dir", type=Path, default=argparse.SUPPRESS, help=data_dir_help)
+    common.add_argument("--json", action="store_true", default=argparse.SUPPRESS,
+                        help="print JSON (for scripts)")
+    parser.add_argument("--json", action="store_true", help="print JSON (for scripts)")
     actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
     create = actions.add_parser("create", parents=[common], help="Make a new key and print it once.")
     create.add_argument("--scope", choices=["read", "write"], required=True)
@@ -34,17 +40,25 @@ def run(args: argparse.Namespace) -> int:
     store = TrialStore(data_dir)
     if args.action == "create":
         key_id, token = create_key(store, args.scope, args.label)
-        print(token)
+        if args.json:
+            print(dumps({"key": token, "key_id": key_id, "scope": args.scope,
+                         "label": args.label}))
+        else:
+            print(token)
         print(f"key id {key_id}, scope {args.scope}: store the key now, it is not shown again",
               file=sys.stderr)
         return 0
     if args.action == "list":
-        for key in list_keys(store):
+        keys = list_keys(store)
+        if args.json:
+            print(dumps({"keys": keys}))
+        for key in [] if args.json else keys:
             print(f"{key['key_id']}\t{key['scope']}\t{key['created']}\t{key['label'] or ''}")
         return 0
     try:
         revoke_key(store, args.key_id)
     except NotFound as error:
-        print(f"impactlab keys revoke: {error}", file=sys.stderr)
-        return 1
+        return fail("keys revoke", str(error), 1)
+    if args.json:
+        print(dumps({"revoked": args.key_id}))
     return 0

@@ -86,6 +86,12 @@ def predict(args: argparse.Namespace) -> dict:
                                    v0_cm_s=float(args.v0), f0_dyn=float(args.f0), **samples)
 
 
+def materials_listing() -> dict:
+    """The catalogue as JSON: ``{"projectiles": [...], "media": [...]}`` (the stored dicts)."""
+    return {"projectiles": [describe_projectile(slug) for slug in sorted(fitting.PROJECTILES)],
+            "media": [describe_medium(slug) for slug in sorted(fitting.MEDIA)]}
+
+
 def _list_materials() -> str:
 
     projectiles = [
@@ -112,7 +118,7 @@ def _list_materials() -> str:
 def run(args: argparse.Namespace) -> int:
 
     if args.list:
-        print(_list_materials())
+        print(dumps(materials_listing()) if args.json else _list_materials())
         return 0
     try:
         result = predict(args)

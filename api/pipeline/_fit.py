@@ -84,7 +84,10 @@ def _mass_and_gravity(store, trial_id: str) -> tuple[float, float]:
     """The trial's projectile mass [g] and g [cm/s^2] (InvalidInput without a projectile)."""
     meta = TrialMeta.from_dict(store.read_trial(trial_id)["meta"])
     if meta.projectile is None or not meta.projectile.mass_g > 0:
-        raise InvalidInput(f"trial {trial_id!r} has no projectile mass `projectile.mass_g`")
+        raise InvalidInput(
+            f"trial {trial_id!r} has no projectile (unknown): give one with `impactlab trials "
+            f"edit {trial_id} --projectile SLUG` or PATCH /api/v1/trials/{trial_id} before "
+            "fitting")
     return float(meta.projectile.mass_g), float(meta.g_cm_s2)
 
 

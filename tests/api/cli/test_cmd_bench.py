@@ -85,3 +85,14 @@ def test_scripts_without_quick_get_smaller_sizes(tmp_path, capsys):
     assert _cli.main(["bench", "--quick", "--only", "velocimetry",
                       "--benchmarks-dir", str(directory)]) == 0
     assert "args ['--pairs', '200', '--drift-frames', '2000']" in capsys.readouterr().out
+
+
+def test_json_lists_every_run(tmp_path, capsys):
+    import json
+
+    directory = _fake_benchmarks(tmp_path, codes=(0, 3))
+    assert _cli.main(["bench", "--json", "--benchmarks-dir", str(directory)]) == 1
+    out = json.loads(capsys.readouterr().out)
+    assert [(b["name"], b["exit_code"]) for b in out["benchmarks"]] == [
+        (BENCHMARKS[0], 0), (BENCHMARKS[1], 3)]
+    assert out["benchmarks"][1]["output"] == f"| case | quick |\n| {BENCHMARKS[1]} | False |"

@@ -25,6 +25,7 @@ bearer = HTTPBearer(
 
 _lock = threading.Lock()
 ANONYMOUS = Principal(key_id=None, scope="anonymous")
+PRINCIPAL_KEY = "impactlab.principal"  # (needed, Principal) set by the request guards
 
 
 def app_settings(app) -> Settings:
@@ -146,6 +147,9 @@ def _requirement(needed: str, doc: str):
         credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
     ) -> Principal:
         # ``bearer`` documents the scheme in OpenAPI; the header itself is read here
+        checked = request.scope.get(PRINCIPAL_KEY)
+        if checked is not None and checked[0] == needed:
+            return checked[1]  # the request guards checked this key before the body
         settings = app_settings(request.app)
         authorization = request.headers.get("authorization")
         if authorization is None and needed == "read" and not settings.require_key_for_reads:

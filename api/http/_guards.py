@@ -39,7 +39,14 @@ from starlette.types import ASGIApp, Receive, Scope, Send
 
 from api.core._errors import DataDirBusy
 
-from ._deps import app_settings, check_principal, require_read, require_write, services
+from ._deps import (
+    PRINCIPAL_KEY,
+    app_settings,
+    check_principal,
+    require_read,
+    require_write,
+    services,
+)
 
 DATA_DIR_BUSY = "another impactlab server is using this data directory"
 
@@ -161,8 +168,9 @@ class RequestGuards:
             needed = "write" if "write" in needs else "read" if "read" in needs else None
             if needed is not None and (needed == "write" or settings.require_key_for_reads):
                 try:
-                    await run_in_threadpool(self._authorize, scope["app"], settings,
-                                            headers.get("authorization"), needed)
+                    principal = await run_in_threadpool(self._authorize, scope["app"], settings,
+                                                        headers.get("authorization"), needed)
+                    scope[PRINCIPAL_KEY] = (needed, principal)  # the route's dependency reuses it
                 except HTTPException as refusal:
                     await JSONResponse({"detail": refusal.detail}, status_code=refusal.status_code,
                                        headers=refusal.headers)(scope, receive, send)
@@ -184,9 +192,9 @@ class RequestGuards:
         await self.app(scope, _limited(receive, None, settings.body_timeout_s), send)
 
     @staticmethod
-    def _authorize(app, settings, authorization: str | None, needed: str) -> None:
+    def _authorize(app, settings, authorization: str | None, needed: str):
         store, _ = services(app, settings)
-        check_principal(store, settings, authorization, needed)
+        return check_principal(store, settings, authorization, needed)
 
 
 def _limited(receive: Receive, limit_bytes: int | None, timeout_s: float) -> Receive:

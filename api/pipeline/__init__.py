@@ -12,13 +12,13 @@ from ._fit import (fit_segment, fit_stored_trial, fit_stored_trials, judged_fit,
                    track_as_dict)
 from ._ingest import MEDIA_TYPES, check_frames, discard, media_type, parse_upload, receive_to_file
 from ._predict import predict_from_materials, predict_from_parameters
-from ._segment import impact_segment
+from ._segment import impact_segment, z_from_surface
 from ._track import judge_track, process_trial, recording_calibration, track_recording
 from ._verdicts import STATUSES, Verdict, fit_verdict, track_verdict, worst_status
 
 __all__ = [
     "MEDIA_TYPES", "STATUSES", "Verdict", "acquire_into_trial", "fit_verdict", "judge_track",
-    "judged_fit", "track_verdict", "worst_status", "recording_calibration", "camera_options", "check_frames",
+    "judged_fit", "track_verdict", "worst_status", "z_from_surface", "recording_calibration", "camera_options", "check_frames",
     "discard", "fit_segment", "fit_stored_trial", "fit_stored_trials", "impact_segment",
     "media_type", "parse_upload", "predict_from_materials", "predict_from_parameters",
     "probe_camera", "process_trial", "receive_to_file", "recording_mass_g", "track_as_dict",

@@ -100,3 +100,19 @@ def impact_segment(track: Mapping, *, g: float = fitting.G_CM_S2) -> tuple[dict,
             f"only {segment['depth_cm'].size} samples between contact and stop; cannot fit"
         )
     return segment, json_safe(impact)
+
+
+def z_from_surface(track: Mapping, impact: Mapping | None) -> tuple[np.ndarray, str]:
+    """The track's z [cm] from the surface once the contact is located, and its origin.
+
+    ``velocimetry`` measures z from the first frame; with a located contact
+    (``impact["z_contact_cm"]``, e.g. a fit's ``impact`` of this track) z is
+    shifted so that z = 0 at the surface and z < 0 below it (the paper's
+    Eq. 1 axis). Returns ``(z_cm, "surface")``, or the unshifted z and
+    ``"first_frame"`` while the contact is not known.
+    """
+    z_cm = np.asarray(track["z_cm"], dtype=float)
+    contact = None if not impact else impact.get("z_contact_cm")
+    if contact is None or not math.isfinite(float(contact)):
+        return z_cm, "first_frame"
+    return z_cm - float(contact), "surface"

@@ -8,7 +8,6 @@ import subprocess
 import sys
 import warnings
 
-import pytest
 
 import fitting
 from api import cli as _cli

@@ -292,14 +292,22 @@ class JobRunner:
 
     def _finished(self, future: Future, job_id: str) -> None:
         with self._lock:
-            self._owners.pop(job_id, None)
+            owner = self._owners.pop(job_id, "anonymous")
         if future.cancelled():
             if not self._closing:
                 _fail(self.store, job_id, "cancelled")
             return  # a clean shutdown leaves it queued: the next server runs it
         error = future.exception()
-        if error is not None:
-            _fail(self.store, job_id, f"worker died: {error!r}")
+        if error is None:
+            return
+        if isinstance(error, BrokenExecutor) and not self._closing and \
+                _status(self.store, job_id) == "queued":
+            # a worker died under another job: this one never started, so it runs
+            # anew (_dispatch replaces the broken pool)
+            log.warning("job %s requeued after a worker died", job_id)
+            self._dispatch(job_id, owner)
+            return
+        _fail(self.store, job_id, f"worker died: {error!r}")
 
     def cancel(self, job_id: str) -> dict:
         """Cancel a queued or running job (a running one stops within about a second).

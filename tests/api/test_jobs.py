@@ -431,3 +431,29 @@ def test_a_server_going_down_requeues_its_running_jobs(store, settings, monkeypa
     finally:
         again.shutdown()
     assert (done["status"], done["result_url"]) == ("succeeded", "/api/v1/done")
+
+
+def test_a_dying_worker_fails_only_its_own_job(settings, store, auth):
+    """Killing the worker fails the job it was running; the queued job behind it runs."""
+    with make_client(settings) as client:
+        trial_id = client.post(f"{PREFIX}/trials", json=TRIAL_BODY, headers=auth).json()["trial_id"]
+    other = store.create_trial({"projectile": {}, "medium": {}, "camera": {}})
+    store.put_recording(other, tiny_recording())
+    runner = JobRunner(store, settings.model_copy(update={"job_executor": "process",
+                                                          "job_workers": 1}))
+    try:
+        long = runner.submit("acquire", trial_id, {"source": "synthetic", "n_frames": 20000,
+                                                   "rows": 256, "cols": 32})
+        queued = runner.submit("process", other, {"settings": {"preset": "nonexistent"}})
+        deadline = time.monotonic() + 120
+        while runner.wait(long["job_id"], timeout_s=0)["status"] == "queued":
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        for pid in list(runner._executor._processes):
+            os.kill(pid, signal.SIGKILL)
+        died = runner.wait(long["job_id"], timeout_s=120)
+        behind = runner.wait(queued["job_id"], timeout_s=120)
+    finally:
+        runner.shutdown()
+    assert died["status"] == "failed" and died["error"].startswith("worker died")
+    assert behind["status"] == "failed" and "preset" in behind["error"], behind

@@ -54,12 +54,13 @@ def _free_port() -> int:
 
 
 @contextmanager
-def serving(data_dir: Path, max_upload_bytes: int = 64 * 1024 * 1024):
+def serving(data_dir: Path, max_upload_bytes: int = 64 * 1024 * 1024, **settings):
     """The web interface on the store at ``data_dir`` (one new write key), served by
-    uvicorn in a background thread until the block ends."""
+    uvicorn in a background thread until the block ends; ``settings`` are more
+    :class:`Settings` fields."""
     write_key = create_key(TrialStore(data_dir), "write", "web tests")[1]
     app = create_app(Settings(data_dir=data_dir, job_executor="thread", job_workers=1,
-                              max_upload_bytes=max_upload_bytes))
+                              max_upload_bytes=max_upload_bytes, **settings))
     install_web(app)
     install_offline_docs(app)
     port = _free_port()

@@ -8,7 +8,7 @@ import pytest
 
 import fitting
 
-from .conftest import WIDTHS, screenshots, use_key
+from .conftest import SAMPLES, WIDTHS, screenshots, serving, use_key
 
 STEEL = "steel_ball_2p54cm"
 PP = "hollow_pp_ball"
@@ -182,3 +182,27 @@ def test_controls_are_labelled_and_fit_a_phone(live_server, page, path):
         (el.tagName === 'BUTTON' && el.textContent.trim()))).map(el => el.id || el.outerHTML)""")
     assert unlabelled == []
     assert page.evaluate("document.documentElement.scrollWidth") <= WIDTHS["phone"]
+
+
+def test_reads_with_a_key_when_the_server_requires_one(tmp_path, page):
+    with serving(tmp_path / "data", require_key_for_reads=True) as server, server.api() as client:
+        trial_id = _create(client, STEEL, 20.0)
+        response = client.put(f"/api/v1/trials/{trial_id}/recording",
+                              content=(SAMPLES / "steel_beads_h5.h5").read_bytes(),
+                              headers={"Content-Type": "application/x-hdf5"})
+        assert response.status_code == 201, response.text
+        page.goto(server.url + "/trials")
+        message = page.locator("#messages .message.error").first
+        message.wait_for()
+        assert message.inner_text().startswith("Refused (401): missing API key")
+        use_key(page, server.write_key)
+        page.reload()  # the key outlives a reload (session storage), the page now reads
+        _wait_rows(page, 1)
+        page.goto(f"{server.url}/trials/{trial_id}")
+        page.wait_for_function("document.getElementById('frame-image').naturalWidth > 0")
+        with page.expect_download() as download:
+            page.click(f"#downloads a[href='/api/v1/trials/{trial_id}/recording']")
+        assert download.value.suggested_filename == f"{trial_id}.h5"
+        saved = tmp_path / "downloaded.h5"
+        download.value.save_as(saved)
+        assert saved.read_bytes() == client.get(f"/api/v1/trials/{trial_id}/recording").content

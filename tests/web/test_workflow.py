@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from .conftest import SAMPLES, screenshots, use_key
+from .conftest import SAMPLES, WIDTHS, screenshots, use_key
 
 STEEL = "steel_ball_2p54cm"
 BEADS = "glass_beads"
@@ -84,6 +84,10 @@ def test_create_upload_process_fit_and_campaign(live_server, page, screenshot_di
     assert f"/api/v1/trials/{trial_id}/tracks/1?format=csv" in links
     assert f"/api/v1/trials/{trial_id}/fits/1" in links
     screenshots(page, screenshot_dir, "trial")
+    page.set_viewport_size({"width": WIDTHS["phone"], "height": 900})
+    page.wait_for_timeout(300)
+    assert page.evaluate("document.documentElement.scrollWidth") <= WIDTHS["phone"]
+    page.set_viewport_size({"width": WIDTHS["desktop"], "height": 900})
 
     # the table shows the same fit
     page.goto(live_server.url + "/trials")

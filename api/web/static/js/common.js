@@ -185,4 +185,20 @@ document.addEventListener("DOMContentLoaded", function () {
     Lab.setKey(""); Lab.info("Key forgotten.");
   });
 });
+// Download links (a[data-download]) on a server that needs a key for reads: a plain
+// link cannot send the key, so the file is fetched with it and handed over as a blob.
+document.addEventListener("click", async function (event) {
+  const link = event.target.closest ? event.target.closest("a[data-download]") : null;
+  if (!link || !Lab.key() || document.body.dataset.requireKeyForReads !== "true") return;
+  event.preventDefault();
+  try {
+    const response = await Lab.api(link.getAttribute("href"), { raw: true });
+    const disposition = response.headers.get("content-disposition") || "";
+    const named = /filename="?([^";]+)"?/.exec(disposition);
+    const url = URL.createObjectURL(await response.blob());
+    const save = Lab.el("a", { href: url, download: named ? named[1] : link.dataset.download });
+    document.body.append(save); save.click(); save.remove();
+    setTimeout(function () { URL.revokeObjectURL(url); }, 60000);
+  } catch (err) { Lab.error(err); }
+});
 window.addEventListener("unhandledrejection", function (event) { Lab.error(event.reason); });

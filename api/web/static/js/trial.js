@@ -76,7 +76,9 @@
     } else cand.hidden = true;
   }
 
-  function link(href, text) { return Lab.el("a", { href: href, text: text }); }
+  function link(href, text, filename) {
+    return Lab.el("a", { href: href, text: text, dataset: { download: filename || (decodeURIComponent(id) + "-" + text.split(" ")[0]) } });
+  }
 
   async function renderProvenance(t) {
     const downloads = document.getElementById("downloads");

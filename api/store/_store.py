@@ -362,20 +362,30 @@ class TrialStore(VersionedResults):
             raise NotFound(f"trial {trial_id!r} has no recording")
         return path
 
-    def put_recording(self, trial_id: str, recording) -> dict:
-        """Store a trial's raw recording once (``Conflict`` if it has one).
+    def put_recording(self, trial_id: str, recording, *, replace: bool = False) -> dict:
+        """Store a trial's raw recording once (``Conflict`` if it has one), or replace it.
 
-        Returns the recording summary kept in the index.
+        ``replace=True`` is the explicit, versioned correction: the current
+        ``recording.h5`` is kept, unchanged, as ``recording-<n>.h5`` (n = 1,
+        2, ... per replacement), the new one takes its place, and the trial's
+        metadata get a new version (``recording_version``), so tracks and
+        fits of the old recording are stale. Raw data are never rewritten.
+        Returns the recording summary kept in the index (with
+        ``recording_version``).
         """
         trial = self.read_trial(trial_id)
-        if trial["recording"] is not None:
-            raise Conflict(f"trial {trial_id!r} already has a recording")
+        if trial["recording"] is not None and not replace:
+            raise Conflict(f"trial {trial_id!r} already has a recording; replace it explicitly"
+                           " (replace=True keeps the old one as recording-<n>.h5)")
         frames = getattr(recording, "frames", None)
         if frames is None or getattr(frames, "ndim", 0) != 3:
             raise InvalidInput("`recording.frames` must be an (n, rows, cols) array")
-        final = self.trial_dir(trial_id) / "recording.h5"
+        directory = self.trial_dir(trial_id)
+        final = directory / "recording.h5"
+        previous = int((trial["recording"] or {}).get("recording_version", 1))
+        version = previous + 1 if trial["recording"] is not None else 1
         try:
-            with atomic_path(final, exclusive=True) as tmp:
+            with atomic_path(final, exclusive=trial["recording"] is None) as tmp:
                 recording.save(tmp)
                 with h5py.File(tmp, "a") as handle:
                     entry = handle.require_group("entry")
@@ -383,7 +393,12 @@ class TrialStore(VersionedResults):
                     entry.attrs["trial_id"] = trial_id
                     entry.attrs["created"] = utc_now()
                     entry.attrs["software_version"] = software_version()
+                    entry.attrs["recording_version"] = version
                 summary = recording_summary(recording, tmp.stat().st_size)
+                summary["recording_version"] = version
+                if trial["recording"] is not None:  # keep the old file before publishing
+                    os.link(final, directory / f"recording-{previous}.h5")
+                    fsync_path(directory)
         except FileNotFoundError:
             self.read_trial(trial_id)  # deleted while we wrote: NotFound
             raise
@@ -395,7 +410,17 @@ class TrialStore(VersionedResults):
                 "UPDATE trials SET recording = ? WHERE trial_id = ?",
                 (json.dumps(summary, allow_nan=False), trial_id),
             )
+        if trial["recording"] is not None:
+            self.update_trial_meta(trial_id, {**self.read_trial(trial_id)["meta"],
+                                              "recording_version": version})
         return summary
+
+    def recording_versions(self, trial_id: str) -> list[str]:
+        """File names of a trial's replaced recordings (``recording-<n>.h5``), oldest first."""
+        directory = self.trial_dir(trial_id)
+        self.read_trial(trial_id)
+        names = [p.name for p in directory.glob("recording-*.h5")]
+        return sorted(names, key=lambda name: int(name.split("-")[1].split(".")[0]))
 
     def read_recording(self, trial_id: str):
         """A trial's ``acquisition.Recording``."""

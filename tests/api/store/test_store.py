@@ -222,3 +222,26 @@ def test_recording_of_a_trial_deleted_meanwhile_is_not_found(store, monkeypatch)
     with pytest.raises(NotFound, match="unknown trial"):
         store.put_recording(trial_id, recording)
     assert store.check() == []
+
+
+def test_replacing_a_recording_is_explicit_and_versioned(store):
+    from tests.api.support import tiny_recording
+
+    trial_id = store.create_trial(META)
+    first, second = tiny_recording(seed=1), tiny_recording(seed=2, n_frames=8)
+    assert store.put_recording(trial_id, first)["recording_version"] == 1
+    with pytest.raises(Conflict, match="already has a recording; replace it explicitly"):
+        store.put_recording(trial_id, second)
+    store.add_track(trial_id, a_track(), {"meta_version": 1})
+    summary = store.put_recording(trial_id, second, replace=True)
+    assert (summary["recording_version"], summary["n_frames"]) == (2, 8)
+    np.testing.assert_array_equal(store.read_recording(trial_id).frames, second.frames)
+    assert store.recording_versions(trial_id) == ["recording-1.h5"]
+    import acquisition
+
+    kept = acquisition.read_recording(store.trial_dir(trial_id) / "recording-1.h5")
+    np.testing.assert_array_equal(kept.frames, first.frames)
+    trial = store.read_trial(trial_id)
+    assert (trial["meta_version"], trial["meta"]["recording_version"]) == (2, 2)
+    assert store.read_track(trial_id)["stale"] is True
+    assert store.check() == []

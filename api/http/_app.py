@@ -68,6 +68,7 @@ def _openapi(app: FastAPI) -> dict:
     """The OpenAPI document, with the API key marked optional on read operations.
 
     Read operations are those that cannot answer 403 (``_responses.READ``).
+    Operations with a JSON body document the body limit (413, ``x-max-json-bytes``).
     """
     if app.openapi_schema is None:
         schema = get_openapi(title=app.title, version=app.version, summary=app.summary,
@@ -82,5 +83,12 @@ def _openapi(app: FastAPI) -> dict:
                     body["description"] += (f" This server's limit: {settings.max_upload_bytes}"
                                             " bytes.")
                     body["x-max-upload-bytes"] = settings.max_upload_bytes
+                if "application/json" in body.get("content", {}):
+                    body["x-max-json-bytes"] = settings.max_json_bytes
+                    operation.setdefault("responses", {}).setdefault("413", {
+                        "description": (f"JSON body over this server's limit of "
+                                        f"{settings.max_json_bytes} bytes (max_json_bytes)."),
+                        "content": {"application/json": {
+                            "schema": {"$ref": "#/components/schemas/ErrorBody"}}}})
         app.openapi_schema = schema
     return app.openapi_schema

@@ -191,3 +191,10 @@ def test_deeply_nested_json_body_is_422(client, auth):
                            headers={**auth, "Content-Type": "application/json"})
     assert response.status_code == 422
     assert client.get("/api/v1/trials").status_code == 200
+
+
+def test_openapi_documents_the_json_limit(client):
+    operation = client.get("/openapi.json").json()["paths"]["/api/v1/trials"]["post"]
+    assert operation["requestBody"]["x-max-json-bytes"] == 1024**2
+    assert operation["responses"]["413"]["description"] == (
+        "JSON body over this server's limit of 1048576 bytes (max_json_bytes).")

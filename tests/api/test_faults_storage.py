@@ -110,3 +110,28 @@ def test_dates_at_the_end_of_the_calendar_are_not_500(client):
 ])
 def test_public_message(text, roots, expected):
     assert public_message(text, *roots) == expected
+
+
+@pytest.mark.parametrize("body", [
+    {"projectile": {"shape": "sphere", "diameter_cm": 1e-320, "density_g_cm3": 7.8},
+     "medium": "glass_beads", "free_fall_cm": 5.0},
+    {"projectile": "steel_ball_2p54cm", "medium": {"density_g_cm3": 1.5, "mu": 1e-300},
+     "free_fall_cm": 5.0},
+])
+def test_extreme_materials_are_answered_not_500(client, auth, body):
+    """The issue's OverflowError/ZeroDivisionError inputs: an answer or a named 422."""
+    created = client.post("/api/v1/trials", json=body, headers=auth)
+    predicted = client.post("/api/v1/predictions/materials", json=body)
+    for response in (created, predicted):
+        assert response.status_code in (200, 201, 422), response.text
+        if response.status_code == 422:
+            assert isinstance(response.json()["detail"], str) and response.json()["detail"]
+
+
+def test_arithmetic_errors_of_validated_inputs_are_422(client, monkeypatch, auth):
+    def overflow(self, meta):
+        raise OverflowError("math range error")
+
+    monkeypatch.setattr(TrialStore, "create_trial", overflow)
+    response = client.post("/api/v1/trials", json=TRIAL_BODY, headers=auth)
+    assert (response.status_code, response.json()) == (422, {"detail": "math range error"})

@@ -121,7 +121,17 @@ def trials_table(
                "created_after": _day(created_from), "created_before": _day(created_to,
                                                                            next_day=True)}
     count = store.count_trials(**filters)
-    trials = store.list_trials(limit=max(count, 1), offset=0, **filters)
+    if sort == "created":  # the store's own order: read one page only
+        if order == "asc":
+            trials = store.list_trials(limit=limit, offset=offset, **filters)
+        else:
+            start = max(0, count - offset - limit)
+            trials = store.list_trials(limit=max(0, count - offset - start), offset=start,
+                                       **filters)[::-1] if offset < count else []
+        offset_in_rows = 0
+    else:  # sorted over every matching trial
+        trials = store.list_trials(limit=max(count, 1), offset=0, **filters)
+        offset_in_rows = offset
     rows = [_summary_row(trial) for trial in trials]
     fitted = {row["trial_id"] for row in rows if row["fits"]}
 
@@ -137,10 +147,11 @@ def trials_table(
     elif sort == "status":
         for row in rows:
             row["job"] = _latest_job(store, row["trial_id"])
-    rows.sort(key=lambda row: _sort_value(row, sort), reverse=(order == "desc"))
-    if order == "desc":  # missing values last in both orders
-        rows.sort(key=lambda row: _sort_value(row, sort)[0])
-    page = rows[offset:offset + limit]
+    if sort != "created":
+        rows.sort(key=lambda row: _sort_value(row, sort), reverse=(order == "desc"))
+        if order == "desc":  # missing values last in both orders
+            rows.sort(key=lambda row: _sort_value(row, sort)[0])
+    page = rows[offset_in_rows:offset_in_rows + limit]
     for row in page:
         complete(row)
     return {"count": count, "limit": limit, "offset": offset, "sort": sort, "order": order,

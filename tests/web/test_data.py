@@ -149,6 +149,10 @@ def test_trials_table_rows_sorting_and_dates(fitted):
     assert ids(created_to=(today - timedelta(days=1)).isoformat()) == []
     assert ids(created_from=today.isoformat(), projectile="steel_ball_2p54cm",
                limit=1, offset=1) == [empty_id]
+    pages = [ids(sort="created", order=order, limit=1, offset=offset)
+             for order in ("asc", "desc") for offset in (0, 1, 2)]
+    assert pages == [[trial_id], [empty_id], [], [empty_id], [trial_id], []]
+    assert ids(order="desc", limit=5) == [empty_id, trial_id]
     response = client.get("/web/api/trials?sort=colour")
     assert response.status_code == 422
     assert response.json()["detail"][0]["loc"] == ["query", "sort"]

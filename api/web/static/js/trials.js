@@ -57,15 +57,17 @@
   }
 
   async function load() {
-    history.replaceState(null, "", "/trials?" + query());
+    const asked = query();
+    history.replaceState(null, "", "/trials?" + asked);
+    let page;
+    try { page = await Lab.api("/web/api/trials?" + asked); }
+    catch (err) { Lab.error(err); body.replaceChildren(Lab.el("tr", {}, [Lab.el("td", { colspan: 11, text: Lab.errorText(err) })])); return; }
+    if (asked !== query()) return;  // a newer request is under way
     document.querySelectorAll("#trials th button[data-sort]").forEach(function (button) {
       const th = button.parentElement;
       if (button.dataset.sort === state.sort) th.setAttribute("aria-sort", state.order === "asc" ? "ascending" : "descending");
       else th.removeAttribute("aria-sort");
     });
-    let page;
-    try { page = await Lab.api("/web/api/trials?" + query()); }
-    catch (err) { Lab.error(err); body.replaceChildren(Lab.el("tr", {}, [Lab.el("td", { colspan: 11, text: Lab.errorText(err) })])); return; }
     body.replaceChildren.apply(body, page.data.map(row));
     if (!page.data.length) body.append(Lab.el("tr", {}, [Lab.el("td", { colspan: 11, class: "muted", text: "No trials match." })]));
     const first = page.count ? page.offset + 1 : 0;

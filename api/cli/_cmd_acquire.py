@@ -34,6 +34,7 @@ from api.store import TrialStore
 
 from ._errors import fail
 from ._format import dumps
+from ._options import add_catalogue, lab_catalogue
 
 DEFAULT_SAMPLE = {"projectile": "steel_ball_2p54cm", "medium": "glass_beads", "drop_height": 20.0}
 """The synthetic camera's drop when none is given (the paper's steel ball into glass beads)."""
@@ -86,6 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write the recording to this HDF5 file")
     parser.add_argument("--store", type=Path, default=None, metavar="DIR",
                         help="store the recording as a new trial in this trial store")
+    add_catalogue(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print a JSON summary")
 
@@ -104,16 +106,22 @@ SYNTHETIC_BANNER = (
 def _sample(args: argparse.Namespace) -> dict:
     """Projectile, medium and drop height: given, the synthetic default, or unknown."""
     synthetic = args.camera in ("synthetic", "auto")
-    if args.projectile is not None and args.projectile not in fitting.PROJECTILES:
+    catalogue = lab_catalogue(args)
+    if args.projectile is not None and args.projectile not in catalogue.projectile_slugs():
         raise ValueError(f"unknown --projectile {args.projectile!r}; one of "
-                         f"{sorted(fitting.PROJECTILES)}")
-    if args.medium is not None and args.medium not in fitting.MEDIA:
-        raise ValueError(f"unknown --medium {args.medium!r}; one of {sorted(fitting.MEDIA)}")
+                         f"{catalogue.projectile_slugs()}")
+    if args.medium is not None and args.medium not in catalogue.medium_slugs():
+        raise ValueError(f"unknown --medium {args.medium!r}; one of {catalogue.medium_slugs()}")
     given = {"projectile": args.projectile, "medium": args.medium,
              "drop_height": args.drop_height}
     if synthetic:
         given = {key: DEFAULT_SAMPLE[key] if value is None else value
                  for key, value in given.items()}
+    # a lab catalogue's materials go to the camera as objects (the paper's as slugs)
+    given["projectile_ref"] = given["projectile"] if given["projectile"] in (
+        None, *fitting.PROJECTILES) else catalogue.projectile(given["projectile"]).to_fitting()
+    given["medium_ref"] = given["medium"] if given["medium"] in (
+        None, *fitting.MEDIA) else catalogue.medium(given["medium"]).to_fitting()
     return given
 
 
@@ -131,7 +139,7 @@ def _hold_start_s(args: argparse.Namespace, sample: dict) -> float | None:
 
 def _camera_options(args: argparse.Namespace) -> dict:
     sample = _sample(args)
-    options = {"projectile": sample["projectile"], "medium": sample["medium"],
+    options = {"projectile": sample["projectile_ref"], "medium": sample["medium_ref"],
                "free_fall_cm": sample["drop_height"]}
     synthetic = args.camera in ("synthetic", "auto")
     if synthetic:
@@ -254,6 +262,10 @@ def run(args: argparse.Namespace) -> int:
             progress_bar.close()
     if not _is_synthetic(camera):
         _mark_unknown(recording, args)
+    sample = recording.meta.setdefault("sample", {})
+    for key in ("projectile", "medium"):  # lab slugs, not the objects' names
+        if getattr(args, key) is not None:
+            sample[key] = getattr(args, key)
     if args.output is not None:
         recording.save(args.output)
     summary = _summary(recording, args)

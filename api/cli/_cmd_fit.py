@@ -34,8 +34,8 @@ from api.store import TrialStore
 
 from ._format import (dumps, exit_status, format_number, format_reasons, format_table,
                       format_with_error, verdict_cell)
-from ._options import (EXIT_USAGE, add_json, add_targets, as_flags, data_dir, fail,
-                       track_settings)
+from ._options import (EXIT_USAGE, add_catalogue, add_json, add_targets, as_flags, data_dir,
+                       fail, lab_catalogue, track_settings)
 
 HELP = "Fit k and d1 of the force law to recordings (files) or stored trials."
 
@@ -48,6 +48,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="fit model: auto, or the terms (e.g. inertial+friction)")
     parser.add_argument("--mass-g", type=float, default=None,
                         help="files: projectile mass [g] when the recording lacks it")
+    parser.add_argument("--projectile", default=None,
+                        help="files: the projectile (paper's or --catalogue slug) when the "
+                             "recording lacks its mass")
+    add_catalogue(parser)
     parser.add_argument("--joint", action="store_true",
                         help="also fit all targets jointly (same projectile and medium)")
     add_json(parser)
@@ -56,9 +60,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _fit_file(path: Path, args, settings) -> dict:
 
     recording = acquisition.read_recording(path)
-    mass_g = args.mass_g if args.mass_g is not None else recording_mass_g(recording)
+    mass_g = args.mass_g
+    if mass_g is None and args.projectile is not None:
+        mass_g = lab_catalogue(args).projectile(args.projectile).mass_g
     if mass_g is None:
-        raise ValueError("the recording has no projectile mass; give --mass-g")
+        mass_g = recording_mass_g(recording)
+    if mass_g is None:
+        raise ValueError("the recording has no projectile mass; give --mass-g or --projectile")
     calibration = {"cm_per_px": float(args.cm_per_px)} if args.cm_per_px else None
     track = track_recording(recording, settings, calibration=calibration)
     meta = TrialMeta.from_recording(recording).to_dict()

@@ -11,11 +11,10 @@ import argparse
 import math
 
 import fitting
-from api.core import describe_medium, describe_projectile
 from api.pipeline import predict_from_materials, predict_from_parameters
 
 from ._format import dumps, format_number, format_table
-from ._options import fail
+from ._options import add_catalogue, fail, lab_catalogue
 
 HELP = "Predict penetration depth, v(depth) and trajectory from k, d1 or from materials."
 
@@ -43,6 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="also print depth and speed at N times from contact to rest",
     )
     parser.add_argument("--list", action="store_true", help="list projectile and medium slugs")
+    add_catalogue(parser)
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
 
 
@@ -63,18 +63,21 @@ def predict(args: argparse.Namespace) -> dict:
         if missing:
             raise ValueError(f"--projectile, --medium and --drop-height go together; missing "
                              f"{', '.join(missing)}")
-        if args.projectile not in fitting.PROJECTILES:
-            raise ValueError(
-                f"unknown --projectile {args.projectile!r}; one of {sorted(fitting.PROJECTILES)}")
-        if args.medium not in fitting.MEDIA:
-            raise ValueError(f"unknown --medium {args.medium!r}; one of {sorted(fitting.MEDIA)}")
+        catalogue = lab_catalogue(args)
+        if args.projectile not in catalogue.projectile_slugs():
+            raise ValueError(f"unknown --projectile {args.projectile!r}; one of "
+                             f"{catalogue.projectile_slugs()}")
+        if args.medium not in catalogue.medium_slugs():
+            raise ValueError(f"unknown --medium {args.medium!r}; one of "
+                             f"{catalogue.medium_slugs()}")
         if not args.drop_height >= 0:
             raise ValueError(f"`--drop-height` must be >= 0, got {args.drop_height}")
+        projectile, medium = catalogue.projectile(args.projectile), catalogue.medium(args.medium)
         result = predict_from_materials(
-            fitting.PROJECTILES[args.projectile], fitting.MEDIA[args.medium],
+            projectile.to_fitting(), medium.to_fitting(),
             free_fall_cm=float(args.drop_height), **samples)
-        result["projectile"] = describe_projectile(args.projectile)
-        result["medium"] = describe_medium(args.medium)
+        result["projectile"] = projectile.to_dict()
+        result["medium"] = medium.to_dict()
         return result
     missing = [flag for flag, value in by_params.items() if value is None]
     if missing:
@@ -86,13 +89,19 @@ def predict(args: argparse.Namespace) -> dict:
                                    v0_cm_s=float(args.v0), f0_dyn=float(args.f0), **samples)
 
 
-def materials_listing() -> dict:
-    """The catalogue as JSON: ``{"projectiles": [...], "media": [...]}`` (the stored dicts)."""
-    return {"projectiles": [describe_projectile(slug) for slug in sorted(fitting.PROJECTILES)],
-            "media": [describe_medium(slug) for slug in sorted(fitting.MEDIA)]}
+def materials_listing(catalogue) -> dict:
+    """The paper's and the lab's materials as JSON: ``{"projectiles": [...], "media": [...]}``
+    (the stored dicts, each with ``source``: ``paper`` or the lab catalogue's path)."""
+    def source(slug, paper):
+        return "paper" if slug in paper else catalogue.path
+    return {"projectiles": [{**catalogue.projectile(slug).to_dict(),
+                             "source": source(slug, fitting.PROJECTILES)}
+                            for slug in catalogue.projectile_slugs()],
+            "media": [{**catalogue.medium(slug).to_dict(), "source": source(slug, fitting.MEDIA)}
+                      for slug in catalogue.medium_slugs()]}
 
 
-def _list_materials() -> str:
+def _list_materials(catalogue) -> str:
 
     projectiles = [
         {
@@ -102,11 +111,11 @@ def _list_materials() -> str:
             "Dp [cm]": f"{p.diameter_cm:.4g}",
             "m [g]": f"{p.mass_g:.4g}",
         }
-        for slug, p in sorted(fitting.PROJECTILES.items())
+        for slug, p in ((slug, catalogue.projectile(slug)) for slug in catalogue.projectile_slugs())
     ]
     media = [
         {"medium": slug, "rho_g [g/cm3]": f"{m.density_g_cm3:.3g}", "mu": f"{m.mu:.3f}"}
-        for slug, m in sorted(fitting.MEDIA.items())
+        for slug, m in ((slug, catalogue.medium(slug)) for slug in catalogue.medium_slugs())
     ]
     return (
         format_table(projectiles, list(projectiles[0]) if projectiles else ["projectile"])
@@ -118,7 +127,11 @@ def _list_materials() -> str:
 def run(args: argparse.Namespace) -> int:
 
     if args.list:
-        print(dumps(materials_listing()) if args.json else _list_materials())
+        try:
+            catalogue = lab_catalogue(args)
+        except ValueError as error:
+            return fail("predict", str(error))
+        print(dumps(materials_listing(catalogue)) if args.json else _list_materials(catalogue))
         return 0
     try:
         result = predict(args)

@@ -27,12 +27,12 @@ from pathlib import Path
 
 import numpy as np
 
-from api.core import MediumMeta, NotFound, ProjectileMeta, TrialMeta
+from api.core import NotFound, TrialMeta
 from api.pipeline import z_from_surface
 from api.store import TrialStore
 
 from ._format import dumps, format_number, format_table
-from ._options import add_data_dir, data_dir, fail
+from ._options import add_catalogue, add_data_dir, data_dir, fail, lab_catalogue
 
 HELP = "List, show, correct (edit), export or delete stored trials."
 
@@ -74,6 +74,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     edit.add_argument("--frame-rate", type=float, metavar="HZ", help="capture frame rate [Hz]")
     edit.add_argument("--g", type=float, help="gravity [cm/s^2]")
     edit.add_argument("--notes", help="free text (replaces the notes)")
+    add_catalogue(edit)
     export = actions.add_parser("export", parents=[common],
                                 help="Write a trial's tracks and fits, or every fit as one CSV.")
     export.add_argument("trial_id", metavar="TRIAL", nargs="?")
@@ -134,7 +135,7 @@ def _show(store, args) -> int:
         print(dumps(out))
         return 0
     print(format_table([_row(trial)], list(_row(trial))))
-    print("\nmetadata (version %d):" % trial["meta_version"])
+    print(f"\nmetadata (version {trial['meta_version']}):")
     print(json.dumps({k: v for k, v in trial["meta"].items() if k != "truth"}, indent=2))
     for kind in ("track", "fit"):
         versions = out[f"{kind}_versions"]
@@ -154,10 +155,11 @@ def _show(store, args) -> int:
 def _edit(store, args) -> int:
     record = TrialMeta.from_dict(store.read_trial(args.trial_id)["meta"])
     changes: dict = {}
+    catalogue = lab_catalogue(args)
     if args.projectile is not None:
-        changes["projectile"] = ProjectileMeta.catalogue(args.projectile)
+        changes["projectile"] = catalogue.projectile(args.projectile)
     if args.medium is not None:
-        changes["medium"] = MediumMeta.catalogue(args.medium)
+        changes["medium"] = catalogue.medium(args.medium)
     if args.drop_height is not None:
         if not args.drop_height >= 0:
             raise ValueError(f"--drop-height must be >= 0, got {args.drop_height}")

@@ -8,11 +8,12 @@ from __future__ import annotations
 import argparse
 import inspect
 import json
+import os
 from collections.abc import Iterable
 from pathlib import Path
 
 import velocimetry
-from api.core import Settings
+from api.core import Catalogue, Settings, load_catalogue
 
 from ._errors import (EXIT_FAILED, EXIT_OK, EXIT_USAGE, FLAG_NAMES, as_flags, fail,
                       set_json_errors)
@@ -34,6 +35,18 @@ def data_dir(args: argparse.Namespace) -> Path:
         return Path(args.data_dir)
 
     return Path(Settings.from_env().data_dir)
+
+
+def add_catalogue(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--catalogue", type=Path, default=None, metavar="FILE",
+                        help="lab materials catalogue (TOML or JSON) beside the paper's "
+                             "(default: $IMPACTLAB_CATALOGUE)")
+
+
+def lab_catalogue(args: argparse.Namespace) -> Catalogue:
+    """``--catalogue``, else ``$IMPACTLAB_CATALOGUE``, else the paper's materials alone."""
+    path = getattr(args, "catalogue", None) or os.environ.get("IMPACTLAB_CATALOGUE") or None
+    return load_catalogue(path)
 
 
 def add_track_settings(parser: argparse.ArgumentParser) -> None:

@@ -91,7 +91,7 @@ def test_missing_mass_needs_the_option(tmp_path, capsys):
     assert _cli.main(["fit", str(tmp_path / "bare.h5")]) == 1
     out = capsys.readouterr().out
     assert "FAILED (not_fitted)" in out
-    assert "bare.h5: failed: the recording has no projectile mass; give --mass-g" in out
+    assert "bare.h5: failed: the recording has no projectile mass; give --mass-g or --projectile" in out
     out = _run_json(capsys, str(tmp_path / "bare.h5"), "--mass-g",
                     str(recording.meta["sample"]["mass_g"]))
     fit = out["results"][0]["fit"]

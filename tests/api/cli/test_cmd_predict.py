@@ -114,7 +114,10 @@ def test_report_formatting_known_answers():
     assert format_number(float("inf")) == "inf"
     assert format_number(float("nan")) == "nan"
     assert format_number(1234.5678) == "1235"
-    assert format_with_error(8.0931, 0.00321) == "8.093 ± 0.0032"
+    # the value to the error's second significant digit, never coarser
+    assert format_with_error(8.0931, 0.00321) == "8.0931 ± 0.0032"
+    assert format_with_error(20764.3, 1.6) == "20764.3 ± 1.6"
+    assert format_with_error(1.0, 0.001) == "1.0000 ± 0.001"
     assert format_with_error(8.0931, float("inf")) == "8.093"
     assert format_table([{"a": 1, "bb": "x"}], ["a", "bb"]).splitlines() == [
         "a  bb", "-  --", "1  x"]

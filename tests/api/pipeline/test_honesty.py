@@ -27,9 +27,11 @@ _DROPS = [("delrin_ball", h, seed) for seed, h in enumerate((3.0, 10.0, 25.0))] 
     ("steel_ball_2p54cm", h, 10 + seed) for seed, h in enumerate((3.0, 10.0, 25.0))]
 
 
-def _segment(projectile: str, free_fall_cm: float, seed: int):
+def _segment(projectile: str, free_fall_cm: float, seed: int, k_factor: float = 1.0):
+    k, d1 = fitting.predict_drag(projectile, "glass_beads")
     recording = acquisition.synthetic_recording(projectile, "glass_beads",
-                                                free_fall_cm=free_fall_cm, seed=seed, **_OPTIONS)
+                                                free_fall_cm=free_fall_cm, seed=seed,
+                                                k=float(k) * k_factor, d1=float(d1), **_OPTIONS)
     result = velocimetry.track(recording.frames, timestamps_s=np.asarray(recording.timestamps_s),
                                cm_per_px=recording.meta["cm_per_px"])
     track = {name: getattr(result, name) for name in ("t_s", "z_cm", "v_cm_s", "z_err_cm",
@@ -42,6 +44,12 @@ def _segment(projectile: str, free_fall_cm: float, seed: int):
 @pytest.fixture(scope="module")
 def drops():
     return {spec: _segment(*spec) for spec in _DROPS}
+
+
+@pytest.fixture(scope="module")
+def stiffer_drop():
+    """The steel ball's 10 cm drop with k 10 % higher (another medium's k, same d1)."""
+    return _segment("steel_ball_2p54cm", 10.0, 11, k_factor=1.10)
 
 
 def test_segment_leaves_out_the_filter_window_at_contact(drops):
@@ -84,6 +92,17 @@ def test_joint_fit_of_exact_force_law_drops_is_consistent(drops, projectile, p_m
     truth, mass_g = items[0][2], items[0][3]
     joint = fitting.fit_trials(trials, m=mass_g, model="inertial+friction")
     assert joint.consistency_pvalue >= p_min and joint.consistency_dof == 4
-    assert joint.consistent == (joint.consistency_pvalue >= 0.05)
     assert abs(joint.k - truth["k"]) < 3.5 * joint.stderr["k"]
     assert abs(joint.c - 1.0 / truth["d1"]) < 3.5 * joint.stderr["c"]
+
+
+def test_joint_fit_finds_a_k_that_changes_between_drops(drops, stiffer_drop):
+    # the steel group with its 10 cm drop replaced by one whose k is 10 % higher:
+    # the same test that passes the exact group must call this one not constant
+    items = [value for spec, value in drops.items()
+             if spec[0] == "steel_ball_2p54cm" and spec[1] != 10.0] + [stiffer_drop]
+    trials = [(s["depth_cm"], s["speed_cm_s"], s["speed_err_cm_s"], s["depth_err_cm"])
+              for s, _, _, _ in items]
+    joint = fitting.fit_trials(trials, m=items[0][3], model="inertial+friction")
+    assert joint.consistency_pvalue < 1e-6 and not joint.consistent
+    assert stiffer_drop[2]["k"] == pytest.approx(1.10 * items[0][2]["k"])

@@ -33,7 +33,7 @@ from api.core._version import software_version
 
 from ._errors import fail, set_json_errors
 
-COMMANDS = ("demo", "acquire", "process", "fit", "predict", "trials", "serve", "keys",
+COMMANDS = ("demo", "acquire", "process", "fit", "predict", "trials", "plot", "serve", "keys",
             "reprocess", "bench", "figures")
 """The sub-commands, in the order of ``impactlab --help``."""
 

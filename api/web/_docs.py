@@ -14,9 +14,23 @@ SWAGGER_FAVICON = "/static/vendor/swagger-ui/favicon-32x32.png"
 def install_offline_docs(app: FastAPI, *, path: str = "/docs") -> None:
     """Serve the interactive API docs at ``path`` from the vendored swagger-ui.
 
-    Best with an app created with ``docs_url=None``; a /docs route already
-    there (FastAPI's own, which loads swagger-ui from a CDN) is replaced. The
-    static files are mounted if :func:`api.web.install_web` has not yet.
+    Parameters
+    ----------
+    app : FastAPI
+        Best created with ``docs_url=None``; a route already at ``path``
+        (FastAPI's own /docs, which loads swagger-ui from a CDN) is replaced.
+        The static files are mounted if :func:`api.web.install_web` has not
+        done it yet.
+    path : str, optional
+        Where the docs page is served (default ``/docs``).
+
+    Examples
+    --------
+    >>> from api.http import create_app
+    >>> app = create_app()
+    >>> install_offline_docs(app)
+    >>> [r.endpoint.__name__ for r in app.routes if getattr(r, "path", "") == "/docs"]
+    ['swagger_ui']
     """
     from ._install import mount_static
 

@@ -19,11 +19,33 @@ def mount_static(app: FastAPI) -> None:
 
 
 def install_web(app: FastAPI) -> None:
-    """Add the browser interface to ``app``: pages at /, /trials, /trials/{id},
-    /campaign, /predict, their data at /web/api/..., static files at /static.
+    """Add the browser interface to an app made by ``api.http.create_app``.
 
-    The pages use the app's own JSON API and auth (a key entered once per
-    browser session, sent as ``Authorization: Bearer``).
+    Parameters
+    ----------
+    app : FastAPI
+        Gets the pages (``/``, ``/trials``, ``/trials/{id}``, ``/campaign``,
+        ``/predict``), their read-only data (``/web/api/...``: the trials
+        table, a recording's frames and kymograph as PNG, a fit's v(z) samples
+        and residuals, a track's HDF5 file, the campaign's numbers) and the
+        static files (``/static``). None of them is in the OpenAPI document.
+
+    Notes
+    -----
+    The pages use the app's own JSON API and auth: a key entered once per
+    browser tab is kept in session storage and sent as
+    ``Authorization: Bearer <key>``; the ``/web/api`` routes use the API's read
+    dependency, so ``require_key_for_reads`` covers them too.
+
+    Examples
+    --------
+    >>> from api.http import create_app
+    >>> app = create_app()
+    >>> install_web(app)
+    >>> app.url_path_for("trial_page", trial_id="0123456789abcdef")
+    '/trials/0123456789abcdef'
+    >>> app.url_path_for("static", path="web.css")
+    '/static/web.css'
     """
     from ._data import router as data_router
     from ._pages import router as pages_router

@@ -104,7 +104,7 @@ def chromium():
             browser.close()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser():
     """Debian's chromium (a missing /usr/bin/chromium fails the tests, never skips them)."""
     with chromium() as launched:

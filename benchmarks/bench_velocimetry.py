@@ -30,7 +30,11 @@ on perfect area-integrated gratings (pair errors, drift, aliasing).
 OpenPIV is the optional ``bench`` extra: imported lazily, its rows are
 skipped with a note when it is absent.
 
+``--memory-gb 4`` instead measures the peak memory of `track` on a
+generated recording of that size read in chunks (nothing else runs).
+
     python benchmarks/bench_velocimetry.py [--quick] [--out DIR] [--frames 2000] [--markdown]
+    python benchmarks/bench_velocimetry.py --memory-gb 4 [--memory-preset accurate]
 """
 
 from __future__ import annotations
@@ -447,6 +451,62 @@ def markdown_table(rows) -> str:
     return "\n".join(lines)
 
 
+class VirtualRecording:
+    """A uint8 (n, 512, 48) recording made chunk by chunk on demand, never held whole.
+
+    Slicing along frames (like an h5py dataset) renders those frames: a rod
+    24 columns wide, a slowly irregular stripe print of pitch 8.37 px, a fall
+    at 0.3 px/frame (accelerating slightly), Gaussian noise.
+    """
+
+    def __init__(self, n_frames: int, seed: int = 0):
+        self.shape = (n_frames, ROWS, COLS)
+        self.dtype = np.dtype(np.uint8)
+        self.n = n_frames
+        rng = np.random.default_rng(seed)
+        self.seed = seed
+        u = np.arange(ROWS + 4 * n_frames // 3 + 64)
+        wander = 0.02 * np.cumsum(rng.normal(0.0, 0.1, u.size))
+        self.print_ = 0.5 + 0.5 * np.cos(2 * np.pi * u / 8.37 + wander)
+
+    def shift_px(self, index):
+        return 0.3 * index + 1e-6 * index**2
+
+    def __getitem__(self, key):
+        if isinstance(key, (int, np.integer)):
+            return self[int(key) : int(key) + 1][0]
+        start, stop, _ = key.indices(self.n)
+        index = np.arange(start, stop)
+        x = np.arange(ROWS)[None, :] + (4 * self.n // 3 - self.shift_px(index)[:, None])
+        k = np.floor(x).astype(int)
+        f = x - k
+        profile = (1 - f) * self.print_[k] + f * self.print_[k + 1]
+        noise = np.random.default_rng([self.seed, start]).normal(0.0, 4.0, (index.size, ROWS, COLS))
+        frames = 60 + 120 * profile[:, :, None] + noise
+        frames[:, :, : ROD[0]] = 20
+        frames[:, :, ROD[1] :] = 20
+        return np.clip(frames, 0, 255).astype(np.uint8)
+
+
+def memory_run(size_gb: float, preset: str) -> None:
+    """Peak resident memory of `track` on a recording of ``size_gb`` GiB read in chunks."""
+    import resource
+
+    from velocimetry import track
+
+    n = int(size_gb * 2**30 // (ROWS * COLS))
+    recording = VirtualRecording(n)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    start = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        tr = track(recording, frame_interval_s=1e-4, cm_per_px=0.01, preset=preset, chunk_frames=128)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"memory: {preset} on {n} frames ({n * ROWS * COLS / 2**30:.2f} GiB uint8, chunks of 128 frames): "
+          f"peak RSS {peak:.0f} MiB (process before: {before:.0f} MiB; includes the frame generator), "
+          f"{time.perf_counter() - start:.0f} s, {tr.valid.mean():.3f} valid")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="bench-output", help="directory for the PNG")
@@ -461,7 +521,13 @@ def main(argv=None) -> int:
     parser.add_argument("--drift-frames", type=int, default=10000, help="(--grating) frames of the drift set")
     parser.add_argument("--pitch", type=float, default=PITCH, help="(--grating) pitch in px")
     parser.add_argument("--aliasing-frames", type=int, default=200, help="(--grating) frames per aliasing run")
+    parser.add_argument("--memory-gb", type=float, default=0.0,
+                        help="only measure the peak memory of track on a generated recording this large (GiB)")
+    parser.add_argument("--memory-preset", default="fast", help="(--memory-gb) preset")
     args = parser.parse_args(argv)
+    if args.memory_gb:
+        memory_run(args.memory_gb, args.memory_preset)
+        return 0
     if args.frames is None:
         args.frames = 600 if args.quick else 2000
     if args.openpiv_pairs is None:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+_BLOCK = 8192
+
 
 def local_polynomial(t_s, y, y_err=None, *, window: int = 21, order: int = 2):
     """Value, first and second derivative of ``y(t)`` by local polynomial fits.
@@ -66,22 +68,26 @@ def local_polynomial(t_s, y, y_err=None, *, window: int = 21, order: int = 2):
     weight = np.where(np.isfinite(err) & (err > 0), 1.0 / np.where(err > 0, err, 1.0) ** 2, 0.0)
     if have_err and not (weight > 0).any():
         weight = np.ones(n)
-    start = np.clip(np.arange(n) - window // 2, 0, n - window)
-    idx = start[:, None] + np.arange(window)[None, :]
+    start_all = np.clip(np.arange(n) - window // 2, 0, n - window)
     scale = (t[-1] - t[0]) / max(n - 1, 1) * window / 2.0
-    tau = (t[idx] - t[:, None]) / scale  # (n, window)
     powers = np.arange(order + 1)
-    vander = tau[..., None] ** powers  # (n, window, q)
-    w = weight[idx]
-    normal = np.einsum("nwi,nw,nwj->nij", vander, w, vander)
-    normal += 1e-12 * np.trace(normal, axis1=1, axis2=2)[:, None, None] * np.eye(order + 1)
-    ops = np.linalg.solve(normal, np.transpose(vander * w[..., None], (0, 2, 1)))  # (n, q, window)
-    coef = np.einsum("nqw,nw->nq", ops, y[idx])
     factors = np.array([1.0, 1.0 / scale, 2.0 / scale**2])
-    values = [coef[:, k] * factors[k] if k <= order else np.zeros(n) for k in range(3)]
-    if have_err:
-        var = np.einsum("nqw,nw->nq", ops**2, err[idx] ** 2)
-        errors = [np.sqrt(var[:, k]) * abs(factors[k]) if k <= order else np.zeros(n) for k in range(3)]
-    else:
-        errors = [np.full(n, np.nan)] * 3
+    values = [np.zeros(n) for _ in range(3)]
+    errors = [np.full(n, np.nan) for _ in range(3)]
+    for first in range(0, n, _BLOCK):  # blocks of samples: memory independent of n
+        rows = np.arange(first, min(first + _BLOCK, n))
+        idx = start_all[rows, None] + np.arange(window)[None, :]
+        tau = (t[idx] - t[rows, None]) / scale  # (m, window)
+        vander = tau[..., None] ** powers  # (m, window, q)
+        w = weight[idx]
+        normal = np.einsum("nwi,nw,nwj->nij", vander, w, vander)
+        normal += 1e-12 * np.trace(normal, axis1=1, axis2=2)[:, None, None] * np.eye(order + 1)
+        ops = np.linalg.solve(normal, np.transpose(vander * w[..., None], (0, 2, 1)))  # (m, q, window)
+        coef = np.einsum("nqw,nw->nq", ops, y[idx])
+        for k in range(min(order, 2) + 1):
+            values[k][rows] = coef[:, k] * factors[k]
+        if have_err:
+            var = np.einsum("nqw,nw->nq", ops**2, err[idx] ** 2)
+            for k in range(3):
+                errors[k][rows] = np.sqrt(var[:, k]) * abs(factors[k]) if k <= order else 0.0
     return (*values, *errors)

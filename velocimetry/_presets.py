@@ -48,7 +48,7 @@ PRESETS = MappingProxyType(
             {
                 **_COMMON,
                 "estimator": "rodmap",
-                "pitch_frames": 256,
+                "pitch_frames": 64,
                 "flatten": False,
                 "harmonic_cutoff": 1.5,
                 "passes": 2,
@@ -65,7 +65,7 @@ PRESETS = MappingProxyType(
             {
                 **_COMMON,
                 "estimator": "rodmap",
-                "pitch_frames": 1024,
+                "pitch_frames": 64,
                 "flatten": False,
                 "harmonic_cutoff": 1.5,
                 "passes": 3,

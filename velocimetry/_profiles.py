@@ -39,7 +39,14 @@ def column_profiles(frames: np.ndarray, roi: tuple[int, int, int, int]) -> np.nd
                 chunk = np.ascontiguousarray(chunk)
             # a strided 2-D view of whole rows: no copy, cv2 sums the columns
             flat = chunk.reshape(m * rows, cols)[:, c0:c1]
-            depth = cv2.CV_32S if frames.dtype == np.uint8 else cv2.CV_64F
+            # integer sums, exact: int32 for 8-bit; float32 for 16-bit while the sum stays
+            # below 2^24 (256 columns), 2x faster than float64
+            if frames.dtype == np.uint8:
+                depth = cv2.CV_32S
+            elif ncols <= 256:
+                depth = cv2.CV_32F
+            else:
+                depth = cv2.CV_64F
             sums = cv2.reduce(flat, 1, cv2.REDUCE_SUM, dtype=depth).reshape(m, rows)
             out[start : start + m] = sums[:, r0:r1]
         else:

@@ -40,6 +40,20 @@ def _weights(t: np.ndarray):
     return w, dw
 
 
+def _phase_windows(coef: np.ndarray, k: int, length: int) -> np.ndarray:
+    """(k, m, length) view: [p, j] is coef[(j + x) k + p] for x = 0..length-1, contiguous in x.
+
+    Every row of a frame sees the map at the same knot phase, so a frame's
+    samples are one contiguous window of one phase's table (a fast copy),
+    not a strided gather.
+    """
+    m = -(-coef.size // k)
+    padded = np.zeros(m * k, dtype=coef.dtype)
+    padded[: coef.size] = coef
+    tables = np.ascontiguousarray(padded.reshape(m, k).T)
+    return np.lib.stride_tricks.sliding_window_view(tables, length, axis=1)
+
+
 @dataclass(frozen=True)
 class RodMap:
     """The rod's printed profile R(u) in rod coordinates u = x - d (px).
@@ -68,17 +82,17 @@ class RodMap:
         reach = k * (length - 1)
         # rows of a strided view: view[j, x] = coef[j + k x] (no index arrays)
         rows = np.clip(base - 1, 0, self.coef.size - 4 - reach)
-        view = np.lib.stride_tricks.as_strided(
-            self.coef, shape=(self.coef.size - reach, length), strides=(self.coef.strides[0], k * self.coef.strides[0]),
-            writeable=False)
-        c = view[rows]
+        view = _phase_windows(self.coef.astype(np.float32), k, length)  # float32: half the traffic
+        w = w.astype(np.float32)
+        dw = (dw * k).astype(np.float32)
+        c = view[rows % k, rows // k]
         value = w[0][:, None] * c
         slope = dw[0][:, None] * c
         for a in range(1, 4):
-            c = view[rows + a]
+            index = rows + a
+            c = view[index % k, index // k]
             value += w[a][:, None] * c
             slope += dw[a][:, None] * c
-        slope *= k
         return value, slope
 
     def sample_confidence(self, shift_px: np.ndarray, length: int):
@@ -86,12 +100,11 @@ class RodMap:
         if self.confidence is None:
             return None
         base, _ = self._base(shift_px)
-        reach = self.knots_per_px * (length - 1)
+        k = self.knots_per_px
+        reach = k * (length - 1)
         rows = np.clip(base, 0, self.confidence.size - 1 - reach)
-        view = np.lib.stride_tricks.as_strided(
-            self.confidence, shape=(self.confidence.size - reach, length),
-            strides=(self.confidence.strides[0], self.knots_per_px * self.confidence.strides[0]), writeable=False)
-        return view[rows]
+        view = _phase_windows(self.confidence.astype(np.float32), k, length)
+        return view[rows % k, rows // k]
 
     def evaluate_u(self, u_px: np.ndarray) -> np.ndarray:
         """R at arbitrary rod coordinates (any shape; 0 outside the map's knots)."""
@@ -214,7 +227,11 @@ class Registered:
 
 def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2, weights=None,
              max_step_px=0.3):
-    """Gauss-Newton on (a_i, g_i, d_i) of every profile against its slice of the map."""
+    """Gauss-Newton on (a_i, g_i, d_i) of every profile against its slice of the map.
+
+    ``steps`` >= 1 evaluations of the map per frame; the errors come from
+    the last step's normal matrix and its residual updated to first order.
+    """
     n, length = profiles.shape
     w_rows = np.ones(length) if weights is None else np.asarray(weights, dtype=float)
     weighted = rodmap.confidence is not None or not np.all(w_rows == 1.0)
@@ -230,7 +247,7 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
         sl = slice(first, min(first + _CHUNK, n))
         p = profiles[sl]
         d, a, g = d_out[sl].copy(), a_out[sl].copy(), g_out[sl].copy()
-        for step in range(steps + 1):
+        for step in range(steps):
             value, slope = rodmap.sample(d, length)
             if step == 0:
                 conf = rodmap.sample_confidence(d, length)
@@ -254,14 +271,15 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
             normal[:, 1, 1] = s_mm
             normal[:, 1, 2] = normal[:, 2, 1] = s_mj
             normal[:, 2, 2] = s_jj
-            if step == steps:
-                break
             rw = r * w if weighted else r
             grad = np.stack([rw.sum(1), np.einsum("ij,ij->i", rw, m), np.einsum("ij,ij->i", rw, jd)], axis=1)
             delta = np.linalg.solve(normal, grad[..., None])[..., 0]
+            delta[:, 2] = np.clip(delta[:, 2], -max_step_px, max_step_px)
             a += delta[:, 0]
             g += delta[:, 1]
-            d += np.clip(delta[:, 2], -max_step_px, max_step_px)
+            d += delta[:, 2]
+        # the last step's residual, updated to first order (no further evaluation of the map)
+        r -= delta[:, 0:1] + delta[:, 1:2] * m + delta[:, 2:3] * jd
         eff = np.broadcast_to(w > 0, p.shape).sum(axis=1)
         sigma2 = np.einsum("ij,ij->i", r * w if weighted else r, r) / np.maximum(eff - 3.0, 1.0)
         inv = np.linalg.inv(normal)

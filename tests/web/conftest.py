@@ -153,6 +153,18 @@ def screenshots(page, folder: Path, name: str) -> list[Path]:
     return paths
 
 
+def wait_job(client, job: dict, timeout_s: float = 300.0) -> dict:
+    """Poll a job until it ends; its final status (AssertionError unless it succeeded)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        status = client.get(f"/api/v1/jobs/{job['job_id']}").json()
+        if status["status"] in ("succeeded", "failed"):
+            assert status["status"] == "succeeded", status
+            return status
+        time.sleep(0.1)
+    raise AssertionError(f"job {job['job_id']} did not end within {timeout_s} s")
+
+
 def use_key(page, key: str) -> None:
     """Enter the API key in the page's key form (kept for the session)."""
     page.fill("#api-key", key)

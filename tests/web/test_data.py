@@ -15,23 +15,11 @@ import fitting
 from api.web import install_web
 from api.web._bridge import Settings, TrialStore, create_app, create_key
 
-from .conftest import SAMPLES
+from .conftest import SAMPLES, wait_job
 
 SAMPLE = SAMPLES / "steel_beads_h20.h5"
 TRIAL = {"projectile": "steel_ball_2p54cm", "medium": "glass_beads", "free_fall_cm": 20.0,
          "camera": {"cm_per_px": 0.0035}}
-
-
-def _wait(client, job: dict) -> dict:
-    import time
-
-    for _ in range(1200):
-        status = client.get(f"/api/v1/jobs/{job['job_id']}").json()
-        if status["status"] in ("succeeded", "failed"):
-            assert status["status"] == "succeeded", status
-            return status
-        time.sleep(0.1)
-    raise AssertionError(f"job {job['job_id']} did not finish")
 
 
 @pytest.fixture(scope="module")
@@ -47,8 +35,8 @@ def fitted(tmp_path_factory):
         response = client.put(f"/api/v1/trials/{trial_id}/recording", content=SAMPLE.read_bytes(),
                               headers={"Content-Type": "application/x-hdf5"})
         assert response.status_code == 201, response.text
-        _wait(client, client.post(f"/api/v1/trials/{trial_id}/tracks", json={}).json())
-        _wait(client, client.post(f"/api/v1/trials/{trial_id}/fits", json={}).json())
+        wait_job(client, client.post(f"/api/v1/trials/{trial_id}/tracks", json={}).json())
+        wait_job(client, client.post(f"/api/v1/trials/{trial_id}/fits", json={}).json())
         empty_id = client.post("/api/v1/trials", json={**TRIAL, "free_fall_cm": 5.0}).json()["trial_id"]
         yield client, trial_id, empty_id, TrialStore(data_dir)
 

@@ -171,7 +171,7 @@ def test_docs_work_offline(live_server, page):
     assert outside == []
 
 
-@pytest.mark.parametrize("path", ["/trials", "/predict", "/campaign"])
+@pytest.mark.parametrize("path", ["/trials", "/predict", "/campaign", "/trials/0123456789abcdef"])
 def test_controls_are_labelled_and_fit_a_phone(live_server, page, path):
     page.set_viewport_size({"width": WIDTHS["phone"], "height": 800})
     page.goto(live_server.url + path)

@@ -10,13 +10,14 @@ from ._atomic import (atomic_path, fsync_path, remove_stale_temporaries, tempora
                       write_json_atomic)
 from ._catalogue import Catalogue, load_catalogue, parse_catalogue
 from ._clock import utc_now
-from ._errors import (Conflict, InvalidInput, NotFound, PayloadTooLarge, StoreError,
-                      UnsupportedMediaType)
+from ._errors import (Conflict, DataDirBusy, InsufficientStorage, InvalidInput, NotFound,
+                      PayloadTooLarge, StoreError, TooManyJobs, UnsupportedMediaType,
+                      public_message)
 from ._jsonsafe import json_safe
 from ._materials import (describe_medium, describe_projectile, fitting_medium, fitting_projectile,
                          medium_record, projectile_record, resolve_medium, resolve_projectile,
                          sample_meta)
-from ._settings import Settings, get_settings
+from ._settings import Settings, configure_settings, get_settings
 from ._trial_meta import CALIBRATION_KEYS, CameraCalibration, MediumMeta, ProjectileMeta, TrialMeta
 from ._version import software_version
 
@@ -27,5 +28,6 @@ __all__ = [
     "fitting_medium", "fitting_projectile", "fsync_path", "get_settings", "json_safe",
     "medium_record", "projectile_record", "remove_stale_temporaries", "resolve_medium",
     "resolve_projectile", "sample_meta", "software_version", "temporary_name", "utc_now",
-    "write_json_atomic",
+    "write_json_atomic", "DataDirBusy", "InsufficientStorage", "TooManyJobs", "public_message",
+    "configure_settings",
 ]

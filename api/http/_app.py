@@ -9,7 +9,7 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
 from api.core import Settings, get_settings, software_version
-from api.store._lock import release_server_lock
+from api.store import release_server_lock
 
 from ._guards import RequestGuards
 from ._handlers import install_exception_handlers

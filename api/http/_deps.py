@@ -12,9 +12,8 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from api.core import Settings, get_settings
 from api.jobs import JobRunner
-from api.store import Principal, TrialStore, authenticate, count_keys
-from api.store._lock import acquire_server_lock, release_server_lock
-from api.store._recovery import ORPHAN_GRACE_S, recover_store
+from api.store import (ORPHAN_GRACE_S, Principal, TrialStore, acquire_server_lock, authenticate,
+                       count_keys, recover_store, release_server_lock)
 
 log = logging.getLogger("impactlab.api")
 

@@ -37,7 +37,7 @@ from starlette.responses import JSONResponse
 from starlette.routing import Match
 from starlette.types import ASGIApp, Receive, Scope, Send
 
-from api.core._errors import DataDirBusy
+from api.core import DataDirBusy
 
 from ._deps import (
     PRINCIPAL_KEY,

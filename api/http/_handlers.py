@@ -28,7 +28,7 @@ from api.core import (
     UnsupportedMediaType,
     json_safe,
 )
-from api.core._errors import DataDirBusy, InsufficientStorage, TooManyJobs, public_message
+from api.core import DataDirBusy, InsufficientStorage, TooManyJobs, public_message
 
 from ._deps import app_settings
 

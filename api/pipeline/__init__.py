@@ -10,7 +10,8 @@ or argument parsing.
 from ._acquire import acquire_into_trial, camera_options, probe_camera
 from ._fit import (fit_segment, fit_stored_trial, fit_stored_trials, judged_fit, recording_mass_g,
                    track_as_dict)
-from ._ingest import MEDIA_TYPES, check_frames, discard, media_type, parse_upload, receive_to_file
+from ._ingest import (MEDIA_TYPES, check_decoded_bytes, check_frames, check_recording_meta, discard,
+                      inspect_hdf5, media_type, parse_upload, receive_to_file)
 from ._predict import predict_from_materials, predict_from_parameters
 from ._segment import impact_segment, z_from_surface
 from ._track import judge_track, process_trial, recording_calibration, track_recording
@@ -22,5 +23,5 @@ __all__ = [
     "discard", "fit_segment", "fit_stored_trial", "fit_stored_trials", "impact_segment",
     "media_type", "parse_upload", "predict_from_materials", "predict_from_parameters",
     "probe_camera", "process_trial", "receive_to_file", "recording_mass_g", "track_as_dict",
-    "track_recording",
+    "track_recording", "check_decoded_bytes", "check_recording_meta", "inspect_hdf5",
 ]

@@ -14,13 +14,13 @@ from api.http._responses import READ, WRITE, accepted, errors
 from api.http._schemas import AcquisitionCreate, JobPublic, RecordingSummary
 from api.pipeline import (
     MEDIA_TYPES,
+    check_decoded_bytes,
     discard,
     media_type,
     parse_upload,
     probe_camera,
     receive_to_file,
 )
-from api.pipeline._ingest import check_decoded_bytes
 
 # the synthetic camera renders frames in float64 before quantising them
 _RENDER_BYTES_PER_PX = 8

@@ -6,8 +6,14 @@ import contextlib
 import io
 import json
 import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
 from pathlib import Path
 
+import httpx
 import numpy as np
 from fastapi.testclient import TestClient
 
@@ -65,3 +71,37 @@ def build_quick_campaign(base: Path) -> tuple[Path, dict]:
         assert code == 0, out.getvalue()
         done.write_text(out.getvalue(), encoding="utf-8")
     return target, json.loads(done.read_text(encoding="utf-8"))
+
+
+ROOT = Path(__file__).resolve().parents[2]
+"""The repository's root (where ``python -m api`` runs from)."""
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def serve_process(data_dir: Path, *extra: str):
+    port = free_port()
+    process = subprocess.Popen(
+        [sys.executable, "-m", "api", "serve", "--port", str(port), "--data-dir", str(data_dir),
+         "--max-upload-bytes", "100000", "--log-level", "warning", *extra],
+        cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    base = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            httpx.get(f"{base}/api/v1/health", timeout=1)
+            return process, base
+        except httpx.HTTPError:
+            time.sleep(0.1)
+    process.kill()
+    raise AssertionError(process.stderr.read())
+
+
+def stop_process(process) -> str:
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=30)
+    return err

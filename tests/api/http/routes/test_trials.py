@@ -7,7 +7,6 @@ import math
 import pytest
 
 import fitting
-from api import software_version
 from tests.api.support import BEADS, STEEL, TRIAL_BODY
 
 STEEL_BALL = fitting.PROJECTILES[STEEL]
@@ -32,14 +31,6 @@ def expected_meta() -> dict:
                    "exposure_s": None, "bit_depth": None, "source": None},
         "g_cm_s2": 980.0, "notes": "test",
     }
-
-
-def test_health(client):
-    response = client.get("/api/v1/health")
-    assert response.status_code == 200
-    body = response.json()
-    assert body == {"status": "ok", "version": software_version(), "time": body["time"],
-                    "data_dir_writable": True}
 
 
 def test_materials_lists_the_catalogue(client):

@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 import tifffile
 
-import acquisition
 from api import Settings
 from tests.api.support import TRIAL_BODY, make_client, tiny_recording
 

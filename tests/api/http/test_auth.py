@@ -10,7 +10,7 @@ import pytest
 from api import Settings
 from api.store import authenticate, create_key, list_keys, revoke_key
 from api.cli import main
-from tests.api.conftest import TRIAL_BODY, make_client
+from tests.api.support import TRIAL_BODY, make_client
 
 NO_KEY = {"detail": "writes are refused: no API key is configured; create one with "
                     "`impactlab keys create --scope write` or start with --open"}

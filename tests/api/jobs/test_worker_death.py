@@ -3,7 +3,6 @@ never rewrites the job; the next server fails it as interrupted."""
 
 from __future__ import annotations
 
-import os
 import signal
 import sqlite3
 import sys
@@ -15,7 +14,7 @@ import pytest
 
 from api.jobs import INTERRUPTED
 from tests.api.support import TRIAL_BODY
-from tests.api.test_serve import _serve, _stop
+from tests.api.support import serve_process, stop_process
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
                                 reason="reads /proc for the server's child processes")
@@ -43,7 +42,7 @@ def job_status(data_dir: Path, job_id: str) -> str:
 
 def test_workers_die_with_a_killed_server(tmp_path):
     data_dir = tmp_path / "data"
-    process, base = _serve(data_dir, "--open", "--workers", "1")
+    process, base = serve_process(data_dir, "--open", "--workers", "1")
     try:
         trial_id = httpx.post(f"{base}/api/v1/trials", json=TRIAL_BODY).json()["trial_id"]
         job = httpx.post(f"{base}/api/v1/trials/{trial_id}/acquisitions", timeout=60,
@@ -67,10 +66,10 @@ def test_workers_die_with_a_killed_server(tmp_path):
     assert not any(alive(pid) for pid in workers), "a worker outlived its server"
     assert job_status(data_dir, job["job_id"]) == "running"  # nobody finished it
 
-    process, base = _serve(data_dir, "--open")
+    process, base = serve_process(data_dir, "--open")
     try:
         after = httpx.get(f"{base}/api/v1/jobs/{job['job_id']}").json()
         assert (after["status"], after["error"]) == ("failed", INTERRUPTED)
         assert httpx.get(f"{base}/api/v1/trials/{trial_id}").json()["recording"] is None
     finally:
-        _stop(process)
+        stop_process(process)

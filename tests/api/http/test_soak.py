@@ -17,7 +17,7 @@ import numpy as np
 import acquisition
 from api.store import TrialStore
 from tests.api.support import TRIAL_BODY
-from tests.api.test_serve import _serve, _stop
+from tests.api.support import serve_process, stop_process
 
 CLEAN = {200, 201, 202, 204, 404, 409, 413, 415, 422, 429, 503}
 CLIENTS = 16
@@ -69,7 +69,7 @@ def client_loop(base_of, stop, seed, statuses, transport_errors, created, lock):
 
 def test_soak_with_a_server_kill_in_the_middle(tmp_path):
     data_dir = tmp_path / "data"
-    process, base = _serve(data_dir, "--open", "--workers", "1")
+    process, base = serve_process(data_dir, "--open", "--workers", "1")
     current = {"base": base}
     stop, lock = threading.Event(), threading.Lock()
     statuses, transport_errors, created = {}, [], []
@@ -85,13 +85,13 @@ def test_soak_with_a_server_kill_in_the_middle(tmp_path):
         process.wait(timeout=30)
         process.stderr.close()
         errors_while_down = len(transport_errors)
-        process, current["base"] = _serve(data_dir, "--open", "--workers", "1")
+        process, current["base"] = serve_process(data_dir, "--open", "--workers", "1")
         time.sleep(4.0)
     finally:
         stop.set()
         for thread in threads:
             thread.join(timeout=60)
-        err = _stop(process)
+        err = stop_process(process)
     print("statuses", statuses, "transport errors", len(transport_errors))
     assert set(statuses) <= CLEAN, (statuses, err[-2000:])
     assert 500 not in statuses

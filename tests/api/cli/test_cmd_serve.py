@@ -2,56 +2,24 @@
 
 from __future__ import annotations
 
-import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import httpx
 
 from api.cli import main
-from tests.api.support import TRIAL_BODY
+from tests.api.support import TRIAL_BODY, free_port, serve_process, stop_process
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
-def _serve(data_dir: Path, *extra: str):
-    port = _free_port()
-    process = subprocess.Popen(
-        [sys.executable, "-m", "api", "serve", "--port", str(port), "--data-dir", str(data_dir),
-         "--max-upload-bytes", "100000", "--log-level", "warning", *extra],
-        cwd=ROOT, stderr=subprocess.PIPE, text=True)
-    base = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        try:
-            httpx.get(f"{base}/api/v1/health", timeout=1)
-            return process, base
-        except httpx.HTTPError:
-            time.sleep(0.1)
-    process.kill()
-    raise AssertionError(process.stderr.read())
-
-
-def _stop(process) -> str:
-    process.send_signal(signal.SIGINT)
-    _, err = process.communicate(timeout=30)
-    return err
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def test_serve_with_keys(tmp_path, capsys):
     data_dir = tmp_path / "data"
     assert main(["keys", "--data-dir", str(data_dir), "create", "--scope", "write"]) == 0
     key = capsys.readouterr().out.strip()
-    process, base = _serve(data_dir)
+    process, base = serve_process(data_dir)
     try:
         assert httpx.get(f"{base}/api/v1/health").json()["status"] == "ok"
         assert httpx.post(f"{base}/api/v1/trials", json=TRIAL_BODY).status_code == 401
@@ -71,25 +39,25 @@ def test_serve_with_keys(tmp_path, capsys):
         assert response.json() == {"detail": "the upload exceeds the limit of 100000 bytes"}
         assert httpx.get(f"{base}/api/v1/trials/{trial_id}").json()["recording"] is None
     finally:
-        err = _stop(process)
+        err = stop_process(process)
     assert "OPEN MODE" not in err
 
 
 def test_open_mode_is_loud(tmp_path):
-    process, base = _serve(tmp_path / "data", "--open")
+    process, base = serve_process(tmp_path / "data", "--open")
     try:
         assert httpx.post(f"{base}/api/v1/trials", json=TRIAL_BODY).status_code == 201
     finally:
-        err = _stop(process)
+        err = stop_process(process)
     assert "OPEN MODE" in err and "WITHOUT an API key" in err
 
 
 def test_a_second_server_on_one_data_dir_is_refused(tmp_path):
     data_dir = tmp_path / "data"
-    process, base = _serve(data_dir, "--open")
+    process, base = serve_process(data_dir, "--open")
     try:
         second = subprocess.run(
-            [sys.executable, "-m", "api", "serve", "--port", str(_free_port()), "--data-dir",
+            [sys.executable, "-m", "api", "serve", "--port", str(free_port()), "--data-dir",
              str(data_dir), "--log-level", "warning"],
             cwd=ROOT, capture_output=True, text=True, timeout=120)
         assert second.returncode == 1
@@ -97,12 +65,12 @@ def test_a_second_server_on_one_data_dir_is_refused(tmp_path):
                 f"(pid {process.pid}); stop it or choose another --data-dir") in second.stderr
         assert httpx.get(f"{base}/api/v1/health").status_code == 200
     finally:
-        _stop(process)
+        stop_process(process)
 
 
 def test_slow_clients_do_not_hold_sockets(tmp_path):
     """Partial headers are cut off after --header-timeout; a bound host is trusted."""
-    process, base = _serve(tmp_path / "data", "--header-timeout", "0.5")
+    process, base = serve_process(tmp_path / "data", "--header-timeout", "0.5")
     port = int(base.rsplit(":", 1)[1])
     try:
         with socket.create_connection(("127.0.0.1", port), timeout=30) as sock:
@@ -119,4 +87,4 @@ def test_slow_clients_do_not_hold_sockets(tmp_path):
         rebound = httpx.get(f"{base}/api/v1/health", headers={"Host": "evil.example"})
         assert rebound.status_code == 400
     finally:
-        _stop(process)
+        stop_process(process)

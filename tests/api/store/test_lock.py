@@ -17,7 +17,7 @@ from api.store._lock import acquire_server_lock, holds_server_lock, release_serv
 from api.store._recovery import ORPHAN_GRACE_S, recover_store
 from tests.api.support import TRIAL_BODY, make_client
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 HOLDER = textwrap.dedent("""
     import sys, time
     from api.store._lock import acquire_server_lock

@@ -2,9 +2,14 @@
 
 This is the data behind ``impactlab demo``'s table and every figure of
 ``impactlab figures``: trials are grouped by projectile and medium, each
-group gets a joint fit (``fitting.fit_trials``, k and d1 shared), and the
-scaled drag parameters are fitted with power laws against rho_p/rho_g and mu
-(the paper's Figs. 3 and 4, expected exponents 1, -1/2, -1, +1).
+group gets a joint fit (``fitting.fit_trials``, k and d1 shared) whose
+consistency test says whether k and d1 are constant over impact speeds
+(Fig. 2's circles and crosses), and the scaled drag parameters of the
+constant groups are fitted with power laws against rho_p/rho_g and mu (the
+paper's Figs. 3 and 4, expected exponents 1, -1/2, -1, +1; like the paper,
+"we restrict attention to conditions where the deduced k and d1 values do
+not depend on impact speed"). Each trial's segment is cut with the impact
+its fit stored (:func:`~api.campaign._segment.stored_segment`).
 """
 
 from __future__ import annotations
@@ -28,7 +33,10 @@ from ._scaling import (  # noqa: F401  (re-exported for the figures and demo)
     SCALING_LABELS,
     ScalingPanel,
     scaling_fits,
+    truth_exponents,
 )
+from ._segment import stored_segment
+from ._truth import shape_effect_reason
 
 
 @dataclass(frozen=True)
@@ -56,6 +64,12 @@ class TrialResult:
     truth: dict | None = None
     track_version: int | None = None
     fit_version: int | None = None
+    region: str | None = None
+
+    @property
+    def shallow(self) -> bool | None:
+        """Whether the synthetic scene had shallow-penetration physics (None: no truth)."""
+        return None if self.truth is None else bool(self.truth.get("shallow", False))
 
     @property
     def total_drop_cm(self) -> float:
@@ -101,6 +115,26 @@ class GroupResult:
         return bool(self.joint.get("consistent", False))
 
     @property
+    def consistency_pvalue(self) -> float | None:
+        value = self.joint.get("consistency_pvalue")
+        return None if value is None else float(value)
+
+    @property
+    def region(self) -> str | None:
+        """Why the group lies in the paper's shape-effect region (a trial's reason), or None."""
+        return next((t.region for t in self.trials if t.region), None)
+
+    @property
+    def expected_consistent(self) -> bool | None:
+        """The verdict the truth calls for: constant iff no scene had shallow physics.
+
+        None when a trial has no synthetic truth (real data).
+        """
+        if any(t.shallow is None for t in self.trials):
+            return None
+        return not any(t.shallow for t in self.trials)
+
+    @property
     def density_ratio(self) -> float:
         return self.first.density_g_cm3 / self.first.medium_density_g_cm3
 
@@ -124,6 +158,14 @@ class CampaignAnalysis:
     groups: tuple[GroupResult, ...]
     scalings: dict[str, ScalingPanel] = field(default_factory=dict)
     skipped: tuple[tuple[str, str], ...] = ()
+    truth_scalings: dict[str, tuple[float, float]] = field(default_factory=dict)
+    """Exponent name -> (exponent, error) of the same power laws fitted to the
+    groups' true k and d1 (synthetic stores only): the generating values."""
+
+    @property
+    def scaling_groups(self) -> tuple[GroupResult, ...]:
+        """The groups the exponents are fitted to: those whose k, d1 are constant."""
+        return tuple(g for g in self.groups if g.consistent)
 
     def group(self, projectile: str, medium: str) -> GroupResult:
         for group in self.groups:
@@ -168,8 +210,26 @@ def trial_materials(meta: dict) -> dict:
     }
 
 
+def _region(meta: dict, materials: dict, truth: dict | None) -> str | None:
+    """The campaign's shape-effect reason of a trial (from its spec, else from its truth)."""
+    spec = (meta.get("campaign") or {}).get("spec") or {}
+    if "region" in spec:
+        return spec["region"]
+    if (truth and truth.get("k") and truth.get("d1") and materials["projectile"] in fitting.PROJECTILES
+            and materials["medium"] in fitting.MEDIA):
+        d1 = math.inf if truth["d1"] is None else float(truth["d1"])
+        return shape_effect_reason(materials["projectile"], materials["medium"],
+                                   free_fall_cm=materials["free_fall_cm"], k=float(truth["k"]),
+                                   d1=d1)
+    return None
+
+
 def trial_result(store, trial_id: str) -> TrialResult | None:
-    """The latest fit of a stored trial and the track it was made from (None if unfitted)."""
+    """The latest fit of a stored trial and the segment it was made from (None if unfitted).
+
+    The segment is cut with the fit's stored ``impact``; fits stored
+    without its sample indices get the impact located again.
+    """
 
     trial = store.read_trial(trial_id)
     if not trial["fits"]:
@@ -177,10 +237,13 @@ def trial_result(store, trial_id: str) -> TrialResult | None:
     materials = trial_materials(trial["meta"])
     fit = store.read_fit(trial_id)
     track_version = fit.get("track_version")
-    segment, impact = impact_segment(
-        store.read_track(trial_id, track_version),
-        g=materials["g_cm_s2"],
-    )
+    track = store.read_track(trial_id, track_version)
+    impact = fit.get("impact") or {}
+    if impact.get("contact_index") is not None and impact.get("stop_index") is not None:
+        segment = stored_segment(track, impact)
+    else:
+        segment, impact = impact_segment(track, g=materials["g_cm_s2"])
+    truth = trial["meta"].get("truth")
     return TrialResult(
         trial_id=trial_id,
         projectile=materials["projectile"],
@@ -203,9 +266,10 @@ def trial_result(store, trial_id: str) -> TrialResult | None:
         ),
         fit=fit,
         segment_depth_err_cm=segment.get("depth_err_cm"),
-        truth=trial["meta"].get("truth"),
+        truth=truth,
         track_version=track_version,
         fit_version=int(fit["version"]),
+        region=_region(trial["meta"], materials, truth),
     )
 
 
@@ -281,9 +345,11 @@ def analyse_store(store, *, trial_ids=None, model: str = "auto", n_workers: int 
 
     Trials whose stored track cannot be segmented again, and groups whose
     joint fit has no answer, are left out and listed in ``skipped`` (with the
-    reason) instead of failing the whole analysis. ``n_workers`` > 1 reads
-    and segments the trials on that many local processes; ``progress`` shows
-    a tqdm bar.
+    reason) instead of failing the whole analysis. The scaling exponents are
+    fitted to the groups whose k, d1 are constant (``scaling_groups``).
+    ``n_workers`` > 1 reads the trials on that many local processes (reading
+    a stored segment takes ~10 ms, so one is the default); ``progress``
+    shows a tqdm bar.
     """
     if trial_ids is None:
 
@@ -304,9 +370,11 @@ def analyse_store(store, *, trial_ids=None, model: str = "auto", n_workers: int 
         except ValueError as error:
             skipped.extend((t.trial_id, f"joint fit: {error}") for t in members)
     kept = {t.trial_id for g in groups for t in g.trials}
+    constant = [g for g in groups if g.consistent]
     return CampaignAnalysis(
         trials=tuple(t for t in trials if t.trial_id in kept),
         groups=tuple(groups),
-        scalings=scaling_fits(groups),
+        scalings=scaling_fits(constant),
         skipped=tuple(skipped),
+        truth_scalings=truth_exponents(constant),
     )

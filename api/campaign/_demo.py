@@ -16,55 +16,109 @@ from pathlib import Path
 from tqdm.auto import tqdm
 
 import acquisition
+import fitting
 from api.core import TrialMeta
 from api.jobs import run_reprocess, spawn_pool
 from api.store import TrialStore, select_trials
 
 from ._analysis import analyse_store
 from ._figures import write_figures
+from ._truth import drawn_truth, scene_is_shallow, shape_effect_reason
 
 CAMPAIGN_KEY = "campaign"
 
 
 @dataclass(frozen=True)
 class TrialSpec:
-    """One synthetic drop: projectile and medium slugs, free-fall height [cm], seed."""
+    """One synthetic drop.
+
+    ``projectile`` and ``medium`` are catalogue slugs, ``free_fall_cm`` the
+    drop height [cm], ``seed`` the camera's noise seed; ``k`` [g/s^2] and
+    ``d1`` [cm] the scene's drag (the pair's drawn truth, ``truth_seed`` the
+    campaign seed it was drawn with), ``shallow`` whether the scene has
+    shallow-penetration physics and ``region`` why the drop lies in the
+    paper's shape-effect region (None outside it); see :mod:`._truth`.
+    """
 
     projectile: str
     medium: str
     free_fall_cm: float
     seed: int
+    k: float | None = None
+    d1: float | None = None
+    truth_seed: int | None = None
+    shallow: bool = False
+    region: str | None = None
 
     @property
     def key(self) -> str:
         """Identity of the drop inside a campaign (trials are reused by key)."""
-        return f"{self.projectile}|{self.medium}|{self.free_fall_cm:g}|{self.seed}"
+        key = f"{self.projectile}|{self.medium}|{self.free_fall_cm:g}|{self.seed}"
+        if self.truth_seed is not None:
+            key += f"|truth{self.truth_seed}"
+        return key + ("|shallow" if self.shallow else "")
+
+    def recording_options(self) -> dict:
+        """``acquisition.synthetic_recording`` keywords of this drop's scene."""
+        options = {"shallow": bool(self.shallow)}
+        if self.k is not None:
+            options.update(k=float(self.k), d1=float(self.d1))
+        return options
 
 
 # Drops into glass beads vary the projectile density (Fig. 3); drops of the
-# 2.54 cm steel ball into rice, sand and sugar vary mu (Fig. 4).
+# 2.54 cm steel ball into rice, sand and sugar vary mu (Fig. 4). The four
+# lightest (rho_p < 2 rho_g) lie in the paper's shape-effect region (Fig. 2's
+# crosses); the hollow PP ball is dropped from low heights as well.
 DENSITY_MEDIUM = "glass_beads"
 FRICTION_PROJECTILE = "steel_ball_2p54cm"
 DEMO_DENSITY_PROJECTILES = (
-    "wood_ball", "delrin_ball", "ptfe_ball", "steel_ball_1p27cm", "steel_ball_2p54cm",
-    "steel_ball_5p08cm", "tungsten_carbide_ball", "aluminum_cylinder_1p27x5p08cm",
+    "hollow_pp_ball", "wood_ball", "delrin_ball", "ptfe_ball", "steel_ball_0p635cm",
+    "steel_ball_1p27cm", "steel_ball_2p54cm", "steel_ball_5p08cm", "tungsten_carbide_ball",
+    "aluminum_cylinder_1p27x5p08cm",
 )
 DEMO_FRICTION_MEDIA = ("rice", "beach_sand", "sugar")
 DEMO_HEIGHTS_CM = (3.0, 15.0, 50.0)
+LIGHT_PROJECTILE_HEIGHTS_CM = {"hollow_pp_ball": (1.0, 3.0, 15.0)}
+"""Low drops for the lightest projectile: where the paper's k, d1 vary most."""
 QUICK_PROJECTILES = ("delrin_ball", "steel_ball_2p54cm")
-QUICK_MEDIA = ("sugar",)
+QUICK_MEDIA = ("sugar", "rice")
 QUICK_HEIGHTS_CM = (5.0, 20.0)
+DEMO_SHALLOW = "region"
+"""Default of ``campaign_specs(shallow=...)`` for the full demo (see :mod:`._truth`)."""
+QUICK_SHALLOW = "none"
+"""The quick campaign checks the workflow on constant-coefficient scenes."""
 
 DEFAULT_RECORDING_OPTIONS = {"rows": 64, "cols": 16, "rod_width_px": 8.0, "frame_rate_hz": 30_000.0}
-"""Small frames keep the demo to a few minutes on two cores; 30 kHz keeps the
+"""Small frames keep the demo to a minute on two cores; 30 kHz keeps the
 stripe shift per frame (0.03 cm pitch) below half a pitch up to 4.5 m/s."""
 QUICK_RECORDING_OPTIONS = {**DEFAULT_RECORDING_OPTIONS, "frame_rate_hz": 20_000.0}
 """The quick campaign's drops are slow (<= 2 m/s): 20 kHz suffices."""
 
 
-def campaign_specs(*, quick: bool = False, seed: int = 0) -> list[TrialSpec]:
-    """The demo campaign (``quick``: 2 projectiles x 2 heights + steel into 1 medium)."""
+def campaign_specs(*, quick: bool = False, seed: int = 0, shallow: str | None = None,
+                   scatter: bool = True) -> list[TrialSpec]:
+    """The demo campaign's drops.
 
+    Parameters
+    ----------
+    quick : bool
+        2 projectiles into glass beads and the steel ball into sugar and
+        rice, 2 heights each (a workflow check).
+    seed : int
+        Campaign seed (>= 0): the drawn truths (``fitting.scattered_drag``)
+        and, offset per drop, the cameras' noise.
+    shallow : {"region", "all", "none"}, optional
+        Where scenes get shallow-penetration physics (:mod:`._truth`);
+        default "region" (full) or "none" (quick).
+    scatter : bool
+        Draw k, d1 about the scaling laws (default); False puts them on the
+        laws (the synthetic camera's own default).
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"`seed` must be an integer >= 0, got {seed!r}")
+    shallow = (QUICK_SHALLOW if quick else DEMO_SHALLOW) if shallow is None else shallow
+    scene_is_shallow(shallow, None)  # checks the mode
     projectiles = QUICK_PROJECTILES if quick else DEMO_DENSITY_PROJECTILES
     media = QUICK_MEDIA if quick else DEMO_FRICTION_MEDIA
     heights = QUICK_HEIGHTS_CM if quick else DEMO_HEIGHTS_CM
@@ -72,8 +126,19 @@ def campaign_specs(*, quick: bool = False, seed: int = 0) -> list[TrialSpec]:
     pairs += [(FRICTION_PROJECTILE, m) for m in media]
     specs = []
     for projectile, medium in pairs:
-        for height in heights:
-            specs.append(TrialSpec(projectile, medium, float(height), seed + len(specs)))
+        if scatter:
+            truth = drawn_truth(projectile, medium, seed=seed)
+            k, d1 = truth.k, truth.d1
+        else:
+            k, d1 = (float(v) for v in fitting.predict_drag(projectile, medium))
+        drops = heights if quick else LIGHT_PROJECTILE_HEIGHTS_CM.get(projectile, heights)
+        for height in drops:
+            reason = shape_effect_reason(projectile, medium, free_fall_cm=height, k=k, d1=d1)
+            specs.append(TrialSpec(
+                projectile, medium, float(height), seed + len(specs),
+                k=float(k), d1=float(d1), truth_seed=seed if scatter else None,
+                shallow=scene_is_shallow(shallow, reason), region=reason,
+            ))
     return specs
 
 
@@ -93,7 +158,7 @@ def record_trial(data_dir: str, spec: TrialSpec, campaign: str, recording_option
 
     recording = acquisition.synthetic_recording(
         spec.projectile, spec.medium, free_fall_cm=spec.free_fall_cm, seed=spec.seed,
-        **recording_options,
+        **{**recording_options, **spec.recording_options()},
     )
     store = TrialStore(data_dir)
     trial_id = store.create_trial(trial_meta_from_recording(
@@ -153,14 +218,22 @@ def run_campaign(
     data_dir: Path,
     *,
     quick: bool = False,
+    seed: int = 0,
+    shallow: str | None = None,
     settings: dict | None = None,
     n_workers: int = 2,
     recording_options: dict | None = None,
     progress: bool = True,
     figures: bool = True,
     campaign: str = "demo",
+    specs: Sequence[TrialSpec] | None = None,
 ):
     """Record, process, fit and analyse the demo campaign under ``data_dir``.
+
+    ``quick``, ``seed`` and ``shallow`` choose the drops
+    (:func:`campaign_specs`), unless ``specs`` gives them. The analysis
+    reads each trial's impact from its stored fit (no second
+    ``locate_impact``), so a rerun on a finished store only reads.
 
     Returns ``(analysis, report, figure_paths)``: the
     :class:`~api.campaign._analysis.CampaignAnalysis`, the reprocess report and
@@ -168,7 +241,8 @@ def run_campaign(
     """
 
     store = TrialStore(data_dir)
-    specs = campaign_specs(quick=quick)
+    if specs is None:
+        specs = campaign_specs(quick=quick, seed=seed, shallow=shallow)
     defaults = QUICK_RECORDING_OPTIONS if quick else DEFAULT_RECORDING_OPTIONS
     trial_ids = record_campaign(
         store, specs, campaign=campaign,
@@ -177,7 +251,7 @@ def run_campaign(
     )
     report = run_reprocess(store, trial_ids, settings or {}, n_workers=n_workers, progress=progress)
     fitted = [o.trial_id for o in report.outcomes if o.status != "failed"]
-    analysis = analyse_store(store, trial_ids=fitted, n_workers=n_workers, progress=progress)
+    analysis = analyse_store(store, trial_ids=fitted, progress=progress)
     paths = {}
     if figures and analysis.trials:
 

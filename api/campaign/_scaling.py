@@ -1,7 +1,12 @@
 """The power laws of the paper's Figs. 3 and 4 from joint fits of projectile+medium groups.
 
 The exponents come from ``fitting.scaling_exponents``; this module arranges
-the groups' scaled drag parameters into the figures' panels.
+the groups' scaled drag parameters into the figures' panels. The power laws
+are fitted unweighted, their errors set by the groups' scatter about them:
+materials scatter about the laws by 10-20 % (the paper's Figs. 3-4; the
+demo's drawn truths by ``fitting.K_SCATTER``/``D1_SCATTER``), far more than
+a joint fit's error (0.01-1 %), so weighting by the fits' errors would let
+the most precise groups set the exponents and understate their errors.
 """
 
 from __future__ import annotations
@@ -21,6 +26,14 @@ PAPER_EXPONENTS = {
     "k_vs_mu": 1.0,
 }
 """The paper's power-law exponents (Eqs. 9 and 10)."""
+
+EXPONENT_FIELDS = {
+    "d1_vs_density": "d1_rho_exponent",
+    "k_vs_density": "k_rho_exponent",
+    "d1_vs_mu": "d1_mu_exponent",
+    "k_vs_mu": "k_mu_exponent",
+}
+"""Panel name -> the ``fitting.ScalingFit`` field holding its exponent."""
 
 SCALING_LABELS = {
     "d1_vs_density": "d1/Dp' vs rho_p/rho_g",
@@ -69,8 +82,9 @@ def _scaling_record(group) -> dict:
 def scaling_fits(groups: list) -> dict[str, ScalingPanel]:
     """The four panels of Figs. 3 and 4 from the groups' joint fits.
 
-    The exponents come from one ``fitting.scaling_exponents`` fit over all
-    groups (d1/Dp' and k Dp'/(m g) against rho_p/rho_g and mu together).
+    The exponents come from one unweighted ``fitting.scaling_exponents`` fit
+    over all groups (d1/Dp' and k Dp'/(m g) against rho_p/rho_g and mu
+    together; errors from the scatter, module docstring).
     Density panels show the glass-bead groups; friction panels show every
     group, scaled by the paper's density dependence (rho_g/rho_p for d1,
     (rho_p/rho_g)^1/2 for k). Panels without enough groups are left out.
@@ -80,10 +94,8 @@ def scaling_fits(groups: list) -> dict[str, ScalingPanel]:
     if len(usable) < 2:
         return {}
     records = [_scaling_record(g) for g in usable]
-    if any(not (r["k_err"] > 0 and r["d1_err"] > 0) or not math.isfinite(r["k_err"] + r["d1_err"])
-           for r in records):
-        for r in records:  # all or none: the scatter sets the errors
-            r["k_err"] = r["d1_err"] = None
+    for r in records:  # unweighted: the scatter sets the errors
+        r["k_err"] = r["d1_err"] = None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # one medium: the mu exponents are NaN, said below
         try:
@@ -132,3 +144,34 @@ def scaling_fits(groups: list) -> dict[str, ScalingPanel]:
            [v * g.k_err / g.k for v, g in zip(k_mu, usable)],
            fit.k_mu_exponent, se["k_mu_exponent"], fit.k_prefactor)
     return panels
+
+
+def truth_exponents(groups: list) -> dict[str, tuple[float, float]]:
+    """The same power laws fitted to the groups' true k and d1: name -> (exponent, error).
+
+    The generating values a synthetic campaign's fitted exponents should
+    contain (its drawn truths scatter about the paper's laws, so their
+    exponents differ from the paper's). Empty when the groups carry no truth
+    or are too few; NaN entries where a variable does not vary.
+    """
+    records = []
+    for g in groups:
+        if g.truth_k is None or g.truth_d1 is None or not (g.truth_k > 0 and g.truth_d1 > 0):
+            continue
+        first = g.first
+        records.append({
+            "k": g.truth_k, "d1": g.truth_d1, "mass_g": first.mass_g,
+            "effective_diameter_cm": first.effective_diameter_cm,
+            "density_g_cm3": first.density_g_cm3,
+            "medium_density_g_cm3": first.medium_density_g_cm3, "mu": first.mu,
+        })
+    if len(records) < 2:
+        return {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # one medium: the mu exponents are NaN
+        try:
+            fit = fitting.scaling_exponents(records)
+        except ValueError:
+            return {}
+    return {name: (float(getattr(fit, field)), float(fit.stderr[field]))
+            for name, field in EXPONENT_FIELDS.items()}

@@ -1,19 +1,27 @@
 """``impactlab demo``: a small synthetic campaign from camera to the paper's scaling laws.
 
 No camera and no server: the synthetic camera drops several of the paper's
-projectiles into its media from several heights; the trials are stored,
-tracked, fitted one by one and jointly per projectile and medium, and the
-fitted k and d1 are compared with the truth and the scaling laws (Eqs. 9-10).
-Rerunning with the same --data-dir reuses what was already done.
+projectiles into its media from several heights; each pair's true k and d1
+are drawn about the scaling laws (Eqs. 9-10) and the scenes in the paper's
+shape-effect region (rho_p < 2 rho_g or d < Dp/2) have shallow-penetration
+physics (``api.campaign._truth``). The trials are stored, tracked, fitted
+one by one and jointly per projectile and medium; the demo prints the
+fitted k and d1 beside the truth and the laws, the consistency verdicts
+beside the verdicts the truth calls for, and the exponents of the constant
+groups beside those of the drawn truths and the paper's. The store is
+``--data-dir``, else ``$IMPACTLAB_DATA_DIR/demo``, else
+``./impactlab-data/demo``; a rerun on it reuses what was already done.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 
-from api.campaign import PAPER_EXPONENTS, SCALING_LABELS, run_campaign
+from api.campaign import PAPER_EXPONENTS, SCALING_LABELS, SHALLOW_MODES, run_campaign
+from api.core import Settings
 
 from ._format import dumps, format_table, format_with_error
 from ._format import format_number as num
@@ -21,24 +29,52 @@ from ._options import add_json, fail
 
 HELP = "Run a small synthetic campaign end to end and print fitted k, d1 and scaling exponents."
 
-DEFAULT_DATA_DIR = Path("impactlab-data") / "demo"
+DEMO_SUBDIR = "demo"
+N_SIGMA = 3.0
+"""Intervals printed as containing a value: within N_SIGMA standard errors."""
+
+
+def demo_data_dir(data_dir: Path | None) -> Path:
+    """``--data-dir``, else ``$IMPACTLAB_DATA_DIR/demo``, else ``./impactlab-data/demo``."""
+    if data_dir is not None:
+        return Path(data_dir)
+    return Path(Settings.from_env().data_dir) / DEMO_SUBDIR
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data-dir", type=Path, default=DEFAULT_DATA_DIR,
-                        help=f"trial store for the campaign (default ./{DEFAULT_DATA_DIR})")
+    parser.add_argument("--data-dir", type=Path, default=None,
+                        help="trial store for the campaign (default $IMPACTLAB_DATA_DIR/demo, "
+                             "else ./impactlab-data/demo)")
     parser.add_argument("--quick", action="store_true",
-                        help="a tiny campaign (2 projectiles, 2 media, 2 heights)")
+                        help="a tiny workflow check (2 projectiles into glass beads, the steel "
+                             "ball into 2 media, 2 heights; constant-coefficient scenes)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="campaign seed: drawn k, d1 and camera noise (default 0)")
+    parser.add_argument("--shallow", choices=SHALLOW_MODES, default=None,
+                        help="scenes with shallow-penetration physics: in the paper's "
+                             "shape-effect region (default), all or none (--quick: none)")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
     add_json(parser)
 
 
+def _contains(value, error, target) -> bool | None:
+    if value is None or target is None or error is None or not math.isfinite(error):
+        return None
+    return abs(value - target) <= N_SIGMA * error
+
+
+def _verdict(consistent: bool | None) -> str:
+    return "-" if consistent is None else ("constant" if consistent else "not constant")
+
+
 def group_rows(analysis) -> list[dict]:
-    """One row per projectile+medium: joint fit, truth and scaling-law prediction."""
+    """One row per projectile+medium: joint fit, truth, scaling law, verdict and expected verdict."""
     rows = []
+    scaled = {id(g) for g in analysis.scaling_groups}
     for group in analysis.groups:
+        expected = group.expected_consistent
         rows.append({
             "projectile": group.projectile,
             "medium": group.medium,
@@ -48,10 +84,17 @@ def group_rows(analysis) -> list[dict]:
             "d1": group.d1, "d1_err": group.d1_err, "d1_truth": group.truth_d1,
             "d1_scaling": group.predicted_d1,
             "consistent": group.consistent,
+            "consistency_pvalue": group.consistency_pvalue,
+            "region": group.region,
+            "shallow": any(bool(t.shallow) for t in group.trials),
+            "expected_consistent": expected,
+            "verdict_agrees": None if expected is None else expected == group.consistent,
+            "in_scaling_fit": id(group) in scaled,
             "trials": [
                 {"trial_id": t.trial_id, "free_fall_cm": t.free_fall_cm, "v0_cm_s": t.v0_cm_s,
-                 "depth_cm": t.depth_cm, "k": t.fit.get("k"), "d1": t.fit.get("d1"),
-                 "stderr": t.fit.get("stderr")}
+                 "depth_cm": t.depth_cm, "depth_over_diameter": t.depth_cm / t.diameter_cm,
+                 "shallow": t.shallow, "region": t.region, "k": t.fit.get("k"),
+                 "d1": t.fit.get("d1"), "stderr": t.fit.get("stderr")}
                 for t in group.trials
             ],
         })
@@ -59,14 +102,20 @@ def group_rows(analysis) -> list[dict]:
 
 
 def exponent_rows(analysis) -> list[dict]:
-
+    """One row per power law: fitted exponent, the drawn truths' exponent, the paper's."""
     rows = []
     for name, paper in PAPER_EXPONENTS.items():
         fit = analysis.scalings.get(name)
+        truth = analysis.truth_scalings.get(name)
+        exponent = None if fit is None else fit.exponent
+        error = None if fit is None else fit.exponent_err
+        truth_exponent = None if truth is None or not math.isfinite(truth[0]) else truth[0]
         rows.append({
             "name": name, "law": SCALING_LABELS[name], "paper": paper,
-            "exponent": None if fit is None else fit.exponent,
-            "exponent_err": None if fit is None else fit.exponent_err,
+            "exponent": exponent, "exponent_err": error,
+            "truth_exponent": truth_exponent,
+            "contains_truth": _contains(exponent, error, truth_exponent),
+            "contains_paper": _contains(exponent, error, paper),
             "n_points": 0 if fit is None else int(fit.x.size),
         })
     return rows
@@ -81,21 +130,48 @@ def _text(groups, exponents, report, paths, data_dir, elapsed_s) -> str:
             "k truth": num(g["k_truth"]), "k scaling": num(g["k_scaling"]),
             "d1 fit [cm]": format_with_error(g["d1"], g["d1_err"]),
             "d1 truth": num(g["d1_truth"]), "d1 scaling": num(g["d1_scaling"]),
-            "k,d1 const": "yes" if g["consistent"] else "no",
         } for g in groups],
         ["projectile", "medium", "n", "k fit [g/s^2]", "k truth", "k scaling",
-         "d1 fit [cm]", "d1 truth", "d1 scaling", "k,d1 const"],
+         "d1 fit [cm]", "d1 truth", "d1 scaling"],
+    )
+    verdicts = format_table(
+        [{
+            "projectile": g["projectile"], "medium": g["medium"],
+            "min d/Dp": num(min(t["depth_over_diameter"] for t in g["trials"])),
+            "region": g["region"] or "-", "shallow": "yes" if g["shallow"] else "no",
+            "p": num(g["consistency_pvalue"]),
+            "k,d1 verdict": _verdict(g["consistent"]),
+            "truth calls for": _verdict(g["expected_consistent"]),
+            "agree": {None: "-", True: "yes", False: "NO"}[g["verdict_agrees"]],
+        } for g in groups],
+        ["projectile", "medium", "min d/Dp", "region", "shallow", "p", "k,d1 verdict",
+         "truth calls for", "agree"],
     )
     scaling = format_table(
         [{"power law": e["law"], "fitted exponent": format_with_error(e["exponent"], e["exponent_err"], 3),
-          "paper": f"{e['paper']:+g}", "points": e["n_points"]} for e in exponents],
-        ["power law", "fitted exponent", "paper", "points"],
+          "drawn truths": num(e["truth_exponent"]), "paper": f"{e['paper']:+g}",
+          f"in +/-{N_SIGMA:g} err": "/".join(
+              {None: "-", True: "yes", False: "NO"}[e[key]] for key in ("contains_truth",
+                                                                      "contains_paper")),
+          "groups": e["n_points"]} for e in exponents],
+        ["power law", "fitted exponent", "drawn truths", "paper", f"in +/-{N_SIGMA:g} err",
+         "groups"],
     )
+    n_agree = sum(1 for g in groups if g["verdict_agrees"])
+    n_known = sum(1 for g in groups if g["verdict_agrees"] is not None)
     lines = [
-        "Joint fits (k, d1 shared per projectile+medium; v0 per trial):",
+        "Joint fits (k, d1 shared per projectile+medium; v0 per trial; truth drawn about the "
+        "scaling laws):",
         table,
         "",
-        "Scaling exponents (Figs. 3-4; paper Eqs. 9-10):",
+        "Are k and d1 constant over impact speeds? (Fig. 2's circles and crosses; the paper's "
+        "shape-effect region is rho_p < 2 rho_g or d < Dp/2; p of the joint fit's consistency "
+        "test, 'not constant' below 0.05):",
+        verdicts,
+        f"verdicts agreeing with the truth: {n_agree} of {n_known}",
+        "",
+        "Scaling exponents of the constant groups (Figs. 3-4; paper Eqs. 9-10; in: whether "
+        "the drawn truths' / the paper's exponent lies within the interval):",
         scaling,
         "",
         f"trials: {len(report.outcomes)} ({report.count('done')} processed now, "
@@ -112,20 +188,23 @@ def run(args: argparse.Namespace) -> int:
 
     if args.workers < 1:
         return fail("demo", f"`--workers` must be >= 1, got {args.workers}")
+    if args.seed < 0:
+        return fail("demo", f"`--seed` must be >= 0, got {args.seed}")
+    data_dir = demo_data_dir(args.data_dir)
     start = time.monotonic()
     analysis, report, paths = run_campaign(
-        args.data_dir, quick=args.quick, n_workers=args.workers,
-        progress=not args.no_progress, figures=not args.no_figures,
+        data_dir, quick=args.quick, seed=args.seed, shallow=args.shallow,
+        n_workers=args.workers, progress=not args.no_progress, figures=not args.no_figures,
     )
     elapsed = time.monotonic() - start
     groups = group_rows(analysis)
     exponents = exponent_rows(analysis)
     if args.json:
         print(dumps({
-            "data_dir": str(args.data_dir), "groups": groups, "exponents": exponents,
+            "data_dir": str(data_dir), "seed": args.seed, "groups": groups, "exponents": exponents,
             "figures": {key: str(path) for key, path in paths.items()},
             "reprocess": report.to_dict(), "elapsed_s": elapsed,
         }))
     else:
-        print(_text(groups, exponents, report, paths, args.data_dir, elapsed))
+        print(_text(groups, exponents, report, paths, data_dir, elapsed))
     return 1 if report.count("failed") else 0

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import json
 import math
+import shutil
+from pathlib import Path
 
 import pytest
 
+import fitting
 from api import cli as _cli
 from api.campaign import QUICK_HEIGHTS_CM, campaign_specs
+from api.cli._cmd_demo import demo_data_dir
 from api.store import TrialStore
 
 
@@ -29,26 +34,40 @@ def test_quick_campaign_covers_the_planned_drops(quick_campaign):
     assert output["reprocess"]["failed"] == 0
 
 
-def test_joint_fits_recover_the_true_k_and_d1(quick_campaign):
+def test_joint_fits_recover_the_drawn_truth(quick_campaign):
     _, output = quick_campaign
     for group in output["groups"]:
-        # the synthetic camera moves the rod with the scaling-law parameters
-        assert group["k_truth"] == pytest.approx(group["k_scaling"], rel=1e-9)
-        assert group["d1_truth"] == pytest.approx(group["d1_scaling"], rel=1e-9)
+        # the truth is drawn about the scaling laws (fitting.scattered_drag), not on them
+        truth = fitting.scattered_drag(group["projectile"], group["medium"], seed=0)
+        assert (group["k_truth"], group["d1_truth"]) == (truth.k, truth.d1)
+        assert group["k_truth"] != pytest.approx(group["k_scaling"], rel=1e-6)
         assert _close(group["k"], group["k_truth"], group["k_err"]), group
         assert _close(group["d1"], group["d1_truth"], group["d1_err"]), group
         assert group["k_err"] > 0 and group["d1_err"] > 0
 
 
-def test_recovered_exponents_match_the_paper(quick_campaign):
+def test_quick_verdicts_are_constant_where_the_scenes_are(quick_campaign):
+    # --quick has constant-coefficient scenes only: every verdict expected "constant"
+    _, output = quick_campaign
+    for group in output["groups"]:
+        assert group["shallow"] is False and group["expected_consistent"] is True
+        assert group["verdict_agrees"] == group["consistent"]
+        assert group["in_scaling_fit"] == group["consistent"]
+
+
+def test_exponents_contain_the_drawn_truths(quick_campaign):
     _, output = quick_campaign
     exponents = {e["name"]: e for e in output["exponents"]}
     assert {name: e["paper"] for name, e in exponents.items()} == {
         "d1_vs_density": 1.0, "k_vs_density": -0.5, "d1_vs_mu": -1.0, "k_vs_mu": 1.0}
+    n_constant = sum(1 for g in output["groups"] if g["consistent"])
     for e in exponents.values():
-        assert e["n_points"] == (2 if e["name"].endswith("density") else 3)
-        tolerance = max(0.1, 4.0 * (e["exponent_err"] or 0.0))
-        assert abs(e["exponent"] - e["paper"]) <= tolerance, e
+        if e["exponent"] is None:  # too few constant groups for this panel
+            continue
+        assert e["n_points"] <= n_constant
+        assert e["exponent_err"] > 0
+        assert abs(e["exponent"] - e["truth_exponent"]) <= 3.0 * e["exponent_err"], e
+        assert e["contains_truth"] is True
 
 
 def test_figures_are_written_as_pngs(quick_campaign):
@@ -74,9 +93,51 @@ def test_rerun_reuses_every_trial(quick_campaign, capsys):
     assert TrialStore(data_dir).count_trials() == n
 
 
+def test_impactlab_data_dir_is_respected_and_data_dir_wins(quick_campaign, tmp_path,
+                                                           monkeypatch, capsys):
+    data_dir, _ = quick_campaign
+    n = len(campaign_specs(quick=True))
+    env_root = tmp_path / "env"
+    shutil.copytree(data_dir, env_root / "demo")
+    monkeypatch.setenv("IMPACTLAB_DATA_DIR", str(env_root))
+    monkeypatch.chdir(tmp_path)
+    assert _cli.main(["demo", "--quick", "--no-progress", "--no-figures", "--workers", "1"]) == 0
+    text = capsys.readouterr().out
+    assert f"data: {env_root / 'demo'} " in text
+    assert f"trials: {n} (0 processed now, {n} reused, 0 failed)" in text
+    assert not (tmp_path / "impactlab-data").exists()
+    # --data-dir wins over the environment
+    assert _cli.main(["demo", "--quick", "--no-progress", "--no-figures", "--workers", "1",
+                      "--json", "--data-dir", str(data_dir)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["data_dir"] == str(data_dir) and out["reprocess"]["skipped"] == n
+    monkeypatch.delenv("IMPACTLAB_DATA_DIR")
+    assert demo_data_dir(None) == Path("impactlab-data") / "demo"
+
+
+def test_rerun_reads_the_stored_impacts(quick_campaign, monkeypatch, capsys):
+    # a rerun on a complete store records, tracks and locates nothing
+    data_dir, first = quick_campaign
+    import acquisition
+    import fitting as _fitting
+
+    def _refuse(*args, **kwargs):
+        raise AssertionError("a rerun must not record or locate an impact again")
+
+    monkeypatch.setattr(acquisition, "synthetic_recording", _refuse)
+    monkeypatch.setattr(_fitting, "locate_impact", _refuse)
+    assert _cli.main(["demo", "--quick", "--no-progress", "--no-figures", "--workers", "1",
+                      "--json", "--data-dir", str(data_dir)]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert [(g["k"], g["consistent"]) for g in again["groups"]] == [
+        (g["k"], g["consistent"]) for g in first["groups"]]
+
+
 def test_bad_worker_count_is_refused(tmp_path, capsys):
     assert _cli.main(["demo", "--workers", "0", "--data-dir", str(tmp_path)]) == 2
     assert "`--workers` must be >= 1, got 0" in capsys.readouterr().err
+    assert _cli.main(["demo", "--seed", "-2", "--data-dir", str(tmp_path)]) == 2
+    assert "`--seed` must be >= 0, got -2" in capsys.readouterr().err
     assert not (tmp_path / "index.sqlite").exists()
 
 

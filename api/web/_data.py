@@ -64,6 +64,9 @@ def _fit_row(fit: dict | None) -> dict | None:
         "d1": _finite(fit.get("d1")), "d1_err": _finite(stderr.get("d1")),
         "v0": _finite(fit.get("v0")), "v0_err": _finite(stderr.get("v0")),
         "depth_cm": _finite(impact.get("depth_cm")),
+        "status": fit.get("status"),
+        "reasons": [reason.get("message") for reason in fit.get("reasons") or []
+                    if isinstance(reason, dict)],
     }
 
 

@@ -124,7 +124,8 @@ def test_trials_table_rows_sorting_and_dates(fitted):
         "version": 1, "model": fit["model"], "success": True,
         "k": fit["k"], "k_err": fit["stderr"]["k"], "d1": fit["d1"],
         "d1_err": fit["stderr"]["d1"], "v0": fit["v0"], "v0_err": fit["stderr"]["v0"],
-        "depth_cm": fit["impact"]["depth_cm"]}
+        "depth_cm": fit["impact"]["depth_cm"], "status": fit.get("status"),
+        "reasons": [reason["message"] for reason in fit.get("reasons") or []]}
     assert row["job"]["kind"] == "fit" and row["job"]["status"] == "succeeded"
     assert (row["n_frames"], row["tracks"], row["fits"]) == (1080, 1, 1)
     assert page["data"][1]["fit"] is None and page["data"][1]["job"] is None

@@ -65,6 +65,7 @@ def test_create_upload_process_fit_and_campaign(live_server, page, screenshot_di
         error = page.locator(f"#fit-{name} td.err")
         assert float(error.get_attribute("data-value")) == fit["stderr"][name]
     assert page.inner_text("#fit-model-name") == fit["model"]
+    assert page.inner_text("#fit-verdict").startswith(fit["status"])
     assert page.locator("#fit-candidates tbody tr").count() == len(fit["candidates"])
     for plot in ("z", "v", "a", "vz", "res"):
         assert page.locator(f"#plot-{plot} canvas").count() == 1

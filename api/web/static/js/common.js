@@ -155,6 +155,12 @@ Lab.withErr = function (value, err) {
   if (d === null || d > 12) return Lab.num(value);
   return value.toFixed(d) + " ± " + err.toFixed(d);
 };
+// A verdict {status: ok|warning|failed, reasons: [{code, severity, message}]} as a short text.
+Lab.verdict = function (status, reasons) {
+  if (!status) return "";
+  const messages = (reasons || []).map(function (r) { return typeof r === "string" ? r : r.message; }).filter(Boolean);
+  return status + (messages.length ? ": " + messages.join("; ") : "");
+};
 Lab.date = function (iso) { return iso ? iso.replace("T", " ").slice(0, 19) : "–"; };
 
 Lab.el = function (tag, attrs, children) {

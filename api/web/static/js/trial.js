@@ -55,6 +55,7 @@
     const impact = fit.impact || {};
     kv(info, [
       ["model", fit.model, { id: "fit-model-name" }],
+      ["verdict", Lab.verdict(fit.status, fit.reasons) || "–", { id: "fit-verdict", class: fit.status ? "verdict-" + fit.status : null }],
       ["success", String(fit.success) + (fit.message ? " (" + fit.message + ")" : "")],
       ["χ²/ν", Lab.num(fit.redchi)], ["BIC", Lab.num(fit.bic)], ["points", String(fit.n_points)],
       ["identifiable", String(fit.identifiable)],
@@ -128,6 +129,10 @@
     const version = t.tracks[t.tracks.length - 1];
     const track = await Lab.api(base + "/tracks/" + version + "?max_points=" + MAX_POINTS);
     document.getElementById("track-version").textContent = "(version " + version + (track.every > 1 ? ", every " + track.every + "th sample shown" : "") + ")";
+    const verdict = document.getElementById("track-verdict");
+    verdict.textContent = (track.status ? "Verdict " + Lab.verdict(track.status, track.reasons) : "") +
+      (track.stale ? " · made before the trial's metadata last changed (stale)" : "");
+    verdict.className = track.status ? "verdict-" + track.status : "";
     const sameTrack = fit && fit.track_version === version && fit.impact;
     const impact = sameTrack ? fit.impact : null;
     const z0 = impact ? impact.z_contact_cm : 0;

@@ -51,7 +51,8 @@
       cell(Lab.num(fit.depth_cm), { class: "num" }),
       cell(Lab.withErr(fit.k, fit.k_err), { class: "num c-k", dataset: { value: fit.k === undefined ? "" : fit.k } }),
       cell(Lab.withErr(fit.d1, fit.d1_err), { class: "num c-d1", dataset: { value: fit.d1 === undefined ? "" : fit.d1 } }),
-      cell(fit.model || "–"),
+      cell((fit.model || "–") + (fit.status ? " · " + fit.status : ""),
+           { class: fit.status ? "verdict-" + fit.status : null, title: Lab.verdict(fit.status, fit.reasons) || null }),
       jobCell(trial.job),
     ]);
   }

@@ -11,8 +11,15 @@ _DESCRIPTIONS = {
     409: "Conflicts with the current state.",
     413: "Upload larger than the configured limit.",
     415: "Unsupported Content-Type.",
+    408: ("The request body stalled: no data arrived within the server's body_timeout_s "
+          "(slow clients do not hold a socket forever); send it again."),
     422: "Invalid value; the detail names the field.",
-    503: "Camera unavailable.",
+    429: ("Too many jobs: the queue (or this caller's share of it) is full; retry after "
+          "the Retry-After header's seconds."),
+    503: ("Camera unavailable, the trial index busy (Retry-After) or the data directory "
+          "held by another server."),
+    507: ("Insufficient storage: the data directory's disk is full (or over quota); nothing "
+          "was written and reads still work."),
 }
 
 
@@ -22,7 +29,7 @@ def errors(*codes: int) -> dict:
 
 
 READ = errors(401, 422)
-WRITE = errors(401, 403, 422)
+WRITE = errors(401, 403, 422, 507)
 
 
 def accepted(response, job: dict) -> dict:

@@ -59,7 +59,7 @@ def _check_no_recording(store, trial_id: str) -> dict:
     "/{trial_id}/recording",
     status_code=status.HTTP_201_CREATED,
     response_model=RecordingSummary,
-    responses={**WRITE, **errors(404, 409, 413, 415)},
+    responses={**WRITE, **errors(404, 408, 409, 413, 415)},
     openapi_extra=_UPLOAD_DOC,
 )
 async def upload_recording(

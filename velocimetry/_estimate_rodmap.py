@@ -103,6 +103,17 @@ def binned_template(flat, shift_px, weights, pitch_px, harmonics, *, bins_per_px
     return _template.Template(coefficients, float(pitch_px))
 
 
+class _Rows:
+    """The rows ``index`` of ``profiles``, read on demand (no copy of the whole)."""
+
+    def __init__(self, profiles, index):
+        self.profiles, self.index = profiles, index
+        self.shape = (index.size, profiles.shape[1])
+
+    def __getitem__(self, key):
+        return self.profiles[self.index[key]]
+
+
 class _Scaled:
     """A template times a constant."""
 
@@ -195,7 +206,7 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
         map_knots_per_px, warp_bin_px, light_degree.
     progress : callable(fraction), optional
     """
-    p = profiles if index.size == profiles.shape[0] else profiles[index]
+    p = profiles if index.size == profiles.shape[0] else _Rows(profiles, index)
     m, length = p.shape
     d = np.asarray(shift[index], dtype=float).copy()
     degree = settings["light_degree"]
@@ -210,7 +221,7 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
     fine = 32 if square else FINE_KNOTS  # knots/px of the sampled map (kinks of sharp square waves: finer)
     steps = settings["gn_steps"]
     iterations = settings["map_iterations"]
-    pl = p if learn.size == m else p[learn]
+    pl = p if learn.size == m else np.asarray(p[learn])
     start_learn = d[learn].copy()
     template = combined = None
     err = np.empty(m)
@@ -238,8 +249,8 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
             halves = [np.arange(learn.size)]
         maps = []
         for half in halves:
-            irregular = _register.learn_map(pl[half], dl[half], al[half], gl[half], light, origin_c, size_c,
-                                            coarse, base=base)
+            irregular = _register.learn_map(pl, dl, al, gl, light, origin_c, size_c, coarse, base=base,
+                                            frames=half)
             # at a (near) integer pitch even the coarse map could take part in peak locking
             # (the frames sample a few phases of the period): the square wave alone is fitted
             values = base_values if square else base_values + irregular.evaluate_u(u_fine)

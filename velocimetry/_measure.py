@@ -169,7 +169,9 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
     saturated = np.zeros(n, dtype=bool)
     if source.dtype.kind in "ui":
         top = np.iinfo(source.dtype).max
-        saturated = np.count_nonzero(profiles >= top, axis=1) > 0.5 * length
+        for first in range(0, n, 4096):
+            block = profiles[first : first + 4096]
+            saturated[first : first + block.shape[0]] = np.count_nonzero(block >= top, axis=1) > 0.5 * length
     phasors, ok = _phasors(profiles, pitch, settings["flatten"])
     data = None
     if settings["estimator"] == "phase":

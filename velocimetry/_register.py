@@ -144,17 +144,22 @@ def _deposit(target: np.ndarray, values: np.ndarray, start: int) -> None:
 
 
 def learn_map(profiles, shift_px, offset, gain, light, origin_px, size, knots_per_px, *, ridge=1e-6,
-              base=None):
+              base=None, frames=None):
     """Least-squares rod map from profiles at known shift, offset, gain and light.
 
-    With ``base`` (a RodMap), the map learned is the correction to it.
+    With ``base`` (a RodMap), the map learned is the correction to it. With
+    ``frames`` (indices), only those rows of ``profiles`` (read a chunk at a
+    time, never copied whole) and of the per-frame arrays are used.
 
     Minimises ``sum_ix (P_ix - a_i - g_i I_x R(x - d_i))^2`` plus a tiny
     second-difference penalty (``ridge`` x the largest diagonal) that keeps
     coefficients no frame has seen defined. The normal matrix is banded
     (bandwidth 3) and is built by bincounts; one banded Cholesky solves it.
     """
-    n, length = profiles.shape
+    if frames is not None:
+        shift_px, offset, gain = shift_px[frames], offset[frames], gain[frames]
+    n = shift_px.size
+    length = profiles.shape[1]
     k = knots_per_px
     bands = np.zeros((4, size))
     rhs = np.zeros(size)
@@ -186,7 +191,8 @@ def learn_map(profiles, shift_px, offset, gain, light, origin_px, size, knots_pe
         ok = (index >= 0) & (index <= size - 4)
         index = np.where(ok, index, 0)
         g = gain[sl]
-        resid = profiles[sl] - offset[sl][:, None]
+        rows = profiles[sl] if frames is None else profiles[frames[sl]]
+        resid = rows - offset[sl][:, None]
         if base is not None:
             model, _ = base.sample(shift_px[sl], length)
             resid = resid - g[:, None] * light[None, :] * model

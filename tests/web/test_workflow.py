@@ -44,8 +44,21 @@ def test_create_upload_process_fit_and_campaign(live_server, page, screenshot_di
     trial_id = page.url.rsplit("/", 1)[1]
 
     page.set_input_files("#upload-file", str(SAMPLE))
+    cdp = page.context.new_cdp_session(page)  # a slow link, so the progress bar is seen moving
+    cdp.send("Network.enable")
+    cdp.send("Network.emulateNetworkConditions", {"offline": False, "latency": 0,
+                                                  "downloadThroughput": -1,
+                                                  "uploadThroughput": 4 * 1024 * 1024})
+    page.evaluate("""() => { window.seenProgress = [];
+        new MutationObserver(() => window.seenProgress.push(document.getElementById('upload-progress').value))
+            .observe(document.getElementById('upload-text'), {childList: true, characterData: true, subtree: true}); }""")
     page.click("#upload-start")
     page.wait_for_function("document.getElementById('upload-text').textContent.startsWith('uploaded')")
+    cdp.send("Network.emulateNetworkConditions", {"offline": False, "latency": 0,
+                                                  "downloadThroughput": -1, "uploadThroughput": -1})
+    seen = page.evaluate("window.seenProgress")
+    assert any(0 < value < 1 for value in seen), seen
+    assert seen == sorted(seen)
     assert page.inner_text("#upload-text") == "uploaded: 1080 frames"
     assert page.eval_on_selector("#upload-progress", "bar => bar.value") == 1
 

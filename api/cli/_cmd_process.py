@@ -24,6 +24,7 @@ from api.core import StoreError, TrialMeta
 from api.pipeline import judge_track, process_trial, track_as_dict, track_recording
 from api.store import TrialStore
 
+from ._export import SERIES, locate_contact, track_csv
 from ._format import dumps, exit_status, format_number, format_reasons, format_table, verdict_cell
 from ._options import add_json, add_targets, as_flags, data_dir, fail, track_settings
 
@@ -32,6 +33,9 @@ HELP = "Track the striped rod in recordings (files) or stored trials (adds a tra
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_targets(parser)
+    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
+                        help="files: also write <name>-track.csv (z from the surface once the "
+                             "contact is located) and <name>-track.json (track and verdict)")
     add_json(parser)
 
 
@@ -48,6 +52,22 @@ def summarize_track(arrays: dict) -> dict:
         "z_max_cm": float(np.max(z)) if z.size else None,
         "max_speed_cm_s": float(np.max(np.abs(finite_v))) if finite_v.size else None,
     }
+
+
+def _save(result: dict, path: Path, out: Path) -> None:
+    """Write a file target's track as CSV and JSON into ``out``; record where."""
+    out.mkdir(parents=True, exist_ok=True)
+    track = {**result["track"]}
+    arrays = {name: np.array([np.nan if v is None else v for v in track[name]], dtype=float)
+              for name in (*SERIES,)}
+    arrays["valid"] = np.asarray(track["valid"], dtype=bool)
+    arrays["settings"] = track.get("settings") or {}
+    impact = locate_contact(arrays)
+    csv_path, json_path = out / f"{path.stem}-track.csv", out / f"{path.stem}-track.json"
+    csv_path.write_text(track_csv(arrays, impact), encoding="utf-8")
+    json_path.write_text(dumps({key: value for key, value in result.items()}), encoding="utf-8")
+    result["files"] = [str(csv_path), str(json_path)]
+    result["z_origin"] = "surface" if impact else "first_frame"
 
 
 def _process_file(path: Path, settings: dict, cm_per_px) -> dict:
@@ -84,6 +104,8 @@ def run(args: argparse.Namespace) -> int:
         try:
             if is_file:
                 results.append(_process_file(Path(target), settings, args.cm_per_px))
+                if args.out is not None:
+                    _save(results[-1], Path(target), args.out)
             else:
                 if store is None:
                     directory = data_dir(args)

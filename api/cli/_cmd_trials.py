@@ -19,24 +19,20 @@ from __future__ import annotations
 
 import argparse
 import csv
-import io
 import json
 import shutil
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from api.core import NotFound, TrialMeta
-from api.pipeline import z_from_surface
 from api.store import TrialStore
 
+from ._export import csv_cell, track_csv
 from ._format import dumps, format_number, format_table
 from ._options import add_catalogue, add_data_dir, data_dir, fail, lab_catalogue
 
 HELP = "List, show, correct (edit), export or delete stored trials."
 
-_SERIES = ("t_s", "z_cm", "v_cm_s", "a_cm_s2", "z_err_cm", "v_err_cm_s", "a_err_cm_s2")
 FIT_COLUMNS = ("trial_id", "fit_version", "track_version", "status", "reasons", "stale",
                "synthetic", "projectile", "medium", "free_fall_cm", "mass_g", "model", "k_g_s2",
                "k_err_g_s2", "d1_cm", "d1_err_cm", "v0_cm_s", "v0_err_cm_s", "f0_dyn",
@@ -192,28 +188,6 @@ def _edit(store, args) -> int:
     return 0
 
 
-def _track_csv(track: dict, impact: dict | None) -> str:
-    z_cm, origin = z_from_surface(track, impact)
-    columns = {**{name: np.asarray(track[name], dtype=float) for name in _SERIES}, "z_cm": z_cm}
-    text = io.StringIO()
-    text.write(f"# z_origin: {origin} (z from the {'surface' if origin == 'surface' else 'first frame'})\n")
-    writer = csv.writer(text, lineterminator="\n")
-    writer.writerow([*_SERIES, "valid"])
-    for i, valid in enumerate(np.asarray(track["valid"], dtype=bool)):
-        writer.writerow([_cell(columns[name][i]) for name in _SERIES] + [int(valid)])
-    return text.getvalue()
-
-
-def _cell(value) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, (bool, np.bool_)):
-        return str(int(value))
-    if isinstance(value, (float, np.floating)):
-        return repr(float(value)) if np.isfinite(value) else ""
-    return str(value)
-
-
 def _latest_impact(store, trial_id: str, track_version: int) -> dict | None:
     """The contact of the newest fit of this track version (None before any fit)."""
     for summary in reversed(store.track_summaries(trial_id, "fits")):
@@ -236,7 +210,7 @@ def _export_trial(store, trial_id: str, out: Path) -> list[str]:
         shutil.copyfile(store.trial_dir(trial_id) / f"track-{version}.h5",
                         out / f"track-{version}.h5")
         (out / f"track-{version}.csv").write_text(
-            _track_csv(track, _latest_impact(store, trial_id, version)), encoding="utf-8")
+            track_csv(track, _latest_impact(store, trial_id, version)), encoding="utf-8")
         written += [str(out / f"track-{version}.h5"), str(out / f"track-{version}.csv")]
     for version in trial["fits"]:
         (out / f"fit-{version}.json").write_text(dumps(store.read_fit(trial_id, version)),
@@ -280,7 +254,7 @@ def _export(store, args) -> int:
             writer = csv.writer(handle, lineterminator="\n")
             writer.writerow(FIT_COLUMNS)
             for row in rows:
-                writer.writerow([_cell(row[name]) for name in FIT_COLUMNS])
+                writer.writerow([csv_cell(row[name]) for name in FIT_COLUMNS])
         written = [str(args.all_fits)]
         summary = {"fits_csv": str(args.all_fits), "n_fits": len(rows)}
     else:

@@ -102,3 +102,19 @@ def test_sample_frames_are_present():
     # the parametrised sample-file tests above would silently vanish without them
     assert [p.name for p in SAMPLE_FILES] == sorted(
         ["alcyl_beads_h10.h5", "pp_beads_h10.h5", "steel_beads_h20.h5", "steel_beads_h5.h5"])
+
+
+def test_out_saves_the_track_with_z_from_the_surface(recording_file, tmp_path, capsys):
+    out = _run_json(capsys, str(recording_file), "--out", str(tmp_path / "saved"))
+    assert out["files"] == [str(tmp_path / "saved" / "drop-track.csv"),
+                            str(tmp_path / "saved" / "drop-track.json")]
+    assert out["z_origin"] == "surface"
+    lines = (tmp_path / "saved" / "drop-track.csv").read_text().splitlines()
+    assert lines[0] == "# z_origin: surface (z from the surface)"
+    assert lines[1] == "t_s,z_cm,v_cm_s,a_cm_s2,z_err_cm,v_err_cm_s,a_err_cm_s2,valid"
+    truth = acquisition.read_recording(recording_file).meta["truth"]
+    z = np.array([float(line.split(",")[1]) for line in lines[2:]])
+    true_z = np.asarray(truth["z_cm"])  # the truth is from the surface already
+    assert np.max(np.abs(z - true_z)) < 0.02
+    saved = json.loads((tmp_path / "saved" / "drop-track.json").read_text())
+    assert saved["status"] == "warning" and saved["summary"] == out["summary"]

@@ -16,11 +16,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-_CACHE_SIZE = 2
-_cache: OrderedDict[tuple, "FrameStack"] = OrderedDict()
-_cache_lock = threading.Lock()
-
-
 @dataclass(frozen=True)
 class FrameStack:
     """A recording's frames with the grey levels that map to black and white."""
@@ -29,6 +24,11 @@ class FrameStack:
     timestamps_s: np.ndarray
     black: float
     white: float
+
+
+_CACHE_SIZE = 2
+_cache: OrderedDict[tuple, FrameStack] = OrderedDict()
+_cache_lock = threading.Lock()
 
 
 def _levels(frames: np.ndarray) -> tuple[float, float]:

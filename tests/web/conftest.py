@@ -122,7 +122,8 @@ def page(browser):
     context.set_default_timeout(30_000)
     tab = context.new_page()
     tab.console_errors = []
-    tab.on("console", lambda msg: tab.console_errors.append(msg.text) if msg.type == "error" else None)
+    tab.on("console", lambda msg: (tab.console_errors.append(msg.text)
+                                   if msg.type == "error" else None))
     tab.on("pageerror", lambda error: tab.console_errors.append(str(error)))
     tab.failed_responses = []
     tab.on("response", lambda response: tab.failed_responses.append(
@@ -143,7 +144,7 @@ def screenshots(page, folder: Path, name: str) -> list[Path]:
     """Full-page screenshots of the current page at 1280 and 390 px wide."""
     paths = []
     original = page.viewport_size
-    for label, width in WIDTHS.items():
+    for width in WIDTHS.values():
         page.set_viewport_size({"width": width, "height": 900})
         page.wait_for_timeout(300)  # plots follow the resize
         path = folder / f"{name}-{width}.png"

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 
 import cv2
 import numpy as np
@@ -37,7 +37,8 @@ def fitted(tmp_path_factory):
         assert response.status_code == 201, response.text
         wait_job(client, client.post(f"/api/v1/trials/{trial_id}/tracks", json={}).json())
         wait_job(client, client.post(f"/api/v1/trials/{trial_id}/fits", json={}).json())
-        empty_id = client.post("/api/v1/trials", json={**TRIAL, "free_fall_cm": 5.0}).json()["trial_id"]
+        empty = client.post("/api/v1/trials", json={**TRIAL, "free_fall_cm": 5.0}).json()
+        empty_id = empty["trial_id"]
         yield client, trial_id, empty_id, TrialStore(data_dir)
 
 
@@ -131,9 +132,11 @@ def test_trials_table_rows_sorting_and_dates(fitted):
     assert page["data"][1]["fit"] is None and page["data"][1]["job"] is None
     by_height = client.get("/web/api/trials?sort=free_fall_cm&order=desc").json()["data"]
     assert [row["free_fall_cm"] for row in by_height] == [20.0, 5.0]
-    today = datetime.now(timezone.utc).date()
+    today = datetime.now(UTC).date()
+
     def ids(**query):
-        return [row["trial_id"] for row in client.get("/web/api/trials", params=query).json()["data"]]
+        rows = client.get("/web/api/trials", params=query).json()["data"]
+        return [row["trial_id"] for row in rows]
     assert ids(created_to=today.isoformat()) == [trial_id, empty_id]
     assert ids(created_to=(today - timedelta(days=1)).isoformat()) == []
     assert ids(created_from=today.isoformat(), projectile="steel_ball_2p54cm",

@@ -49,11 +49,16 @@ def test_create_upload_process_fit_and_campaign(live_server, page, screenshot_di
     cdp.send("Network.emulateNetworkConditions", {"offline": False, "latency": 0,
                                                   "downloadThroughput": -1,
                                                   "uploadThroughput": 4 * 1024 * 1024})
-    page.evaluate("""() => { window.seenProgress = [];
-        new MutationObserver(() => window.seenProgress.push(document.getElementById('upload-progress').value))
-            .observe(document.getElementById('upload-text'), {childList: true, characterData: true, subtree: true}); }""")
+    page.evaluate("""() => {
+        const bar = document.getElementById('upload-progress');
+        window.seenProgress = [];
+        new MutationObserver(() => window.seenProgress.push(bar.value)).observe(
+            document.getElementById('upload-text'),
+            {childList: true, characterData: true, subtree: true});
+    }""")
     page.click("#upload-start")
-    page.wait_for_function("document.getElementById('upload-text').textContent.startsWith('uploaded')")
+    page.wait_for_function(
+        "document.getElementById('upload-text').textContent.startsWith('uploaded')")
     cdp.send("Network.emulateNetworkConditions", {"offline": False, "latency": 0,
                                                   "downloadThroughput": -1, "uploadThroughput": -1})
     seen = page.evaluate("window.seenProgress")
@@ -88,11 +93,14 @@ def test_create_upload_process_fit_and_campaign(live_server, page, screenshot_di
     page.wait_for_function("document.getElementById('frame-image').naturalWidth > 0")
     page.focus("#frame-slider")
     page.keyboard.press("ArrowRight")
-    page.wait_for_function("document.getElementById('frame-label').textContent.startsWith('1 (t = ')")
-    assert page.eval_on_selector("#frame-image", "img => [img.naturalWidth, img.naturalHeight]") == [20, 160]
+    page.wait_for_function(
+        "document.getElementById('frame-label').textContent.startsWith('1 (t = ')")
+    size = "img => [img.naturalWidth, img.naturalHeight]"
+    assert page.eval_on_selector("#frame-image", size) == [20, 160]
     page.wait_for_function("document.getElementById('kymograph').naturalWidth > 0")
-    assert page.eval_on_selector("#kymograph", "img => [img.naturalWidth, img.naturalHeight]") == [1080, 160]
-    links = page.eval_on_selector_all("#prov-h ~ * a, #downloads a", "as => as.map(a => a.getAttribute('href'))")
+    assert page.eval_on_selector("#kymograph", size) == [1080, 160]
+    links = page.eval_on_selector_all("#prov-h ~ * a, #downloads a",
+                                      "as => as.map(a => a.getAttribute('href'))")
     assert f"/api/v1/trials/{trial_id}/recording" in links
     assert f"/web/api/trials/{trial_id}/tracks/1/file" in links
     assert f"/api/v1/trials/{trial_id}/tracks/1?format=csv" in links
@@ -131,14 +139,16 @@ def test_create_upload_process_fit_and_campaign(live_server, page, screenshot_di
                            f".dataset.value == '{refit['k']!r}'")
 
     page.goto(live_server.url + "/campaign")
-    page.wait_for_function("document.getElementById('campaign-status').textContent.includes('group')",
-                           timeout=120_000)
+    page.wait_for_function(
+        "document.getElementById('campaign-status').textContent.includes('group')",
+        timeout=120_000)
     assert page.inner_text("#campaign-status") == "1 fitted trial(s) in 1 group(s)."
     group = page.locator("#groups tbody tr").first
     assert group.locator("td").nth(0).inner_text() == STEEL
     page.wait_for_function("document.querySelectorAll('#figures figure[data-state]').length == 5",
                            timeout=180_000)
-    states = page.eval_on_selector_all("#figures figure", "fs => fs.map(f => [f.id, f.dataset.state])")
+    states = page.eval_on_selector_all("#figures figure",
+                                       "fs => fs.map(f => [f.id, f.dataset.state])")
     assert states == [[f"figure-fig{n}", "done"] for n in range(1, 6)]
     assert page.eval_on_selector("#figure-fig1 img", "img => img.naturalWidth") > 0
     screenshots(page, screenshot_dir, "campaign")

@@ -15,7 +15,8 @@ held in memory whole. Before anything is decoded the file is inspected:
 
 The file is then read back as an ``acquisition.Recording`` (HDF5 as written
 by ``Recording.save``; a multi-page TIFF or an NPY stack with
-``frame_interval_s``) and checked, metadata included. The store writes its
+``frame_interval_s``; a Phantom ``.cine`` or a Photron ``.mraw`` + ``.cih``
+in a tar, see ``_camera_upload``) and checked, metadata included. The store writes its
 own copy (``TrialStore.put_recording``): nothing of the uploaded file's
 layout survives.
 """
@@ -40,7 +41,16 @@ from api.core import (
     temporary_name,
 )
 
-MEDIA_TYPES = ("application/x-hdf5", "image/tiff", "application/x-npy")
+from ._camera_upload import (CAMERA_MEDIA_TYPES, CINE_MEDIA_TYPE, MRAW_MEDIA_TYPE,
+                             discard_parts, read_camera_upload)
+
+MEDIA_TYPES = ("application/x-hdf5", "image/tiff", "application/x-npy", *CAMERA_MEDIA_TYPES)
+#: the upload's ``format=`` query parameter -> its media type
+UPLOAD_FORMATS = {"hdf5": "application/x-hdf5", "tiff": "image/tiff", "npy": "application/x-npy",
+                  "cine": CINE_MEDIA_TYPE, "mraw": MRAW_MEDIA_TYPE}
+# Content-Types a format= parameter may come with besides its own media type
+_GENERIC_TYPES = ("", "application/octet-stream")
+_CONTAINER_TYPES = {MRAW_MEDIA_TYPE: ("application/x-tar",)}
 MAX_CHUNK = 1 << 20
 DEFAULT_MAX_DECODED_BYTES = 4 * 1024**3
 MAX_META_DEPTH = 32
@@ -57,9 +67,30 @@ _NUMERIC_META = {
 _INTEGER_META = {"bit_depth": (1, 64), "dropped_frames": (0, 10**9)}
 
 
-def media_type(content_type: str | None) -> str:
-    """The supported media type of a Content-Type header, else 415."""
+def media_type(content_type: str | None, file_format: str | None = None) -> str:
+    """The supported media type of an upload, else 415.
+
+    Parameters
+    ----------
+    content_type : str or None
+        The Content-Type header.
+    file_format : {"hdf5", "tiff", "npy", "cine", "mraw"}, optional
+        The ``format=`` query parameter: it names the type, and the
+        Content-Type may then be its media type, absent or
+        ``application/octet-stream`` (``application/x-tar`` for mraw).
+    """
     value = (content_type or "").split(";")[0].strip().lower()
+    if file_format is not None:
+        kind = UPLOAD_FORMATS.get(str(file_format).lower())
+        if kind is None:
+            raise UnsupportedMediaType(
+                f"query: `format` must be one of {', '.join(UPLOAD_FORMATS)}; got "
+                f"{file_format!r:.40}")
+        if value != kind and value not in _GENERIC_TYPES + _CONTAINER_TYPES.get(kind, ()):
+            raise UnsupportedMediaType(
+                f"Content-Type {value!r} contradicts format={file_format}; send {kind}, "
+                "application/octet-stream or none")
+        return kind
     if value not in MEDIA_TYPES:
         raise UnsupportedMediaType(
             f"Content-Type must be one of {', '.join(MEDIA_TYPES)}; got {value or 'none'!r}")
@@ -306,8 +337,26 @@ def check_recording_meta(meta: dict) -> dict:
     return meta
 
 
+def _camera_recording(path: Path, kind: str, camera: dict, meta: dict, filename: str | None,
+                      max_decoded_bytes: int):
+    """A .cine or .mraw upload: its own timing and camera metadata, the trial's calibration."""
+    recording = read_camera_upload(path, kind, filename=filename)
+    frames = recording.frames
+    check_decoded_bytes(math.prod(frames.shape) * frames.dtype.itemsize,
+                        f"body: the camera file {recording.meta['camera']['source_file']!r}",
+                        max_decoded_bytes)
+    check_frames(frames)
+    rec_meta = check_recording_meta(dict(recording.meta))
+    for key in ("cm_per_px", "stripe_pitch_cm", "frame_rate_hz", "exposure_s"):
+        if rec_meta.get(key) is None and camera.get(key) is not None:
+            rec_meta[key] = camera[key]
+    rec_meta["sample"] = sample_meta(meta)
+    return acquisition.Recording(frames, recording.timestamps_s, recording.frame_ids, rec_meta)
+
+
 def parse_upload(path: Path, kind: str, trial: dict, frame_interval_s: float | None, *,
-                 max_decoded_bytes: int = DEFAULT_MAX_DECODED_BYTES):
+                 max_decoded_bytes: int = DEFAULT_MAX_DECODED_BYTES,
+                 filename: str | None = None):
     """The uploaded file as a Recording carrying the trial's calibration and sample.
 
     Parameters
@@ -323,15 +372,22 @@ def parse_upload(path: Path, kind: str, trial: dict, frame_interval_s: float | N
         Frame interval of TIFF and NPY uploads [s].
     max_decoded_bytes : int
         Memory budget: the declared size of everything decoded [bytes].
+    filename : str, optional
+        The client's name of a .cine upload (kept as the camera's
+        ``source_file``).
 
     Raises
     ------
     InvalidInput
         Unreadable or not self-contained file, over the budget, bad frames or
         metadata.
+    UnsupportedMediaType
+        A Photron upload on a server without pyMRAW.
     """
     meta = trial["meta"]
     camera = meta.get("camera") or {}
+    if kind in CAMERA_MEDIA_TYPES:
+        return _camera_recording(path, kind, camera, meta, filename, max_decoded_bytes)
     if kind == "application/x-hdf5":
         inspect_hdf5(path, max_decoded_bytes)
         try:
@@ -377,8 +433,9 @@ def parse_upload(path: Path, kind: str, trial: dict, frame_interval_s: float | N
 
 
 def discard(path: Path) -> None:
-    """Remove a temporary upload (no error if it is gone)."""
+    """Remove a temporary upload and what was unpacked from it (no error if it is gone)."""
     try:
         os.unlink(path)
     except FileNotFoundError:
         pass
+    discard_parts(path)

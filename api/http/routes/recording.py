@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, Depends, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
@@ -22,12 +22,13 @@ from api.pipeline import (
     receive_to_file,
 )
 
-# the synthetic camera renders frames in float64 before quantising them
-_RENDER_BYTES_PER_PX = 8
-_DEFAULT_ROWS, _DEFAULT_COLS = 512, 48  # acquisition.Optics defaults
 
 from .results import QUEUE_FULL
 from .trials import TrialId
+
+# the synthetic camera renders frames in float64 before quantising them
+_RENDER_BYTES_PER_PX = 8
+_DEFAULT_ROWS, _DEFAULT_COLS = 512, 48  # acquisition.Optics defaults
 
 router = APIRouter(prefix="/api/v1/trials", tags=["recordings"])
 
@@ -38,7 +39,17 @@ _UPLOAD_DOC = {
         "description": (
             "The recording as the raw request body: an impactlab HDF5 recording "
             "(application/x-hdf5), a multi-page TIFF (image/tiff) or an NPY stack "
-            "(application/x-npy) of shape (n, rows, cols). TIFF and NPY need "
+            "(application/x-npy) of shape (n, rows, cols); or a high-speed camera's own file: "
+            "a Phantom .cine (application/x-phantom-cine), or a Photron .mraw with its .cih "
+            "or .cihx as an uncompressed tar holding exactly those two files "
+            "(application/x-photron-mraw, or application/x-tar with format=mraw; "
+            "`tar -cf drop.tar drop.cih drop.mraw`). Instead of the Content-Type, "
+            "`format=` may name the type (with application/octet-stream or no Content-Type). "
+            "Camera files keep their own timestamps (t = 0 at the trigger) and the camera's "
+            "metadata (make, model, serial, exposure, frame rate, bit depth, trigger time, "
+            "source file name and sha256) under /entry/instrument/camera; Photron files need "
+            "pyMRAW on the server (pip install \".[mraw]\"), else 415. "
+            "TIFF and NPY need "
             "`frame_interval_s` (or the trial's camera.frame_rate_hz). The size limit is the "
             "server's max_upload_bytes setting (default 2 GiB, IMPACTLAB_MAX_UPLOAD_BYTES); "
             "larger bodies get 413 and are never held in memory."
@@ -71,9 +82,17 @@ async def upload_recording(
     frame_interval_s: Annotated[float | None, Query(
         gt=0, le=1e3, allow_inf_nan=False,
         description="Frame interval for TIFF/NPY uploads [s].")] = None,
+    file_format: Annotated[Literal["hdf5", "tiff", "npy", "cine", "mraw"] | None, Query(
+        alias="format",
+        description="The upload's format, when the Content-Type does not say it "
+                    "(application/octet-stream, none, or application/x-tar for mraw).")] = None,
+    filename: Annotated[str | None, Query(
+        max_length=255, description="The client's name of a .cine file, kept as the "
+                                    "camera's source_file (a tar's member names are used "
+                                    "for Photron files).")] = None,
 ) -> dict:
     """Upload a trial's raw recording once (raw body; 409 if it already has one)."""
-    kind = media_type(request.headers.get("content-type"))
+    kind = media_type(request.headers.get("content-type"), file_format)
     trial = await run_in_threadpool(_check_no_recording, store, trial_id)
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > settings.max_upload_bytes:
@@ -82,7 +101,8 @@ async def upload_recording(
                                  settings.max_upload_bytes)
     try:
         recording = await run_in_threadpool(parse_upload, path, kind, trial, frame_interval_s,
-                                            max_decoded_bytes=settings.max_decoded_bytes)
+                                            max_decoded_bytes=settings.max_decoded_bytes,
+                                            filename=filename)
         return await run_in_threadpool(store.put_recording, trial_id, recording)
     finally:
         discard(path)

@@ -46,6 +46,8 @@ schemathesis.openapi.media_type("application/x-npy", st.one_of(
 schemathesis.openapi.media_type("image/tiff", st.one_of(
     st.just(_tiff(_FRAMES)), st.binary(max_size=256)))
 schemathesis.openapi.media_type("application/x-hdf5", st.binary(max_size=256))
+schemathesis.openapi.media_type("application/x-phantom-cine", st.binary(max_size=256))
+schemathesis.openapi.media_type("application/x-photron-mraw", st.binary(max_size=256))
 
 
 def _operations(app):

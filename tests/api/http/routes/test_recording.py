@@ -127,7 +127,9 @@ def test_unsupported_type_is_415(client, auth):
     response = put(client, trial_id, b"frames", "text/plain", auth)
     assert response.status_code == 415
     assert response.json() == {"detail": "Content-Type must be one of application/x-hdf5, "
-                                         "image/tiff, application/x-npy; got 'text/plain'"}
+                                         "image/tiff, application/x-npy, "
+                                         "application/x-phantom-cine, "
+                                         "application/x-photron-mraw; got 'text/plain'"}
 
 
 def test_oversize_stream_is_413_without_buffering(client, auth, store, settings):

@@ -20,6 +20,7 @@ _HOME = {
     "PayloadTooLarge": "api.core", "UnsupportedMediaType": "api.core", "Settings": "api.core",
     "get_settings": "api.core", "software_version": "api.core",
     "create_app": "api.http", "install_exception_handlers": "api.http",
+    "create_site": "api.web",
     "process_trial": "api.pipeline", "fit_stored_trial": "api.pipeline",
     "fit_stored_trials": "api.pipeline", "TrialStore": "api.store",
 }

@@ -24,7 +24,7 @@ from uvicorn.protocols.http.h11_impl import H11Protocol
 from api.core import Settings
 from api.core._settings import configure_settings
 from api.core._errors import DataDirBusy
-from api.http import create_app
+from api.web import create_site
 from api.store import TrialStore
 from api.store._lock import acquire_server_lock, release_server_lock
 
@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
                     args.host, args.port)
         log.warning("=" * 72)
     configure_settings(settings)  # no dependency_overrides: the fast path of FastAPI
-    app = create_app()
+    app = create_site()
     log.info("serving %s on http://%s:%d (docs at /docs)", settings.data_dir, args.host, args.port)
     protocol = type("ServeH11Protocol", (HeaderTimeoutH11Protocol,),
                     {"header_timeout_s": float(args.header_timeout)})

@@ -88,3 +88,17 @@ def test_slow_clients_do_not_hold_sockets(tmp_path):
         assert rebound.status_code == 400
     finally:
         stop_process(process)
+
+
+def test_serve_answers_the_pages_and_offline_docs(tmp_path):
+    """``impactlab serve`` is the whole site: pages at /, /docs without a CDN."""
+    process, base = serve_process(tmp_path / "data")
+    try:
+        landing = httpx.get(f"{base}/", timeout=10)
+        docs = httpx.get(f"{base}/docs", timeout=10)
+    finally:
+        stop_process(process)
+    assert landing.status_code == 200 and "text/html" in landing.headers["content-type"]
+    assert "/trials" in landing.text
+    assert docs.status_code == 200
+    assert "cdn." not in docs.text and "/static/" in docs.text

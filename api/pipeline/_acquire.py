@@ -31,12 +31,16 @@ def probe_camera(source: str, meta: dict, frame_rate_hz: float) -> None:
 
 def acquire_into_trial(store, trial_id: str, *, source: str = "synthetic",
                        n_frames: int | None = None, frame_rate_hz: float = 20000.0, seed: int = 0, rows: int | None = None,
-                       cols: int | None = None, progress=None) -> dict:
+                       cols: int | None = None, progress=None,
+                       require_camera: bool = False) -> dict:
     """Record ``n_frames`` into a trial that has no recording; return its summary.
 
     ``source="synthetic"`` drops the trial's projectile into its medium from
     its ``free_fall_cm`` with ``acquisition.synthetic_recording``; any other
-    source goes through ``acquisition.open_camera(source)``.
+    source goes through ``acquisition.open_camera(source)``. With
+    ``require_camera`` (the server's ``require_camera`` setting), ``"auto"``
+    raises ``acquisition.CameraUnavailable`` instead of falling back to the
+    synthetic camera.
     """
     meta = store.read_trial(trial_id)["meta"]
     record = TrialMeta.from_dict(meta)
@@ -59,6 +63,10 @@ def acquire_into_trial(store, trial_id: str, *, source: str = "synthetic",
         )
     else:
         with acquisition.open_camera(source, **camera_options(meta, frame_rate_hz)) as camera:
+            if require_camera and isinstance(camera, acquisition.SyntheticCamera):
+                raise acquisition.CameraUnavailable(
+                    f"no real camera answered for source {source!r} and require_camera forbids"
+                    " the synthetic fallback")
             recording = camera.record(200 if n_frames is None else int(n_frames))
     if progress is not None:
         progress(0.8)

@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
                     store = TrialStore(directory)
                 results.append(_process_trial(store, target, settings))
         except (StoreError, ValueError, OSError, acquisition.RecordingFormatError) as error:
-            message = as_flags(f"{target}: {error}")
+            message = as_flags(str(error))
             results.append({"target": target, "kind": "file" if is_file else "trial",
                             "status": "failed", "error": message, "summary": None,
                             "reasons": [{"code": "not_tracked", "severity": "failed",

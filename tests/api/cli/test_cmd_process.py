@@ -94,7 +94,7 @@ def test_unknown_target_without_store(tmp_path, capsys, monkeypatch):
 def test_unknown_trial_id(quick_campaign, capsys):
     data_dir, _ = quick_campaign
     assert _cli.main(["process", "ffffffffffffffff", "--data-dir", str(data_dir)]) == 1
-    assert "ffffffffffffffff: failed: ffffffffffffffff: unknown trial 'ffffffffffffffff'" in (
+    assert "ffffffffffffffff: failed: unknown trial 'ffffffffffffffff'" in (
         capsys.readouterr().out)
 
 

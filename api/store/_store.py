@@ -380,6 +380,9 @@ class TrialStore(VersionedResults):
         frames = getattr(recording, "frames", None)
         if frames is None or getattr(frames, "ndim", 0) != 3:
             raise InvalidInput("`recording.frames` must be an (n, rows, cols) array")
+        if trial["recording"] is not None:  # no replacement under a running job
+            with self.connect() as conn:
+                self._refuse_busy(conn, trial_id)
         directory = self.trial_dir(trial_id)
         final = directory / "recording.h5"
         previous = int((trial["recording"] or {}).get("recording_version", 1))

@@ -239,9 +239,12 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
     the last step's normal matrix and its residual updated to first order.
     """
     n, length = profiles.shape
-    w_rows = np.ones(length) if weights is None else np.asarray(weights, dtype=float)
+    # float32 arithmetic on the (frames, rows) arrays (profiles are means of integers; the
+    # noise is far above float32's resolution), float64 for the per-frame solutions
+    w_rows = np.ones(length, np.float32) if weights is None else np.asarray(weights, dtype=np.float32)
     weighted = rodmap.confidence is not None or not np.all(w_rows == 1.0)
-    x = np.arange(length) - (length - 1) / 2.0
+    x = (np.arange(length) - (length - 1) / 2.0).astype(np.float32)
+    light = np.asarray(light, dtype=np.float32)
     d_out = np.array(shift_px, dtype=float)
     a_out = np.array(offset, dtype=float)
     g_out = np.array(gain, dtype=float)
@@ -251,7 +254,7 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
     frame_stretch = np.empty(n)
     for first in range(0, n, _CHUNK):
         sl = slice(first, min(first + _CHUNK, n))
-        p = profiles[sl]
+        p = np.asarray(profiles[sl], dtype=np.float32)
         d, a, g = d_out[sl].copy(), a_out[sl].copy(), g_out[sl].copy()
         for step in range(steps):
             value, slope = rodmap.sample(d, length)
@@ -263,14 +266,14 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
             m *= light
             jd = slope
             jd *= light
-            jd *= -g[:, None]  # d model / d shift
-            r = p - a[:, None]
-            r -= g[:, None] * m
+            jd *= -g.astype(np.float32)[:, None]  # d model / d shift
+            r = p - a.astype(np.float32)[:, None]
+            r -= g.astype(np.float32)[:, None] * m
             mw = m * w if weighted else m
             jw = jd * w if weighted else jd
             s_m, s_mm = mw.sum(1), np.einsum("ij,ij->i", mw, m)
             s_j, s_mj, s_jj = jw.sum(1), np.einsum("ij,ij->i", mw, jd), np.einsum("ij,ij->i", jw, jd)
-            normal = np.empty((d.size, 3, 3))
+            normal = np.empty((d.size, 3, 3))  # float64
             normal[:, 0, 0] = sum_w
             normal[:, 0, 1] = normal[:, 1, 0] = s_m
             normal[:, 0, 2] = normal[:, 2, 0] = s_j
@@ -285,7 +288,8 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
             g += delta[:, 1]
             d += delta[:, 2]
         # the last step's residual, updated to first order (no further evaluation of the map)
-        r -= delta[:, 0:1] + delta[:, 1:2] * m + delta[:, 2:3] * jd
+        step32 = delta.astype(np.float32)
+        r -= step32[:, 0:1] + step32[:, 1:2] * m + step32[:, 2:3] * jd
         eff = np.broadcast_to(w > 0, p.shape).sum(axis=1)
         sigma2 = np.einsum("ij,ij->i", r * w if weighted else r, r) / np.maximum(eff - 3.0, 1.0)
         inv = np.linalg.inv(normal)

@@ -14,7 +14,7 @@ from api.core import NotFound
 from api.jobs import default_workers, run_reprocess
 from api.store import TrialStore, select_trials
 
-from ._format import dumps, format_table
+from ._format import dumps, format_table, verdict_cell
 from ._options import add_data_dir, add_json, add_track_settings, data_dir, fail, track_settings
 
 HELP = "Re-run velocimetry and fits over stored trials with new settings (resumable)."
@@ -67,18 +67,26 @@ def run(args: argparse.Namespace) -> int:
         )
     except RuntimeError as error:  # e.g. dask missing or scheduler unreachable
         return fail("reprocess", str(error), code=1)
+    verdicts = {}
+    for outcome in report.outcomes:
+        if outcome.fit_version:
+            fit = store.read_fit(outcome.trial_id, outcome.fit_version)
+            verdicts[outcome.trial_id] = {"status": fit.get("status"),
+                                          "reasons": fit.get("reasons") or []}
     if args.json:
-        print(dumps(report.to_dict()))
+        print(dumps({**report.to_dict(), "verdicts": verdicts}))
     else:
         rows = [
             {"trial": o.trial_id, "status": o.status, "track": o.track_version or "-",
-             "fit": o.fit_version or "-", "error": o.error or ""}
+             "fit": o.fit_version or "-",
+             "verdict": verdict_cell(verdicts.get(o.trial_id) or {}), "error": o.error or ""}
             for o in report.outcomes
         ]
-        print(format_table(rows, ["trial", "status", "track", "fit", "error"]))
+        print(format_table(rows, ["trial", "status", "track", "fit", "verdict", "error"]))
         print(
             f"\n{report.count('done')} processed, {report.count('skipped')} already done, "
             f"{report.count('failed')} failed; settings {report.settings} "
             f"(hash {report.settings_hash}); journal {report.journal_path}"
         )
-    return 1 if report.count("failed") else 0
+    failed_fit = any(v["status"] == "failed" for v in verdicts.values())
+    return 1 if report.count("failed") or failed_fit else 0

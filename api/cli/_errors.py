@@ -43,6 +43,11 @@ def set_json_errors(enabled: bool) -> None:
     _ErrorFormat.json = bool(enabled)
 
 
+def json_errors() -> bool:
+    """Whether errors are being reported as JSON (``--json``)."""
+    return _ErrorFormat.json
+
+
 def fail(command: str, message: str, code: int = EXIT_USAGE) -> int:
     """Report an error and return ``code``.
 

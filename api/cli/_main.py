@@ -31,7 +31,7 @@ from importlib import import_module
 
 from api.core._version import software_version
 
-from ._errors import fail, set_json_errors
+from ._errors import EXIT_USAGE, fail, json_errors, set_json_errors
 
 COMMANDS = ("demo", "acquire", "process", "fit", "predict", "trials", "plot", "serve", "keys",
             "reprocess", "bench", "figures")
@@ -45,9 +45,19 @@ def command_module(name: str):
     return import_module(f"api.cli._cmd_{name}")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse whose usage errors come as JSON on stdout under ``--json``."""
+
+    def error(self, message: str):
+        if json_errors():
+            fail(self.prog.removeprefix("impactlab ").strip() or "impactlab", message, EXIT_USAGE)
+            self.exit(EXIT_USAGE)
+        super().error(message)
+
+
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The argument parser: every sub-command, or only ``only`` (with one-line helps for the rest)."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="impactlab",
         description=(
             "Acquisition and analysis of granular impact experiments "
@@ -118,7 +128,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     first = next((arg for arg in argv if not arg.startswith("-")), None)
     _quiet_opencv()
     parser = build_parser(first if first in COMMANDS else None)
-    args = parser.parse_args(argv)
+    set_json_errors("--json" in argv)
+    try:
+        args = parser.parse_args(argv)
+    finally:
+        set_json_errors(False)
     if getattr(args, "_run", None) is None:
         parser.print_help()
         return 0

@@ -9,6 +9,8 @@ import sys
 import warnings
 
 
+import pytest
+
 import fitting
 from api import cli as _cli
 from api.cli._errors import as_flags
@@ -88,3 +90,15 @@ def test_a_closed_pipe_ends_quietly():
     _, err = process.communicate(timeout=100)
     assert process.returncode == 0
     assert b"Traceback" not in err and err == b""
+
+
+def test_usage_errors_are_json_under_json(capsys):
+    with pytest.raises(SystemExit) as excinfo:
+        _cli.main(["fit", "--json", "--model"])
+    assert excinfo.value.code == 2
+    captured = capsys.readouterr()
+    assert json.loads(captured.out) == {"error": {
+        "command": "fit", "message": "argument --model: expected one argument", "exit_code": 2}}
+    with pytest.raises(SystemExit):
+        _cli.main(["fit", "--model"])
+    assert "error: argument --model: expected one argument" in capsys.readouterr().err

@@ -30,7 +30,7 @@ def json_safe(value):
     if isinstance(value, (list, tuple)):
         return [json_safe(v) for v in value]
     if isinstance(value, np.ndarray):
-        return json_safe(value.tolist())
+        return _array_json(value)
     if isinstance(value, (bool, np.bool_)):
         return bool(value)
     if isinstance(value, (int, np.integer)):
@@ -45,6 +45,27 @@ def json_safe(value):
     if is_dataclass(value) and not isinstance(value, type):
         return json_safe({f.name: getattr(value, f.name) for f in fields(value)})
     return str(value)
+
+
+def _array_json(array: np.ndarray):
+    """A numpy array as (nested) lists by the same rule, in whole-array steps.
+
+    Integer and boolean arrays are ``tolist()``; a float array is too when
+    it is finite, else it goes through an object array with None where the
+    values are NaN or +-inf. Other dtypes (complex, strings, objects) take
+    the element-wise path.
+    """
+    kind = array.dtype.kind
+    if kind in "iub":
+        return array.tolist()
+    if kind == "f":
+        finite = np.isfinite(array)
+        if finite.all():
+            return array.tolist()
+        items = array.astype(object)
+        items[~finite] = None
+        return items.tolist()
+    return json_safe(array.tolist())
 
 
 def _c_interval_to_d1(c: float, c_err: float, nsigma: float):

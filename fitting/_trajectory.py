@@ -13,7 +13,7 @@ from ._checks import check_nonnegative
 from ._depth import _depth_core, _speed_sq, force_law_params
 from ._errors import SolverBudgetExceeded
 
-__all__ = ["impact_trajectory", "time_to_stop"]
+__all__ = ["impact_trajectory", "stop_trajectory", "time_to_stop"]
 
 _STIFF = 50.0  # c L above which the implicit Radau method is used
 _MAX_STIFFNESS = 1e4  # c L above which the integration is refused (see _check_stiffness)
@@ -289,3 +289,167 @@ def impact_trajectory(t_s, v0, *, m, k, d1, g=G_CM_S2, f0=0.0):
         depth[chosen] = d_part
         speed[chosen] = u_part
     return depth.reshape(shape)[()], speed.reshape(shape)[()]
+
+
+_PANELS = 128  # panels of stop_trajectory's cumulative quadrature in theta
+_PANEL_NODES = 4  # Gauss-Legendre nodes per panel (error ~ (pi/128)^8 of a smooth integrand)
+_NEWTON_STEPS = 3
+_INVERSION_RTOL = 1e-10
+
+
+def _theta_integrand(theta: np.ndarray, stop: float, params):
+    """``dt/dtheta = d sin(theta) / (2 u(s))`` with ``s = d sin^2(theta/2)``, and ``u`` (Eq. 2)."""
+    depth = stop * np.sin(0.5 * theta) ** 2
+    w, scale = _speed_sq(depth, *(np.full(depth.shape, p) for p in params))
+    speed = scale * np.sqrt(np.maximum(w, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        return stop * np.sin(theta) / (2.0 * speed), speed
+
+
+@functools.lru_cache(maxsize=1)
+def _panel_rule():
+    """The per-panel Gauss-Legendre rule, and every node of one call in theta (computed once).
+
+    One evaluation of Eq. 2 serves the panels (``_PANELS`` x ``_PANEL_NODES``
+    nodes) and the 64- and 128-node rules of :func:`_stop_time_quadrature`.
+    """
+    nodes, weights = np.polynomial.legendre.leggauss(_PANEL_NODES)
+    edges = np.linspace(0.0, math.pi, _PANELS + 1)
+    half = 0.5 * (edges[1] - edges[0])
+    inner = (edges[:-1, None] + half * (nodes + 1.0)).ravel()
+    whole = [0.5 * math.pi * (x + 1.0) for x, _ in _gauss_legendre()]
+    return nodes, weights, edges, half, np.concatenate([inner, *whole])
+
+
+def _theta_of_time(n: int, stop: float, params):
+    """``(t_s, theta(t_s), u(theta))`` at ``t_s = linspace(0, t_stop, n)`` (inner samples);
+    None where the quadrature or the inversion fails."""
+    nodes, weights, edges, half, everywhere = _panel_rule()
+    values, _ = _theta_integrand(everywhere, stop, params)
+    n_inner = _PANELS * _PANEL_NODES
+    panels = values[:n_inner].reshape(_PANELS, _PANEL_NODES)
+    rules = []
+    start = n_inner
+    for _, rule_weights in _gauss_legendre():  # as _stop_time_quadrature
+        rules.append(float(0.5 * math.pi * np.sum(rule_weights * values[start:start + rule_weights.size])))
+        start += rule_weights.size
+    coarse, t_stop = rules
+    if not (math.isfinite(t_stop) and t_stop > 0
+            and abs(t_stop - coarse) <= _QUADRATURE_RTOL * t_stop):
+        return None
+    cumulative = np.concatenate(([0.0], np.cumsum(half * panels @ weights)))
+    total = cumulative[-1]
+    if not (math.isfinite(total) and abs(total - t_stop) <= 1e-9 * t_stop):
+        return None
+    cumulative *= t_stop / total  # the stop time of the 128-node rule, to the last digit
+    times = np.linspace(0.0, t_stop, n)
+    t_s = times[1:-1]
+    panel = np.clip(np.searchsorted(cumulative, t_s, side="right") - 1, 0, _PANELS - 1)
+    low, high = edges[panel], edges[panel + 1]
+    span = cumulative[panel + 1] - cumulative[panel]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fraction = np.where(span > 0, (t_s - cumulative[panel]) / span, 0.0)
+    theta = low + np.clip(fraction, 0.0, 1.0) * (high - low)
+    residual = np.full_like(theta, np.inf)
+    speed = np.zeros_like(theta)
+    for _ in range(_NEWTON_STEPS):
+        # t(theta) = t(panel start) + the panel rule over [panel start, theta]; and dt/dtheta
+        width = 0.5 * (theta - low)
+        points = np.concatenate([low[:, None] + width[:, None] * (nodes + 1.0), theta[:, None]],
+                                axis=1)
+        values, speeds = _theta_integrand(points, stop, params)
+        residual = cumulative[panel] + width * (values[:, :-1] @ weights) - t_s
+        slope, speed = values[:, -1], speeds[:, -1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = np.where(np.isfinite(slope) & (slope > 0), residual / slope, 0.0)
+        theta = np.clip(theta - step, low, high)
+    # the last residual was measured before the last (quadratically converging) step,
+    # and the speed there: the step moves theta by at most that residual / slope
+    if not np.all(np.abs(residual) <= _INVERSION_RTOL * t_stop):
+        return None
+    return times, theta, speed
+
+
+def stop_trajectory(v0, *, m, k, d1, g=G_CM_S2, f0=0.0, n_points=100):
+    """Depth and speed at ``n_points`` times evenly spaced from contact to the stop.
+
+    The cheap trajectory of a projectile that stops: the exact v(depth) of
+    Eq. 2 and ``t(depth) = int ds / v`` by quadrature instead of the ODE
+    (about 20x less work than :func:`impact_trajectory`); the same answers
+    to ~1e-9 of the final depth.
+
+    Parameters
+    ----------
+    v0, m, k, d1, g, f0 : float
+        As in :func:`fitting.final_depth` (cm/s, g, g/s^2, cm, cm/s^2, dyn);
+        scalars (one parameter set).
+    n_points : int
+        Number of samples, >= 2: ``t_s = linspace(0, t_stop, n_points)``.
+
+    Returns
+    -------
+    t_s : (n_points,) ndarray, s
+        Times since contact; ``t_s[-1]`` is :func:`time_to_stop`.
+    depth_cm : (n_points,) ndarray, cm
+        Depth; the last sample is the final depth (Eq. 3).
+    speed_cm_s : (n_points,) ndarray, cm/s
+        Downward speed; 0 at the stop.
+
+    Raises
+    ------
+    ValueError
+        If the projectile never stops (infinite final depth: use
+        :func:`impact_trajectory`), `n_points` < 2, a parameter is not a
+        scalar, and the argument errors of :func:`fitting.final_depth`.
+    SolverBudgetExceeded
+        As :func:`time_to_stop`.
+
+    Notes
+    -----
+    With ``s = d sin^2(theta/2)`` (``d`` the final depth) the time
+    ``t(theta) = int_0^theta d sin(theta') / (2 u(s(theta'))) dtheta'`` has
+    a smooth integrand even at the stop's ``u ~ sqrt(d - s)`` (as in
+    :func:`time_to_stop`). It is summed over 128 panels of 4-node
+    Gauss-Legendre rules; each requested time is found in its panel by
+    interpolation and Newton steps on the same rule, to 1e-10 of the stop
+    time, and then ``depth = s(theta)`` and ``speed = u(depth)`` (Eq. 2).
+    Where that check fails (parameters for which the quadrature does not
+    converge), the ODE of :func:`impact_trajectory` answers instead.
+
+    Examples
+    --------
+    >>> t, depth, speed = stop_trajectory(150.0, m=60.0, k=5.0e5, d1=4.0, n_points=5)
+    >>> ode_depth, ode_speed = impact_trajectory(t, 150.0, m=60.0, k=5.0e5, d1=4.0)
+    >>> bool(np.allclose(depth, ode_depth, rtol=0, atol=1e-9 * depth[-1]))
+    True
+    """
+    if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points < 2:
+        raise ValueError(f"`n_points` must be an integer >= 2, got {n_points!r}")
+    arrays = force_law_params(v0, m, k, d1, g, f0)
+    if arrays[0].shape != ():
+        raise ValueError(f"stop_trajectory takes one parameter set (scalars), got shape "
+                         f"{arrays[0].shape}")
+    v, kappa, c, grav = (float(a) for a in arrays)
+    params = tuple(np.array([x]) for x in (v, kappa, c, grav))
+    stop = float(_depth_core(*params)[0])
+    if not math.isfinite(stop):
+        raise ValueError("the projectile never stops (infinite final depth); "
+                         "use impact_trajectory over a chosen time span")
+    n = int(n_points)
+    if stop == 0.0:
+        return np.zeros(n), np.zeros(n), np.zeros(n)
+    _check_stiffness(stop, c)
+    solved = _theta_of_time(n, stop, (v, kappa, c, grav))
+    if solved is None:  # the quadrature does not hold here: time_to_stop and the ODE answer
+        d1_cm = 1.0 / c if c > 0 else math.inf
+        t_s = np.linspace(0.0, float(time_to_stop(v, m=1.0, k=kappa, d1=d1_cm, g=grav)), n)
+        depth, speed = impact_trajectory(t_s, v, m=1.0, k=kappa, d1=d1_cm, g=grav)
+        depth, speed = np.array(depth, dtype=float), np.array(speed, dtype=float)
+    else:
+        t_s, theta, inner_speed = solved
+        depth, speed = np.empty(n), np.empty(n)
+        depth[1:-1] = stop * np.sin(0.5 * theta) ** 2
+        speed[1:-1] = inner_speed
+    depth[0], speed[0] = 0.0, v
+    depth[-1], speed[-1] = stop, 0.0
+    return t_s, depth, speed

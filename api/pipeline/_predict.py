@@ -4,8 +4,10 @@ The one implementation behind ``impactlab predict`` and ``POST
 /api/v1/predictions/*``: the same inputs give the same JSON, with units in
 every key (``mass_g``, ``k_g_s2``, ``d1_cm``, ``v0_cm_s``, ``f0_dyn``,
 ``g_cm_s2``, ``depth_cm``, ``stop_time_s``). The final depth and v(depth)
-are closed forms (Eqs. 2-3); the stop time and the trajectory need the
-solver and are computed only when asked for (``n_points > 0``).
+are closed forms (Eqs. 2-3); the stop time and the trajectory are computed
+only when asked for (``n_points > 0``): for a projectile that stops, from
+Eq. 2 and a quadrature of dt = ds / v (``stop_trajectory``, ~1 ms; the ODE
+took ~3 ms), else by the ODE over 1 s.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import numpy as np
 
 import fitting
 from api.core import InvalidInput, json_safe
+from fitting._trajectory import stop_trajectory  # not yet exported by fitting/__init__.py
 
 
 def _solver_guard(compute):
@@ -71,16 +74,19 @@ def predict_from_parameters(*, mass_g: float, k_g_s2: float, d1_cm: float | None
                            " the final depth")
     trajectory = {"t_s": [], "depth_cm": [], "speed_cm_s": []}
     t_stop = None
-    if n_points:
-        # a projectile that never stops is followed for 1 s
+    if n_points and stops and int(n_points) >= 2:
+        # contact to rest from Eq. 2 and a quadrature of dt = ds / v (not the ODE)
+        t_s, traj_depth, traj_speed = stop_trajectory(v0_cm_s, **law, n_points=int(n_points))
+        t_stop = float(t_s[-1])
+        traj_depth[-1] = depth  # the last sample is the stop: at rest at the final depth
+        trajectory = {"t_s": t_s, "depth_cm": traj_depth, "speed_cm_s": traj_speed}
+    elif n_points:
+        # one sample (the contact), or a projectile that never stops, followed for 1 s
         t_stop = float(fitting.time_to_stop(v0_cm_s, **law)) if stops else None
         t_s = np.linspace(0.0, 1.0 if t_stop is None else t_stop, int(n_points))
         traj_depth, traj_speed = fitting.impact_trajectory(t_s, v0_cm_s, **law)
-        traj_depth = np.array(traj_depth, dtype=float)
-        traj_speed = np.array(traj_speed, dtype=float)
-        if t_stop is not None:  # the last sample is the stop: at rest at the final depth
-            traj_depth[-1], traj_speed[-1] = depth, 0.0
-        trajectory = {"t_s": t_s, "depth_cm": np.asarray(traj_depth), "speed_cm_s": traj_speed}
+        trajectory = {"t_s": t_s, "depth_cm": np.array(traj_depth, dtype=float),
+                      "speed_cm_s": np.array(traj_speed, dtype=float)}
     depths = list(depth_cm or [])
     if n_depths:
         depths = list(np.linspace(0.0, depth, int(n_depths)))

@@ -92,8 +92,7 @@ def _warnings_once(command: str):
         seen.add(text)
         print(f"impactlab {command}: warning: {text}", file=file or sys.stderr)
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("always")
+    with warnings.catch_warnings():  # the filters stay (library deprecations stay hidden)
         warnings.showwarning = show
         try:
             yield
@@ -126,31 +125,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``impactlab`` console script; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
     first = next((arg for arg in argv if not arg.startswith("-")), None)
+    command = first if first in COMMANDS else None
     _quiet_opencv()
-    parser = build_parser(first if first in COMMANDS else None)
-    set_json_errors("--json" in argv)
-    try:
-        args = parser.parse_args(argv)
-    finally:
-        set_json_errors(False)
-    if getattr(args, "_run", None) is None:
-        parser.print_help()
-        return 0
-    set_json_errors(bool(getattr(args, "json", False)))
-    _quiet_opencv()
-    try:
-        with _warnings_once(args.command):
+    with _warnings_once(command or "impactlab"):  # import-time warnings too
+        parser = build_parser(command)
+        set_json_errors("--json" in argv)
+        try:
+            args = parser.parse_args(argv)
+        finally:
+            set_json_errors(False)
+        if getattr(args, "_run", None) is None:
+            parser.print_help()
+            return 0
+        set_json_errors(bool(getattr(args, "json", False)))
+        _quiet_opencv()
+        try:
             return int(args._run(args) or 0)
-    except BrokenPipeError:
-        return _stdout_closed()
-    except Exception as error:  # domain errors only; anything else is a bug: traceback
-        from api.core import StoreError
+        except BrokenPipeError:
+            return _stdout_closed()
+        except Exception as error:  # domain errors only; anything else is a bug: traceback
+            from api.core import StoreError
 
-        if isinstance(error, StoreError):
-            return fail(args.command, str(error))
-        raise
-    finally:
-        set_json_errors(False)
+            if isinstance(error, StoreError):
+                return fail(args.command, str(error))
+            raise
+        finally:
+            set_json_errors(False)
 
 
 if __name__ == "__main__":  # pragma: no cover

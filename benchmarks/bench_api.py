@@ -12,6 +12,14 @@ load) and the rate as a fraction of the async ceiling.
 
     python benchmarks/bench_api.py [--clients 16] [--seconds 5] [--requests 20000]
 
+Predictions are measured twice: the same parameters every time (the
+pipeline keeps the last 1024 parameter sets' trajectories) and distinct
+parameters per request (v0 varies: every request computes). Before the HTTP
+table, an in-process table compares the prediction's parts with what they
+replaced, in the same run: the trajectory by the ODE (``time_to_stop`` +
+``impact_trajectory``) against ``stop_trajectory`` (Eq. 2 and a
+quadrature), and ``json_safe`` element by element against whole arrays.
+
 Job submissions (POST .../fits) queue real jobs: the server runs with a
 large queue limit and one worker, so the cell measures the submission path.
 """
@@ -19,6 +27,7 @@ large queue limit and one worker, so the cell measures the submission path.
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import shutil
 import signal
@@ -119,6 +128,49 @@ def run_cell(base: str, request, clients: int, n_requests: int, seconds: float, 
             "statuses": statuses}
 
 
+def _json_safe_elementwise(value):
+    """The old json_safe on arrays: tolist, then every element through the rule."""
+    if isinstance(value, dict):
+        return {str(k): _json_safe_elementwise(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe_elementwise(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _json_safe_elementwise(value.tolist())
+    if isinstance(value, float):
+        return value if np.isfinite(value) else None
+    return value
+
+
+def inprocess_table(repeats: int = 200) -> None:
+    """Per-call CPU of the prediction's parts, the old way beside the new (same run)."""
+    import fitting
+    from fitting._trajectory import stop_trajectory
+
+    law = {"m": PREDICTION["mass_g"], "k": PREDICTION["k_g_s2"], "d1": PREDICTION["d1_cm"]}
+    v0, n = PREDICTION["v0_cm_s"], PREDICTION["n_points"]
+
+    def ode():
+        t_stop = float(fitting.time_to_stop(v0, **law))
+        return fitting.impact_trajectory(np.linspace(0.0, t_stop, n), v0, **law)
+
+    arrays = {name: np.random.default_rng(0).random(n) for name in ("t_s", "depth_cm", "speed")}
+    rows = [("trajectory: ODE (time_to_stop + impact_trajectory)", ode),
+            ("trajectory: stop_trajectory (Eq. 2 + quadrature)",
+             lambda: stop_trajectory(v0, **law, n_points=n)),
+            ("json_safe: element by element (3 x 100 floats)",
+             lambda: _json_safe_elementwise(arrays)),
+            ("json_safe: whole arrays (3 x 100 floats)", lambda: fitting.json_safe(arrays))]
+    print(f"{'in-process part':52s} {'CPU ms/call':>11s} {'wall ms/call':>12s}")
+    for name, call in rows:
+        call()
+        cpu, wall = time.process_time(), time.perf_counter()
+        for _ in range(repeats):
+            call()
+        cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+        print(f"{name:52s} {1e3 * cpu / repeats:11.3f} {1e3 * wall / repeats:12.3f}")
+    print()
+
+
 def seed_store(data_dir: Path, n_trials: int) -> tuple[list[str], str]:
     """Trials made through the store (before the server starts); the first has a track."""
     from api.store import TrialStore
@@ -138,6 +190,7 @@ def main() -> int:
     parser.add_argument("--requests", type=int, default=20000, help="Requests per cell (max).")
     parser.add_argument("--only", default=None, help="Only endpoints containing this text.")
     args = parser.parse_args()
+    inprocess_table()
     data_dir = Path(tempfile.mkdtemp(prefix="impactlab-bench-"))
     ids, tracked = seed_store(data_dir, 50)
     port, ceiling_port = free_port(), free_port()
@@ -153,6 +206,7 @@ def main() -> int:
     try:
         wait_up(f"{base}/api/v1/health", server)
         wait_up(f"{ceiling_base}/async", ceiling)
+        distinct_v0 = itertools.count(200.0, 1e-3)  # a new parameter set per request
         job_id = httpx.post(f"{base}/api/v1/trials/{tracked}/fits", json={}).json()["job_id"]
         cells = [
             ("ceiling: trivial async GET", ceiling_base, ceiling.pid,
@@ -170,6 +224,9 @@ def main() -> int:
             ("GET /jobs/{id}", base, server.pid, lambda http: http.get(f"/api/v1/jobs/{job_id}")),
             ("POST /predictions/parameters", base, server.pid,
              lambda http: http.post("/api/v1/predictions/parameters", json=PREDICTION)),
+            ("POST /predictions/parameters (distinct)", base, server.pid,
+             lambda http: http.post("/api/v1/predictions/parameters",
+                                    json={**PREDICTION, "v0_cm_s": next(distinct_v0)})),
             ("POST /predictions/parameters (depth)", base, server.pid,
              lambda http: http.post("/api/v1/predictions/parameters",
                                     json={**PREDICTION, "n_points": 2})),

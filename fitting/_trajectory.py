@@ -439,6 +439,11 @@ def stop_trajectory(v0, *, m, k, d1, g=G_CM_S2, f0=0.0, n_points=100):
     if stop == 0.0:
         return np.zeros(n), np.zeros(n), np.zeros(n)
     _check_stiffness(stop, c)
+    if n == 2:  # contact and stop: the stop time alone
+        t_stop, converged = _stop_time_quadrature(v, kappa, c, grav, stop)
+        if not converged:
+            t_stop = _stop_time_ode(v, kappa, c, grav, t_stop)
+        return np.array([0.0, t_stop]), np.array([0.0, stop]), np.array([v, 0.0])
     solved = _theta_of_time(n, stop, (v, kappa, c, grav))
     if solved is None:  # the quadrature does not hold here: time_to_stop and the ODE answer
         d1_cm = 1.0 / c if c > 0 else math.inf

@@ -12,6 +12,7 @@ took ~3 ms), else by the ODE over 1 s.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -19,6 +20,9 @@ import numpy as np
 import fitting
 from api.core import InvalidInput, json_safe
 from fitting._trajectory import stop_trajectory  # not yet exported by fitting/__init__.py
+
+MOTION_CACHE_SIZE = 1024
+"""Parameter sets whose depth, stop time and trajectory are kept (LRU)."""
 
 
 def _solver_guard(compute):
@@ -34,6 +38,34 @@ def _solver_guard(compute):
 
     guarded.__doc__, guarded.__name__ = compute.__doc__, compute.__name__
     return guarded
+
+
+@functools.lru_cache(maxsize=MOTION_CACHE_SIZE)
+def _motion(v0: float, m: float, k: float, d1: float, g: float, f0: float, n_points: int):
+    """Final depth, stop time and trajectory (JSON-safe lists) of one parameter set, cached.
+
+    Pure in its arguments, so repeated predictions (a page's sliders, a
+    benchmark) are a dictionary look-up; an error is not cached.
+    """
+    law = {"m": m, "k": k, "d1": d1, "g": g, "f0": f0}
+    depth = float(np.asarray(fitting.final_depth(v0, **law)))
+    stops = math.isfinite(depth)
+    trajectory = {"t_s": [], "depth_cm": [], "speed_cm_s": []}
+    t_stop = None
+    if n_points >= 2 and stops:
+        # contact to rest from Eq. 2 and a quadrature of dt = ds / v (not the ODE)
+        t_s, traj_depth, traj_speed = stop_trajectory(v0, **law, n_points=n_points)
+        t_stop = float(t_s[-1])
+        traj_depth[-1] = depth  # the last sample is the stop: at rest at the final depth
+        trajectory = {"t_s": t_s, "depth_cm": traj_depth, "speed_cm_s": traj_speed}
+    elif n_points:
+        # one sample (the contact), or a projectile that never stops, followed for 1 s
+        t_stop = float(fitting.time_to_stop(v0, **law)) if stops else None
+        t_s = np.linspace(0.0, 1.0 if t_stop is None else t_stop, n_points)
+        traj_depth, traj_speed = fitting.impact_trajectory(t_s, v0, **law)
+        trajectory = {"t_s": t_s, "depth_cm": np.array(traj_depth, dtype=float),
+                      "speed_cm_s": np.array(traj_speed, dtype=float)}
+    return depth, t_stop, json_safe(trajectory)
 
 
 @_solver_guard
@@ -66,40 +98,29 @@ def predict_from_parameters(*, mass_g: float, k_g_s2: float, d1_cm: float | None
         ``speed_at_depth`` {depth_cm, speed_cm_s}.
     """
     d1 = math.inf if d1_cm is None else float(d1_cm)
-    law = {"m": mass_g, "k": k_g_s2, "d1": d1, "g": g_cm_s2, "f0": f0_dyn}
-    depth = float(np.asarray(fitting.final_depth(v0_cm_s, **law)))
+    depth, t_stop, trajectory = _motion(float(v0_cm_s), float(mass_g), float(k_g_s2), d1,
+                                        float(g_cm_s2), float(f0_dyn), int(n_points))
+    trajectory = {key: list(values) for key, values in trajectory.items()}  # callers' copies
     stops = math.isfinite(depth)
+    law = {"m": mass_g, "k": k_g_s2, "d1": d1, "g": g_cm_s2, "f0": f0_dyn}
     if n_depths and not stops:
         raise InvalidInput("the projectile never stops (infinite depth): no speeds down to"
                            " the final depth")
-    trajectory = {"t_s": [], "depth_cm": [], "speed_cm_s": []}
-    t_stop = None
-    if n_points and stops and int(n_points) >= 2:
-        # contact to rest from Eq. 2 and a quadrature of dt = ds / v (not the ODE)
-        t_s, traj_depth, traj_speed = stop_trajectory(v0_cm_s, **law, n_points=int(n_points))
-        t_stop = float(t_s[-1])
-        traj_depth[-1] = depth  # the last sample is the stop: at rest at the final depth
-        trajectory = {"t_s": t_s, "depth_cm": traj_depth, "speed_cm_s": traj_speed}
-    elif n_points:
-        # one sample (the contact), or a projectile that never stops, followed for 1 s
-        t_stop = float(fitting.time_to_stop(v0_cm_s, **law)) if stops else None
-        t_s = np.linspace(0.0, 1.0 if t_stop is None else t_stop, int(n_points))
-        traj_depth, traj_speed = fitting.impact_trajectory(t_s, v0_cm_s, **law)
-        trajectory = {"t_s": t_s, "depth_cm": np.array(traj_depth, dtype=float),
-                      "speed_cm_s": np.array(traj_speed, dtype=float)}
     depths = list(depth_cm or [])
     if n_depths:
         depths = list(np.linspace(0.0, depth, int(n_depths)))
     speeds = (np.atleast_1d(fitting.speed_at_depth(np.asarray(depths, dtype=float),
                                                    v0_cm_s, **law))
               if depths else np.zeros(0))
-    return json_safe({
+    out = json_safe({
         "mass_g": mass_g, "k_g_s2": k_g_s2, "d1_cm": d1_cm, "v0_cm_s": v0_cm_s,
         "f0_dyn": f0_dyn, "g_cm_s2": g_cm_s2, "depth_cm": depth, "stop_time_s": t_stop,
-        "trajectory": trajectory,
-        "speed_at_depth": {"depth_cm": depths, "speed_cm_s": speeds},
+        "trajectory": None,
+        "speed_at_depth": {"depth_cm": np.asarray(depths, dtype=float), "speed_cm_s": speeds},
         "free_fall_cm": None, "total_drop_cm": None, "empirical_depth_cm": None,
     })
+    out["trajectory"] = trajectory  # JSON-safe already (cached), in its place
+    return out
 
 
 @_solver_guard

@@ -299,8 +299,12 @@ class JointFitCreate(StrictModel):
 class AcquisitionCreate(StrictModel):
     """An acquisition run into a trial that has no recording yet."""
 
-    source: str = Field("synthetic", max_length=300, pattern=r"^(synthetic|auto|opencv:[0-9]{1,2})$",
-                        description="Camera source (synthetic, auto, opencv:<index>).")
+    source: str = Field(
+        "synthetic", max_length=300,
+        pattern=r"^(synthetic|auto|opencv:[0-9]{1,2}|pylon|pylon:[0-9A-Za-z-]{1,40})$",
+        description="Camera source (synthetic, auto, opencv:<index>, pylon (the first Basler "
+                    "camera pypylon finds) or pylon:<serial>; pylon needs the `pylon` extra, "
+                    'pip install ".[pylon]").')
     n_frames: int | None = Field(None, ge=2, le=100000, description=(
         "Frames to record (synthetic default: until the projectile rests, plus a margin)."))
     frame_rate_hz: float = Field(20000.0, gt=0, le=1e7, description="Frame rate [Hz].")

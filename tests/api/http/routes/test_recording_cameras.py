@@ -342,3 +342,39 @@ def test_openapi_documents_the_camera_types(client):
                                                               "mraw"]
     assert "filename" in params
     assert json.dumps(operation).count("pyMRAW") >= 1
+
+
+def _wait_job(client, job_id: str, timeout_s: float = 120.0) -> dict:
+    import time
+
+    deadline = time.monotonic() + timeout_s  # a bound on waiting, not a timing assertion
+    while True:
+        job = client.get(f"/api/v1/jobs/{job_id}").json()
+        if job["status"] in ("succeeded", "failed", "cancelled") or time.monotonic() > deadline:
+            return job
+        time.sleep(0.05)
+
+
+def test_acquisition_from_an_emulated_pylon_camera(client, auth, store, monkeypatch):
+    monkeypatch.setenv("PYLON_CAMEMU", "1")  # pylon's own camera emulator
+    trial_id = new_trial(client, auth)
+    response = client.post(f"/api/v1/trials/{trial_id}/acquisitions", headers=auth,
+                           json={"source": "pylon", "n_frames": 8, "frame_rate_hz": 100.0})
+    assert response.status_code == 202, response.text
+    job = _wait_job(client, response.json()["job_id"])
+    assert job["status"] == "succeeded", job["error"]
+    recording = store.read_recording(trial_id)
+    assert recording.frames.shape[0] == 8
+    assert recording.meta["source"] == "pylon:0815-0000"
+    assert recording.meta["camera"]["model"] == "Emulation"
+    assert recording.meta["frame_rate_hz"] == pytest.approx(100.0)
+    assert recording.meta["cm_per_px"] == 0.0035  # the trial's calibration
+    assert recording.meta["sample"]["projectile"] == "steel_ball_2p54cm"
+
+
+@pytest.mark.parametrize("source", ["pylon:../../etc", "pylon:", "basler"])
+def test_bad_pylon_sources_are_422(client, auth, source):
+    trial_id = new_trial(client, auth)
+    response = client.post(f"/api/v1/trials/{trial_id}/acquisitions", headers=auth,
+                           json={"source": source, "n_frames": 8})
+    assert response.status_code == 422

@@ -19,6 +19,7 @@ severity (``failed`` > ``warning``; ``info`` reasons leave the status
     frame_rate_implausible   the measured speed disagrees with the free fall
     free_fall_not_g          pre-contact acceleration far from -g within its error
     synthetic_source         the recording comes from the synthetic camera (warning)
+    timestamps_not_increasing  repeated or backward timestamps (failed)
 
 Thresholds are module constants, stated with their reason.
 """
@@ -165,6 +166,12 @@ def track_verdict(track: Mapping, *, recording_meta: Mapping | None = None,
     elif n_valid < MIN_SAMPLES_WARN:
         reasons.append(_reason("too_few_samples", "warning",
                                f"only {n_valid} valid samples of {valid.size}"))
+    finite_t = t_s[np.isfinite(t_s)]
+    backward = int(np.sum(np.diff(finite_t) <= 0))
+    if backward:
+        reasons.append(_reason("timestamps_not_increasing", "failed",
+                               f"{backward} timestamp step(s) are zero or backward: the frame "
+                               "times are wrong (a container's rounding, or merged files)"))
     dt = _frame_interval_s(t_s)
     rate = _finite(meta.get("frame_rate_hz")) or (1.0 / dt if dt else None)
     pitch_cm = _finite(meta.get("stripe_pitch_cm"))

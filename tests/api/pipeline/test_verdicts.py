@@ -117,3 +117,11 @@ def test_few_samples_and_a_failed_fit():
     converged = fit_verdict({"success": True, "identifiable": True, "redchi": 6e6},
                             n_points=12).to_dict()
     assert _codes(converged) == [("poor_fit", "warning"), ("too_few_samples", "warning")]
+
+
+def test_repeated_timestamps_fail():
+    t_s = np.array([0.0, 1e-4, 1e-4, 3e-4] + [4e-4 + 1e-4 * i for i in range(30)])
+    arrays = {"t_s": t_s, "v_cm_s": np.zeros(t_s.size), "valid": np.ones(t_s.size, bool)}
+    verdict = track_verdict(arrays, recording_meta={"source": "file:x.avi"}).to_dict()
+    assert _codes(verdict) == [("timestamps_not_increasing", "failed")]
+    assert verdict["reasons"][0]["message"].startswith("1 timestamp step(s) are zero or backward")

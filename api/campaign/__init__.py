@@ -6,7 +6,7 @@ May import ``api.core``, ``api.store``, ``api.pipeline`` and ``api.jobs``;
 knows nothing of HTTP or argument parsing.
 """
 
-from ._analysis import (PAPER_EXPONENTS, SCALING_LABELS, CampaignAnalysis, GroupResult,
+from ._analysis import (COVERAGE, PAPER_EXPONENTS, SCALING_LABELS, CampaignAnalysis, GroupResult,
                         TrialResult, analyse_store, scaling_fits, truth_exponents)
 from ._demo import (QUICK_HEIGHTS_CM, TrialSpec, campaign_specs, run_campaign,
                     trial_meta_from_recording, within)
@@ -15,7 +15,7 @@ from ._segment import stored_segment
 from ._truth import SHALLOW_MODES, drawn_truth, scene_is_shallow, shape_effect_reason
 
 __all__ = [
-    "FIGURES", "PAPER_EXPONENTS", "QUICK_HEIGHTS_CM", "SCALING_LABELS", "SHALLOW_MODES",
+    "COVERAGE", "FIGURES", "PAPER_EXPONENTS", "QUICK_HEIGHTS_CM", "SCALING_LABELS", "SHALLOW_MODES",
     "CampaignAnalysis", "GroupResult", "TrialResult", "TrialSpec", "analyse_store",
     "campaign_specs", "drawn_truth", "figure_png", "run_campaign", "scaling_fits",
     "scene_is_shallow", "shape_effect_reason", "stored_segment", "trial_meta_from_recording",

@@ -14,20 +14,24 @@ its fit stored (:func:`~api.campaign._segment.stored_segment`).
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
 
 import fitting
-from api.core import TrialMeta
+from api.core import TrialMeta, json_safe, software_version, write_json_atomic
 from api.jobs import spawn_pool
 from api.pipeline import impact_segment
 from api.store import TrialStore, select_trials
 
 from ._scaling import (  # noqa: F401  (re-exported for the figures and demo)
+    COVERAGE,
     DENSITY_SERIES_MEDIUM,
     PAPER_EXPONENTS,
     SCALING_LABELS,
@@ -280,18 +284,27 @@ def _materials(trial: TrialResult):
     return None
 
 
-def group_result(trials: list[TrialResult], *, model: str = "auto") -> GroupResult:
+def joint_fit(trials: list[TrialResult], *, model: str = "auto") -> dict:
+    """``fitting.fit_trials`` of the trials' stored segments (k, d1 shared), JSON-safe."""
+    segments = [(t.segment_depth_cm, t.segment_speed_cm_s, t.segment_speed_err_cm_s,
+                 t.segment_depth_err_cm) for t in trials]
+    joint = fitting.fit_trials(segments, m=trials[0].mass_g, model=model).to_dict()
+    joint["trial_ids"] = [t.trial_id for t in trials]
+    return json_safe(joint)
+
+
+def group_result(trials: list[TrialResult], *, model: str = "auto",
+                 joint: dict | None = None) -> GroupResult:
     """Joint fit (k, d1 shared; v0 per trial) of one projectile into one medium.
 
     Uses the trials' impact segments already located (no second
-    ``locate_impact``), in the way ``api.pipeline.fit_stored_trials`` does.
+    ``locate_impact``), in the way ``api.pipeline.fit_stored_trials`` does;
+    ``joint`` gives a joint fit already made (:func:`joint_fit`) instead.
     """
 
     first = trials[0]
-    segments = [(t.segment_depth_cm, t.segment_speed_cm_s, t.segment_speed_err_cm_s,
-                 t.segment_depth_err_cm) for t in trials]
-    joint = fitting.fit_trials(segments, m=first.mass_g, model=model).to_dict()
-    joint["trial_ids"] = [t.trial_id for t in trials]
+    if joint is None:
+        joint = joint_fit(trials, model=model)
     materials = _materials(first)
     if materials is not None:
         predicted_k, predicted_d1 = (float(v) for v in fitting.predict_drag(*materials))
@@ -308,6 +321,42 @@ def group_result(trials: list[TrialResult], *, model: str = "auto") -> GroupResu
         truth_k=None if truth.get("k") is None else float(truth["k"]),
         truth_d1=None if truth.get("d1") is None else float(truth["d1"]),
     )
+
+
+JOINT_CACHE_DIR = "campaign"
+"""``<data>/campaign/joint-<hash>.json``: the analysis's joint fits, reused by a rerun."""
+
+
+def _joint_cache_path(data_dir, trials: list[TrialResult], model: str) -> Path:
+    """Where a group's joint fit is kept: named by its trials' fit versions, model, software."""
+    identity = json.dumps({"trials": [[t.trial_id, t.fit_version] for t in trials],
+                           "model": model, "software_version": software_version()},
+                          sort_keys=True)
+    digest = hashlib.sha256(identity.encode("utf-8")).hexdigest()[:20]
+    return Path(data_dir) / JOINT_CACHE_DIR / f"joint-{digest}.json"
+
+
+def _read_joint(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def _joint_or_reason(trials: list[TrialResult], model: str):
+    """Worker: the joint fit of a group, or the reason it has none."""
+    try:
+        return joint_fit(trials, model=model)
+    except ValueError as error:
+        return f"joint fit: {error}"
+
+
+def _joint_fits(groups: list[list[TrialResult]], model: str, n_workers: int) -> list:
+    """Each group's joint fit (dict) or reason (str), on ``n_workers`` processes when > 1."""
+    if n_workers <= 1 or len(groups) < 2:
+        return [_joint_or_reason(members, model) for members in groups]
+    with spawn_pool(min(n_workers, len(groups))) as pool:
+        return list(pool.map(_joint_or_reason, groups, [model] * len(groups)))
 
 
 def _trial_result_or_reason(data_dir: str, trial_id: str):
@@ -340,22 +389,25 @@ def _trial_results(store, trial_ids: list[str], n_workers: int, progress: bool =
 
 
 def analyse_store(store, *, trial_ids=None, model: str = "auto", n_workers: int = 1,
-                  progress: bool = False) -> CampaignAnalysis:
+                  progress: bool = False, cache: bool = False) -> CampaignAnalysis:
     """Read every fitted trial of ``store`` and build the campaign analysis.
 
     Trials whose stored track cannot be segmented again, and groups whose
     joint fit has no answer, are left out and listed in ``skipped`` (with the
     reason) instead of failing the whole analysis. The scaling exponents are
     fitted to the groups whose k, d1 are constant (``scaling_groups``).
-    ``n_workers`` > 1 reads the trials on that many local processes (reading
-    a stored segment takes ~10 ms, so one is the default); ``progress``
-    shows a tqdm bar.
+    ``n_workers`` > 1 makes the joint fits (0.1-8 CPU-s each) on that many
+    local processes; ``progress`` shows a tqdm bar while the trials are
+    read. With ``cache``, each joint fit is kept in
+    ``<data>/campaign/joint-<hash>.json`` (named by the group's trial ids and
+    fit versions, the model and the software version) and reused while
+    those are unchanged.
     """
     if trial_ids is None:
 
         trial_ids = select_trials(store)
     trials, skipped = [], []
-    for trial_id, result in _trial_results(store, list(trial_ids), n_workers, progress):
+    for trial_id, result in _trial_results(store, list(trial_ids), 1, progress):
         if isinstance(result, str):  # no segment to show (InvalidInput, ImpactNotFound)
             skipped.append((trial_id, result))
         elif result is not None:
@@ -363,12 +415,25 @@ def analyse_store(store, *, trial_ids=None, model: str = "auto", n_workers: int 
     grouped: dict[tuple, list[TrialResult]] = {}
     for t in trials:
         grouped.setdefault((t.projectile, t.medium, round(t.mass_g, 6)), []).append(t)
+    members_list = list(grouped.values())
+    joints: list = [None] * len(members_list)
+    paths = [None] * len(members_list)
+    if cache:
+        for i, members in enumerate(members_list):
+            paths[i] = _joint_cache_path(store.data_dir, members, model)
+            joints[i] = _read_joint(paths[i])
+    todo = [i for i, joint in enumerate(joints) if joint is None]
+    for i, joint in zip(todo, _joint_fits([members_list[i] for i in todo], model, n_workers)):
+        joints[i] = joint
+        if cache and isinstance(joint, dict):
+            paths[i].parent.mkdir(parents=True, exist_ok=True)
+            write_json_atomic(paths[i], joint, exclusive=False)
     groups = []
-    for members in grouped.values():
-        try:
-            groups.append(group_result(members, model=model))
-        except ValueError as error:
-            skipped.extend((t.trial_id, f"joint fit: {error}") for t in members)
+    for members, joint in zip(members_list, joints):
+        if isinstance(joint, str):
+            skipped.extend((t.trial_id, joint) for t in members)
+        else:
+            groups.append(group_result(members, model=model, joint=joint))
     kept = {t.trial_id for g in groups for t in g.trials}
     constant = [g for g in groups if g.consistent]
     return CampaignAnalysis(

@@ -23,7 +23,7 @@ from api.store import TrialStore, select_trials
 
 from ._analysis import analyse_store
 from ._figures import write_figures
-from ._truth import drawn_truth, scene_is_shallow, shape_effect_reason
+from ._truth import SHAPE_EFFECT_DENSITY_RATIO, drawn_truth, scene_is_shallow, shape_effect_reason
 
 CAMPAIGN_KEY = "campaign"
 
@@ -69,7 +69,7 @@ class TrialSpec:
 # Drops into glass beads vary the projectile density (Fig. 3); drops of the
 # 2.54 cm steel ball into rice, sand and sugar vary mu (Fig. 4). The four
 # lightest (rho_p < 2 rho_g) lie in the paper's shape-effect region (Fig. 2's
-# crosses); the hollow PP ball is dropped from low heights as well.
+# crosses) and are dropped from low heights as well (LIGHT_HEIGHTS_CM).
 DENSITY_MEDIUM = "glass_beads"
 FRICTION_PROJECTILE = "steel_ball_2p54cm"
 DEMO_DENSITY_PROJECTILES = (
@@ -79,8 +79,9 @@ DEMO_DENSITY_PROJECTILES = (
 )
 DEMO_FRICTION_MEDIA = ("rice", "beach_sand", "sugar")
 DEMO_HEIGHTS_CM = (3.0, 15.0, 50.0)
-LIGHT_PROJECTILE_HEIGHTS_CM = {"hollow_pp_ball": (1.0, 3.0, 15.0)}
-"""Low drops for the lightest projectile: where the paper's k, d1 vary most."""
+LIGHT_HEIGHTS_CM = (1.0, 3.0, 50.0)
+"""Drop heights of the light projectiles (rho_p < 2 rho_g): two low drops, where
+the paper's k, d1 vary most, and a fast one, where they settle."""
 QUICK_PROJECTILES = ("delrin_ball", "steel_ball_2p54cm")
 QUICK_MEDIA = ("sugar", "rice")
 QUICK_HEIGHTS_CM = (5.0, 20.0)
@@ -89,11 +90,14 @@ DEMO_SHALLOW = "region"
 QUICK_SHALLOW = "none"
 """The quick campaign checks the workflow on constant-coefficient scenes."""
 
-DEFAULT_RECORDING_OPTIONS = {"rows": 64, "cols": 16, "rod_width_px": 8.0, "frame_rate_hz": 30_000.0}
-"""Small frames keep the demo to a minute on two cores; 30 kHz keeps the
-stripe shift per frame (0.03 cm pitch) below half a pitch up to 4.5 m/s."""
-QUICK_RECORDING_OPTIONS = {**DEFAULT_RECORDING_OPTIONS, "frame_rate_hz": 20_000.0}
-"""The quick campaign's drops are slow (<= 2 m/s): 20 kHz suffices."""
+DEFAULT_RECORDING_OPTIONS = {"rows": 64, "cols": 16, "rod_width_px": 8.0, "frame_rate_hz": 20_000.0}
+"""Small frames keep the demo to a minute on two cores. 20 kHz: the fastest
+drops (50 cm, 3.1 m/s) shift the stripes by 0.52 pitch per frame, which the
+tracker follows; measured on 27 drops of dense balls (3-50 cm, 3 seeds) the
+consistency test's false alarms were 2 of 9 groups at 20 kHz and 3 of 9 at
+30 kHz (the former default), with 2/3 of the frames to track."""
+QUICK_RECORDING_OPTIONS = dict(DEFAULT_RECORDING_OPTIONS)
+"""The quick campaign's drops are slow (<= 2 m/s): the same 20 kHz."""
 
 
 def campaign_specs(*, quick: bool = False, seed: int = 0, shallow: str | None = None,
@@ -131,7 +135,9 @@ def campaign_specs(*, quick: bool = False, seed: int = 0, shallow: str | None = 
             k, d1 = truth.k, truth.d1
         else:
             k, d1 = (float(v) for v in fitting.predict_drag(projectile, medium))
-        drops = heights if quick else LIGHT_PROJECTILE_HEIGHTS_CM.get(projectile, heights)
+        light = (fitting.PROJECTILES[projectile].density_g_cm3
+                 < SHAPE_EFFECT_DENSITY_RATIO * fitting.MEDIA[medium].density_g_cm3)
+        drops = LIGHT_HEIGHTS_CM if light and not quick else heights
         for height in drops:
             reason = shape_effect_reason(projectile, medium, free_fall_cm=height, k=k, d1=d1)
             specs.append(TrialSpec(
@@ -251,7 +257,8 @@ def run_campaign(
     )
     report = run_reprocess(store, trial_ids, settings or {}, n_workers=n_workers, progress=progress)
     fitted = [o.trial_id for o in report.outcomes if o.status != "failed"]
-    analysis = analyse_store(store, trial_ids=fitted, progress=progress)
+    analysis = analyse_store(store, trial_ids=fitted, n_workers=n_workers, progress=progress,
+                             cache=True)
     paths = {}
     if figures and analysis.trials:
 

@@ -133,8 +133,9 @@ def _scaling_axes(axes, panel: dict, *, x_factor: float = 1.0, label: str, xlabe
                           textcoords="offset points")
     if panel["line_x"].size:
         axes.plot(panel["line_x"] * x_factor, panel["line_y"], "-", color="0.6",
-                  label=f"slope {panel['exponent']:.2f} ± {panel['exponent_err']:.2f} "
-                        f"(paper {panel['paper_exponent']:+g})")
+                  label=f"slope {panel['exponent']:.2f} ± {panel['exponent_err']:.2f}")
+        axes.plot(panel["line_x"] * x_factor, panel["paper_line_y"], ":", color="0.3", lw=0.8,
+                  label=f"paper's slope {panel['paper_exponent']:+g}")
         axes.legend(fontsize=6)
     _log_axes(axes)
     axes.set_xlabel(xlabel)

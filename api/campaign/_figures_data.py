@@ -127,8 +127,11 @@ def _scaling_panel(analysis: CampaignAnalysis, name: str) -> dict:
         return {"x": np.array([]), "y": np.array([]), "y_err": np.array([]), "labels": [],
                 "projectiles": [], "effective_diameter_cm": np.array([]),
                 "exponent": math.nan, "exponent_err": math.nan, "prefactor": math.nan,
-                "paper_exponent": math.nan, "line_x": np.array([]), "line_y": np.array([])}
+                "paper_exponent": math.nan, "line_x": np.array([]), "line_y": np.array([]),
+                "paper_line_y": np.array([])}
     line_x = np.geomspace(fit.x.min() / 1.2, fit.x.max() * 1.2, 50)
+    # the paper's exponent through the points' geometric mean: the scatter about the law
+    anchor = float(np.exp(np.mean(np.log(fit.y) - fit.paper_exponent * np.log(fit.x))))
     return {
         "x": fit.x,
         "y": fit.y,
@@ -142,6 +145,7 @@ def _scaling_panel(analysis: CampaignAnalysis, name: str) -> dict:
         "paper_exponent": fit.paper_exponent,
         "line_x": line_x,
         "line_y": fit.prefactor * line_x**fit.exponent,
+        "paper_line_y": anchor * line_x**fit.paper_exponent,
     }
 
 

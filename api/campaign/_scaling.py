@@ -16,6 +16,7 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.stats import t as student_t
 
 import fitting
 
@@ -42,6 +43,9 @@ SCALING_LABELS = {
     "k_vs_mu": "(k Dp'/(m g))(rho_p/rho_g)^1/2 vs mu",
 }
 
+COVERAGE = 0.9973
+"""Coverage of the exponents' intervals (that of +/-3 sigma for a normal error)."""
+
 DENSITY_SERIES_MEDIUM = "glass_beads"
 """Medium in which the projectile density is varied (Fig. 3)."""
 
@@ -67,6 +71,20 @@ class ScalingPanel:
     labels: tuple[str, ...]
     projectiles: tuple[str | None, ...] = ()
     effective_diameters_cm: tuple[float, ...] = ()
+    dof: int = 0
+    """Degrees of freedom of the power-law fit (groups - fitted coefficients)."""
+
+    def interval(self, coverage: float = COVERAGE) -> tuple[float, float]:
+        """Two-sided ``coverage`` interval of the exponent: Student's t with ``dof``.
+
+        The error comes from the groups' scatter (a few groups, so few
+        degrees of freedom): the normal 3-sigma width would understate it.
+        NaN bounds without degrees of freedom.
+        """
+        if self.dof < 1 or not math.isfinite(self.exponent_err):
+            return (math.nan, math.nan)
+        half = float(student_t.ppf(0.5 + coverage / 2.0, self.dof)) * self.exponent_err
+        return (self.exponent - half, self.exponent + half)
 
 
 def _scaling_record(group) -> dict:
@@ -105,6 +123,8 @@ def scaling_fits(groups: list) -> dict[str, ScalingPanel]:
     panels: dict[str, ScalingPanel] = {}
     beads = [g for g in usable if g.medium == DENSITY_SERIES_MEDIUM]
     mu_beads = beads[0].first.mu if beads else math.nan
+    varies_mu = len({round(g.first.mu, 12) for g in usable}) > 1
+    dof = len(usable) - (3 if varies_mu else 2)
 
     def _panel(name, members, x, y, y_err, exponent, exponent_err, prefactor):
         x, y, y_err = (np.asarray(v, dtype=float) for v in (x, y, y_err))
@@ -118,6 +138,7 @@ def scaling_fits(groups: list) -> dict[str, ScalingPanel]:
                          for g in members),
             projectiles=tuple(g.projectile for g in members),
             effective_diameters_cm=tuple(g.first.effective_diameter_cm for g in members),
+            dof=dof,
         )
 
     def _times_mu(prefactor, mu_exponent, mu):

@@ -20,7 +20,7 @@ import math
 import time
 from pathlib import Path
 
-from api.campaign import PAPER_EXPONENTS, SCALING_LABELS, SHALLOW_MODES, run_campaign
+from api.campaign import COVERAGE, PAPER_EXPONENTS, SCALING_LABELS, SHALLOW_MODES, run_campaign
 from api.core import Settings
 
 from ._format import dumps, format_table, format_with_error
@@ -30,8 +30,6 @@ from ._options import add_json, fail
 HELP = "Run a small synthetic campaign end to end and print fitted k, d1 and scaling exponents."
 
 DEMO_SUBDIR = "demo"
-N_SIGMA = 3.0
-"""Intervals printed as containing a value: within N_SIGMA standard errors."""
 
 
 def demo_data_dir(data_dir: Path | None) -> Path:
@@ -59,10 +57,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_json(parser)
 
 
-def _contains(value, error, target) -> bool | None:
-    if value is None or target is None or error is None or not math.isfinite(error):
+def _contains(interval, target) -> bool | None:
+    if interval is None or target is None or not all(math.isfinite(v) for v in interval):
         return None
-    return abs(value - target) <= N_SIGMA * error
+    return interval[0] <= target <= interval[1]
 
 
 def _verdict(consistent: bool | None) -> str:
@@ -109,13 +107,16 @@ def exponent_rows(analysis) -> list[dict]:
         truth = analysis.truth_scalings.get(name)
         exponent = None if fit is None else fit.exponent
         error = None if fit is None else fit.exponent_err
+        interval = None if fit is None else fit.interval()
         truth_exponent = None if truth is None or not math.isfinite(truth[0]) else truth[0]
         rows.append({
             "name": name, "law": SCALING_LABELS[name], "paper": paper,
             "exponent": exponent, "exponent_err": error,
+            "interval": None if interval is None else list(interval),
+            "coverage": COVERAGE, "dof": None if fit is None else fit.dof,
             "truth_exponent": truth_exponent,
-            "contains_truth": _contains(exponent, error, truth_exponent),
-            "contains_paper": _contains(exponent, error, paper),
+            "contains_truth": _contains(interval, truth_exponent),
+            "contains_paper": _contains(interval, paper),
             "n_points": 0 if fit is None else int(fit.x.size),
         })
     return rows
@@ -149,13 +150,16 @@ def _text(groups, exponents, report, paths, data_dir, elapsed_s) -> str:
     )
     scaling = format_table(
         [{"power law": e["law"], "fitted exponent": format_with_error(e["exponent"], e["exponent_err"], 3),
+          "99.7% interval": "-" if not e["interval"] or not all(
+              math.isfinite(v) for v in e["interval"])
+          else f"[{e['interval'][0]:+.2f}, {e['interval'][1]:+.2f}]",
           "drawn truths": num(e["truth_exponent"]), "paper": f"{e['paper']:+g}",
-          f"in +/-{N_SIGMA:g} err": "/".join(
+          "in interval": "/".join(
               {None: "-", True: "yes", False: "NO"}[e[key]] for key in ("contains_truth",
                                                                       "contains_paper")),
           "groups": e["n_points"]} for e in exponents],
-        ["power law", "fitted exponent", "drawn truths", "paper", f"in +/-{N_SIGMA:g} err",
-         "groups"],
+        ["power law", "fitted exponent", "99.7% interval", "drawn truths", "paper",
+         "in interval", "groups"],
     )
     n_agree = sum(1 for g in groups if g["verdict_agrees"])
     n_known = sum(1 for g in groups if g["verdict_agrees"] is not None)
@@ -170,8 +174,9 @@ def _text(groups, exponents, report, paths, data_dir, elapsed_s) -> str:
         verdicts,
         f"verdicts agreeing with the truth: {n_agree} of {n_known}",
         "",
-        "Scaling exponents of the constant groups (Figs. 3-4; paper Eqs. 9-10; in: whether "
-        "the drawn truths' / the paper's exponent lies within the interval):",
+        "Scaling exponents of the constant groups (Figs. 3-4; paper Eqs. 9-10; unweighted, "
+        "errors from the groups' scatter, interval from Student's t; in interval: the drawn "
+        "truths' / the paper's exponent):",
         scaling,
         "",
         f"trials: {len(report.outcomes)} ({report.count('done')} processed now, "

@@ -126,6 +126,9 @@ def test_figure3_and_4_panels_carry_the_fits(exact_analysis):
     assert fig3["d1"]["exponent"] == pytest.approx(1.0, abs=1e-9)
     np.testing.assert_allclose(fig3["k"]["line_y"],
                                fig3["k"]["prefactor"] * fig3["k"]["line_x"] ** -0.5, rtol=1e-9)
+    # on the laws exactly, the paper's line through the points is the fitted line
+    for panel in (fig3["d1"], fig3["k"]):
+        np.testing.assert_allclose(panel["paper_line_y"], panel["line_y"], rtol=1e-9)
     fig4 = data.figure4_data(exact_analysis)
     assert fig4["k"]["paper_exponent"] == 1.0
     assert sorted(set(fig4["d1"]["x"])) == pytest.approx(sorted(m.mu for m in fitting.MEDIA.values()))

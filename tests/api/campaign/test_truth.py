@@ -43,7 +43,8 @@ def test_full_demo_has_shallow_physics_exactly_in_the_papers_region():
         assert (spec.region is not None) == spec.shallow
     light = {s.projectile for s in specs if s.shallow}
     assert light == {"hollow_pp_ball", "wood_ball", "delrin_ball", "ptfe_ball"}
-    assert sorted(s.free_fall_cm for s in specs if s.projectile == "hollow_pp_ball") == [1, 3, 15]
+    for projectile in light:
+        assert sorted(s.free_fall_cm for s in specs if s.projectile == projectile) == [1, 3, 50]
     assert {s.projectile for s in specs if not s.shallow} >= {
         "steel_ball_2p54cm", "tungsten_carbide_ball", "aluminum_cylinder_1p27x5p08cm"}
 

@@ -1,0 +1,101 @@
+"""The demo as a test of the paper (issue 15): verdicts beside the truth, exponents, false alarms.
+
+Both tests run the demo's own path (synthetic camera -> store -> velocimetry
+-> fits -> analysis) and are marked slow: the full default campaign (39
+drops) takes about 100 CPU-s, the false-alarm check about 40.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+
+import pytest
+from scipy.stats import chi2
+
+from api import cli as _cli
+from api.campaign import campaign_specs, run_campaign
+
+
+@pytest.fixture(scope="module")
+def full_demo(tmp_path_factory):
+    target = tmp_path_factory.mktemp("full-demo") / "store"
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = _cli.main(["demo", "--json", "--no-progress", "--no-figures", "--workers", "2",
+                          "--data-dir", str(target)])
+    assert code == 0, out.getvalue()
+    return json.loads(out.getvalue())
+
+
+@pytest.mark.slow
+def test_full_demo_marks_the_shape_effect_region_not_constant(full_demo):
+    groups = full_demo["groups"]
+    assert full_demo["reprocess"]["failed"] == 0
+    region = [g for g in groups if g["region"]]
+    assert {g["projectile"] for g in region} == {
+        "hollow_pp_ball", "wood_ball", "delrin_ball", "ptfe_ball"}
+    for group in region:  # Fig. 2's crosses: k, d1 depend on impact speed
+        assert group["shallow"] and group["expected_consistent"] is False
+        assert group["consistent"] is False, group
+        assert not group["in_scaling_fit"]
+    constant = [g for g in groups if not g["region"]]
+    assert len(constant) == 9 and all(g["expected_consistent"] for g in constant)
+    assert all(g["in_scaling_fit"] == g["consistent"] for g in constant)
+
+
+# Measured (20 kHz, seed 0): 3 of the 9 constant groups get p < 0.05 (steel
+# 2.54 cm in glass beads 0.0013, 5.08 cm 0.003, 2.54 cm in rice 0.026); over
+# four such runs 11 of 38 dense groups. Single trials' c = 1/d1 and v0 pulls
+# reach +/-4 on exact force-law drops from 15-50 cm: the track/segment errors
+# are too small there (pipeline/velocimetry, not the campaign). Strict: this
+# starts failing as an XPASS once those errors are honest.
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="false alarms above the nominal rate on exact force-law "
+                   "drops (per-trial c, v0 errors understated at 15-50 cm); see the comment")
+def test_full_demo_constant_groups_are_constant(full_demo):
+    constant = [g for g in full_demo["groups"] if not g["region"]]
+    # the nominal false-alarm rate is 5 %; P(>= 3 of 9) = 0.8 %
+    false_alarms = [g for g in constant if not g["consistent"]]
+    assert len(false_alarms) <= 2, [(g["projectile"], g["medium"], g["consistency_pvalue"])
+                                    for g in false_alarms]
+
+
+@pytest.mark.slow
+def test_full_demo_exponents_contain_the_generating_values(full_demo):
+    for e in full_demo["exponents"]:
+        assert e["n_points"] >= 4 and e["dof"] >= 2, e
+        low, high = e["interval"]
+        assert low < e["exponent"] < high
+        # the drawn truths' exponents and the paper's lie in the 99.7 % interval
+        assert low <= e["truth_exponent"] <= high, e
+        assert low <= e["paper"] <= high, e
+        assert e["contains_truth"] is True and e["contains_paper"] is True
+        # non-circular: the drawn truths' exponent is not the paper's
+        assert abs(e["truth_exponent"] - e["paper"]) > 1e-3
+
+
+@pytest.mark.slow
+def test_false_alarms_on_constant_groups_over_seeds(tmp_path):
+    # two dense pairs (outside the shape-effect region: constant-coefficient
+    # scenes) over four campaign seeds, each from 3, 15 and 50 cm: 8 groups
+    pairs = {("steel_ball_2p54cm", "glass_beads"), ("tungsten_carbide_ball", "glass_beads")}
+    verdicts = []
+    for seed in (1, 2, 3, 4):
+        specs = [s for s in campaign_specs(seed=seed) if (s.projectile, s.medium) in pairs]
+        assert len(specs) == 6 and not any(s.shallow for s in specs)
+        analysis, report, _ = run_campaign(tmp_path / f"seed{seed}", specs=specs, n_workers=1,
+                                           progress=False, figures=False)
+        assert report.count("failed") == 0
+        verdicts += [(seed, g.projectile, g.consistency_pvalue) for g in analysis.groups]
+    assert len(verdicts) == 8
+    # nominal 5 % per group: P(>= 3 of 8) = 0.6 %
+    false_alarms = [v for v in verdicts if v[2] < 0.05]
+    assert len(false_alarms) <= 2, verdicts
+    # and the p-values look uniform: Fisher's combination (chi2 with 16 dof) above 0.001.
+    # Measured: 2 false alarms, both the steel ball (p 0.0013, 0.0024), Fisher 0.004 -
+    # near the edge, like the full demo's excess (see the xfail above)
+    fisher = -2.0 * sum(math.log(max(v[2], 1e-300)) for v in verdicts)
+    assert chi2.sf(fisher, 2 * len(verdicts)) > 1e-3, verdicts

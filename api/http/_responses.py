@@ -23,13 +23,21 @@ _DESCRIPTIONS = {
 }
 
 
+# the trusted-host guard answers before the app, in plain text
+_PLAIN = {400: ("A Host header that is not one of the server's trusted hosts (the "
+                "DNS-rebinding guard): `Invalid host header`, as text/plain.")}
+
+
 def errors(*codes: int) -> dict:
     """``responses=`` entries for the given error status codes."""
-    return {code: {"model": ErrorBody, "description": _DESCRIPTIONS[code]} for code in codes}
+    return {code: ({"description": _PLAIN[code],
+                    "content": {"text/plain": {"schema": {"type": "string"}}}}
+                   if code in _PLAIN else {"model": ErrorBody, "description": _DESCRIPTIONS[code]})
+            for code in codes}
 
 
-READ = errors(401, 422)
-WRITE = errors(401, 403, 422, 507)
+READ = errors(400, 401, 422)
+WRITE = errors(400, 401, 403, 422, 507)
 
 
 def accepted(response, job: dict) -> dict:

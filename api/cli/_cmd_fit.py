@@ -4,7 +4,7 @@ A TARGET that is an existing file is tracked (``--preset``/``--set``), its
 impact located and v(depth) fitted with Eq. (2); any other TARGET is a trial id
 in the store, whose track (latest or ``--track-version``) is fitted (a new
 fit version, unless an identical fit of the same track version, model and
-metadata version is stored: that one is shown). ``--joint`` also fits all
+metadata version is stored: that one is shown, ``"reused": true``). ``--joint`` also fits all
 targets together (k and d1 shared).
 
 Every fit carries a verdict (``status``: ok, warning, failed; ``reasons``),
@@ -87,11 +87,13 @@ def _fit_file(path: Path, args, settings) -> dict:
 
 def _fit_trial(store, trial_id: str, args) -> dict:
 
+    before = set(store.list_fits(trial_id))
     version = fit_stored_trial(store, trial_id, track_version=args.track_version, model=args.model)
     fit = store.read_fit(trial_id, version)
     truth = store.read_trial(trial_id)["meta"].get("truth") or {}
     return {"target": trial_id, "kind": "trial", "status": fit.get("status"),
             "reasons": fit.get("reasons") or [], "fit_version": version,
+            "reused": version in before,
             "mass_g": fit.get("mass_g"), "fit": fit,
             "truth": {key: truth.get(key) for key in ("k", "d1") if key in truth}}
 

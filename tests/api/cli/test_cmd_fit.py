@@ -64,7 +64,7 @@ def test_stored_trials_are_fitted_and_joined(quick_campaign, capsys):
     ids = [t["trial_id"] for t in trials]
     out = _run_json(capsys, *ids, "--data-dir", str(data_dir), "--joint")
     # the demo fitted the same track with the same model: no identical new version
-    assert [f["fit_version"] for f in out["results"]] == [1, 1]
+    assert [(f["fit_version"], f["reused"]) for f in out["results"]] == [(1, True), (1, True)]
     for tid in ids:
         assert store.list_fits(tid) == [1]
     truth = trials[0]["meta"]["truth"]

@@ -134,7 +134,9 @@ def test_openapi_documents_errors_upload_and_security():
         "description": "API key from `impactlab keys create --scope read|write`."}
     upload = schema["paths"]["/api/v1/trials/{trial_id}/recording"]["put"]
     assert set(upload["requestBody"]["content"]) == {"application/x-hdf5", "image/tiff",
-                                                     "application/x-npy"}
+                                                     "application/x-npy",
+                                                     "application/x-phantom-cine",
+                                                     "application/x-photron-mraw"}
     assert "size limit" in upload["requestBody"]["description"]
     assert upload["requestBody"]["description"].endswith("This server's limit: 12345 bytes.")
     assert upload["requestBody"]["x-max-upload-bytes"] == 12345

@@ -287,7 +287,7 @@ def test_impactlab_process_and_acquire_read_a_cine(tmp_path):
         return done.stdout
 
     summary = json.loads(impactlab("process", str(path), "--cm-per-px", cm_per_px,
-                                   "--json"))["summary"]
+                                   "--json"))["results"][0]["summary"]
     assert (summary["n_frames"], summary["n_valid"]) == (300, 300)
     v_true = np.abs(drop.meta["truth"]["v_cm_s"]).max()
     assert summary["max_speed_cm_s"] == pytest.approx(v_true, rel=0.02)

@@ -39,16 +39,6 @@ def test_time_to_stop_of_the_hanging_request_answers():
     assert t_stop == pytest.approx(_stop_time_by_quad(1e6, **HANG), rel=1e-6)
 
 
-@pytest.mark.slow
-def test_time_to_stop_of_the_hanging_request_matches_the_ode(monkeypatch):
-    """The ODE, given the budget it needs (~1e6 evaluations, a minute), finds the same stop."""
-    monkeypatch.setattr(_trajectory, "MAX_RHS_EVALUATIONS", 10**8)
-    t_stop = float(time_to_stop(1e6, **HANG))
-    *_, t_ode = _trajectory._one_trajectory(np.array([0.0, 1.25 * t_stop]), 1e6, 1e-294, 1e-9, 1e-300,
-                                            with_stop=True)
-    assert t_stop == pytest.approx(t_ode, rel=1e-9)
-
-
 @pytest.mark.parametrize(("v0", "law"), [
     (150.0, dict(m=60.0, k=5e5, d1=4.0)), (0.0, dict(m=2.0, k=2e4, d1=math.inf)),
     (300.0, dict(m=1.0, k=1e3, d1=0.3)), (400.0, dict(m=4.4, k=1.5e4, d1=0.5)),

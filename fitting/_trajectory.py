@@ -318,7 +318,7 @@ def _panel_rule():
     half = 0.5 * (edges[1] - edges[0])
     inner = (edges[:-1, None] + half * (nodes + 1.0)).ravel()
     whole = [0.5 * math.pi * (x + 1.0) for x, _ in _gauss_legendre()]
-    return nodes, weights, edges, half, np.concatenate([inner, *whole])
+    return nodes, weights, edges, half, np.concatenate([inner, *whole, edges])
 
 
 def _theta_of_time(n: int, stop: float, params):
@@ -333,6 +333,7 @@ def _theta_of_time(n: int, stop: float, params):
     for _, rule_weights in _gauss_legendre():  # as _stop_time_quadrature
         rules.append(float(0.5 * math.pi * np.sum(rule_weights * values[start:start + rule_weights.size])))
         start += rule_weights.size
+    edge_slope = values[start:]  # dt/dtheta at the panel edges (0 or NaN at the ends)
     coarse, t_stop = rules
     if not (math.isfinite(t_stop) and t_stop > 0
             and abs(t_stop - coarse) <= _QUADRATURE_RTOL * t_stop):
@@ -347,9 +348,18 @@ def _theta_of_time(n: int, stop: float, params):
     panel = np.clip(np.searchsorted(cumulative, t_s, side="right") - 1, 0, _PANELS - 1)
     low, high = edges[panel], edges[panel + 1]
     span = cumulative[panel + 1] - cumulative[panel]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        fraction = np.where(span > 0, (t_s - cumulative[panel]) / span, 0.0)
-    theta = low + np.clip(fraction, 0.0, 1.0) * (high - low)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        fraction = np.clip(np.where(span > 0, (t_s - cumulative[panel]) / span, 0.0), 0.0, 1.0)
+        # cubic Hermite of theta(t) on the panel (d theta/dt = 1/slope at its edges), where
+        # both edge slopes are finite and > 0; else the straight line
+        dtheta = high - low
+        m_low = span / (dtheta * edge_slope[panel])
+        m_high = span / (dtheta * edge_slope[panel + 1])
+        hermite = np.isfinite(m_low) & np.isfinite(m_high) & (m_low > 0) & (m_high > 0)
+        f = fraction
+        h10, h01, h11 = f * (1 - f) ** 2, f * f * (3 - 2 * f), f * f * (f - 1)
+        curve = np.where(hermite, h01 + h10 * m_low + h11 * m_high, f)
+    theta = low + np.clip(curve, 0.0, 1.0) * dtheta
     residual = np.full_like(theta, np.inf)
     speed = np.zeros_like(theta)
     for _ in range(_NEWTON_STEPS):
@@ -363,6 +373,8 @@ def _theta_of_time(n: int, stop: float, params):
         with np.errstate(divide="ignore", invalid="ignore"):
             step = np.where(np.isfinite(slope) & (slope > 0), residual / slope, 0.0)
         theta = np.clip(theta - step, low, high)
+        if np.all(np.abs(residual) <= _INVERSION_RTOL * t_stop):
+            break  # the step just taken converged quadratically from there
     # the last residual was measured before the last (quadratically converging) step,
     # and the speed there: the step moves theta by at most that residual / slope
     if not np.all(np.abs(residual) <= _INVERSION_RTOL * t_stop):

@@ -8,7 +8,7 @@ and nothing else of the project; every other room of ``api`` may import it.
 
 from ._atomic import (atomic_path, fsync_path, remove_stale_temporaries, temporary_name,
                       write_json_atomic)
-from ._catalogue import Catalogue, load_catalogue, parse_catalogue
+from ._catalogue import Catalogue, catalogue_for, load_catalogue, parse_catalogue
 from ._clock import utc_now
 from ._errors import (Conflict, DataDirBusy, InsufficientStorage, InvalidInput, NotFound,
                       PayloadTooLarge, StoreError, TooManyJobs, UnsupportedMediaType,
@@ -22,7 +22,7 @@ from ._trial_meta import CALIBRATION_KEYS, CameraCalibration, MediumMeta, Projec
 from ._version import software_version
 
 __all__ = [
-    "CALIBRATION_KEYS", "Catalogue", "CameraCalibration", "load_catalogue", "parse_catalogue", "Conflict", "InvalidInput", "MediumMeta", "NotFound",
+    "CALIBRATION_KEYS", "Catalogue", "catalogue_for", "CameraCalibration", "load_catalogue", "parse_catalogue", "Conflict", "InvalidInput", "MediumMeta", "NotFound",
     "PayloadTooLarge", "ProjectileMeta", "Settings", "StoreError", "TrialMeta",
     "UnsupportedMediaType", "atomic_path", "describe_medium", "describe_projectile",
     "fitting_medium", "fitting_projectile", "fsync_path", "get_settings", "json_safe",

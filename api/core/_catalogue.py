@@ -28,6 +28,7 @@ import json
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from pathlib import Path
 
 import fitting
@@ -145,3 +146,21 @@ def load_catalogue(path: str | Path | None) -> Catalogue:
         raise ValueError(f"catalogue file {str(path)!r} is not valid "
                          f"{'TOML' if path.suffix.lower() == '.toml' else 'JSON'}: {error}") from None
     return replace(parse_catalogue(data, where=path.name), path=str(path))
+
+
+def catalogue_for(path: str | Path | None) -> Catalogue:
+    """:func:`load_catalogue`, read again only when the file changes (size or mtime)."""
+    if path is None:
+        return Catalogue()
+    path = Path(path)
+    try:
+        stat = path.stat()
+        stamp = (stat.st_mtime_ns, stat.st_size)
+    except OSError:
+        stamp = None
+    return _cached_catalogue(str(path), stamp)
+
+
+@lru_cache(maxsize=8)
+def _cached_catalogue(path: str, stamp) -> Catalogue:
+    return load_catalogue(path)

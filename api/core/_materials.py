@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import fitting
 
+from ._catalogue import Catalogue
 from ._trial_meta import MediumMeta, ProjectileMeta, TrialMeta
 
 
@@ -22,19 +23,19 @@ def describe_medium(slug: str) -> dict:
     return MediumMeta.catalogue(slug).to_dict()
 
 
-def projectile_record(ref) -> ProjectileMeta:
-    """A slug or a spec (anything with shape, diameter_cm, ... attributes) as a record."""
+def projectile_record(ref, catalogue: Catalogue | None = None) -> ProjectileMeta:
+    """A slug (the paper's or ``catalogue``'s) or a spec (shape, diameter_cm, ...) as a record."""
     if isinstance(ref, str):
-        return ProjectileMeta.catalogue(ref)
+        return (catalogue or Catalogue()).projectile(ref)
     return ProjectileMeta.custom(shape=ref.shape, diameter_cm=ref.diameter_cm,
                                  length_cm=ref.length_cm, density_g_cm3=ref.density_g_cm3,
                                  mass_g=ref.mass_g, name=ref.name)
 
 
-def medium_record(ref) -> MediumMeta:
-    """A slug or a spec (density_g_cm3, mu or repose_angle_deg, ...) as a record."""
+def medium_record(ref, catalogue: Catalogue | None = None) -> MediumMeta:
+    """A slug (the paper's or ``catalogue``'s) or a spec (density_g_cm3, mu, ...) as a record."""
     if isinstance(ref, str):
-        return MediumMeta.catalogue(ref)
+        return (catalogue or Catalogue()).medium(ref)
     return MediumMeta.custom(density_g_cm3=ref.density_g_cm3, mu=ref.mu,
                              repose_angle_deg=ref.repose_angle_deg,
                              grain_size_mm=ref.grain_size_mm, name=ref.name)

@@ -46,6 +46,16 @@ class Settings(BaseModel):
         default="process",
         description="Run jobs in a process pool (default) or a thread pool (tests).",
     )
+    require_camera: bool = Field(
+        default=False,
+        description="Refuse the synthetic fallback of camera source 'auto' on acquisitions "
+                    "(IMPACTLAB_REQUIRE_CAMERA): a run that must be a measurement fails instead.",
+    )
+    catalogue: Path | None = Field(
+        default=None,
+        description="A lab's materials catalogue (TOML or JSON) used beside the paper's "
+                    "(IMPACTLAB_CATALOGUE, as for the command line).",
+    )
     max_acquisition_frames: int = Field(
         default=20000, gt=0, description="Largest acquisition run [frames]."
     )

@@ -166,6 +166,7 @@ require_write = _requirement("write", "Writes: a key with scope write (or the se
                                       "mode).")
 
 
+Config = Annotated[Settings, Depends(get_settings)]
 Store = Annotated[TrialStore, Depends(get_store)]
 Runner = Annotated[JobRunner, Depends(get_runner)]
 Reader = Annotated[Principal, Depends(require_read)]

@@ -8,6 +8,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 import fitting
+from api.core import catalogue_for, get_settings
 from api.store import TRIAL_ID_PATTERN
 
 SLUG_PATTERN = r"^[a-z0-9_]{1,64}$"
@@ -64,10 +65,14 @@ class MediumSpec(StrictModel):
     grain_size_mm: float | None = Field(None, gt=0, le=1000, description="Grain size [mm].")
 
 
-def _check_slug(value: object, catalogue: dict, what: str) -> object:
-    if isinstance(value, str) and value not in catalogue:
-        known = ", ".join(sorted(catalogue)) or "none"
-        raise ValueError(f"unknown {what} {value!r}; known: {known}")
+def _check_slug(value: object, what: str) -> object:
+    """A slug must be the paper's or the lab catalogue's (the server's ``catalogue`` setting)."""
+    if not isinstance(value, str):
+        return value
+    catalogue = catalogue_for(get_settings().catalogue)
+    known = catalogue.projectile_slugs() if what == "projectile" else catalogue.medium_slugs()
+    if value not in known:
+        raise ValueError(f"unknown {what} {value!r}; known: {', '.join(known) or 'none'}")
     return value
 
 
@@ -94,12 +99,12 @@ class MaterialRefs(StrictModel):
     @field_validator("projectile")
     @classmethod
     def _known_projectile(cls, value):
-        return _check_slug(value, fitting.PROJECTILES, "projectile")
+        return _check_slug(value, "projectile")
 
     @field_validator("medium")
     @classmethod
     def _known_medium(cls, value):
-        return _check_slug(value, fitting.MEDIA, "medium")
+        return _check_slug(value, "medium")
 
 
 class TrialCreate(MaterialRefs):
@@ -131,12 +136,12 @@ class TrialUpdate(StrictModel):
     @field_validator("projectile")
     @classmethod
     def _known_projectile(cls, value):
-        return value if value is None else _check_slug(value, fitting.PROJECTILES, "projectile")
+        return value if value is None else _check_slug(value, "projectile")
 
     @field_validator("medium")
     @classmethod
     def _known_medium(cls, value):
-        return value if value is None else _check_slug(value, fitting.MEDIA, "medium")
+        return value if value is None else _check_slug(value, "medium")
 
 
 class MetaVersionPublic(BaseModel):

@@ -105,3 +105,13 @@ def stop_process(process) -> str:
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=30)
     return err
+
+
+def wait_job(client, job_id: str, timeout_s: float = 120.0) -> dict:
+    """Poll a job until it has ended (or ``timeout_s`` passed); its last state."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        job = client.get(f"/api/v1/jobs/{job_id}").json()
+        if job["status"] in ("succeeded", "failed") or time.monotonic() > deadline:
+            return job
+        time.sleep(0.05)

@@ -8,8 +8,8 @@ from fastapi import APIRouter
 from pydantic import BaseModel, Field, model_validator
 
 import fitting
-from api.core import medium_record, projectile_record
-from api.http._deps import Reader
+from api.core import catalogue_for, medium_record, projectile_record
+from api.http._deps import Config, Reader
 from api.http._responses import READ
 from api.http._schemas import MaterialRefs, StrictModel
 from api.pipeline import predict_from_materials, predict_from_parameters
@@ -84,10 +84,11 @@ def predict_parameters(body: ParametersPrediction, principal: Reader) -> dict:
 
 
 @router.post("/materials", response_model=PredictionPublic, responses=READ)
-def predict_materials(body: MaterialsPrediction, principal: Reader) -> dict:
+def predict_materials(body: MaterialsPrediction, principal: Reader, settings: Config) -> dict:
     """The same from projectile, medium and drop height through the scaling laws."""
-    projectile = projectile_record(body.projectile).to_fitting()
-    medium = medium_record(body.medium).to_fitting()
+    catalogue = catalogue_for(settings.catalogue)
+    projectile = projectile_record(body.projectile, catalogue).to_fitting()
+    medium = medium_record(body.medium, catalogue).to_fitting()
     return predict_from_materials(
         projectile, medium, free_fall_cm=body.free_fall_cm, total_drop_cm=body.total_drop_cm,
         g_cm_s2=body.g_cm_s2, n_points=body.n_points, depth_cm=body.depth_cm)

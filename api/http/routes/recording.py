@@ -135,7 +135,8 @@ def create_acquisition(trial_id: TrialId, body: AcquisitionCreate, store: Store,
     n_frames x rows x cols x 8 bytes must fit the server's memory budget
     (max_decoded_bytes; without n_frames, max_acquisition_frames counts), else 422.
     A camera source that does not answer is a 503 at once ("auto" falls back to
-    the synthetic camera and says so in the recording's metadata).
+    the synthetic camera and says so in the recording's metadata, unless the
+    server's ``require_camera`` setting forbids it: then the job fails).
     """
     trial = _check_no_recording(store, trial_id)
     probe_camera(body.source, trial["meta"], body.frame_rate_hz)
@@ -149,5 +150,6 @@ def create_acquisition(trial_id: TrialId, body: AcquisitionCreate, store: Store,
                         f"body: an acquisition of n_frames x rows x cols = {n_frames} x {rows} x "
                         f"{cols} ({_RENDER_BYTES_PER_PX} bytes per pixel while rendering)",
                         settings.max_decoded_bytes)
-    return accepted(response, runner.submit("acquire", trial_id, body.model_dump(),
+    params = {**body.model_dump(), "require_camera": settings.require_camera}
+    return accepted(response, runner.submit("acquire", trial_id, params,
                                             owner=principal.key_id or principal.scope))

@@ -15,8 +15,8 @@ from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, Field
 
 import fitting
-from api.core import describe_medium, describe_projectile, software_version, utc_now
-from api.http._deps import Reader, Store
+from api.core import catalogue_for, describe_medium, describe_projectile, software_version, utc_now
+from api.http._deps import Config, Reader, Store
 from api.http._responses import READ
 
 router = APIRouter(prefix="/api/v1", tags=["system"])
@@ -120,9 +120,16 @@ async def read_health(store: Store, principal: Reader) -> HealthPublic:
 
 
 @router.get("/materials", response_model=MaterialsPublic, responses=READ)
-def read_materials(principal: Reader) -> MaterialsPublic:
-    """The catalogue of projectiles and granular media (the paper's Tables I and II)."""
+def read_materials(principal: Reader, settings: Config) -> MaterialsPublic:
+    """The catalogue: the paper's projectiles and media (Tables I and II), then the lab's own
+    (the server's ``catalogue`` file); ``source`` says which."""
+    lab = catalogue_for(settings.catalogue)
     return MaterialsPublic(
-        projectiles=[describe_projectile(slug) for slug in sorted(fitting.PROJECTILES)],
-        media=[describe_medium(slug) for slug in sorted(fitting.MEDIA)],
+        projectiles=[{**describe_projectile(slug), "source": "paper"}
+                     for slug in sorted(fitting.PROJECTILES)]
+        + [{**lab.projectiles[slug].to_dict(), "slug": slug, "source": "lab"}
+           for slug in sorted(lab.projectiles)],
+        media=[{**describe_medium(slug), "source": "paper"} for slug in sorted(fitting.MEDIA)]
+        + [{**lab.media[slug].to_dict(), "slug": slug, "source": "lab"}
+           for slug in sorted(lab.media)],
     )

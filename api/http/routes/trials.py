@@ -8,8 +8,9 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Path, Query, Response, status
 
-from api.core import CameraCalibration, TrialMeta, medium_record, projectile_record
-from api.http._deps import Reader, Store, Writer
+from api.core import (CameraCalibration, Catalogue, TrialMeta, catalogue_for, medium_record,
+                      projectile_record)
+from api.http._deps import Config, Reader, Store, Writer
 from api.http._responses import READ, WRITE, errors
 from api.http._schemas import (MetaHistoryPublic, TrialCreate, TrialPublic, TrialsPublic,
                                TrialUpdate)
@@ -20,11 +21,11 @@ router = APIRouter(prefix="/api/v1/trials", tags=["trials"])
 TrialId = Annotated[str, Path(pattern=TRIAL_ID_PATTERN, description="Server-generated trial id.")]
 
 
-def trial_meta(body: TrialCreate) -> TrialMeta:
+def trial_meta(body: TrialCreate, catalogue: Catalogue | None = None) -> TrialMeta:
     """The metadata a trial stores, with materials resolved (mass_g always present)."""
     return TrialMeta(
-        projectile=projectile_record(body.projectile),
-        medium=medium_record(body.medium),
+        projectile=projectile_record(body.projectile, catalogue),
+        medium=medium_record(body.medium, catalogue),
         free_fall_cm=body.free_fall_cm,
         total_drop_cm=body.total_drop_cm,
         camera=CameraCalibration(**body.camera.model_dump()),
@@ -34,9 +35,10 @@ def trial_meta(body: TrialCreate) -> TrialMeta:
 
 
 @router.post("", status_code=status.HTTP_201_CREATED, response_model=TrialPublic, responses=WRITE)
-def create_trial(body: TrialCreate, store: Store, principal: Writer) -> dict:
+def create_trial(body: TrialCreate, store: Store, principal: Writer, settings: Config) -> dict:
     """Create a trial from validated metadata; the server chooses its id."""
-    return store.read_trial(store.create_trial(trial_meta(body).to_dict()))
+    meta = trial_meta(body, catalogue_for(settings.catalogue))
+    return store.read_trial(store.create_trial(meta.to_dict()))
 
 
 @router.get("", response_model=TrialsPublic, responses=READ)
@@ -90,15 +92,15 @@ def read_trial(trial_id: TrialId, store: Store, principal: Reader) -> dict:
     return store.read_trial(trial_id)
 
 
-def updated_meta(current: dict, body: TrialUpdate) -> TrialMeta:
+def updated_meta(current: dict, body: TrialUpdate, catalogue: Catalogue | None = None) -> TrialMeta:
     """The trial's metadata with the fields of ``body`` that were given replaced."""
     record = TrialMeta.from_dict(current)
     given = body.model_fields_set
     changes: dict = {}
     if "projectile" in given and body.projectile is not None:
-        changes["projectile"] = projectile_record(body.projectile)
+        changes["projectile"] = projectile_record(body.projectile, catalogue)
     if "medium" in given and body.medium is not None:
-        changes["medium"] = medium_record(body.medium)
+        changes["medium"] = medium_record(body.medium, catalogue)
     for name in ("free_fall_cm", "total_drop_cm", "notes", "g_cm_s2"):
         if name in given and (getattr(body, name) is not None or name == "free_fall_cm"):
             changes[name] = getattr(body, name)
@@ -110,10 +112,12 @@ def updated_meta(current: dict, body: TrialUpdate) -> TrialMeta:
 
 @router.patch("/{trial_id}", response_model=TrialPublic,
               responses={**WRITE, **errors(404, 409)})
-def update_trial(trial_id: TrialId, body: TrialUpdate, store: Store, principal: Writer) -> dict:
+def update_trial(trial_id: TrialId, body: TrialUpdate, store: Store, principal: Writer,
+                 settings: Config) -> dict:
     """Correct a trial's metadata (a new metadata version; earlier tracks and fits become stale)."""
     current = store.read_trial(trial_id)["meta"]
-    store.update_trial_meta(trial_id, updated_meta(current, body).to_dict())
+    new = updated_meta(current, body, catalogue_for(settings.catalogue))
+    store.update_trial_meta(trial_id, new.to_dict())
     return store.read_trial(trial_id)
 
 

@@ -12,18 +12,9 @@ import fitting
 from api.jobs import INTERRUPTED, JobRunner
 from api.core import utc_now
 from api.store import create_key
-from tests.api.support import TRIAL_BODY, make_client, tiny_recording
+from tests.api.support import TRIAL_BODY, make_client, tiny_recording, wait_job
 
 PREFIX = "/api/v1"
-
-
-def wait_job(client, job_id: str, timeout_s: float = 120.0) -> dict:
-    deadline = time.monotonic() + timeout_s
-    while True:
-        job = client.get(f"{PREFIX}/jobs/{job_id}").json()
-        if job["status"] in ("succeeded", "failed") or time.monotonic() > deadline:
-            return job
-        time.sleep(0.05)
 
 
 def acquired_trial(client, auth, **acquisition) -> str:

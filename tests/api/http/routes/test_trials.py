@@ -40,7 +40,7 @@ def test_materials_lists_the_catalogue(client):
     assert [p["slug"] for p in body["projectiles"]] == sorted(fitting.PROJECTILES)
     assert [m["slug"] for m in body["media"]] == sorted(fitting.MEDIA)
     steel = next(p for p in body["projectiles"] if p["slug"] == STEEL)
-    assert steel == expected_meta()["projectile"]
+    assert steel == {**expected_meta()["projectile"], "source": "paper"}
 
 
 def test_create_read_list_delete(client, auth):

@@ -344,6 +344,9 @@ class TrackPublic(BaseModel):
     v_err_cm_s: list[float | None]
     a_err_cm_s2: list[float | None]
     valid: list[bool]
+    z_origin: Literal["surface", "first_frame"] = Field(description=(
+        "Where z = 0 is: the surface once a fit of this track located the contact, else the "
+        "first frame."))
     cm_per_px: float | None
     settings: dict[str, Any]
     quality: dict[str, Any]

@@ -24,6 +24,7 @@ from api.http._schemas import (
     VersionsPublic,
 )
 from api.jobs import JOB_ID_PATTERN, list_jobs, read_job
+from api.pipeline import z_from_surface
 from api.store import joint_fit_path
 
 from .trials import TrialId
@@ -54,8 +55,9 @@ def _csv_cell(value) -> str:
     return repr(float(value)) if isinstance(value, float) else str(value)
 
 
-def _csv(header: list[str], rows) -> Response:
-    lines = [",".join(header)] + [",".join(_csv_cell(v) for v in row) for row in rows]
+def _csv(header: list[str], rows, comment: str | None = None) -> Response:
+    lines = [] if comment is None else [f"# {comment}"]
+    lines += [",".join(header)] + [",".join(_csv_cell(v) for v in row) for row in rows]
     return Response("\n".join(lines) + "\n", media_type="text/csv")
 
 
@@ -88,8 +90,15 @@ def read_track(
     max_points: Annotated[int | None, Query(ge=1, le=10**7, description=(
         "Decimate further so at most this many samples are returned."))] = None,
 ):
-    """A track: t, z, v, a and their errors (JSON or CSV, optionally decimated)."""
+    """A track: t, z, v, a and their errors (JSON or CSV, optionally decimated).
+
+    z is from the surface (z = 0 at contact, z < 0 below) once a fit of this
+    track has located the contact, else from the first frame; ``z_origin``
+    (and the CSV's first line, ``# z_origin: ...``) says which.
+    """
     track = store.read_track(trial_id, version)
+    z_cm, z_origin = z_from_surface(track, _contact_of(store, trial_id, int(track["version"])))
+    track = {**track, "z_cm": z_cm}
     n = len(track["t_s"])
     if max_points is not None:
         every = max(every, math.ceil(n / max_points))
@@ -97,14 +106,25 @@ def read_track(
     columns["valid"] = [bool(v) for v in track["valid"][::every]]
     if format == "csv":
         header = [*_SERIES, "valid"]
-        return _csv(header, zip(*(columns[name] for name in header)))
+        return _csv(header, zip(*(columns[name] for name in header)),
+                    comment=f"z_origin: {z_origin}")
     return {
         "trial_id": trial_id, "version": track["version"], "created": track["created"],
-        "every": every, **columns, "cm_per_px": json_safe(track["cm_per_px"]),
+        "every": every, **columns, "z_origin": z_origin,
+        "cm_per_px": json_safe(track["cm_per_px"]),
         "settings": json_safe(track["settings"]), "quality": json_safe(track["quality"]),
         "provenance": json_safe(track["provenance"]),
         **_verdict_fields(track),
     }
+
+
+def _contact_of(store, trial_id: str, track_version: int) -> dict | None:
+    """The ``impact`` of the newest fit made from ``track_version`` (None before any)."""
+    for fit_version in reversed(store.list_fits(trial_id)):
+        fit = store.read_fit(trial_id, fit_version)
+        if fit.get("track_version") == track_version and fit.get("impact"):
+            return fit["impact"]
+    return None
 
 
 def _verdict_fields(track: dict) -> dict:

@@ -40,7 +40,8 @@ def test_track_versions_and_json(client, stored, store):
         "trial_id": stored, "version": 1, "created": created, "every": 1, "t_s": T,
         "z_cm": [0.0, -0.1, None, -0.3], "v_cm_s": [-100.0, -100.0, None, -100.0],
         "a_cm_s2": [0.0] * 4, "z_err_cm": [0.001] * 4, "v_err_cm_s": [0.5] * 4,
-        "a_err_cm_s2": [2.0] * 4, "valid": [True, True, False, True], "cm_per_px": 0.0035,
+        "a_err_cm_s2": [2.0] * 4, "valid": [True, True, False, True],
+        "z_origin": "first_frame", "cm_per_px": 0.0035,
         "settings": {"preset": "fast"}, "quality": {"snr": 9.5}, "provenance": {"step": "test"},
         "status": None, "reasons": [], "meta_version": 1, "stale": False}
     every = client.get(f"/api/v1/trials/{stored}/tracks/1", params={"every": 2}).json()
@@ -52,9 +53,22 @@ def test_track_csv(client, stored):
                                                                          "max_points": 2})
     assert response.status_code == 200
     assert response.headers["content-type"].startswith("text/csv")
-    assert response.text == ("t_s,z_cm,v_cm_s,a_cm_s2,z_err_cm,v_err_cm_s,a_err_cm_s2,valid\n"
+    assert response.text == ("# z_origin: first_frame\n"
+                             "t_s,z_cm,v_cm_s,a_cm_s2,z_err_cm,v_err_cm_s,a_err_cm_s2,valid\n"
                              "0.0,0.0,-100.0,0.0,0.001,0.5,2.0,1\n"
                              "0.002,,,0.0,0.001,0.5,2.0,0\n")
+
+
+def test_track_z_is_from_the_surface_once_a_fit_located_the_contact(client, stored, store):
+    store.add_fit(stored, {"k": 1.0e5, "d1": np.inf, "v0": 99.0, "f0": 0.0, "track_version": 1,
+                           "impact": {"z_contact_cm": -0.1}, "model": "friction"},
+                  {"step": "test"})
+    body = client.get(f"/api/v1/trials/{stored}/tracks/1").json()
+    assert body["z_origin"] == "surface"
+    assert body["z_cm"] == pytest.approx([0.1, 0.0, None, -0.2])
+    csv = client.get(f"/api/v1/trials/{stored}/tracks/1", params={"format": "csv"}).text
+    assert csv.splitlines()[0] == "# z_origin: surface"
+    assert csv.splitlines()[2].split(",")[1] == "0.1"
 
 
 def test_fit_json_and_csv(client, stored, store):

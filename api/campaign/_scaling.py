@@ -102,7 +102,10 @@ def scaling_fits(groups: list) -> dict[str, ScalingPanel]:
 
     The exponents come from one unweighted ``fitting.scaling_exponents`` fit
     over all groups (d1/Dp' and k Dp'/(m g) against rho_p/rho_g and mu
-    together; errors from the scatter, module docstring).
+    together; errors from the scatter, module docstring). With as many
+    groups as coefficients there is no scatter to measure: the fit is then
+    weighted by the groups' errors, whose propagation is all the error
+    given (a lower bound; ``ScalingPanel.interval`` is NaN there).
     Density panels show the glass-bead groups; friction panels show every
     group, scaled by the paper's density dependence (rho_g/rho_p for d1,
     (rho_p/rho_g)^1/2 for k). Panels without enough groups are left out.
@@ -112,8 +115,14 @@ def scaling_fits(groups: list) -> dict[str, ScalingPanel]:
     if len(usable) < 2:
         return {}
     records = [_scaling_record(g) for g in usable]
-    for r in records:  # unweighted: the scatter sets the errors
-        r["k_err"] = r["d1_err"] = None
+    varies_mu = len({round(g.first.mu, 12) for g in usable}) > 1
+    dof = len(usable) - (3 if varies_mu else 2)
+    weighted = dof < 1 and all(
+        r["k_err"] > 0 and r["d1_err"] > 0 and math.isfinite(r["k_err"] + r["d1_err"])
+        for r in records)
+    if not weighted:  # unweighted: the scatter sets the errors
+        for r in records:
+            r["k_err"] = r["d1_err"] = None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # one medium: the mu exponents are NaN, said below
         try:
@@ -123,8 +132,6 @@ def scaling_fits(groups: list) -> dict[str, ScalingPanel]:
     panels: dict[str, ScalingPanel] = {}
     beads = [g for g in usable if g.medium == DENSITY_SERIES_MEDIUM]
     mu_beads = beads[0].first.mu if beads else math.nan
-    varies_mu = len({round(g.first.mu, 12) for g in usable}) > 1
-    dof = len(usable) - (3 if varies_mu else 2)
 
     def _panel(name, members, x, y, y_err, exponent, exponent_err, prefactor):
         x, y, y_err = (np.asarray(v, dtype=float) for v in (x, y, y_err))

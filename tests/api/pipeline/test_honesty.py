@@ -53,7 +53,7 @@ def stiffer_drop():
 
 
 def test_segment_leaves_out_the_filter_window_at_contact(drops):
-    for segment, impact, _, _ in drops.values():
+    for segment, _impact, _, _ in drops.values():
         assert segment["depth_err_cm"] is not None and 0 < segment["depth_err_cm"] < 1e-2
         # the first sample is half a window (10 samples) past the contact
         assert segment["depth_cm"][0] > 0

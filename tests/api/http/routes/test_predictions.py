@@ -109,3 +109,18 @@ def test_parameter_errors_name_the_field(client, change, loc):
     response = client.post(f"{URL}/parameters", json={**LAW, **change})
     assert response.status_code == 422
     assert [issue["loc"] for issue in response.json()["detail"]] == [loc]
+
+
+def test_trajectory_matches_the_ode_and_repeats_are_equal_copies(client):
+    body = {**LAW, "v0_cm_s": 287.5, "n_points": 40}
+    first = client.post(f"{URL}/parameters", json=body).json()
+    law = {"m": 66.9, "k": 1.0e5, "d1": 5.0}
+    t_s = np.asarray(first["trajectory"]["t_s"])
+    depth, speed = fitting.impact_trajectory(t_s, 287.5, **law)
+    final = float(fitting.final_depth(287.5, **law))
+    np.testing.assert_allclose(first["trajectory"]["depth_cm"], depth, rtol=0, atol=1e-9 * final)
+    np.testing.assert_allclose(first["trajectory"]["speed_cm_s"], speed, rtol=0, atol=1e-9 * 287.5)
+    assert first["stop_time_s"] == float(fitting.time_to_stop(287.5, **law))
+    again = client.post(f"{URL}/parameters", json=body).json()  # the cached answer
+    assert again == first
+

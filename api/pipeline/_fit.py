@@ -18,12 +18,12 @@ from ._segment import impact_segment
 from ._verdicts import Verdict, fit_verdict
 
 _TRACK_FIELDS = ("t_s", "z_cm", "v_cm_s", "a_cm_s2", "z_err_cm", "v_err_cm_s", "a_err_cm_s2",
-                 "valid")
+                 "valid", "scale_rel_err")
 
 
 def track_as_dict(track) -> dict:
     """The arrays of a ``velocimetry.Track`` in the store's ``read_track`` layout."""
-    return {name: np.asarray(getattr(track, name)) for name in _TRACK_FIELDS}
+    return {name: np.asarray(getattr(track, name, np.nan)) for name in _TRACK_FIELDS}
 
 
 def recording_mass_g(recording) -> float | None:
@@ -41,7 +41,8 @@ def fit_segment(track, *, mass_g: float, model: str = "auto", g: float | None = 
                                      g=g)
     fit = fitting.fit_trial(segment["depth_cm"], segment["speed_cm_s"], m=float(mass_g),
                             speed_err_cm_s=segment["speed_err_cm_s"], model=model, g=g,
-                            depth_err_cm=segment.get("depth_err_cm"))
+                            depth_err_cm=segment.get("depth_err_cm"),
+                            scale_rel_err=segment.get("scale_rel_err", 0.0))
     return fit, segment, impact
 
 
@@ -142,7 +143,7 @@ def fit_stored_trials(store, trial_ids: list[str], *, track_versions: Mapping | 
     Returns ``JointDragFit.to_dict()`` plus trial_ids, track_versions, mass_g.
     """
     track_versions = dict(track_versions or {})
-    masses, segments, versions = set(), [], []
+    masses, segments, versions, scale_errors = set(), [], [], []
     g_values = set()
     for trial_id in trial_ids:
         mass_g, g = _mass_and_gravity(store, trial_id)
@@ -152,11 +153,12 @@ def fit_stored_trials(store, trial_ids: list[str], *, track_versions: Mapping | 
         segment, _ = impact_segment(track, g=g)
         segments.append((segment["depth_cm"], segment["speed_cm_s"], segment["speed_err_cm_s"],
                          segment["depth_err_cm"]))
+        scale_errors.append(segment.get("scale_rel_err", 0.0))
         versions.append(int(track["version"]))
     if len(masses) != 1 or len(g_values) != 1:
         raise InvalidInput("`trial_ids` must share one projectile mass and one g for a joint fit")
     mass_g, g = masses.pop(), g_values.pop()
-    result = fitting.fit_trials(segments, m=mass_g, model=model, g=g)
+    result = fitting.fit_trials(segments, m=mass_g, model=model, g=g, scale_rel_err=scale_errors)
     out = dict(result.to_dict())
     out.update({"trial_ids": list(trial_ids), "track_versions": versions, "mass_g": mass_g,
                 "g_cm_s2": g})

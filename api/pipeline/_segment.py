@@ -47,11 +47,29 @@ def _fit_speeds(t_s, z_cm, z_err_cm, window: int):
     return -dz_dt, (None if err is None else dz_dt_err)
 
 
+def track_scale_error(track: Mapping) -> float:
+    """The track's relative length-scale error (``Track.scale_rel_err``), 0 when not known.
+
+    velocimetry reports it when it derived ``cm_per_px`` from the stripe
+    pitch (the pitch estimate's error, common to every sample); 0 when the
+    scale was given, NaN from estimators (and old track files) that do not
+    measure it, which is taken as 0 here: the fits then carry no scale term,
+    as before.
+    """
+    value = track.get("scale_rel_err") if isinstance(track, Mapping) else None
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return 0.0
+    return value if math.isfinite(value) and value > 0 else 0.0
+
+
 def impact_segment(track: Mapping, *, g: float = fitting.G_CM_S2) -> tuple[dict, dict]:
     """Depth and speed after contact and before stop from a stored track.
 
     Returns ``(segment, impact)``: ``segment`` has depth_cm, speed_cm_s and
-    speed_err_cm_s (or None) arrays and depth_err_cm (the contact position's
+    speed_err_cm_s (or None) arrays, scale_rel_err (:func:`track_scale_error`,
+    for ``fit_trial(scale_rel_err=...)``) and depth_err_cm (the contact position's
     1-sigma error, or None: pass it as ``fit_trial(depth_err_cm=...)`` or as
     the fourth element of a ``fit_trials`` tuple); ``impact`` the JSON-safe
     Impact fields.
@@ -73,7 +91,9 @@ def impact_segment(track: Mapping, *, g: float = fitting.G_CM_S2) -> tuple[dict,
     z_cm = np.asarray(track["z_cm"], dtype=float)[valid]
     z_err = np.asarray(track["z_err_cm"], dtype=float)[valid]
     z_err_arg = z_err if np.all(np.isfinite(z_err)) and np.all(z_err > 0) else None
-    impact = fitting.locate_impact(t_s, z_cm, z_err_cm=z_err_arg, g=g)
+    scale_rel_err = track_scale_error(track)
+    impact = fitting.locate_impact(t_s, z_cm, z_err_cm=z_err_arg, g=g,
+                                   scale_rel_err=scale_rel_err)
     window = _filter_window(track)
     speed_all, speed_err_all = _fit_speeds(t_s, z_cm, z_err, window)
     half = window // 2
@@ -94,6 +114,7 @@ def impact_segment(track: Mapping, *, g: float = fitting.G_CM_S2) -> tuple[dict,
         "speed_cm_s": speed_cm_s[keep],
         "speed_err_cm_s": None if speed_err is None else speed_err[keep],
         "depth_err_cm": depth_err if math.isfinite(depth_err) and depth_err > 0 else None,
+        "scale_rel_err": scale_rel_err,
     }
     if segment["depth_cm"].size < 3:
         raise InvalidInput(

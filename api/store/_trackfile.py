@@ -2,7 +2,9 @@
 
     /entry               NXentry: trial_id, created, software_version, track_version
     /entry/process       NXprocess: settings, quality, provenance, verdict (JSON strings),
-                         t (s), z (cm), v (cm/s), a (cm/s^2), valid, cm_per_px
+                         t (s), z (cm), v (cm/s), a (cm/s^2), valid, cm_per_px,
+                         scale_rel_err (the 1-sigma relative error of the length scale,
+                         common to every sample)
     /entry/process/errors  NXcollection: z (cm), v (cm/s), a (cm/s^2)
 """
 
@@ -68,6 +70,7 @@ def write_track_file(path: Path, track: object, *, header: dict, provenance: dic
     settings = json_safe(_field(track, "settings", {}) or {})
     quality = json_safe(_field(track, "quality", {}) or {})
     cm_per_px = _field(track, "cm_per_px")
+    scale_rel_err = _field(track, "scale_rel_err")
     with h5py.File(path, "w") as handle:
         entry = handle.create_group("entry")
         entry.attrs["NX_class"] = "NXentry"
@@ -84,6 +87,8 @@ def write_track_file(path: Path, track: object, *, header: dict, provenance: dic
             process.create_dataset("verdict", data=json.dumps(json_safe(verdict), allow_nan=False))
         if cm_per_px is not None:
             process.attrs["cm_per_px"] = float(cm_per_px)
+        if scale_rel_err is not None:
+            process.attrs["scale_rel_err"] = float(scale_rel_err)
         for key, name, units in _SERIES:
             process.create_dataset(name, data=arrays[key]).attrs["units"] = units
         process.create_dataset("valid", data=arrays["valid"])
@@ -121,6 +126,8 @@ def read_track_file(path: Path) -> dict:
             raw = process[name][()]
             out[name] = json.loads(raw.decode() if isinstance(raw, bytes) else raw)
         out["cm_per_px"] = float(process.attrs["cm_per_px"]) if "cm_per_px" in process.attrs else None
+        # tracks written before velocimetry reported it: unknown (NaN), not zero
+        out["scale_rel_err"] = float(process.attrs.get("scale_rel_err", np.nan))
         out["version"] = int(entry.attrs["track_version"])
         out["created"] = str(entry.attrs["created"])
         out["trial_id"] = str(entry.attrs["trial_id"])

@@ -106,3 +106,27 @@ def test_joint_fit_finds_a_k_that_changes_between_drops(drops, stiffer_drop):
     joint = fitting.fit_trials(trials, m=items[0][3], model="inertial+friction")
     assert joint.consistency_pvalue < 1e-6 and not joint.consistent
     assert stiffer_drop[2]["k"] == pytest.approx(1.10 * items[0][2]["k"])
+
+
+def test_the_tracks_scale_error_reaches_the_fit():
+    """Track.scale_rel_err (one length-scale error common to all samples) widens v0, k, d1."""
+    from api.pipeline import fit_segment, track_scale_error
+
+    k, d1 = fitting.predict_drag("steel_ball_2p54cm", "glass_beads")
+    recording = acquisition.synthetic_recording("steel_ball_2p54cm", "glass_beads",
+                                                free_fall_cm=10.0, seed=3, k=float(k),
+                                                d1=float(d1), **_OPTIONS)
+    result = velocimetry.track(recording.frames, timestamps_s=np.asarray(recording.timestamps_s),
+                               cm_per_px=recording.meta["cm_per_px"])
+    track = {name: getattr(result, name) for name in ("t_s", "z_cm", "v_cm_s", "z_err_cm",
+                                                       "v_err_cm_s", "valid")}
+    mass = fitting.PROJECTILES["steel_ball_2p54cm"].mass_g
+    plain, segment, _ = fit_segment({**track, "scale_rel_err": float("nan")}, mass_g=mass)
+    assert segment["scale_rel_err"] == 0.0 == track_scale_error({"scale_rel_err": None})
+    scaled, segment, _ = fit_segment({**track, "scale_rel_err": 1e-3}, mass_g=mass)
+    assert segment["scale_rel_err"] == 1e-3
+    assert (scaled.k, scaled.v0) == (plain.k, plain.v0)  # the estimates do not move
+    # v0 scales with the length scale: its error grows by about 1e-3 v0 in quadrature
+    extra_v0 = math.sqrt(scaled.stderr["v0"] ** 2 - plain.stderr["v0"] ** 2)
+    assert extra_v0 == pytest.approx(1e-3 * plain.v0, rel=0.1)
+    assert scaled.stderr["k"] > plain.stderr["k"]

@@ -123,7 +123,7 @@ direction : the rod's one-way motion, which resolves temporal aliasing.
     The stripes give each frame's shift only modulo one pitch p, and a
     motion of s per frame looks exactly like the equally smooth motion
     s - p per frame (same acceleration), so smoothness alone cannot choose.
-    "down" (default: the falling rod of design.md, toward larger rows, z
+    "down" (default: the falling rod of docs/architecture.md, toward larger rows, z
     decreasing) takes the first step(s) in [-direction_margin p,
     (1 - direction_margin) p), so shifts up to 0.9 pitch per frame are
     tracked; "up" is the mirror image (toward smaller rows, z increasing);

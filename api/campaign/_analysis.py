@@ -14,18 +14,15 @@ its fit stored (:func:`~api.campaign._segment.stored_segment`).
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
 
 import fitting
-from api.core import TrialMeta, json_safe, software_version, write_json_atomic
+from api.core import TrialMeta, write_json_atomic
 from api.jobs import spawn_pool
 from api.pipeline import impact_segment
 from api.store import TrialStore, select_trials
@@ -39,6 +36,7 @@ from ._scaling import (  # noqa: F401  (re-exported for the figures and demo)
     scaling_fits,
     truth_exponents,
 )
+from ._joint import joint_fit, joint_fits, joint_cache_path, read_joint
 from ._segment import stored_segment
 from ._truth import shape_effect_reason
 
@@ -284,15 +282,6 @@ def _materials(trial: TrialResult):
     return None
 
 
-def joint_fit(trials: list[TrialResult], *, model: str = "auto") -> dict:
-    """``fitting.fit_trials`` of the trials' stored segments (k, d1 shared), JSON-safe."""
-    segments = [(t.segment_depth_cm, t.segment_speed_cm_s, t.segment_speed_err_cm_s,
-                 t.segment_depth_err_cm) for t in trials]
-    joint = fitting.fit_trials(segments, m=trials[0].mass_g, model=model).to_dict()
-    joint["trial_ids"] = [t.trial_id for t in trials]
-    return json_safe(joint)
-
-
 def group_result(trials: list[TrialResult], *, model: str = "auto",
                  joint: dict | None = None) -> GroupResult:
     """Joint fit (k, d1 shared; v0 per trial) of one projectile into one medium.
@@ -321,42 +310,6 @@ def group_result(trials: list[TrialResult], *, model: str = "auto",
         truth_k=None if truth.get("k") is None else float(truth["k"]),
         truth_d1=None if truth.get("d1") is None else float(truth["d1"]),
     )
-
-
-JOINT_CACHE_DIR = "campaign"
-"""``<data>/campaign/joint-<hash>.json``: the analysis's joint fits, reused by a rerun."""
-
-
-def _joint_cache_path(data_dir, trials: list[TrialResult], model: str) -> Path:
-    """Where a group's joint fit is kept: named by its trials' fit versions, model, software."""
-    identity = json.dumps({"trials": [[t.trial_id, t.fit_version] for t in trials],
-                           "model": model, "software_version": software_version()},
-                          sort_keys=True)
-    digest = hashlib.sha256(identity.encode("utf-8")).hexdigest()[:20]
-    return Path(data_dir) / JOINT_CACHE_DIR / f"joint-{digest}.json"
-
-
-def _read_joint(path: Path) -> dict | None:
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-
-
-def _joint_or_reason(trials: list[TrialResult], model: str):
-    """Worker: the joint fit of a group, or the reason it has none."""
-    try:
-        return joint_fit(trials, model=model)
-    except ValueError as error:
-        return f"joint fit: {error}"
-
-
-def _joint_fits(groups: list[list[TrialResult]], model: str, n_workers: int) -> list:
-    """Each group's joint fit (dict) or reason (str), on ``n_workers`` processes when > 1."""
-    if n_workers <= 1 or len(groups) < 2:
-        return [_joint_or_reason(members, model) for members in groups]
-    with spawn_pool(min(n_workers, len(groups))) as pool:
-        return list(pool.map(_joint_or_reason, groups, [model] * len(groups)))
 
 
 def _trial_result_or_reason(data_dir: str, trial_id: str):
@@ -420,10 +373,10 @@ def analyse_store(store, *, trial_ids=None, model: str = "auto", n_workers: int 
     paths = [None] * len(members_list)
     if cache:
         for i, members in enumerate(members_list):
-            paths[i] = _joint_cache_path(store.data_dir, members, model)
-            joints[i] = _read_joint(paths[i])
+            paths[i] = joint_cache_path(store.data_dir, members, model)
+            joints[i] = read_joint(paths[i])
     todo = [i for i, joint in enumerate(joints) if joint is None]
-    for i, joint in zip(todo, _joint_fits([members_list[i] for i in todo], model, n_workers)):
+    for i, joint in zip(todo, joint_fits([members_list[i] for i in todo], model, n_workers)):
         joints[i] = joint
         if cache and isinstance(joint, dict):
             paths[i].parent.mkdir(parents=True, exist_ok=True)

@@ -14,16 +14,20 @@ rho_p > 2 rho_g"; for lighter projectiles and shallower stops k and d1
 depend on impact speed, which it attributes to the projectile's shape while
 it is not yet immersed. ``fitting.shallow_impact_trajectory`` models that
 effect (drag on the immersed part until Dp/2). The demo switches it on
-*in the paper's region only* (:func:`shape_effect_region`): applied to
+*in the paper's region only* (:func:`shape_effect_reason`): applied to
 every scene, the immersed-area model also bends the dense projectiles'
-v(z) far beyond what the paper saw (measured on the 2.54 cm steel ball in
-glass beads: per-trial k +38 % at a 3 cm drop and +7 % (8 standard errors) at
-50 cm, and the "auto" fit then wants f0/m ~ 284 cm/s^2 where the paper's
-largest was 2.4 cm/s^2), contradicting the data the paper's circles stand
-for. So the region sets the physics of each scene and the consistency
-test has to find it: groups with a scene in the region are expected "not
-constant", the others "constant" (and then may fail only at the test's
-nominal false-alarm rate). ``shallow="all"`` or ``"none"`` switch it on or
+v(z) beyond what the paper saw. Measured with ``impactlab demo --shallow
+all`` (seed 0): 8 of the 9 dense groups come out not constant (p from 0.03
+down to 6e-9), their joint k move by +0.2 to +6 % (4-6 standard errors), and
+no constant group is left to fit the exponents with, where the paper's
+circles say the steel and tungsten-carbide balls have constant k and d1.
+With the default ("region") the four light groups are not constant
+(p <= 0.002) and the dense ones constant but for the consistency test's
+false alarms. So the region sets the physics of each scene and the
+consistency test has to find it: groups with a scene in the region are
+expected "not constant", the others "constant" (which should fail only at
+the test's nominal 5 %; measured more often, 3 of 9 at seed 0: see
+``tests/api/campaign/test_demo_verdicts.py``). ``shallow="all"`` or ``"none"`` switch it on or
 off everywhere instead (``impactlab demo --shallow``).
 """
 

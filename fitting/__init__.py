@@ -26,7 +26,7 @@ from ._shallow import SHAPES as SHALLOW_SHAPES
 from ._shallow import ShallowImpact, immersed_fraction, shallow_impact, shallow_impact_trajectory
 from ._scatter import D1_SCATTER, K_SCATTER, DragTruth, scattered_drag
 from ._scaling import ScalingFit, scaling_exponents, scaling_record
-from ._trajectory import impact_trajectory, time_to_stop
+from ._trajectory import impact_trajectory, stop_trajectory, time_to_stop
 
 __all__ = [
     "json_safe",
@@ -38,6 +38,7 @@ __all__ = [
     "speed_at_depth",
     "impact_trajectory",
     "time_to_stop",
+    "stop_trajectory",
     "immersed_fraction",
     "shallow_impact",
     "shallow_impact_trajectory",

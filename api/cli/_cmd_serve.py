@@ -22,11 +22,10 @@ import uvicorn
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from api.core import Settings
-from api.core._settings import configure_settings
-from api.core._errors import DataDirBusy
+from api.core import DataDirBusy, configure_settings
 from api.web import create_site
 from api.store import TrialStore
-from api.store._lock import acquire_server_lock, release_server_lock
+from api.store import acquire_server_lock, release_server_lock
 
 MAX_HEADER_BYTES = 64 * 1024
 _WILDCARD_HOSTS = ("0.0.0.0", "::", "")

@@ -31,7 +31,7 @@ from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPool
 from concurrent.futures.process import BrokenProcessPool as BrokenExecutor
 
 from api.core import NotFound, json_safe, utc_now
-from api.core._errors import Conflict, TooManyJobs, public_message
+from api.core import Conflict, TooManyJobs, public_message
 from api.store import ACTIVE_JOB_STATES, TrialStore
 
 from ._kinds import KINDS

@@ -24,7 +24,7 @@ def camera_options(meta: dict, frame_rate_hz: float) -> dict:
 
 def probe_camera(source: str, meta: dict, frame_rate_hz: float) -> None:
     """Open and close a real camera now, so a missing one is a 503 before any job."""
-    if source.startswith("opencv:"):
+    if source.startswith(("opencv:", "pylon")):
         with acquisition.open_camera(source, **camera_options(meta, frame_rate_hz)):
             pass
 

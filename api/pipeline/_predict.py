@@ -19,7 +19,6 @@ import numpy as np
 
 import fitting
 from api.core import InvalidInput, json_safe
-from fitting._trajectory import stop_trajectory  # not yet exported by fitting/__init__.py
 
 MOTION_CACHE_SIZE = 1024
 """Parameter sets whose depth, stop time and trajectory are kept (LRU)."""
@@ -54,7 +53,7 @@ def _motion(v0: float, m: float, k: float, d1: float, g: float, f0: float, n_poi
     t_stop = None
     if n_points >= 2 and stops:
         # contact to rest from Eq. 2 and a quadrature of dt = ds / v (not the ODE)
-        t_s, traj_depth, traj_speed = stop_trajectory(v0, **law, n_points=n_points)
+        t_s, traj_depth, traj_speed = fitting.stop_trajectory(v0, **law, n_points=n_points)
         t_stop = float(t_s[-1])
         traj_depth[-1] = depth  # the last sample is the stop: at rest at the final depth
         trajectory = {"t_s": t_s, "depth_cm": traj_depth, "speed_cm_s": traj_speed}

@@ -16,7 +16,7 @@ import os
 import threading
 from pathlib import Path
 
-from api.core._errors import DataDirBusy
+from api.core import DataDirBusy
 
 LOCK_NAME = "server.lock"
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Depends, Query, Request, Response, status
@@ -90,10 +91,14 @@ async def upload_recording(
         max_length=255, description="The client's name of a .cine file, kept as the "
                                     "camera's source_file (a tar's member names are used "
                                     "for Photron files).")] = None,
+    replace: Annotated[bool, Query(description=(
+        "Replace the trial's recording: the old one is kept as recording-<n>.h5, the "
+        "metadata get a new version and earlier tracks and fits become stale."))] = False,
 ) -> dict:
-    """Upload a trial's raw recording once (raw body; 409 if it already has one)."""
+    """Upload a trial's raw recording (raw body; 409 if it has one, unless ``replace``)."""
     kind = media_type(request.headers.get("content-type"), file_format)
-    trial = await run_in_threadpool(_check_no_recording, store, trial_id)
+    check = store.read_trial if replace else partial(_check_no_recording, store)
+    trial = await run_in_threadpool(check, trial_id)
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > settings.max_upload_bytes:
         raise PayloadTooLarge(f"the upload exceeds the limit of {settings.max_upload_bytes} bytes")
@@ -103,7 +108,8 @@ async def upload_recording(
         recording = await run_in_threadpool(parse_upload, path, kind, trial, frame_interval_s,
                                             max_decoded_bytes=settings.max_decoded_bytes,
                                             filename=filename)
-        return await run_in_threadpool(store.put_recording, trial_id, recording)
+        return await run_in_threadpool(partial(store.put_recording, replace=replace),
+                                       trial_id, recording)
     finally:
         discard(path)
 

@@ -179,3 +179,21 @@ def test_colour_tiff_is_422(client, auth):
     assert response.status_code == 422
     assert response.json() == {"detail": "body: colour TIFF (axes 'YXS'); frames must be "
                                          "single-channel pages"}
+
+
+def test_a_recording_is_replaced_only_when_asked_and_the_old_one_is_kept(client, auth, store):
+    """409 without ``replace``; with it the old file stays as recording-1.h5 and the results of
+    the old recording are stale."""
+    trial_id = client.post("/api/v1/trials", json=TRIAL_BODY, headers=auth).json()["trial_id"]
+    first, second = tiny_recording(seed=1), tiny_recording(seed=2)
+    for recording, params, expected in ((first, {}, 201), (second, {}, 409),
+                                        (second, {"replace": "true"}, 201)):
+        body = io.BytesIO()
+        np.save(body, recording.frames)
+        response = client.put(f"/api/v1/trials/{trial_id}/recording", content=body.getvalue(),
+                              params={"frame_interval_s": 1e-3, **params},
+                              headers={**auth, "Content-Type": "application/x-npy"})
+        assert response.status_code == expected, response.text
+    np.testing.assert_array_equal(store.read_recording(trial_id).frames, second.frames)
+    kept = store.trial_dir(trial_id) / "recording-1.h5"
+    np.testing.assert_array_equal(acquisition.read_recording(kept).frames, first.frames)

@@ -23,7 +23,6 @@ from tqdm.auto import tqdm
 
 import fitting
 from api.core import TrialMeta, write_json_atomic
-from api.jobs import spawn_pool
 from api.pipeline import impact_segment
 from api.store import TrialStore, select_trials
 
@@ -321,24 +320,16 @@ def _trial_result_or_reason(data_dir: str, trial_id: str):
         return f"{type(error).__name__}: {error}"
 
 
-def _trial_results(store, trial_ids: list[str], n_workers: int, progress: bool = False):
-    """(trial_id, result) for each trial, on ``n_workers`` processes when > 1."""
+def _trial_results(store, trial_ids: list[str], progress: bool = False):
+    """(trial_id, result) for each trial, read in this process (~15 CPU-ms each)."""
 
     data_dir = str(store.data_dir)
+    results = []
     with tqdm(total=len(trial_ids), desc="analyse", unit="trial", disable=not progress) as bar:
-        if n_workers <= 1 or len(trial_ids) < 2:
-            results = []
-            for tid in trial_ids:
-                results.append((tid, _trial_result_or_reason(data_dir, tid)))
-                bar.update(1)
-            return results
-        with spawn_pool(n_workers) as pool:
-            results = []
-            for tid, result in zip(trial_ids, pool.map(
-                    _trial_result_or_reason, [data_dir] * len(trial_ids), trial_ids)):
-                results.append((tid, result))
-                bar.update(1)
-            return results
+        for tid in trial_ids:
+            results.append((tid, _trial_result_or_reason(data_dir, tid)))
+            bar.update(1)
+    return results
 
 
 def analyse_store(store, *, trial_ids=None, model: str = "auto", n_workers: int = 1,
@@ -360,7 +351,7 @@ def analyse_store(store, *, trial_ids=None, model: str = "auto", n_workers: int 
 
         trial_ids = select_trials(store)
     trials, skipped = [], []
-    for trial_id, result in _trial_results(store, list(trial_ids), 1, progress):
+    for trial_id, result in _trial_results(store, list(trial_ids), progress):
         if isinstance(result, str):  # no segment to show (InvalidInput, ImpactNotFound)
             skipped.append((trial_id, result))
         elif result is not None:

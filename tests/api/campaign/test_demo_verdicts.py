@@ -8,9 +8,11 @@ drops) takes about 100 CPU-s, the false-alarm check about 40.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import io
 import json
 import math
+import os
 
 import pytest
 from scipy.stats import chi2
@@ -21,13 +23,26 @@ from api.campaign import campaign_specs, run_campaign
 
 @pytest.fixture(scope="module")
 def full_demo(tmp_path_factory):
-    target = tmp_path_factory.mktemp("full-demo") / "store"
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out):
-        code = _cli.main(["demo", "--json", "--no-progress", "--no-figures", "--workers", "2",
-                          "--data-dir", str(target)])
-    assert code == 0, out.getvalue()
-    return json.loads(out.getvalue())
+    """``impactlab demo --json`` of the full campaign, run once for all xdist workers.
+
+    The workers share the session's root temp directory; the first to take
+    the lock runs the demo, the others read its JSON (pytest-xdist's recipe
+    for session data, with fcntl instead of filelock).
+    """
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent
+    done = root / "full-demo.json"
+    with open(root / "full-demo.lock", "a+") as lock:
+        fcntl.flock(lock.fileno(), fcntl.LOCK_EX)
+        if not done.is_file():
+            out = io.StringIO()
+            with contextlib.redirect_stdout(out):
+                code = _cli.main(["demo", "--json", "--no-progress", "--no-figures",
+                                  "--workers", "2", "--data-dir", str(root / "full-demo")])
+            assert code == 0, out.getvalue()
+            done.write_text(out.getvalue(), encoding="utf-8")
+    return json.loads(done.read_text(encoding="utf-8"))
 
 
 @pytest.mark.slow

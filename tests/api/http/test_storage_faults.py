@@ -19,7 +19,7 @@ DISK_FULL = {"detail": "insufficient storage: the data directory's disk is full 
 def test_full_disk_on_upload_is_507_and_reads_go_on(client, auth, monkeypatch, store):
     trial_id = client.post("/api/v1/trials", json=TRIAL_BODY, headers=auth).json()["trial_id"]
 
-    def no_space(self, trial_id, recording):
+    def no_space(self, trial_id, recording, *, replace=False):
         raise OSError(errno.ENOSPC, "No space left on device", str(self.data_dir / "x.h5"))
 
     monkeypatch.setattr(TrialStore, "put_recording", no_space)

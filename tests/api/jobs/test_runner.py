@@ -70,6 +70,8 @@ def test_process_then_fit_recovers_the_drag(client, auth, store):
     csv = client.get(job["result_url"], params={"format": "csv", "every": 100})
     assert csv.headers["content-type"].startswith("text/csv")
     lines = csv.text.strip().split("\n")
+    assert lines[0] == "# z_origin: first_frame"  # no fit has located the contact yet
+    lines = lines[1:]
     assert lines[0] == "t_s,z_cm,v_cm_s,a_cm_s2,z_err_cm,v_err_cm_s,a_err_cm_s2,valid"
     assert len(lines) == 1 + -(-n // 100) and float(lines[2].split(",")[0]) == pytest.approx(track["t_s"][100])
 

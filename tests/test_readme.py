@@ -48,6 +48,7 @@ def test_the_sections_have_walkthroughs():
     assert [(name, index) for name, index, _ in BLOCKS] == [("Commands", 0), ("HTTP API", 0)]
 
 
+@pytest.mark.slow  # end to end: the demo, a server, every command (about a minute)
 @pytest.mark.parametrize(("name", "index", "block"), BLOCKS,
                          ids=[f"{name}-{index}" for name, index, _ in BLOCKS])
 def test_readme_block_runs(name, index, block, tmp_path):

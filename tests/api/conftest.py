@@ -66,3 +66,10 @@ def quick_campaign(tmp_path_factory, tmp_path) -> tuple[Path, dict]:
     copy = tmp_path / "store"
     shutil.copytree(source, copy)
     return copy, output
+
+
+def pytest_collection_modifyitems(items):
+    """Tests that need the quick demo campaign (built once per worker, ~20 s) are slow."""
+    for item in items:
+        if "quick_campaign" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.slow)

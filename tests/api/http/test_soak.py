@@ -12,6 +12,7 @@ import threading
 import time
 
 import httpx
+import pytest
 import numpy as np
 
 import acquisition
@@ -67,6 +68,7 @@ def client_loop(base_of, stop, seed, statuses, transport_errors, created, lock):
                 time.sleep(0.05)
 
 
+@pytest.mark.slow  # 16 clients against a real server for a bounded time
 def test_soak_with_a_server_kill_in_the_middle(tmp_path):
     data_dir = tmp_path / "data"
     process, base = serve_process(data_dir, "--open", "--workers", "1")

@@ -16,8 +16,9 @@ from api.jobs import INTERRUPTED
 from tests.api.support import TRIAL_BODY
 from tests.api.support import serve_process, stop_process
 
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
-                                reason="reads /proc for the server's child processes")
+pytestmark = [pytest.mark.skipif(not sys.platform.startswith("linux"),
+                                 reason="reads /proc for the server's child processes"),
+              pytest.mark.slow]  # a real server killed mid-job
 
 
 def children(pid: int) -> set[int]:

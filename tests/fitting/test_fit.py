@@ -217,6 +217,7 @@ def _weighted_spread(values, errors):
     return mean, float(np.sum(w) ** -0.5 * max(1.0, math.sqrt(chi2 / (len(values) - 1))))
 
 
+@pytest.mark.slow  # statistical: five seeded campaigns
 @pytest.mark.parametrize("seed", range(5))
 def test_joint_k_lies_within_the_per_trial_spread(seed):
     """Issue 15.4: the joint k is not pulled outside its parts by an unphysical f0.

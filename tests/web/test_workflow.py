@@ -17,6 +17,9 @@ def _number(text: str) -> float:
     return float(text.split("±")[0].strip())
 
 
+pytestmark = pytest.mark.slow  # end to end in a real browser
+
+
 def test_write_without_key_is_refused_and_shown(live_server, page):
     page.goto(live_server.url + "/trials")
     page.select_option("#c-projectile", STEEL)

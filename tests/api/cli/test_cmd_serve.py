@@ -8,11 +8,15 @@ import sys
 from pathlib import Path
 
 import httpx
+import pytest
 
 from api.cli import main
 from tests.api.support import TRIAL_BODY, free_port, serve_process, stop_process
 
 ROOT = Path(__file__).resolve().parents[3]
+
+
+pytestmark = pytest.mark.slow  # real server processes on loopback
 
 
 def test_serve_with_keys(tmp_path, capsys):

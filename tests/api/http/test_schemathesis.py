@@ -79,6 +79,7 @@ def _exercise(operation, headers, mode, known: dict, statuses: dict) -> None:
         assert mode is GenerationMode.NEGATIVE
 
 
+@pytest.mark.slow  # a fuzz run over every operation
 @pytest.mark.parametrize("authenticated", [False, True], ids=["anonymous", "write-key"])
 def test_schema_holds_for_every_operation(tmp_path, authenticated):
     settings_ = Settings(data_dir=tmp_path / "data", job_executor="thread",

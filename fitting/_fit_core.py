@@ -189,7 +189,12 @@ def solve_problem(problem: Problem, trials: list[Trial], masks: list[np.ndarray]
         key = x.tobytes()
         if key not in cache:
             cache.clear()
-            cache[key] = model(x)
+            # A trial step far out (a large negative c = 1/d1 makes exp(2|c|s)
+            # overflow) gives inf/NaN residuals; Levenberg-Marquardt rejects
+            # such a step and shrinks it, so the overflow is expected there
+            # and must not reach the user as a warning.
+            with np.errstate(over="ignore", invalid="ignore"):
+                cache[key] = model(x)
         return cache[key][part]
 
     def fun(x):

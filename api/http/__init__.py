@@ -7,6 +7,8 @@ May import every room below it (``core``, ``store``, ``pipeline``, ``jobs``,
 """
 
 from ._app import create_app
+from ._deps import Config, Reader, Runner, Store, Writer
 from ._handlers import install_exception_handlers
 
-__all__ = ["create_app", "install_exception_handlers"]
+__all__ = ["Config", "Reader", "Runner", "Store", "Writer", "create_app",
+           "install_exception_handlers"]

@@ -10,8 +10,7 @@ from __future__ import annotations
 
 from api.campaign import PAPER_EXPONENTS, SCALING_LABELS, analyse_store
 from api.core import NotFound, Settings, get_settings, json_safe, software_version
-from api.http import create_app
-from api.http._deps import Reader, Store
+from api.http import Reader, Store, create_app
 from api.jobs import list_jobs
 from api.pipeline import impact_segment
 from api.store import TRIAL_ID_PATTERN, TrialStore, create_key

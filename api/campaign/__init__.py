@@ -11,7 +11,7 @@ from ._analysis import (COVERAGE, PAPER_EXPONENTS, SCALING_LABELS, CampaignAnaly
 from ._demo import (QUICK_HEIGHTS_CM, TrialSpec, campaign_specs, run_campaign,
                     trial_meta_from_recording, within)
 from ._figures import FIGURES, figure_png, write_figures
-from ._segment import stored_segment
+from api.pipeline import cut_segment as stored_segment
 from ._truth import SHALLOW_MODES, drawn_truth, scene_is_shallow, shape_effect_reason
 
 __all__ = [

@@ -9,7 +9,7 @@ constant groups are fitted with power laws against rho_p/rho_g and mu (the
 paper's Figs. 3 and 4, expected exponents 1, -1/2, -1, +1; like the paper,
 "we restrict attention to conditions where the deduced k and d1 values do
 not depend on impact speed"). Each trial's segment is cut with the impact
-its fit stored (:func:`~api.campaign._segment.stored_segment`).
+its fit stored (:func:`api.pipeline.cut_segment`).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from tqdm.auto import tqdm
 
 import fitting
 from api.core import TrialMeta, write_json_atomic
-from api.pipeline import impact_segment
+from api.pipeline import cut_segment, impact_segment
 from api.store import TrialStore, select_trials
 
 from ._scaling import (  # noqa: F401  (re-exported for the figures and demo)
@@ -36,7 +36,6 @@ from ._scaling import (  # noqa: F401  (re-exported for the figures and demo)
     truth_exponents,
 )
 from ._joint import joint_fit, joint_fits, joint_cache_path, read_joint
-from ._segment import stored_segment
 from ._truth import shape_effect_reason
 
 
@@ -241,7 +240,7 @@ def trial_result(store, trial_id: str) -> TrialResult | None:
     track = store.read_track(trial_id, track_version)
     impact = fit.get("impact") or {}
     if impact.get("contact_index") is not None and impact.get("stop_index") is not None:
-        segment = stored_segment(track, impact)
+        segment = cut_segment(track, impact)
     else:
         segment, impact = impact_segment(track, g=materials["g_cm_s2"])
     truth = trial["meta"].get("truth")

@@ -94,33 +94,8 @@ def impact_segment(track: Mapping, *, g: float = fitting.G_CM_S2) -> tuple[dict,
     scale_rel_err = track_scale_error(track)
     impact = fitting.locate_impact(t_s, z_cm, z_err_cm=z_err_arg, g=g,
                                    scale_rel_err=scale_rel_err)
-    window = _filter_window(track)
-    speed_all, speed_err_all = _fit_speeds(t_s, z_cm, z_err, window)
-    half = window // 2
-    start = int(impact.contact_index) + half
-    stop = int(impact.stop_index) - (half if impact.stopped else 0)
-    if stop - start < 8:  # too short to trim: keep the whole segment
-        start, stop = int(impact.contact_index), int(impact.stop_index)
-    depth_cm = float(impact.z_contact_cm) - z_cm[start:stop]
-    speed_cm_s = speed_all[start:stop]
-    keep = np.isfinite(depth_cm) & np.isfinite(speed_cm_s)
-    speed_err = None if speed_err_all is None else speed_err_all[start:stop]
-    if speed_err is not None and not (np.all(np.isfinite(speed_err[keep]))
-                                      and np.all(speed_err[keep] > 0)):
-        speed_err = None
-    depth_err = float(impact.z_contact_err_cm)
-    segment = {
-        "depth_cm": depth_cm[keep],
-        "speed_cm_s": speed_cm_s[keep],
-        "speed_err_cm_s": None if speed_err is None else speed_err[keep],
-        "depth_err_cm": depth_err if math.isfinite(depth_err) and depth_err > 0 else None,
-        "scale_rel_err": scale_rel_err,
-    }
-    if segment["depth_cm"].size < 3:
-        raise InvalidInput(
-            f"only {segment['depth_cm'].size} samples between contact and stop; cannot fit"
-        )
-    return segment, json_safe(impact)
+    impact = json_safe(impact)
+    return {**cut_segment(track, impact), "scale_rel_err": scale_rel_err}, impact
 
 
 def z_from_surface(track: Mapping, impact: Mapping | None) -> tuple[np.ndarray, str]:
@@ -137,3 +112,76 @@ def z_from_surface(track: Mapping, impact: Mapping | None) -> tuple[np.ndarray, 
     if contact is None or not math.isfinite(float(contact)):
         return z_cm, "first_frame"
     return z_cm - float(contact), "surface"
+
+
+def cut_segment(track: Mapping, impact: Mapping) -> dict:
+    """Depth and speed between contact and stop, cut from a track with a located ``impact``.
+
+    The one cut of :func:`impact_segment`, usable with the ``impact`` a fit
+    stored (the campaign analysis and the figures cut again without locating
+    the impact a second time): the valid samples, cubic local-polynomial
+    speeds on the track's window, half a window left out at contact and at
+    the stop.
+
+    Parameters
+    ----------
+    track : mapping
+        ``t_s``, ``z_cm``, ``z_err_cm``, ``valid`` arrays and ``settings``.
+    impact : mapping
+        ``contact_index`` and ``stop_index`` (counting the valid samples),
+        ``z_contact_cm`` [cm], ``z_contact_err_cm`` [cm] (or None),
+        ``stopped``.
+
+    Returns
+    -------
+    dict
+        ``depth_cm``, ``speed_cm_s``, ``speed_err_cm_s`` (or None) arrays and
+        ``depth_err_cm`` (or None).
+
+    Raises
+    ------
+    InvalidInput
+        If the impact lacks its indices, they do not fit the track, or fewer
+        than 3 samples lie between contact and stop.
+    """
+    try:
+        contact = int(impact["contact_index"])
+        stop_index = int(impact["stop_index"])
+        z_contact = float(impact["z_contact_cm"])
+    except (KeyError, TypeError, ValueError) as error:
+        raise InvalidInput(f"the `impact` lacks contact_index, stop_index or z_contact_cm "
+                           f"({error})") from None
+    valid = np.asarray(track["valid"], dtype=bool) & np.isfinite(np.asarray(track["z_cm"], float))
+    t_s = np.asarray(track["t_s"], dtype=float)[valid]
+    z_cm = np.asarray(track["z_cm"], dtype=float)[valid]
+    z_err = np.asarray(track["z_err_cm"], dtype=float)[valid]
+    if not 0 <= contact < stop_index <= t_s.size:
+        raise InvalidInput(f"the impact (samples {contact}-{stop_index}) does not fit the "
+                           f"track's {t_s.size} valid samples")
+    window = _filter_window(track)
+    speed_all, speed_err_all = _fit_speeds(t_s, z_cm, z_err, window)
+    half = window // 2
+    start = contact + half
+    stop = stop_index - (half if impact.get("stopped") else 0)
+    if stop - start < 8:  # too short to trim: keep the whole segment
+        start, stop = contact, stop_index
+    depth_cm = z_contact - z_cm[start:stop]
+    speed_cm_s = speed_all[start:stop]
+    keep = np.isfinite(depth_cm) & np.isfinite(speed_cm_s)
+    speed_err = None if speed_err_all is None else speed_err_all[start:stop]
+    if speed_err is not None and not (np.all(np.isfinite(speed_err[keep]))
+                                      and np.all(speed_err[keep] > 0)):
+        speed_err = None
+    depth_err = impact.get("z_contact_err_cm")
+    depth_err = None if depth_err is None else float(depth_err)
+    segment = {
+        "depth_cm": depth_cm[keep],
+        "speed_cm_s": speed_cm_s[keep],
+        "speed_err_cm_s": None if speed_err is None else speed_err[keep],
+        "depth_err_cm": depth_err if depth_err is not None and math.isfinite(depth_err)
+        and depth_err > 0 else None,
+    }
+    if segment["depth_cm"].size < 3:
+        raise InvalidInput(
+            f"only {segment['depth_cm'].size} samples between contact and stop; cannot fit")
+    return segment

@@ -30,6 +30,13 @@ def rng() -> np.random.Generator:
     return np.random.default_rng(SEED)
 
 
+def pytest_collection_modifyitems(items):
+    """Tests that drive a real browser against a real server (tests/web) are slow."""
+    for item in items:
+        if {"page", "browser"} & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)
+
+
 @pytest.fixture
 def stripe_frames():
     """Factory for synthetic striped-rod frames with known sub-pixel motion.

@@ -2,9 +2,11 @@
 
 In this order, for every HTTP request:
 
-1. ``Host`` must be one of the trusted hosts (``Settings.trusted_hosts``;
-   Starlette's ``TrustedHostMiddleware``): a DNS-rebinding page cannot
-   reach the service under a name of its own (400).
+1. ``Host`` must be one of the trusted hosts (``Settings.trusted_hosts``,
+   with Starlette's ``TrustedHostMiddleware`` rules: exact names, ``*.domain``
+   wildcards, ``*`` for any): a DNS-rebinding page cannot reach the service
+   under a name of its own (400, JSON ``{"detail": ...}`` like every other
+   error).
 2. A write method (POST, PUT, PATCH, DELETE) from a browser page of another
    origin is refused (403): the ``Origin`` header, when sent, must name the
    server's own host, so cross-origin "simple" requests (text/plain or form
@@ -26,13 +28,14 @@ for callers that bypass this middleware, e.g. ``app.router`` in tests).
 from __future__ import annotations
 
 import asyncio
+import re
+from collections import OrderedDict
 from urllib.parse import urlsplit
 
 from fastapi import HTTPException
 from fastapi.routing import APIRoute
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import Headers
-from starlette.middleware.trustedhost import TrustedHostMiddleware
 from starlette.responses import JSONResponse
 from starlette.routing import Match
 from starlette.types import ASGIApp, Receive, Scope, Send
@@ -53,6 +56,41 @@ DATA_DIR_BUSY = "another impactlab server is using this data directory"
 WRITE_METHODS = frozenset({"POST", "PUT", "PATCH", "DELETE"})
 _SETTINGS_KEY = "impactlab.settings"
 _DEFAULT_PORTS = {"http": "80", "https": "443", "ws": "80", "wss": "443"}
+_HOST_RE = re.compile(r"(?P<host>\[(?P<ipv6>[0-9A-Fa-f:.]+)\]|[^\s:/@\[\]]+)(?::[0-9]{1,5})?")
+_ROUTE_CACHE_SIZE = 4096  # (method, path) -> route, most recent kept
+INVALID_HOST = ("invalid Host header: this server answers only to its trusted hosts "
+                "(trusted_hosts; `impactlab serve --trusted-host NAME`)")
+
+
+class HostRule:
+    """Which ``Host`` headers a server answers to (Starlette's ``TrustedHostMiddleware`` rules).
+
+    ``patterns`` are host names or IP literals (an IPv6 literal with or
+    without brackets), ``*.domain`` (any sub-domain) or ``*`` (any host).
+    The port is not compared.
+    """
+
+    def __init__(self, patterns) -> None:
+        patterns = [str(p).lower() for p in patterns]
+        for pattern in patterns:
+            if "*" in pattern[1:] or (pattern.startswith("*") and pattern != "*"
+                                      and not pattern.startswith("*.")):
+                raise ValueError(f"`trusted_hosts` patterns must be names or '*.domain', "
+                                 f"got {pattern!r}")
+        self.any = "*" in patterns
+        self.exact = frozenset(f"[{p}]" if ":" in p and not p.startswith("[") else p
+                               for p in patterns if not p.startswith("*"))
+        self.suffixes = tuple(p[1:] for p in patterns if p.startswith("*."))
+
+    def allows(self, host_header: str | None) -> bool:
+        """Whether a request's ``Host`` header names a trusted host."""
+        if self.any:
+            return True
+        match = _HOST_RE.fullmatch(host_header or "")
+        if match is None:
+            return False
+        host = match["host"].lower()
+        return host in self.exact or (bool(self.suffixes) and host.endswith(self.suffixes))
 
 
 class BodyTooLarge(HTTPException):
@@ -121,8 +159,9 @@ class RequestGuards:
     def __init__(self, app: ASGIApp, routes=()) -> None:
         self.app = app
         self.routes = [route for route in routes if isinstance(route, APIRoute)]
-        self._host_guards: dict[tuple[str, ...], TrustedHostMiddleware] = {}
+        self._host_rules: dict[tuple[str, ...], HostRule] = {}
         self._needs: dict[int, set[str]] = {}
+        self._routes_seen: OrderedDict[tuple[str, str], APIRoute | None] = OrderedDict()
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -130,22 +169,31 @@ class RequestGuards:
             return
         settings = app_settings(scope["app"])
         hosts = tuple(settings.trusted_hosts)
-        guard = self._host_guards.get(hosts)
-        if guard is None:
-            # an IPv6 literal arrives bracketed in Host ("[::1]:8000")
-            allowed = [f"[{h}]" if ":" in h and not h.startswith("[") else h for h in hosts]
-            guard = TrustedHostMiddleware(self._checked, allowed_hosts=allowed,
-                                          www_redirect=False)
-            self._host_guards[hosts] = guard
+        rule = self._host_rules.get(hosts)
+        if rule is None:
+            rule = self._host_rules[hosts] = HostRule(hosts)
+        if not rule.any and not rule.allows(_header(scope, b"host")):
+            await JSONResponse({"detail": INVALID_HOST}, status_code=400)(scope, receive, send)
+            return
         scope[_SETTINGS_KEY] = settings
-        await guard(scope, receive, send)
+        await self._checked(scope, receive, send)
 
     def _route(self, scope: Scope) -> APIRoute | None:
-        for route in self.routes:
-            match, _ = route.matches(scope)
-            if match == Match.FULL:
-                return route
-        return None
+        """The API route a request goes to (remembered per method and path)."""
+        key = (scope["method"], scope["path"])
+        try:
+            route = self._routes_seen[key]
+        except KeyError:
+            route = None
+            for candidate in self.routes:
+                match, _ = candidate.matches(scope)
+                if match == Match.FULL:
+                    route = candidate
+                    break
+            self._routes_seen[key] = route
+            if len(self._routes_seen) > _ROUTE_CACHE_SIZE:
+                self._routes_seen.popitem(last=False)
+        return route
 
     async def _checked(self, scope: Scope, receive: Receive, send: Send) -> None:
         settings = scope[_SETTINGS_KEY]
@@ -195,6 +243,14 @@ class RequestGuards:
     def _authorize(app, settings, authorization: str | None, needed: str):
         store, _ = services(app, settings)
         return check_principal(store, settings, authorization, needed)
+
+
+def _header(scope: Scope, name: bytes) -> str | None:
+    """One request header (the first of that name), decoded as Latin-1."""
+    for key, value in scope["headers"]:
+        if key == name:
+            return value.decode("latin-1")
+    return None
 
 
 def _limited(receive: Receive, limit_bytes: int | None, timeout_s: float) -> Receive:

@@ -5,6 +5,8 @@ from __future__ import annotations
 from ._schemas import ErrorBody
 
 _DESCRIPTIONS = {
+    400: ("A Host header that is not one of the server's trusted hosts (the DNS-rebinding "
+          "guard)."),
     401: "Missing or invalid API key (Authorization: Bearer <key>).",
     403: "The API key's scope does not allow this.",
     404: "Unknown trial, version or job.",
@@ -23,17 +25,9 @@ _DESCRIPTIONS = {
 }
 
 
-# the trusted-host guard answers before the app, in plain text
-_PLAIN = {400: ("A Host header that is not one of the server's trusted hosts (the "
-                "DNS-rebinding guard): `Invalid host header`, as text/plain.")}
-
-
 def errors(*codes: int) -> dict:
     """``responses=`` entries for the given error status codes."""
-    return {code: ({"description": _PLAIN[code],
-                    "content": {"text/plain": {"schema": {"type": "string"}}}}
-                   if code in _PLAIN else {"model": ErrorBody, "description": _DESCRIPTIONS[code]})
-            for code in codes}
+    return {code: {"model": ErrorBody, "description": _DESCRIPTIONS[code]} for code in codes}
 
 
 READ = errors(400, 401, 422)

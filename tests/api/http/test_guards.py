@@ -9,6 +9,7 @@ import json
 import pytest
 
 from api import Settings, create_app, get_settings
+from api.http._guards import INVALID_HOST, HostRule
 from tests.api.support import TRIAL_BODY, make_client
 
 
@@ -103,7 +104,11 @@ def test_a_stalled_body_times_out(store_path, write_key):
 def test_unknown_host_is_refused(client):
     response = client.get("/api/v1/health", headers={"Host": "rebind.evil.example"})
     assert response.status_code == 400
-    assert response.text == "Invalid host header"
+    assert response.headers["content-type"] == "application/json"
+    assert response.json() == {"detail": INVALID_HOST}
+    for bad in ("", "evil.example:80", "127.0.0.1.evil.example", "[::1", "a b", "[::zz]:80"):
+        refused = client.get("/api/v1/health", headers={"Host": bad})
+        assert (refused.status_code, refused.json()) == (400, {"detail": INVALID_HOST}), bad
     assert client.get("/api/v1/health", headers={"Host": "localhost:8000"}).status_code == 200
     assert client.get("/api/v1/health", headers={"Host": "[::1]:8000"}).status_code == 200
     assert client.get("/api/v1/health", headers={"Host": "127.0.0.1"}).status_code == 200
@@ -118,6 +123,17 @@ def test_trusted_hosts_are_a_setting(store_path):
                           headers={"Host": "lab.example.org"}).status_code == 200
     assert Settings.from_env({"IMPACTLAB_TRUSTED_HOSTS": "a.example, b.example"}).trusted_hosts \
         == ("a.example", "b.example")
+
+
+def test_host_rule_follows_starlettes_patterns():
+    rule = HostRule(["lab.example.org", "*.campus.example", "::1"])
+    assert [rule.allows(h) for h in ("lab.example.org", "LAB.example.org:8000", "a.campus.example",
+                                     "b.a.campus.example:1", "[::1]:8000", "[::1]")] == [True] * 6
+    assert [rule.allows(h) for h in ("campus.example", "evil.example", "lab.example.org.evil",
+                                     "::1", None, "lab.example.org:99999999")] == [False] * 6
+    assert HostRule(["*"]).allows("anything.example")
+    with pytest.raises(ValueError, match="trusted_hosts"):
+        HostRule(["evil*.example"])
 
 
 @pytest.fixture

@@ -10,7 +10,10 @@ from ._analysis import (COVERAGE, PAPER_EXPONENTS, SCALING_LABELS, CampaignAnaly
                         TrialResult, analyse_store, scaling_fits, truth_exponents)
 from ._demo import (QUICK_HEIGHTS_CM, TrialSpec, campaign_specs, run_campaign,
                     trial_meta_from_recording, within)
-from ._figures import FIGURES, figure_png, write_figures
+from ._figures import (FIGURES, FORMATS, cached_figure, cached_figures, figure_bytes,
+                       figure_cache_path, figure_png, figure_state, medium_color, render_figure,
+                       selection_summary,
+                       write_figures, write_store_figures)
 from api.pipeline import cut_segment as stored_segment
 from ._truth import SHALLOW_MODES, drawn_truth, scene_is_shallow, shape_effect_reason
 
@@ -19,5 +22,7 @@ __all__ = [
     "CampaignAnalysis", "GroupResult", "TrialResult", "TrialSpec", "analyse_store",
     "campaign_specs", "drawn_truth", "figure_png", "run_campaign", "scaling_fits",
     "scene_is_shallow", "shape_effect_reason", "stored_segment", "trial_meta_from_recording",
-    "truth_exponents", "within", "write_figures",
+    "truth_exponents", "within", "write_figures", "FORMATS", "cached_figure", "cached_figures",
+    "figure_bytes", "figure_cache_path", "selection_summary", "figure_state", "medium_color", "render_figure",
+    "write_store_figures",
 ]

@@ -10,6 +10,13 @@ paper's Figs. 3 and 4, expected exponents 1, -1/2, -1, +1; like the paper,
 "we restrict attention to conditions where the deduced k and d1 values do
 not depend on impact speed"). Each trial's segment is cut with the impact
 its fit stored (:func:`api.pipeline.cut_segment`).
+
+Which fit of a trial is taken is the store's rule
+(:meth:`api.store.TrialStore.usable_fit`): the newest fit of the trial's
+latest track version, made under its current metadata, whose verdict is not
+``failed``. The joint fits, the scaling exponents and every figure use those
+fits and only those; the trials without one are counted in ``left_out``
+with the reason.
 """
 
 from __future__ import annotations
@@ -22,7 +29,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import fitting
-from api.core import TrialMeta, write_json_atomic
+from api.core import TrialMeta, read_fit_json, write_json_atomic
 from api.pipeline import cut_segment, impact_segment
 from api.store import TrialStore, select_trials
 
@@ -65,6 +72,9 @@ class TrialResult:
     track_version: int | None = None
     fit_version: int | None = None
     region: str | None = None
+    synthetic: bool = False
+    """Whether the recording comes from the synthetic camera (not a measurement)."""
+    meta_version: int = 1
 
     @property
     def shallow(self) -> bool | None:
@@ -96,19 +106,24 @@ class GroupResult:
 
     @property
     def k(self) -> float:
-        return _as_float(self.joint.get("k"))
+        return _as_float(self.joint.get("k_g_s2"))
 
     @property
     def d1(self) -> float:
-        return _as_float(self.joint.get("d1"))
+        return _as_float(self.joint.get("d1_cm"))
 
     @property
     def k_err(self) -> float:
-        return _as_float((self.joint.get("stderr") or {}).get("k"))
+        return _as_float((self.joint.get("stderr") or {}).get("k_g_s2"))
 
     @property
     def d1_err(self) -> float:
-        return _as_float((self.joint.get("stderr") or {}).get("d1"))
+        return _as_float((self.joint.get("stderr") or {}).get("d1_cm"))
+
+    @property
+    def n_synthetic(self) -> int:
+        """How many of the group's trials are synthetic-camera recordings."""
+        return sum(t.synthetic for t in self.trials)
 
     @property
     def consistent(self) -> bool:
@@ -161,6 +176,24 @@ class CampaignAnalysis:
     truth_scalings: dict[str, tuple[float, float]] = field(default_factory=dict)
     """Exponent name -> (exponent, error) of the same power laws fitted to the
     groups' true k and d1 (synthetic stores only): the generating values."""
+    left_out: tuple[tuple[str, str], ...] = ()
+    """(trial_id, reason) of fitted trials whose fits are not used: ``failed``
+    (verdict), ``stale`` (metadata changed since) or ``older track`` (the
+    fit is of a track that a newer processing run replaced)."""
+
+    @property
+    def n_synthetic(self) -> int:
+        """How many of the analysed trials are synthetic-camera recordings."""
+        return sum(t.synthetic for t in self.trials)
+
+    def left_out_counts(self) -> dict[str, int]:
+        """Reason -> number of trials left out for it (``left_out`` and ``skipped``)."""
+        counts: dict[str, int] = {}
+        for _, reason in self.left_out:
+            counts[reason] = counts.get(reason, 0) + 1
+        if self.skipped:
+            counts["unreadable"] = len(self.skipped)
+        return counts
 
     @property
     def scaling_groups(self) -> tuple[GroupResult, ...]:
@@ -224,18 +257,24 @@ def _region(meta: dict, materials: dict, truth: dict | None) -> str | None:
     return None
 
 
-def trial_result(store, trial_id: str) -> TrialResult | None:
-    """The latest fit of a stored trial and the segment it was made from (None if unfitted).
+def trial_result(store, trial_id: str) -> TrialResult | str | None:
+    """The usable fit of a stored trial and the segment it was made from.
 
-    The segment is cut with the fit's stored ``impact``; fits stored
-    without its sample indices get the impact located again.
+    The fit is :meth:`api.store.TrialStore.usable_fit`'s; returns None for a
+    trial without fits and the reason (``"failed"``, ``"stale"``, ``"older
+    track"``) for one whose fits are all unusable. The segment is cut with
+    the fit's stored ``impact``; fits stored without its sample indices get
+    the impact located again.
     """
 
     trial = store.read_trial(trial_id)
     if not trial["fits"]:
         return None
+    version, reason = store.usable_fit(trial_id)
+    if version is None:
+        return reason
     materials = trial_materials(trial["meta"])
-    fit = store.read_fit(trial_id)
+    fit = read_fit_json(store.read_fit(trial_id, version))
     track_version = fit.get("track_version")
     track = store.read_track(trial_id, track_version)
     impact = fit.get("impact") or {}
@@ -270,6 +309,8 @@ def trial_result(store, trial_id: str) -> TrialResult | None:
         track_version=track_version,
         fit_version=int(fit["version"]),
         region=_region(trial["meta"], materials, truth),
+        synthetic=bool(trial.get("synthetic")),
+        meta_version=int(trial.get("meta_version", 1)),
     )
 
 
@@ -291,7 +332,7 @@ def group_result(trials: list[TrialResult], *, model: str = "auto",
 
     first = trials[0]
     if joint is None:
-        joint = joint_fit(trials, model=model)
+        joint = read_fit_json(joint_fit(trials, model=model))
     materials = _materials(first)
     if materials is not None:
         predicted_k, predicted_d1 = (float(v) for v in fitting.predict_drag(*materials))
@@ -310,8 +351,12 @@ def group_result(trials: list[TrialResult], *, model: str = "auto",
     )
 
 
+LEFT_OUT_REASONS = ("failed", "stale", "older track")
+"""Why a fitted trial's fits are not used (:meth:`api.store.TrialStore.usable_fit`)."""
+
+
 def _trial_result_or_reason(data_dir: str, trial_id: str):
-    """Worker: the TrialResult, None (not fitted) or the reason it cannot be shown."""
+    """Worker: the TrialResult, None (not fitted), a left-out reason or why it cannot be shown."""
 
     try:
         return trial_result(TrialStore(data_dir), trial_id)
@@ -349,9 +394,11 @@ def analyse_store(store, *, trial_ids=None, model: str = "auto", n_workers: int 
     if trial_ids is None:
 
         trial_ids = select_trials(store)
-    trials, skipped = [], []
+    trials, skipped, left_out = [], [], []
     for trial_id, result in _trial_results(store, list(trial_ids), progress):
-        if isinstance(result, str):  # no segment to show (InvalidInput, ImpactNotFound)
+        if result in LEFT_OUT_REASONS:
+            left_out.append((trial_id, result))
+        elif isinstance(result, str):  # no segment to show (InvalidInput, ImpactNotFound)
             skipped.append((trial_id, result))
         elif result is not None:
             trials.append(result)
@@ -376,7 +423,7 @@ def analyse_store(store, *, trial_ids=None, model: str = "auto", n_workers: int 
         if isinstance(joint, str):
             skipped.extend((t.trial_id, joint) for t in members)
         else:
-            groups.append(group_result(members, model=model, joint=joint))
+            groups.append(group_result(members, model=model, joint=read_fit_json(joint)))
     kept = {t.trial_id for g in groups for t in g.trials}
     constant = [g for g in groups if g.consistent]
     return CampaignAnalysis(
@@ -385,4 +432,5 @@ def analyse_store(store, *, trial_ids=None, model: str = "auto", n_workers: int 
         scalings=scaling_fits(constant),
         skipped=tuple(skipped),
         truth_scalings=truth_exponents(constant),
+        left_out=tuple(left_out),
     )

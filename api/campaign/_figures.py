@@ -1,53 +1,100 @@
-"""PNG figures reproducing the paper's Figs. 1-5 from a trial store.
+"""The paper's Figs. 1-5 from a trial store, as PNG, SVG or PDF, and their cache.
 
 Drawn with matplotlib's object API on the Agg canvas (no pyplot, no global
 state, safe in server threads). The numbers come from
-:mod:`api.campaign._figures_data`.
+:mod:`api.campaign._figures_data`. Every figure says in its caption note
+how many trials it shows, how many were left out and why (failed, stale,
+older track: the fits the joint fits also leave out), and how many are
+synthetic-camera recordings; synthetic points carry an "s" marker. A medium
+has one colour in every figure (:func:`medium_color`).
+
+Rendered bytes are kept in ``<data>/campaign/figure-<name>-<query>-<state>.<fmt>``
+(:func:`cached_figures`), named by the figure, the format, the query and
+the state of the store the figure depends on: each selected trial's id,
+metadata version, latest track version and usable fit version. A new fit or
+track, a metadata edit or a deleted trial changes that name, so the old
+bytes are never served again (and are removed when the new ones are written).
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
+import json
 import math
+import zlib
 from pathlib import Path
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.transforms import Bbox
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
-from api.core import atomic_path
+from api.core import NotFound, atomic_path, software_version
+from api.store import select_trials
 
 from . import _figures_data as data
-from ._analysis import CampaignAnalysis
+from ._analysis import CampaignAnalysis, analyse_store
 
-MEDIUM_COLORS = {
-    "glass_beads": "tab:blue",
-    "rice": "tab:green",
-    "beach_sand": "tab:pink",
-    "sugar": "gold",
-}
+FORMATS = {"png": "image/png", "svg": "image/svg+xml", "pdf": "application/pdf"}
+"""Output format -> media type."""
+
+MEDIUM_COLORS = {"glass_beads": "tab:blue", "rice": "tab:green", "beach_sand": "tab:pink",
+                 "sugar": "goldenrod"}
+_OTHER_COLORS = ("tab:olive", "tab:gray", "teal", "slateblue", "sienna", "darkkhaki")
 VARIABLE_COLORS = {"H": "tab:red", "Dp": "tab:orange", "rho_p": "tab:purple",
                    "rho_g": "tab:brown", "mu": "tab:cyan"}
+FONT = {"label": 9.0, "tick": 8.0, "title": 8.0, "legend": 7.0, "note": 7.0, "annotation": 6.5}
+"""Font sizes [pt] at the figures' size (3.4 in per panel, a journal column)."""
+SYNTHETIC_MARKER = "$s$"
+_SAVE_METADATA = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}
+
+
+def medium_color(medium) -> str:
+    """The colour of a medium in every figure (the paper's four fixed, others by name)."""
+    if medium in MEDIUM_COLORS:
+        return MEDIUM_COLORS[medium]
+    return _OTHER_COLORS[zlib.crc32(str(medium).encode("utf-8")) % len(_OTHER_COLORS)]
+
+
+def _shade(color, fraction: float) -> tuple:
+    """``color`` blended toward white by ``fraction`` (0 the colour itself)."""
+    rgb = np.asarray(to_rgb(color))
+    return tuple(rgb + (1.0 - rgb) * float(fraction))
+
+
+def _with_error(value, err) -> str:
+    """``value ± err`` rounded to the error's second significant digit."""
+    if value is None or not math.isfinite(value):
+        return "∞" if value is not None and value > 0 else "n/a"
+    if err is None or not math.isfinite(err) or err <= 0:
+        return f"{value:.3g}"
+    digits = max(0, 1 - int(math.floor(math.log10(err))))
+    if digits > 6:  # an error far below the value's last shown digit
+        return f"{value:.6g} ± {err:.2g}"
+    return f"{value:.{digits}f} ± {err:.{digits}f}"
 
 
 def _new_figure(n_panels: int = 1):
-
-    figure = Figure(figsize=(4.2 * n_panels, 3.6), dpi=100, layout="constrained")
+    figure = Figure(figsize=(3.4 * n_panels, 3.1), dpi=100, layout="constrained")
     FigureCanvasAgg(figure)
     axes = [figure.add_subplot(1, n_panels, i + 1) for i in range(n_panels)]
+    for ax in axes:
+        ax.tick_params(labelsize=FONT["tick"])
     return figure, axes
 
 
-def _png(figure) -> bytes:
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png")
-    return buffer.getvalue()
+def _finish(figure, note: str) -> Figure:
+    """The caption note under the panels (trials shown, left out, synthetic)."""
+    figure.supxlabel(note, fontsize=FONT["note"], color="0.25", wrap=True)
+    return figure
 
 
 def _log_axes(axes) -> None:
     """Log-log axes with plain numbers at the decades and unlabelled minor ticks."""
-
     axes.set_xscale("log")
     axes.set_yscale("log")
     for axis in (axes.xaxis, axes.yaxis):
@@ -56,49 +103,81 @@ def _log_axes(axes) -> None:
         axis.set_minor_formatter(NullFormatter())
 
 
-def _medium_color(medium) -> str:
-    return MEDIUM_COLORS.get(medium, "tab:gray")
+def _mark_synthetic(axes, x, y, synthetic) -> list:
+    """An "s" on each synthetic point; the legend handle (empty list when none)."""
+    synthetic = np.asarray(synthetic, dtype=bool)
+    if not synthetic.any():
+        return []
+    axes.plot(np.asarray(x)[synthetic], np.asarray(y)[synthetic], linestyle="none",
+              marker=SYNTHETIC_MARKER, ms=4, color="0.1", zorder=5)
+    return [Line2D([], [], linestyle="none", marker=SYNTHETIC_MARKER, color="0.1", ms=5,
+                   label="synthetic source")]
 
 
-def draw_figure1(analysis: CampaignAnalysis) -> bytes:
+def _legend(axes, extra=(), **options) -> None:
+    handles, labels = axes.get_legend_handles_labels()
+    handles, labels = handles + list(extra), labels + [h.get_label() for h in extra]
+    if handles:
+        axes.legend(handles, labels, fontsize=FONT["legend"], **options)
+
+
+def _labels(axes, *, x: str, y: str) -> None:
+    axes.set_xlabel(x, fontsize=FONT["label"])
+    axes.set_ylabel(y, fontsize=FONT["label"])
+
+
+def draw_figure1(analysis: CampaignAnalysis) -> Figure:
     """Fig. 1: speed vs depth, joint (dashed) and per-trial (dotted) fits, one panel per sphere."""
-    panels = data.figure1_data(analysis)["panels"]
+    numbers = data.figure1_data(analysis)
+    panels = numbers["panels"]
     figure, axes_list = _new_figure(len(panels))
     for axes, panel in zip(axes_list, panels):
+        color = medium_color(panel["medium"])
+        n = len(panel["trials"])
         for index, trial in enumerate(panel["trials"]):
-            step = max(1, trial["depth_cm"].size // 60)
-            axes.plot(-trial["depth_cm"][::step], trial["speed_cm_s"][::step], "o", ms=2.5,
-                      color=f"C{index % 10}", label=f"v0 = {trial['v0_cm_s']:.0f} cm/s")
-            axes.plot(-trial["curve_depth_cm"], trial["per_trial_speed_cm_s"], ":", color="0.5")
-            axes.plot(-trial["curve_depth_cm"], trial["joint_speed_cm_s"], "--", color="k", lw=1)
-        axes.set_xlabel("z [cm]")
-        axes.set_ylabel("speed |v| [cm/s]")
+            step = max(1, trial["depth_cm"].size // 40)
+            shade = _shade(color, 0.6 * (1.0 - index / max(1, n - 1)) if n > 1 else 0.0)
+            err = trial["speed_err_cm_s"]
+            axes.errorbar(-trial["depth_cm"][::step], trial["speed_cm_s"][::step],
+                          yerr=None if err is None else err[::step], fmt="o", ms=2.5,
+                          elinewidth=0.5, color=shade, label=f"v0 = {trial['v0_cm_s']:.0f} cm/s")
+            axes.plot(-trial["curve_depth_cm"], trial["per_trial_speed_cm_s"], ":", color="0.5",
+                      lw=0.8)
+            axes.plot(-trial["curve_depth_cm"], trial["joint_speed_cm_s"], "--", color="k", lw=0.8)
+        marks = [(-t["depth_cm"][::max(1, t["depth_cm"].size // 8)],
+                  t["speed_cm_s"][::max(1, t["depth_cm"].size // 8)], t["synthetic"])
+                 for t in panel["trials"]]
+        extra = _mark_synthetic(axes, np.concatenate([m[0] for m in marks]),
+                                np.concatenate([m[1] for m in marks]),
+                                np.concatenate([np.full(m[0].size, m[2]) for m in marks]))
+        _labels(axes, x="z [cm]", y="speed |v| [cm/s]")
         axes.set_title(
             f"{panel['projectile']} ({panel['density_g_cm3']:.3g} g/cm³) into {panel['medium']}\n"
-            f"joint k = {panel['k']:.3g} g/s², d1 = {panel['d1']:.3g} cm", fontsize=7,
-        )
-        axes.legend(fontsize=6)
-    return _png(figure)
+            f"joint k = {_with_error(panel['k'], panel['k_err'])} g/s², "
+            f"d1 = {_with_error(panel['d1'], panel['d1_err'])} cm", fontsize=FONT["title"])
+        _legend(axes, extra, ncols=2 if n > 4 else 1)
+    return _finish(figure, numbers["note"])
 
 
-def draw_figure2(analysis: CampaignAnalysis) -> bytes:
+def draw_figure2(analysis: CampaignAnalysis) -> Figure:
     """Fig. 2: d/Dp vs rho_p/rho_g; circles where k, d1 are constant, crosses otherwise."""
     numbers = data.figure2_data(analysis)
     figure, (axes,) = _new_figure()
     for medium in dict.fromkeys(numbers["medium"]):
         mask = np.array([m == medium for m in numbers["medium"]])
+        color = medium_color(medium)
         for consistent, marker in ((True, "o"), (False, "x")):
             sel = mask & (numbers["consistent"] == consistent)
             if sel.any():
-                style = ({"facecolors": "none", "edgecolors": _medium_color(medium)} if consistent
-                         else {"color": _medium_color(medium)})
-                axes.scatter(numbers["x"][sel], numbers["y"][sel], marker=marker,
-                             label=f"{medium}" + ("" if consistent else " (k, d1 vary)"), **style)
+                axes.errorbar(numbers["x"][sel], numbers["y"][sel], yerr=numbers["y_err"][sel],
+                              fmt=marker, ms=5, color=color, mfc="none", elinewidth=0.6,
+                              capsize=1.5,
+                              label=f"{medium}" + ("" if consistent else " (k, d1 vary)"))
+    extra = _mark_synthetic(axes, numbers["x"], numbers["y"], numbers["synthetic"])
     _log_axes(axes)
-    axes.set_xlabel("ρp / ρg")
-    axes.set_ylabel("d / Dp")
-    axes.legend(fontsize=6)
-    return _png(figure)
+    _labels(axes, x="ρp / ρg", y="d / Dp")
+    _legend(axes, extra)
+    return _finish(figure, numbers["note"])
 
 
 # The paper's Fig. 3 symbols: open triangles/circle/square for spheres, closed
@@ -115,34 +194,86 @@ def _marker(projectile) -> tuple[str, bool]:
     return "o", False
 
 
+_LABEL_OFFSETS = ((4, 4), (4, -9), (-4, 4), (-4, -9), (6, -2), (-6, -2), (0, 8), (0, -12))
+"""Candidate label positions around a point [points], tried in order."""
+
+
+def place_labels(axes, points) -> list:
+    """Annotate ``(x, y, text)`` points without two labels overlapping; return the labels.
+
+    Each label takes the first of :data:`_LABEL_OFFSETS` at which it overlaps
+    no label placed before it, the legend or another point's marker, and
+    stays inside the axes; a label with no free
+    position is left out (its point is still drawn and named in the legend
+    or by a neighbour with the same text).
+    """
+    renderer = axes.figure.canvas.get_renderer()
+    frame = axes.get_window_extent(renderer)
+    legend = axes.get_legend()
+    placed, boxes = [], [] if legend is None else [legend.get_window_extent(renderer)]
+    half = 4.0 * axes.figure.dpi / 72.0  # a marker's half size [px]
+    centres = axes.transData.transform([(x, y) for x, y, _ in points]) if points else []
+    markers = [Bbox.from_extents(cx - half, cy - half, cx + half, cy + half)
+               for cx, cy in centres]
+    for index, (x, y, text) in enumerate(points):
+        others = boxes + markers[:index] + markers[index + 1:]
+        for dx, dy in _LABEL_OFFSETS:
+            label = axes.annotate(str(text), (x, y), fontsize=FONT["annotation"],
+                                  xytext=(dx, dy), textcoords="offset points",
+                                  ha="left" if dx >= 0 else "right")
+            box = label.get_window_extent(renderer)
+            inside = (box.x0 >= frame.x0 and box.x1 <= frame.x1 and box.y0 >= frame.y0
+                      and box.y1 <= frame.y1)
+            if inside and not any(box.overlaps(other) for other in others):
+                placed.append(label)
+                boxes.append(box)
+                break
+            label.remove()
+    return placed
+
+
 def _scaling_axes(axes, panel: dict, *, x_factor: float = 1.0, label: str, xlabel: str) -> None:
+    points = []
     if panel["x"].size:
         sizes = panel["effective_diameter_cm"]
-        for index, (x, y, err) in enumerate(zip(panel["x"] * x_factor, panel["y"], panel["y_err"])):
+        xs = panel["x"] * x_factor
+        for index, (x, y, err) in enumerate(zip(xs, panel["y"], panel["y_err"])):
             projectile = panel["projectiles"][index] if panel["projectiles"] else None
             marker, filled = _marker(projectile)
+            color = medium_color(panel["media"][index] if panel["media"] else None)
             size = 3.0 + 2.0 * float(sizes[index]) if sizes.size else 5.0
-            axes.errorbar([x], [y], yerr=[err], fmt=marker, ms=size, color="tab:blue",
-                          mfc="tab:blue" if filled else "none", capsize=2)
+            axes.errorbar([x], [y], yerr=[err], fmt=marker, ms=size, color=color,
+                          mfc=color if filled else "none", capsize=2, elinewidth=0.6)
         shown = set()
-        for x, y, text in zip(panel["x"] * x_factor, panel["y"], panel["labels"]):
-            if (text, round(float(x), 6)) in shown:  # one label per medium and x
-                continue
-            shown.add((text, round(float(x), 6)))
-            axes.annotate(str(text), (x, y), fontsize=5, xytext=(3, 3),
-                          textcoords="offset points")
+        for x, y, text in zip(xs, panel["y"], panel["labels"]):
+            if (text, round(float(x), 6)) not in shown:  # one label per name and x
+                shown.add((text, round(float(x), 6)))
+                points.append((x, y, text))
+        extra = _mark_synthetic(axes, xs, panel["y"], panel["synthetic"])
+    else:
+        extra = []
     if panel["line_x"].size:
         axes.plot(panel["line_x"] * x_factor, panel["line_y"], "-", color="0.6",
-                  label=f"slope {panel['exponent']:.2f} ± {panel['exponent_err']:.2f}")
+                  label=f"slope {_with_error(panel['exponent'], panel['exponent_err'])}")
         axes.plot(panel["line_x"] * x_factor, panel["paper_line_y"], ":", color="0.3", lw=0.8,
                   label=f"paper's slope {panel['paper_exponent']:+g}")
-        axes.legend(fontsize=6)
     _log_axes(axes)
-    axes.set_xlabel(xlabel)
-    axes.set_ylabel(label)
+    _labels(axes, x=xlabel, y=label)
+    axes._impactlab_labels = points  # placed once the layout is final (see _declutter)
+    axes._impactlab_extra = extra
 
 
-def draw_figure3(analysis: CampaignAnalysis) -> bytes:
+def _declutter(figure, axes_list) -> None:
+    """Legends, then the point labels placed on the final layout (no overlaps)."""
+    for axes in axes_list:
+        _legend(axes, getattr(axes, "_impactlab_extra", []))
+    figure.canvas.draw()  # fixes the constrained layout the labels are measured on
+    figure.set_layout_engine("none")
+    for axes in axes_list:
+        place_labels(axes, getattr(axes, "_impactlab_labels", []))
+
+
+def draw_figure3(analysis: CampaignAnalysis) -> Figure:
     """Fig. 3: d1/Dp' and k Dp'/(m g) vs rho_p (glass beads), power-law fits."""
     numbers = data.figure3_data(analysis)
     figure, (left, right) = _new_figure(2)
@@ -154,27 +285,33 @@ def draw_figure3(analysis: CampaignAnalysis) -> bytes:
         x = numbers["k"]["line_x"] * rho_g
         anchor = np.exp(np.mean(np.log(numbers["k"]["y"] * numbers["k"]["x"] * rho_g)))
         right.plot(x, anchor / x, "--", color="0.3", lw=0.8, label="expected ρp⁻¹")
-        right.legend(fontsize=6)
-    return _png(figure)
+    _finish(figure, numbers["note"])
+    _declutter(figure, (left, right))
+    return figure
 
 
-def draw_figure4(analysis: CampaignAnalysis) -> bytes:
+def draw_figure4(analysis: CampaignAnalysis) -> Figure:
     """Fig. 4: density-scaled d1 and k vs mu, power-law fits."""
     numbers = data.figure4_data(analysis)
     figure, (left, right) = _new_figure(2)
     _scaling_axes(left, numbers["d1"], label="(d1/Dp')(ρg/ρp)", xlabel="μ = tan θr")
     _scaling_axes(right, numbers["k"], label="(k Dp'/mg)(ρp/ρg)^½", xlabel="μ = tan θr")
-    return _png(figure)
+    _finish(figure, numbers["note"])
+    _declutter(figure, (left, right))
+    return figure
 
 
-def draw_figure5(analysis: CampaignAnalysis) -> bytes:
+def draw_figure5(analysis: CampaignAnalysis) -> Figure:
     """Fig. 5: penetration depth vs the empirical scaling variable, force-law curves."""
     numbers = data.figure5_data(analysis)
     figure, (axes,) = _new_figure()
+    figure.set_size_inches(4.6, 3.1)
     for medium in dict.fromkeys(numbers["medium"]):
         mask = np.array([m == medium for m in numbers["medium"]])
-        axes.plot(numbers["x"][mask], numbers["depth_cm"][mask], "o", mfc="none",
-                  color=_medium_color(medium), label=str(medium))
+        axes.errorbar(numbers["x"][mask], numbers["depth_cm"][mask],
+                      yerr=numbers["depth_err_cm"][mask], fmt="o", ms=4, mfc="none",
+                      elinewidth=0.6, color=medium_color(medium), label=str(medium))
+    extra = _mark_synthetic(axes, numbers["x"], numbers["depth_cm"], numbers["synthetic"])
     for name, curve in numbers["curves"].items():
         axes.plot(curve["x"], curve["depth_cm"], "-", color=VARIABLE_COLORS[name], lw=1,
                   label=f"vary {name}")
@@ -184,10 +321,11 @@ def draw_figure5(analysis: CampaignAnalysis) -> bytes:
     axes.plot(line, numbers["empirical_prefactor"] * line, ":", color="k",
               label=f"d = {numbers['empirical_prefactor']} x")
     _log_axes(axes)
-    axes.set_xlabel("μ⁻¹ (ρp/ρg)^½ Dp'^⅔ H^⅓ [cm]")
-    axes.set_ylabel("d [cm]")
-    axes.legend(fontsize=5)
-    return _png(figure)
+    _labels(axes, x="μ⁻¹ (ρp/ρg)^½ Dp'^⅔ H^⅓ [cm]", y="d [cm]")
+    handles, labels = axes.get_legend_handles_labels()
+    figure.legend(handles + extra, labels + [h.get_label() for h in extra],
+                  loc="outside right upper", fontsize=FONT["legend"])
+    return _finish(figure, numbers["note"])
 
 
 FIGURES = {
@@ -200,30 +338,158 @@ FIGURES = {
 """Figure key -> (file stem suffix, drawing function)."""
 
 
-def figure_png(analysis: CampaignAnalysis, name: str) -> bytes:
-    """PNG bytes of figure ``name`` (``"fig1"`` ... ``"fig5"``)."""
+def _check(name: str, fmt: str) -> None:
     if name not in FIGURES:
         raise KeyError(f"unknown figure {name!r}; one of {sorted(FIGURES)}")
+    if fmt not in FORMATS:
+        raise ValueError(f"`fmt` must be one of {sorted(FORMATS)}, got {fmt!r}")
+
+
+def render_figure(analysis: CampaignAnalysis, name: str) -> Figure:
+    """The matplotlib Figure of figure ``name`` (``"fig1"`` ... ``"fig5"``)."""
+    _check(name, "png")
     return FIGURES[name][1](analysis)
 
 
-def write_figures(analysis: CampaignAnalysis, out_dir: Path, names=None) -> dict[str, Path]:
-    """Write each figure as ``<out_dir>/<key>_<stem>.png`` atomically; return the paths.
+def _render(analysis: CampaignAnalysis, name: str, fmt: str) -> bytes:
+    """Draw and encode one figure (the step the cache saves)."""
+    buffer = io.BytesIO()
+    render_figure(analysis, name).savefig(buffer, format=fmt, dpi=150 if fmt == "png" else 100,
+                                          metadata=_SAVE_METADATA[fmt])
+    return buffer.getvalue()
+
+
+def figure_bytes(analysis: CampaignAnalysis, name: str, fmt: str = "png") -> bytes:
+    """Figure ``name`` encoded as ``fmt`` (``"png"``, ``"svg"`` or ``"pdf"``)."""
+    _check(name, fmt)
+    return _render(analysis, name, fmt)
+
+
+def figure_png(analysis: CampaignAnalysis, name: str) -> bytes:
+    """PNG bytes of figure ``name`` (``"fig1"`` ... ``"fig5"``)."""
+    return figure_bytes(analysis, name, "png")
+
+
+def write_figures(analysis: CampaignAnalysis, out_dir: Path, names=None,
+                  fmt: str = "png") -> dict[str, Path]:
+    """Write each figure as ``<out_dir>/<key>_<stem>.<fmt>`` atomically; return the paths.
 
     Figures that need data the store lacks (e.g. Fig. 4 without several media)
     are still drawn, with the available points only.
     """
+    return _write(out_dir, {key: figure_bytes(analysis, key, fmt) for key in names or FIGURES},
+                  fmt)
 
+
+def _write(out_dir: Path, encoded: dict[str, bytes], fmt: str) -> dict[str, Path]:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = {}
-    for key in names or FIGURES:
-        path = out_dir / f"{key}_{FIGURES[key][0]}.png"
-        png = figure_png(analysis, key)
+    for key, content in encoded.items():
+        path = out_dir / f"{key}_{FIGURES[key][0]}.{fmt}"
         with atomic_path(path, exclusive=False) as tmp:
-            tmp.write_bytes(png)
+            tmp.write_bytes(content)
         written[key] = path
     return written
 
 
-__all__ = ["FIGURES", "figure_png", "write_figures"]
+FIGURE_CACHE_DIR = "campaign"
+"""``<data>/campaign/figure-<name>-<query>-<state>.<fmt>``: rendered figures."""
+
+
+def _digest(value) -> str:
+    text = json.dumps(value, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def figure_state(store, trial_ids) -> list:
+    """What a figure of ``trial_ids`` depends on: per trial [id, metadata version,
+    latest track version, usable fit version, left-out reason, synthetic]."""
+    state = []
+    for trial_id in trial_ids:
+        trial = store.read_trial(trial_id)
+        version, reason = store.usable_fit(trial_id) if trial["fits"] else (None, None)
+        state.append([trial_id, trial.get("meta_version", 1), max(trial["tracks"], default=None),
+                      version, reason, bool(trial.get("synthetic"))])
+    return state
+
+
+def selection_summary(state: list) -> dict:
+    """From a :func:`figure_state`: trials drawn, left out (reason -> count), synthetic drawn."""
+    used = [row for row in state if row[3] is not None]
+    left_out: dict[str, int] = {}
+    for row in state:
+        if row[4] is not None:
+            left_out[row[4]] = left_out.get(row[4], 0) + 1
+    return {"n_trials": len(used), "left_out": left_out,
+            "n_synthetic": sum(bool(row[5]) for row in used)}
+
+
+def figure_cache_path(store, name: str, *, fmt: str, trial_ids, model: str = "auto",
+                      query: dict | None = None) -> Path:
+    """Where figure ``name`` of this store state, format and query is kept."""
+    _check(name, fmt)
+    query_hash = _digest({"query": query or {}, "model": model, "software": software_version()})
+    state_hash = _digest(figure_state(store, trial_ids))
+    return (Path(store.data_dir) / FIGURE_CACHE_DIR
+            / f"figure-{name}-{query_hash}-{state_hash}.{fmt}")
+
+
+def cached_figures(store, names=None, *, fmt: str = "png", trial_ids=None, model: str = "auto",
+                   query: dict | None = None, n_workers: int = 1) -> dict[str, bytes]:
+    """Figures ``names`` (all by default) of the store's trials, rendered or from the cache.
+
+    ``trial_ids`` selects the trials (all by default; ``query`` names the
+    selection, e.g. ``{"projectile": ..., "medium": ...}``). Bytes are reused
+    while the store state of :func:`figure_state` is unchanged; the analysis
+    (:func:`analyse_store`, with its joint-fit cache) runs only when a figure
+    must be drawn.
+
+    Raises
+    ------
+    NotFound
+        If no selected trial has a usable fit (the message says how many
+        were left out and why).
+    """
+    names = list(names or FIGURES)
+    trial_ids = list(select_trials(store) if trial_ids is None else trial_ids)
+    out, analysis = {}, None
+    for name in names:
+        path = figure_cache_path(store, name, fmt=fmt, trial_ids=trial_ids, model=model,
+                                 query=query)
+        try:
+            out[name] = path.read_bytes()
+            continue
+        except OSError:
+            pass
+        if analysis is None:
+            analysis = analyse_store(store, trial_ids=trial_ids, model=model, cache=True,
+                                     n_workers=n_workers)
+            if not analysis.trials:
+                counts = analysis.left_out_counts()
+                why = (" (left out: " + ", ".join(f"{n} {r}" for r, n in sorted(counts.items()))
+                       + ")") if counts else ""
+                raise NotFound(f"the store has no usable fits to draw{why}")
+        out[name] = _render(analysis, name, fmt)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        for old in path.parent.glob("-".join(path.stem.split("-")[:3]) + f"-*.{fmt}"):
+            old.unlink(missing_ok=True)  # the same figure and query of an earlier store state
+        with atomic_path(path, exclusive=False) as tmp:
+            tmp.write_bytes(out[name])
+    return out
+
+
+def cached_figure(store, name: str, **options) -> bytes:
+    """One figure through :func:`cached_figures` (same options)."""
+    return cached_figures(store, [name], **options)[name]
+
+
+def write_store_figures(store, out_dir: Path, names=None, *, fmt: str = "png",
+                        **options) -> dict[str, Path]:
+    """Write figures ``names`` of a store to ``out_dir`` (through the cache); return the paths."""
+    return _write(out_dir, cached_figures(store, names, fmt=fmt, **options), fmt)
+
+
+__all__ = ["FIGURES", "FORMATS", "cached_figure", "cached_figures", "figure_bytes",
+           "figure_cache_path", "figure_png", "figure_state", "medium_color", "place_labels",
+           "render_figure", "selection_summary", "write_figures", "write_store_figures"]

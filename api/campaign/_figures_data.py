@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 import fitting
+from api.core import fit_params
 
 from ._analysis import DENSITY_SERIES_MEDIUM, CampaignAnalysis, GroupResult
 
@@ -31,11 +32,27 @@ def _fit_curve(depth_cm, v0, *, m, k, d1, f0):
         )
 
 
-def _param(fit: dict, name: str, default: float = 0.0) -> float:
-    value = fit.get(name, default)
-    if value is None:  # JSON for inf (d1 without inertial term)
-        return math.inf
-    return float(value)
+def _depth_err(trial) -> float:
+    """A trial's final-depth error [cm] (that of the contact), 0 when unknown."""
+    value = trial.segment_depth_err_cm
+    return float(value) if value is not None and math.isfinite(value) else 0.0
+
+
+def selection_note(analysis: CampaignAnalysis) -> str:
+    """The caption note every figure carries: what was drawn, what was left out, synthetic data.
+
+    For example ``"12 trials (each its newest usable fit); left out: 2 failed,
+    1 stale; synthetic source: 12 of 12 (not measurements)"``.
+    """
+    n = len(analysis.trials)
+    parts = [f"{n} trial{'s' if n != 1 else ''} (each its newest usable fit)"]
+    counts = analysis.left_out_counts()
+    if counts:
+        parts.append("left out: " + ", ".join(f"{count} {reason}"
+                                              for reason, count in sorted(counts.items())))
+    if analysis.n_synthetic:
+        parts.append(f"synthetic source: {analysis.n_synthetic} of {n} (not measurements)")
+    return "; ".join(parts)
 
 
 def figure1_groups(analysis: CampaignAnalysis, max_panels: int = 4) -> list[GroupResult]:
@@ -59,29 +76,27 @@ def figure1_groups(analysis: CampaignAnalysis, max_panels: int = 4) -> list[Grou
 
 
 def _figure1_panel(group: GroupResult) -> dict:
-    joint = group.joint
-    joint_v0 = list(joint.get("v0") or [])
+    joint = fit_params(group.joint)
+    joint_v0 = joint["v0"] if isinstance(joint["v0"], list) else []
     curves = []
     for index, trial in enumerate(group.trials):
         depth = _curve_depths(trial)
-        fit = trial.fit
-        per_trial = _fit_curve(
-            depth, _param(fit, "v0"), m=trial.mass_g, k=_param(fit, "k"),
-            d1=_param(fit, "d1"), f0=_param(fit, "f0"),
-        )
-        v0_joint = float(joint_v0[index]) if index < len(joint_v0) else _param(fit, "v0")
-        shared = _fit_curve(
-            depth, v0_joint, m=trial.mass_g, k=_param(joint, "k"),
-            d1=_param(joint, "d1"), f0=_param(joint, "f0"),
-        )
+        fit = fit_params(trial.fit)
+        per_trial = _fit_curve(depth, fit["v0"], m=trial.mass_g, k=fit["k"], d1=fit["d1"],
+                               f0=fit["f0"])
+        v0_joint = float(joint_v0[index]) if index < len(joint_v0) else fit["v0"]
+        shared = _fit_curve(depth, v0_joint, m=trial.mass_g, k=joint["k"], d1=joint["d1"],
+                            f0=joint["f0"])
         curves.append({
             "trial_id": trial.trial_id,
             "v0_cm_s": trial.v0_cm_s,
             "depth_cm": trial.segment_depth_cm,
             "speed_cm_s": trial.segment_speed_cm_s,
+            "speed_err_cm_s": trial.segment_speed_err_cm_s,
             "curve_depth_cm": depth,
             "per_trial_speed_cm_s": per_trial,
             "joint_speed_cm_s": shared,
+            "synthetic": trial.synthetic,
         })
     curves.sort(key=lambda c: c["v0_cm_s"])
     return {
@@ -90,6 +105,9 @@ def _figure1_panel(group: GroupResult) -> dict:
         "density_g_cm3": group.first.density_g_cm3,
         "k": group.k,
         "d1": group.d1,
+        "k_err": group.k_err,
+        "d1_err": group.d1_err,
+        "n_synthetic": group.n_synthetic,
         "trials": curves,
     }
 
@@ -97,7 +115,8 @@ def _figure1_panel(group: GroupResult) -> dict:
 def figure1_data(analysis: CampaignAnalysis, groups: list[GroupResult] | None = None) -> dict:
     """Speed vs depth per trial with per-trial and joint fit curves, one panel per group (Fig. 1)."""
     groups = figure1_groups(analysis) if groups is None else groups
-    return {"panels": [_figure1_panel(group) for group in groups]}
+    return {"panels": [_figure1_panel(group) for group in groups],
+            "note": selection_note(analysis)}
 
 
 def figure2_data(analysis: CampaignAnalysis) -> dict:
@@ -108,16 +127,21 @@ def figure2_data(analysis: CampaignAnalysis) -> dict:
             rows.append({
                 "x": trial.density_g_cm3 / trial.medium_density_g_cm3,
                 "y": trial.depth_cm / trial.diameter_cm,
+                "y_err": _depth_err(trial) / trial.diameter_cm,
                 "medium": trial.medium,
                 "consistent": group.consistent,
                 "trial_id": trial.trial_id,
+                "synthetic": trial.synthetic,
             })
     return {
         "x": np.array([r["x"] for r in rows], dtype=float),
         "y": np.array([r["y"] for r in rows], dtype=float),
+        "y_err": np.array([r["y_err"] for r in rows], dtype=float),
         "medium": [r["medium"] for r in rows],
         "consistent": np.array([r["consistent"] for r in rows], dtype=bool),
         "trial_id": [r["trial_id"] for r in rows],
+        "synthetic": np.array([r["synthetic"] for r in rows], dtype=bool),
+        "note": selection_note(analysis),
     }
 
 
@@ -125,7 +149,8 @@ def _scaling_panel(analysis: CampaignAnalysis, name: str) -> dict:
     fit = analysis.scalings.get(name)
     if fit is None:
         return {"x": np.array([]), "y": np.array([]), "y_err": np.array([]), "labels": [],
-                "projectiles": [], "effective_diameter_cm": np.array([]),
+                "projectiles": [], "effective_diameter_cm": np.array([]), "media": [],
+                "synthetic": np.array([], dtype=bool),
                 "exponent": math.nan, "exponent_err": math.nan, "prefactor": math.nan,
                 "paper_exponent": math.nan, "line_x": np.array([]), "line_y": np.array([]),
                 "paper_line_y": np.array([])}
@@ -139,6 +164,8 @@ def _scaling_panel(analysis: CampaignAnalysis, name: str) -> dict:
         "labels": list(fit.labels),
         "projectiles": list(fit.projectiles),
         "effective_diameter_cm": np.asarray(fit.effective_diameters_cm, dtype=float),
+        "media": list(fit.media) or [None] * fit.x.size,
+        "synthetic": np.asarray(fit.synthetic or [False] * fit.x.size, dtype=bool),
         "exponent": fit.exponent,
         "exponent_err": fit.exponent_err,
         "prefactor": fit.prefactor,
@@ -161,6 +188,7 @@ def figure3_data(analysis: CampaignAnalysis) -> dict:
         "rho_g": rho_g,
         "d1": _scaling_panel(analysis, "d1_vs_density"),
         "k": _scaling_panel(analysis, "k_vs_density"),
+        "note": selection_note(analysis),
     }
 
 
@@ -169,6 +197,7 @@ def figure4_data(analysis: CampaignAnalysis) -> dict:
     return {
         "d1": _scaling_panel(analysis, "d1_vs_mu"),
         "k": _scaling_panel(analysis, "k_vs_mu"),
+        "note": selection_note(analysis),
     }
 
 
@@ -249,6 +278,9 @@ def figure5_data(analysis: CampaignAnalysis, n_points: int = 15) -> dict:
     return {
         "x": x,
         "depth_cm": depth,
+        "depth_err_cm": np.array([_depth_err(t) for t in trials]),
+        "synthetic": np.array([t.synthetic for t in trials], dtype=bool),
+        "note": selection_note(analysis),
         "medium": [t.medium for t in trials],
         "means": means,
         "mean_point": (mean_x, mean_depth),

@@ -73,6 +73,10 @@ class ScalingPanel:
     effective_diameters_cm: tuple[float, ...] = ()
     dof: int = 0
     """Degrees of freedom of the power-law fit (groups - fitted coefficients)."""
+    media: tuple[str | None, ...] = ()
+    """Each point's medium (its colour in the figures)."""
+    synthetic: tuple[bool, ...] = ()
+    """Whether each point's group has synthetic-camera trials (marked in the figures)."""
 
     def interval(self, coverage: float = COVERAGE) -> tuple[float, float]:
         """Two-sided ``coverage`` interval of the exponent: Student's t with ``dof``.
@@ -146,6 +150,8 @@ def scaling_fits(groups: list) -> dict[str, ScalingPanel]:
             projectiles=tuple(g.projectile for g in members),
             effective_diameters_cm=tuple(g.first.effective_diameter_cm for g in members),
             dof=dof,
+            media=tuple(g.medium for g in members),
+            synthetic=tuple(bool(getattr(g, "n_synthetic", 0)) for g in members),
         )
 
     def _times_mu(prefactor, mu_exponent, mu):

@@ -1,4 +1,5 @@
-"""The application layer's shared vocabulary: settings, errors, the JSON rule,
+"""The application layer's shared vocabulary: settings, errors, the JSON rule (and its
+non-finite flags), the fit vocabulary (units in the names),
 the clock, atomic file writes, and the trial-metadata record with the
 materials it is built from.
 
@@ -13,7 +14,8 @@ from ._clock import utc_now
 from ._errors import (Conflict, DataDirBusy, InsufficientStorage, InvalidInput, NotFound,
                       PayloadTooLarge, StoreError, TooManyJobs, UnsupportedMediaType,
                       public_message)
-from ._jsonsafe import json_safe
+from ._fitjson import FIT_NAMES, fit_json, fit_params, fit_summary, read_fit_json
+from ._jsonsafe import NONFINITE_KEY, json_flagged, json_safe, restore_nonfinite
 from ._materials import (describe_medium, describe_projectile, fitting_medium, fitting_projectile,
                          medium_record, projectile_record, resolve_medium, resolve_projectile,
                          sample_meta)
@@ -29,5 +31,6 @@ __all__ = [
     "medium_record", "projectile_record", "remove_stale_temporaries", "resolve_medium",
     "resolve_projectile", "sample_meta", "software_version", "temporary_name", "utc_now",
     "write_json_atomic", "DataDirBusy", "InsufficientStorage", "TooManyJobs", "public_message",
-    "configure_settings",
+    "configure_settings", "FIT_NAMES", "NONFINITE_KEY", "fit_json", "fit_params", "fit_summary",
+    "json_flagged", "read_fit_json", "restore_nonfinite",
 ]

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 import acquisition
-from api.core import json_safe, remove_stale_temporaries
+from api.core import fit_summary, json_safe, remove_stale_temporaries
 
 from ._trackfile import read_track_file
 
@@ -138,8 +138,7 @@ def _recover_versions(conn: sqlite3.Connection, trial_id: str, directory: Path) 
                            "preset": data["settings"].get("preset")}
             else:
                 data = json.loads(found[version].read_text(encoding="utf-8"))
-                summary = {key: data.get(key) for key in ("k", "d1", "v0", "f0", "model", "success")}
-                summary["version"] = version
+                summary = fit_summary(data, version)
             conn.execute(
                 f"INSERT INTO {table} (trial_id, version, created, summary) VALUES (?, ?, ?, ?)",
                 (trial_id, version, data["created"], json.dumps(json_safe(summary), allow_nan=False)))

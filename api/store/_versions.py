@@ -14,7 +14,11 @@ from api.core import (
     InvalidInput,
     NotFound,
     atomic_path,
+    fit_json,
+    fit_summary,
+    json_flagged,
     json_safe,
+    read_fit_json,
     software_version,
     utc_now,
     write_json_atomic,
@@ -103,6 +107,8 @@ class VersionedResults:
         out = []
         for r in rows:
             summary = {"version": r["version"], "created": r["created"], **json.loads(r["summary"])}
+            if table == "fits":  # summaries indexed before the fit vocabulary said k, d1, ...
+                summary = read_fit_json(summary)
             summary["stale"] = summary.get("meta_version", 1) != current
             out.append(summary)
         return out
@@ -123,27 +129,31 @@ class VersionedResults:
         return track
 
     def add_fit(self, trial_id: str, fit: dict, provenance: dict) -> int:
-        """Store a new fit of a trial (a JSON-safe dict); return its version.
+        """Store a new fit of a trial; return its version.
 
-        The index summary keeps k, d1, v0, f0, model, success, status (the
-        verdict, ``ok``/``warning``/``failed``) and the track version.
+        ``fit`` is ``DragFit.to_dict()`` and more (Python names ``k``, ``d1``,
+        ``v0``, ``f0``) or already in the JSON vocabulary; the file
+        ``fit-<n>.json`` says ``k_g_s2``, ``d1_cm``, ``v0_cm_s``, ``f0_dyn``
+        (:func:`api.core.fit_json`) with non-finite numbers flagged
+        (:func:`api.core.json_flagged`). The index summary keeps those four,
+        model, success, status (the verdict, ``ok``/``warning``/``failed``) and
+        the track and metadata versions (:func:`api.core.fit_summary`).
         """
-        fit = json_safe(fit)
+        if hasattr(fit, "to_dict"):
+            fit = fit.to_dict()
         if not isinstance(fit, dict):
             raise InvalidInput("`fit` must be a dict")
+        fit = fit_json(fit)
         with self.transaction() as conn:
             self._require_trial(conn, trial_id)
             version = self._next_version(conn, "fits", trial_id)
             header = self._header(trial_id, "fit_version", version)
-            document = {**fit, "version": version, "created": header["created"],
-                        "trial_id": trial_id, "software_version": header["software_version"],
-                        "provenance": json_safe(provenance)}
+            document = json_flagged({**fit, "version": version, "created": header["created"],
+                                     "trial_id": trial_id,
+                                     "software_version": header["software_version"],
+                                     "provenance": provenance})
             write_json_atomic(self.trial_dir(trial_id) / f"fit-{version}.json", document)
-            summary = {key: fit.get(key) for key in ("k", "d1", "v0", "f0", "model", "success",
-                                                     "status")}
-            summary.update({key: fit[key] for key in ("track_version", "model_requested",
-                                                      "meta_version") if key in fit})
-            summary["version"] = version
+            summary = json_safe(fit_summary(fit, version))
             conn.execute(
                 "INSERT INTO fits (trial_id, version, created, summary) VALUES (?, ?, ?, ?)",
                 (trial_id, version, header["created"], json.dumps(summary, allow_nan=False)),
@@ -155,12 +165,42 @@ class VersionedResults:
         return self.read_trial(trial_id)["fits"]
 
     def read_fit(self, trial_id: str, version: int | None = None) -> dict:
-        """A fit (latest if ``version`` is None): the fit's own keys (k, d1, v0,
-        f0, stderr, model, ...) plus version, created, trial_id, provenance."""
+        """A fit (latest if ``version`` is None): the fit's own keys (k_g_s2,
+        d1_cm, v0_cm_s, f0_dyn, stderr, model, status, ..., ``nonfinite`` where
+        a null stands for inf or NaN) plus version, created, trial_id,
+        provenance and stale. Files written before the units-in-names
+        vocabulary (``k``, ``d1``, ...) are read in the current one."""
         version = self._resolve_version("fits", trial_id, version)
         path = self.trial_dir(trial_id) / f"fit-{version}.json"
-        fit = json.loads(path.read_text(encoding="utf-8"))
+        fit = read_fit_json(json.loads(path.read_text(encoding="utf-8")))
         fit["stale"] = fit.get("meta_version", 1) != self._current_meta_version(trial_id)
         return fit
+
+    def usable_fit(self, trial_id: str) -> tuple[int | None, str | None]:
+        """The fit the campaign analysis, its joint fits and the figures take, or why none.
+
+        The newest fit that (1) was made from the trial's latest track
+        version, (2) whose metadata version is the trial's current one (not
+        ``stale``) and (3) whose verdict is not ``failed``. Returns
+        ``(version, None)``, ``(None, None)`` for a trial with no fit, or
+        ``(None, reason)`` with ``reason`` one of ``"failed"``, ``"stale"``,
+        ``"older track"`` (the first rule the trial's newest fit of its latest
+        track breaks, or ``"older track"`` when it has none).
+        """
+        summaries = self.track_summaries(trial_id, "fits")
+        if not summaries:
+            return None, None
+        tracks = self.list_tracks(trial_id)
+        latest_track = max(tracks) if tracks else None
+        # a fit stored without its track version is of the only track, if there is one
+        assumed = latest_track if len(tracks) == 1 else None
+        on_track = [s for s in summaries if s.get("track_version", assumed) == latest_track]
+        if not on_track:
+            return None, "older track"
+        for summary in reversed(on_track):
+            if not summary["stale"] and summary.get("status") != "failed":
+                return int(summary["version"]), None
+        newest = on_track[-1]
+        return None, "stale" if newest["stale"] else "failed"
 
 

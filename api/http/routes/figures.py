@@ -1,4 +1,4 @@
-"""The paper's Figs. 1-5 as PNG, drawn from the store's fitted trials."""
+"""The paper's Figs. 1-5 as PNG, SVG or PDF, drawn from the store's usable fits (cached)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,7 @@ from fastapi import APIRouter, Query
 from fastapi.responses import Response
 from pydantic import BaseModel, Field
 
-from api.campaign import analyse_store, figure_png
-from api.core import NotFound
+from api.campaign import FORMATS, cached_figure
 from api.http._deps import Reader, Store
 from api.http._responses import errors
 from api.store import select_trials
@@ -30,7 +29,7 @@ _TITLES = {
 class FigureInfo(BaseModel):
     name: str = Field(description="Figure key (fig1 ... fig5).")
     title: str
-    url: str = Field(description="Where the PNG is served.")
+    url: str = Field(description="Where the PNG is served (add ?format=svg or pdf for vectors).")
 
 
 class FiguresPublic(BaseModel):
@@ -39,7 +38,7 @@ class FiguresPublic(BaseModel):
 
 @router.get("/figures", response_model=FiguresPublic, responses=errors(401))
 def list_figures(principal: Reader) -> FiguresPublic:
-    """The figures reproducing the paper's analysis, with their PNG URLs."""
+    """The figures reproducing the paper's analysis, with their URLs."""
     return FiguresPublic(data=[
         FigureInfo(name=name, title=title, url=f"/api/v1/figures/{name}")
         for name, title in _TITLES.items()
@@ -49,7 +48,8 @@ def list_figures(principal: Reader) -> FiguresPublic:
 @router.get(
     "/figures/{name}",
     response_class=Response,
-    responses={200: {"content": {"image/png": {}}, "description": "The figure as PNG."},
+    responses={200: {"content": {media: {} for media in FORMATS.values()},
+                     "description": "The figure as PNG, SVG or PDF."},
                **errors(401, 404, 422)},
 )
 def read_figure(
@@ -58,11 +58,18 @@ def read_figure(
     principal: Reader,
     projectile: str | None = Query(None, max_length=100, description="Only this projectile slug."),
     medium: str | None = Query(None, max_length=100, description="Only this medium slug."),
+    format: Literal["png", "svg", "pdf"] = Query("png", description=(
+        "png (150 dpi raster), svg or pdf (vector, for publication).")),
 ) -> Response:
-    """One of the paper's Figs. 1-5 (PNG) from the store's latest fits (404 if none)."""
+    """One of the paper's Figs. 1-5 from the store's usable fits (404 if none).
 
+    A trial's fit is used when it is of the trial's latest track, made under
+    its current metadata and not ``failed`` (the fits the campaign's joint
+    fits use); the caption says how many trials were left out and why and
+    how many are synthetic. The bytes are cached until a fit, track,
+    metadata edit or deletion changes what the figure shows.
+    """
     trial_ids = select_trials(store, projectile=projectile, medium=medium)
-    analysis = analyse_store(store, trial_ids=trial_ids)
-    if not analysis.trials:
-        raise NotFound("the store has no fitted trials to draw")
-    return Response(figure_png(analysis, name), media_type="image/png")
+    content = cached_figure(store, name, fmt=format, trial_ids=trial_ids,
+                            query={"projectile": projectile, "medium": medium})
+    return Response(content, media_type=FORMATS[format])

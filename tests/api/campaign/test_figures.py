@@ -35,10 +35,11 @@ def _exact_group(projectile_slug: str, medium_slug: str, heights=(10.0, 30.0)) -
             depth_cm=depth, v0_cm_s=v0, segment_depth_cm=grid,
             segment_speed_cm_s=fitting.speed_at_depth(grid, v0, m=projectile.mass_g, k=k, d1=d1),
             segment_speed_err_cm_s=None,
-            fit={"k": k, "d1": d1, "v0": v0, "f0": 0.0, "stderr": {"k": 0.01 * k, "d1": 0.01 * d1}},
+            fit={"k_g_s2": k, "d1_cm": d1, "v0_cm_s": v0, "f0_dyn": 0.0,
+                 "stderr": {"k_g_s2": 0.01 * k, "d1_cm": 0.01 * d1}},
         ))
-    joint = {"k": k, "d1": d1, "f0": 0.0, "v0": [t.v0_cm_s for t in trials],
-             "stderr": {"k": 0.01 * k, "d1": 0.01 * d1}, "consistent": True}
+    joint = {"k_g_s2": k, "d1_cm": d1, "f0_dyn": 0.0, "v0_cm_s": [t.v0_cm_s for t in trials],
+             "stderr": {"k_g_s2": 0.01 * k, "d1_cm": 0.01 * d1}, "consistent": True}
     return GroupResult(projectile_slug, medium_slug, tuple(trials), joint, k, d1, k, d1)
 
 
@@ -161,7 +162,7 @@ def test_analysis_of_a_store_matches_its_fits(quick_campaign):
     assert len(analysis.trials) == store.count_trials()
     for trial in analysis.trials:
         fit = store.read_fit(trial.trial_id)
-        assert trial.fit["k"] == fit["k"]
+        assert trial.fit["k_g_s2"] == fit["k_g_s2"]
         assert trial.depth_cm == pytest.approx(fit["impact"]["depth_cm"])
         assert trial.v0_cm_s == pytest.approx(fit["impact"]["v0_cm_s"])
     numbers = data.figure2_data(analysis)
@@ -211,4 +212,233 @@ def test_api_serves_the_figures(quick_campaign, tmp_path):
     with TestClient(create_app(Settings(data_dir=empty))) as client:
         response = client.get("/api/v1/figures/fig1")
         assert response.status_code == 404
-        assert response.json() == {"detail": "the store has no fitted trials to draw"}
+        assert response.json() == {"detail": "the store has no usable fits to draw"}
+
+
+# --- a tiny store: which fits the figures (and the joint fits) take, the cache, formats ---
+
+import shutil
+import xml.etree.ElementTree as ET
+
+import acquisition
+from api.campaign import _figures, cached_figure, figure_bytes, render_figure
+from api.campaign import figure_state, selection_summary
+from api.pipeline import fit_stored_trial
+
+STEEL, BEADS = "steel_ball_2p54cm", "glass_beads"
+
+
+def _analytic_track(free_fall_cm: float, seed: int, n: int = 400, dt: float = 2.5e-4) -> dict:
+    """A steel ball's z(t) on the force law (20 ms of free fall, then Eq. 2), 2 um noise."""
+    projectile = fitting.PROJECTILES[STEEL]
+    k, d1 = fitting.predict_drag(projectile, fitting.MEDIA[BEADS])
+    g, t_contact = 980.0, 0.02
+    t = np.arange(n) * dt
+    v0 = math.sqrt(2 * g * free_fall_cm)
+    v_start = v0 - g * t_contact
+    z = -(v_start * t + 0.5 * g * t**2)
+    after = t >= t_contact
+    depth, _ = fitting.impact_trajectory(t[after] - t_contact, v0, m=projectile.mass_g, k=k,
+                                         d1=d1)
+    z[after] = -(v_start * t_contact + 0.5 * g * t_contact**2) - depth
+    z = z + np.random.default_rng(seed).normal(0.0, 2e-4, n)
+    return {"t_s": t, "z_cm": z, "v_cm_s": np.gradient(z, t), "a_cm_s2": np.zeros(n),
+            "z_err_cm": np.full(n, 2e-4), "v_err_cm_s": np.full(n, 0.5),
+            "a_err_cm_s2": np.full(n, np.nan), "valid": np.ones(n, bool),
+            "settings": {"preset": "fast"}, "quality": {}, "cm_per_px": 0.0035}
+
+
+def _recording(source: str):
+    frames = np.zeros((2, 4, 3), dtype=np.uint16)
+    return acquisition.Recording(frames, np.array([0.0, 1e-3]), np.arange(2),
+                                 {"source": source, "cm_per_px": 0.0035, "frame_rate_hz": 4000.0})
+
+
+ROLES = ("ok", "synthetic", "failed", "stale", "older_track")
+
+
+def _build_tiny_store(data_dir) -> dict:
+    """Five steel-ball drops, one per role: an ok fit, an ok fit of a synthetic recording,
+    a failed fit, a fit made stale by a metadata edit, a fit of a replaced track."""
+    store = TrialStore(data_dir)
+    ids = {}
+    for index, role in enumerate(ROLES):
+        height = 5.0 + 3.0 * index
+        meta = {"projectile": {"slug": STEEL}, "medium": {"slug": BEADS}, "free_fall_cm": height}
+        trial_id = ids[role] = store.create_trial(meta)
+        store.put_recording(trial_id, _recording("synthetic" if role == "synthetic" else "file"))
+        store.add_track(trial_id, _analytic_track(height, index), {"meta_version": 1})
+        version = fit_stored_trial(store, trial_id)
+        if role == "failed":  # the only fit of its track says failed
+            fit = store.read_fit(trial_id, version)
+            store.add_fit(trial_id, {**fit, "status": "failed",
+                                     "reasons": [{"code": "not_converged"}]}, {"step": "test"})
+            (store.trial_dir(trial_id) / f"fit-{version}.json").unlink()
+            store.recover()
+        if role == "stale":
+            store.update_trial_meta(trial_id, {**meta, "notes": "corrected"})
+        if role == "older_track":
+            store.add_track(trial_id, _analytic_track(height, 99), {"meta_version": 1})
+    return ids
+
+
+@pytest.fixture(scope="module")
+def tiny_source(tmp_path_factory):
+    data_dir = tmp_path_factory.mktemp("tiny") / "data"
+    return data_dir, _build_tiny_store(data_dir)
+
+
+@pytest.fixture
+def tiny(tiny_source, tmp_path):
+    """A private copy of the tiny store: (TrialStore, role -> trial id)."""
+    source, ids = tiny_source
+    shutil.copytree(source, tmp_path / "data")
+    return TrialStore(tmp_path / "data"), ids
+
+
+def test_usable_fits_are_of_the_latest_track_current_metadata_and_not_failed(tiny):
+    store, ids = tiny
+    assert store.usable_fit(ids["ok"]) == (1, None)
+    assert store.usable_fit(ids["synthetic"]) == (1, None)
+    assert store.usable_fit(ids["failed"]) == (None, "failed")
+    assert store.usable_fit(ids["stale"]) == (None, "stale")
+    assert store.usable_fit(ids["older_track"]) == (None, "older track")
+
+
+def test_analysis_and_its_joint_fit_take_only_the_usable_fits(tiny):
+    store, ids = tiny
+    analysis = analyse_store(store)
+    assert sorted(t.trial_id for t in analysis.trials) == sorted([ids["ok"], ids["synthetic"]])
+    assert dict(analysis.left_out) == {ids["failed"]: "failed", ids["stale"]: "stale",
+                                       ids["older_track"]: "older track"}
+    (group,) = analysis.groups
+    assert group.joint["trial_ids"] == [t.trial_id for t in group.trials]
+    assert [t.synthetic for t in group.trials] == [False, True]
+    assert analysis.n_synthetic == 1
+    assert data.selection_note(analysis) == (
+        "2 trials (each its newest usable fit); left out: 1 failed, 1 older track, 1 stale; "
+        "synthetic source: 1 of 2 (not measurements)")
+
+
+def test_filtered_fits_are_not_drawn_and_the_figure_says_so(tiny):
+    store, ids = tiny
+    analysis = analyse_store(store)
+    numbers = data.figure2_data(analysis)
+    assert sorted(numbers["trial_id"]) == sorted([ids["ok"], ids["synthetic"]])
+    assert list(numbers["synthetic"]) == [t == ids["synthetic"] for t in numbers["trial_id"]]
+    (panel,) = data.figure1_data(analysis)["panels"]
+    assert sorted(c["trial_id"] for c in panel["trials"]) == sorted([ids["ok"], ids["synthetic"]])
+    figure = render_figure(analysis, "fig2")
+    texts = [t.get_text() for t in figure.findobj(lambda a: hasattr(a, "get_text"))]
+    assert data.selection_note(analysis) in texts
+    assert "synthetic source" in texts  # the legend entry of the "s" marker
+
+
+def test_the_cache_returns_the_same_bytes_without_drawing_again(tiny, monkeypatch):
+    store, ids = tiny
+    renders = []
+    original = _figures._render
+    monkeypatch.setattr(_figures, "_render",
+                        lambda *args: renders.append(args[1:]) or original(*args))
+    first = cached_figure(store, "fig2", fmt="svg")
+    assert cached_figure(store, "fig2", fmt="svg") == first
+    assert renders == [("fig2", "svg")]
+    cached_figure(store, "fig2", fmt="png")  # another format is another entry
+    assert renders == [("fig2", "svg"), ("fig2", "png")]
+    # a metadata edit changes what is drawn: drawn again, the ok trial now left out as stale
+    trial = store.read_trial(ids["ok"])
+    store.update_trial_meta(ids["ok"], {**trial["meta"], "notes": "edited"})
+    edited = cached_figure(store, "fig2", fmt="svg")
+    assert len(renders) == 3 and edited != first
+    assert selection_summary(figure_state(store, [ids["ok"], ids["synthetic"]])) == {
+        "n_trials": 1, "left_out": {"stale": 1}, "n_synthetic": 1}
+    # a new fit of the edited trial makes it usable again: drawn again
+    fit_stored_trial(store, ids["ok"])
+    cached_figure(store, "fig2", fmt="svg")
+    assert len(renders) == 4
+    # a deleted trial: drawn again; only one cached SVG of fig2 is kept
+    store.delete_trial(ids["synthetic"])
+    cached_figure(store, "fig2", fmt="svg")
+    assert len(renders) == 5
+    assert len(list((store.data_dir / "campaign").glob("figure-fig2-*.svg"))) == 1
+
+
+def test_svg_and_pdf_are_valid_vector_files(tiny):
+    store, _ = tiny
+    analysis = analyse_store(store)
+    for name in sorted(FIGURES):
+        svg = figure_bytes(analysis, name, "svg")
+        root = ET.fromstring(svg)
+        assert root.tag == "{http://www.w3.org/2000/svg}svg"
+        pdf = figure_bytes(analysis, name, "pdf")
+        assert pdf.startswith(b"%PDF-") and pdf.rstrip().endswith(b"%%EOF")
+    with pytest.raises(ValueError, match="`fmt` must be one of"):
+        figure_bytes(analysis, "fig1", "jpg")
+
+
+def test_no_two_labels_overlap(exact_analysis):
+    for name in ("fig3", "fig4"):
+        figure = render_figure(exact_analysis, name)
+        renderer = figure.canvas.get_renderer()
+        for axes in figure.axes:
+            boxes = [t.get_window_extent(renderer) for t in axes.texts]
+            assert boxes, name
+            legend = axes.get_legend().get_window_extent(renderer)
+            for i, box in enumerate(boxes):
+                assert not box.overlaps(legend)
+                assert not any(box.overlaps(other) for other in boxes[i + 1:])
+
+
+def test_every_medium_has_one_colour(exact_analysis):
+    from matplotlib.colors import to_rgb
+
+    from api.campaign import medium_color
+
+    assert medium_color("rice") == "tab:green" and medium_color("lab_sand") == medium_color(
+        "lab_sand")
+    figure = render_figure(exact_analysis, "fig2")
+    (axes,) = figure.axes
+    legend = {t.get_text(): h for t, h in zip(axes.get_legend().get_texts(),
+                                             axes.get_legend().legend_handles)}
+    for medium in ("glass_beads", "rice", "beach_sand", "sugar"):
+        assert to_rgb(legend[medium].get_color()) == to_rgb(medium_color(medium))
+
+
+def test_api_serves_svg_and_pdf_from_the_cache(tiny, monkeypatch):
+    from fastapi.testclient import TestClient
+
+    from api import create_app
+    from api.core import Settings
+
+    store, _ = tiny
+    renders = []
+    original = _figures._render
+    monkeypatch.setattr(_figures, "_render",
+                        lambda *args: renders.append(args[1:]) or original(*args))
+    with TestClient(create_app(Settings(data_dir=store.data_dir))) as client:
+        svg = client.get("/api/v1/figures/fig1", params={"format": "svg"})
+        assert svg.status_code == 200 and svg.headers["content-type"] == "image/svg+xml"
+        ET.fromstring(svg.content)
+        again = client.get("/api/v1/figures/fig1", params={"format": "svg"})
+        assert again.content == svg.content and renders == [("fig1", "svg")]
+        pdf = client.get("/api/v1/figures/fig1", params={"format": "pdf"})
+        assert pdf.headers["content-type"] == "application/pdf" and pdf.content[:5] == b"%PDF-"
+        assert client.get("/api/v1/figures/fig1", params={"format": "gif"}).status_code == 422
+        none = client.get("/api/v1/figures/fig1", params={"medium": "sugar"})
+        assert none.status_code == 404
+
+
+def test_figures_command_writes_pdf(tiny, capsys, tmp_path):
+    import json
+
+    from api import cli as _cli
+
+    store, _ = tiny
+    out = tmp_path / "pdf"
+    assert _cli.main(["figures", "--data-dir", str(store.data_dir), "--out", str(out),
+                      "--format", "pdf", "--only", "fig2", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result == {"figures": {"fig2": str(out / "fig2_depth_vs_density.pdf")},
+                      "format": "pdf", "n_trials": 2,
+                      "left_out": {"failed": 1, "older track": 1, "stale": 1}, "n_synthetic": 1}
+    assert (out / "fig2_depth_vs_density.pdf").read_bytes()[:5] == b"%PDF-"

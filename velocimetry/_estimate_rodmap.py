@@ -26,7 +26,10 @@ coordinates and every frame registered to its slice of it (see
    registered to the map learned from the other, so no frame is measured
    against its own noise (honest residuals and errors). The last warp
    correction's own uncertainty (its stretch means' errors, accumulated
-   along the rod from the first frame) is the slow error ``slow_err_px``.
+   along the rod from the first frame) is the slow error ``slow_err_px``;
+8. peak locking removed (setting ``peak_locking``): the frames and the map
+   cannot tell a one-pixel-periodic error of the shifts from a matching
+   warp of the map, but the smooth motion can (see :mod:`._peaklock`).
 
 The pitch (and its error, the scale uncertainty) comes from the learned map:
 the stripes' phases along the whole seen rod, fitted by a straight line.
@@ -38,6 +41,7 @@ import numpy as np
 
 from . import _register, _square, _template
 from ._estimate import Estimate, evenly, normalised
+from ._peaklock import peak_locking
 from ._profiles import envelope
 
 FINE_KNOTS = 8
@@ -183,7 +187,7 @@ def map_pitch(rodmap: _register.RodMap, seen: np.ndarray, pitch_px: float):
 
 
 def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, settings, *,
-                    progress=None) -> Estimate:
+                    t_s=None, progress=None) -> Estimate:
     """Shifts of the frames ``index`` by registration to the learned rod map.
 
     Parameters
@@ -217,6 +221,7 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
     for first in range(0, m, 8192):
         gain[first : first + 8192] = np.asarray(p[first : first + 8192], dtype=float).mean(axis=1)
     gain /= np.mean(light)
+    locking = settings["peak_locking"] and t_s is not None
     coarse = settings["map_knots_per_px"]
     fine = 32 if square else FINE_KNOTS  # knots/px of the sampled map (kinks of sharp square waves: finer)
     steps = settings["gn_steps"]
@@ -286,6 +291,8 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
         d[learn] += correction
         light = _register.update_light(pl, d[learn], offset[learn], gain[learn], [combined],
                                        [np.arange(learn.size)], degree=degree)
+    if locking:
+        d -= peak_locking(t_s, d, err)
     slow = np.zeros(m) if iterations == 0 else np.interp(np.arange(m), learn, slow_learn)
     refined, scale_err = map_pitch(combined, combined.seen, pitch)
     contrast = np.abs(gain) * template.peak_to_peak() * light.mean()

@@ -214,7 +214,7 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
     elif estimator == "template":
         result = estimate_template(*args)
     else:
-        result = estimate_rodmap(*args, progress=None if progress is None else
+        result = estimate_rodmap(*args, t_s=t_s[index], progress=None if progress is None else
                                  (lambda f: progress(0.35 + 0.6 * f)))
     notes.extend(result.notes)
     pitch = result.pitch_px

@@ -23,6 +23,7 @@ _COMMON = {
     "warp_bin_px": 64.0,  # ("rodmap") shift bins of the warp (slow-error) correction
     "light_degree": 8,  # ("rodmap") Legendre degree of the camera-fixed light along the rows
     "calibrate_errors": True,  # ("rodmap") scale the errors to the track's own white noise
+    "peak_locking": True,  # ("rodmap") remove the sub-pixel-phase error found from the track's smoothness
 }
 
 PRESETS = MappingProxyType(
@@ -95,6 +96,11 @@ map_knots_per_px, warp_bin_px, light_degree : ("rodmap") resolution of the
     irregularity map (knots per px; finer maps can absorb a one-pixel-periodic
     warp, i.e. peak locking), shift bins of the slow-error (warp) correction,
     and the Legendre degree of the camera-fixed light.
+peak_locking : ("rodmap") remove the shifts' error periodic in their sub-pixel
+    phase (two harmonics, coefficients varying along the track), fitted to
+    the residuals of a local-polynomial smoother of the track: the frames
+    cannot tell it from a matching warp of the learned map, the smooth
+    motion can (velocimetry._peaklock).
 calibrate_errors : ("rodmap") scale the per-frame errors by the track's own
     white noise (robust spread of error-normalised third differences).
 flatten : ("phase") divide out the illumination envelope (two one-pitch boxcars).
@@ -174,7 +180,7 @@ def resolve_settings(preset: str, overrides: dict) -> dict:
     settings["direction_margin"] = float(margin)
     if settings["estimator"] not in ("phase", "template", "rodmap"):
         raise ValueError(f"`estimator` must be 'rodmap', 'phase' or 'template', got {settings['estimator']!r}")
-    for name in ("flatten", "refine_pitch", "cross_fit", "calibrate_errors"):
+    for name in ("flatten", "refine_pitch", "cross_fit", "calibrate_errors", "peak_locking"):
         if not isinstance(settings[name], bool):
             raise TypeError(f"`{name}` must be a bool, got {settings[name]!r}")
     for name in ("pitch_px", "taper_px"):

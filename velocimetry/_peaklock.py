@@ -1,0 +1,170 @@
+"""Peak locking: a shift error periodic in the shift's sub-pixel phase, found from the track's smoothness.
+
+The rod-map model has a blind direction. Every row of a frame sees the map
+at the same sub-pixel phase ``frac(-d_i)``, so a map warped by a
+one-pixel-periodic function, ``R~(u) = R(u - e(frac u))``, together with
+shifts in error by ``e(frac d_i)``, explains the frames exactly as well as
+the true map and shifts (the classic PIV peak locking). Only a map too
+coarse to carry the warp avoids it, and such a map cannot follow sharp
+printed edges (edge blur of ~0.3 px: the 85 cm drop and the dropped-frames
+scene were 1.75-2.9x the bound at 1 knot/px, all of it a ~3 mpx sine in the
+sub-pixel phase). What the frames cannot decide, the motion does: the
+rod's trajectory is smooth in time, and ``e(frac d)`` oscillates once per
+pixel travelled. So the error is fitted as a few harmonics of the sub-pixel
+phase, ``sum_h alpha_h cos(2 pi h d) + beta_h sin(2 pi h d)``, with
+coefficients that vary slowly along the track (linear hats every ``span``
+samples: the error depends on the part of the map in view and on the motion
+blur), to the residuals of a local polynomial (Savitzky-Golay) smoother of
+the shifts; the regressors go through the same smoother, so its partial
+following of slow oscillations is accounted for. Where the rod moves too
+slowly for the oscillation to stand out (at rest, the error is a constant
+and is not identified) a Gaussian prior of ``prior_px`` on the coefficients
+keeps the correction at 0. Frames far from the smooth track (an impact
+inside the window) are down-weighted (Huber, one re-fit).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import solveh_banded
+
+
+def smoother_weights(t_s: np.ndarray, window: int, order: int):
+    """Start index (n,) and value weights (n, window) of the local-polynomial smoother.
+
+    ``smooth[i] = sum_k weights[i, k] y[start[i] + k]`` (unweighted fit of
+    degree ``order`` to the ``window`` nearest samples on the true times).
+    """
+    t = np.asarray(t_s, dtype=float)
+    n = t.size
+    window = int(min(window, n))
+    order = int(min(order, window - 1))
+    start = np.clip(np.arange(n) - window // 2, 0, n - window)
+    scale = max((t[-1] - t[0]) / max(n - 1, 1) * window / 2.0, 1e-300)
+    powers = np.arange(order + 1)
+    out = np.empty((n, window))
+    for first in range(0, n, 8192):
+        rows = np.arange(first, min(first + 8192, n))
+        idx = start[rows, None] + np.arange(window)[None, :]
+        vander = ((t[idx] - t[rows, None]) / scale)[..., None] ** powers  # (m, window, q)
+        normal = np.einsum("nwi,nwj->nij", vander, vander)
+        normal += 1e-12 * np.trace(normal, axis1=1, axis2=2)[:, None, None] * np.eye(order + 1)
+        ops = np.linalg.solve(normal, np.transpose(vander, (0, 2, 1)))  # (m, q, window)
+        out[rows] = ops[:, 0, :]
+    return start, out
+
+
+def smoother_residual(start: np.ndarray, weights: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``y`` minus its local-polynomial smooth; ``y`` is (n,) or (n, c)."""
+    smooth = np.zeros_like(y, dtype=float)
+    w = weights if y.ndim == 1 else weights[:, :, None]
+    for k in range(weights.shape[1]):
+        smooth += w[:, k] * y[start + k]
+    return y - smooth
+
+
+def _hats(n: int, span: float):
+    """Knot count, and each sample's left knot and weight of the linear hats (knots every ~span samples)."""
+    count = max(2, int(np.ceil((n - 1) / span)) + 1)
+    step = (n - 1.0) / (count - 1)
+    position = np.arange(n) / step
+    left = np.minimum(np.floor(position).astype(np.int64), count - 2)
+    return count, left, position - left
+
+
+def _local_basis(phases, left, frac, rows, first_knot, knots):
+    """Basis columns (len(rows), knots * q) of ``rows`` for the knots first_knot.. (knot-major)."""
+    q = phases.shape[1]
+    out = np.zeros((rows.size, knots, q))
+    j = left[rows] - first_knot
+    at = np.arange(rows.size)
+    out[at, j] = (1.0 - frac[rows])[:, None] * phases[rows]
+    out[at, j + 1] = frac[rows][:, None] * phases[rows]
+    return out.reshape(rows.size, knots * q)
+
+
+def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, harmonics: int = 2,
+                 span: float = 128.0, prior_px: float = 0.003, step_px: float = 0.0005,
+                 huber: float = 4.0) -> np.ndarray:
+    """The sub-pixel-phase error of the shifts (px, (n,)), to be subtracted.
+
+    Parameters
+    ----------
+    t_s : (n,) ndarray, s
+        Strictly increasing times of the samples.
+    shift_px, err_px : (n,) ndarray, px
+        Measured shifts and their 1-sigma errors (finite).
+    window, order : int
+        Local polynomial of the smoothness model.
+    harmonics : int
+        Harmonics of the sub-pixel phase fitted.
+    span : float
+        Samples between the knots of the coefficients' linear hats (at most
+        512 knots: longer tracks get longer spans).
+    prior_px, step_px : float
+        Gaussian prior (1 sigma) of each coefficient, and of the difference
+        between neighbouring knots' coefficients (a weakly seen stretch of
+        the track takes its neighbours' error).
+    huber : float
+        Residuals beyond this many sigma are down-weighted.
+
+    Returns
+    -------
+    correction_px : (n,) ndarray
+        ``shift_px - correction_px`` is the corrected track; zeros for fewer
+        than ``4 * window`` samples.
+
+    Notes
+    -----
+    The normal matrix is banded (the hats and the smoother are local), so
+    the fit is accumulated in blocks of rows and solved as a band: the cost
+    is linear in the number of samples.
+    """
+    d = np.asarray(shift_px, dtype=float)
+    n = d.size
+    if n < 4 * window:
+        return np.zeros(n)
+    window = int(window)
+    start, weights = smoother_weights(t_s, window, order)
+    count, left, frac = _hats(n, max(float(span), (n - 1) / 511.0))
+    phase = 2.0 * np.pi * d
+    phases = np.stack([f(h * phase) for h in range(1, harmonics + 1) for f in (np.cos, np.sin)], axis=1)
+    q = phases.shape[1]
+    size = count * q
+    resid = smoother_residual(start, weights, d)
+    err = np.asarray(err_px, dtype=float)
+    # the smoother's residual of white noise has variance ~ (1 - own weight) err^2
+    own = weights[np.arange(n), np.arange(n) - start]
+    w = 1.0 / np.maximum(err, 1e-9) / np.sqrt(np.maximum(1.0 - own, 0.05))
+    walk = np.diff(np.eye(count), axis=0)
+    prior = np.kron(walk.T @ walk / step_px**2, np.eye(q)) + np.eye(size) / prior_px**2  # knot-major
+    block = max(256, int(4 * span))
+    for _ in range(2):
+        normal = prior.copy()
+        rhs = np.zeros(size)
+        fitted = []
+        for first in range(0, n, block):
+            rows = np.arange(first, min(first + block, n))
+            lo, hi = int(start[rows[0]]), int(start[rows[-1]]) + window
+            used = np.arange(lo, hi)
+            k0, k1 = int(left[lo]), int(left[hi - 1]) + 1
+            local = _local_basis(phases, left, frac, used, k0, k1 - k0 + 1)
+            smooth = np.zeros((rows.size, local.shape[1]))
+            for k in range(window):
+                smooth += weights[rows, k][:, None] * local[start[rows] + k - lo]
+            regress = local[rows - lo] - smooth
+            a = regress * w[rows, None]
+            cols = slice(k0 * q, (k1 + 1) * q)
+            normal[cols, cols] += a.T @ a
+            rhs[cols] += a.T @ (resid[rows] * w[rows])
+            fitted.append((rows, regress, cols))
+        bandwidth = 3 * q
+        upper = np.zeros((bandwidth + 1, size))
+        for off in range(bandwidth + 1):
+            upper[bandwidth - off, off:] = np.diagonal(normal, off)
+        coef = solveh_banded(upper, rhs, check_finite=False)
+        for rows, regress, cols in fitted:
+            z = (resid[rows] - regress @ coef[cols]) * w[rows]
+            w[rows] *= np.minimum(1.0, huber / np.maximum(np.abs(z), 1e-12))
+    coefs = coef.reshape(count, q)
+    return np.einsum("nq,nq->n", phases, (1.0 - frac)[:, None] * coefs[left] + frac[:, None] * coefs[left + 1])

@@ -77,10 +77,10 @@ def group_rows(analysis) -> list[dict]:
             "projectile": group.projectile,
             "medium": group.medium,
             "n_trials": len(group.trials),
-            "k": group.k, "k_err": group.k_err, "k_truth": group.truth_k,
-            "k_scaling": group.predicted_k,
-            "d1": group.d1, "d1_err": group.d1_err, "d1_truth": group.truth_d1,
-            "d1_scaling": group.predicted_d1,
+            "k_g_s2": group.k, "k_err_g_s2": group.k_err, "k_truth_g_s2": group.truth_k,
+            "k_scaling_g_s2": group.predicted_k,
+            "d1_cm": group.d1, "d1_err_cm": group.d1_err, "d1_truth_cm": group.truth_d1,
+            "d1_scaling_cm": group.predicted_d1,
             "consistent": group.consistent,
             "consistency_pvalue": group.consistency_pvalue,
             "region": group.region,
@@ -91,8 +91,9 @@ def group_rows(analysis) -> list[dict]:
             "trials": [
                 {"trial_id": t.trial_id, "free_fall_cm": t.free_fall_cm, "v0_cm_s": t.v0_cm_s,
                  "depth_cm": t.depth_cm, "depth_over_diameter": t.depth_cm / t.diameter_cm,
-                 "shallow": t.shallow, "region": t.region, "k": t.fit.get("k"),
-                 "d1": t.fit.get("d1"), "stderr": t.fit.get("stderr")}
+                 "shallow": t.shallow, "region": t.region, "k_g_s2": t.fit.get("k_g_s2"),
+                 "d1_cm": t.fit.get("d1_cm"), "stderr": t.fit.get("stderr"),
+                 "synthetic": t.synthetic}
                 for t in group.trials
             ],
         })
@@ -127,10 +128,10 @@ def _text(groups, exponents, report, paths, data_dir, elapsed_s) -> str:
     table = format_table(
         [{
             "projectile": g["projectile"], "medium": g["medium"], "n": g["n_trials"],
-            "k fit [g/s^2]": format_with_error(g["k"], g["k_err"]),
-            "k truth": num(g["k_truth"]), "k scaling": num(g["k_scaling"]),
-            "d1 fit [cm]": format_with_error(g["d1"], g["d1_err"]),
-            "d1 truth": num(g["d1_truth"]), "d1 scaling": num(g["d1_scaling"]),
+            "k fit [g/s^2]": format_with_error(g["k_g_s2"], g["k_err_g_s2"]),
+            "k truth": num(g["k_truth_g_s2"]), "k scaling": num(g["k_scaling_g_s2"]),
+            "d1 fit [cm]": format_with_error(g["d1_cm"], g["d1_err_cm"]),
+            "d1 truth": num(g["d1_truth_cm"]), "d1 scaling": num(g["d1_scaling_cm"]),
         } for g in groups],
         ["projectile", "medium", "n", "k fit [g/s^2]", "k truth", "k scaling",
          "d1 fit [cm]", "d1 truth", "d1 scaling"],

@@ -10,7 +10,8 @@ targets together (k and d1 shared).
 Every fit carries a verdict (``status``: ok, warning, failed; ``reasons``),
 shown in the table. ``--json`` prints one object whatever the number of
 targets: ``{"results": [{"target", "kind", "status", "reasons", "fit", ...}],
-"joint": {...} or null}``. Exit codes: 0 every fit ok or warning, 1 some
+"joint": {...} or null}``, fits in the units-in-names vocabulary (``k_g_s2``,
+``d1_cm``, ``v0_cm_s``, ``f0_dyn``; :func:`api.core.fit_json`). Exit codes: 0 every fit ok or warning, 1 some
 target failed (verdict failed or not fitted), 2 usage or input error.
 """
 
@@ -21,7 +22,7 @@ from pathlib import Path
 
 import acquisition
 import fitting
-from api.core import StoreError, TrialMeta
+from api.core import StoreError, TrialMeta, fit_json, restore_nonfinite
 from api.pipeline import (
     fit_stored_trial,
     fit_stored_trials,
@@ -78,9 +79,9 @@ def _fit_file(path: Path, args, settings) -> dict:
     truth = recording.meta.get("truth") or {}
     return {
         "target": str(path), "kind": "file", "status": fit["status"], "reasons": fit["reasons"],
-        "mass_g": mass_g, "fit": fit,
-        "truth": {key: truth.get(key) for key in ("k", "d1", "v0_cm_s", "final_depth_cm")
-                  if key in truth},
+        "mass_g": mass_g, "fit": fit_json(fit),
+        "truth": fit_json({key: truth.get(key) for key in ("k", "d1", "v0_cm_s", "final_depth_cm")
+                           if key in truth}),
         "_segment": segment,
     }
 
@@ -95,7 +96,7 @@ def _fit_trial(store, trial_id: str, args) -> dict:
             "reasons": fit.get("reasons") or [], "fit_version": version,
             "reused": version in before,
             "mass_g": fit.get("mass_g"), "fit": fit,
-            "truth": {key: truth.get(key) for key in ("k", "d1") if key in truth}}
+            "truth": fit_json({key: truth.get(key) for key in ("k", "d1") if key in truth})}
 
 
 def _not_fitted(target: str, kind: str, error: Exception) -> dict:
@@ -120,7 +121,7 @@ def _joint(results, store, args) -> dict:
     segments = [(r["_segment"]["depth_cm"], r["_segment"]["speed_cm_s"],
                  r["_segment"]["speed_err_cm_s"], r["_segment"].get("depth_err_cm"))
                 for r in results]
-    return fitting.fit_trials(segments, m=masses.pop(), model=args.model).to_dict()
+    return fitting.fit_trials(segments, m=masses.pop(), model=args.model)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -148,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
     joint = None
     if args.joint and all(r["fit"] is not None for r in results):  # else: the failures say why
         try:
-            joint = _joint(results, store, args)
+            joint = fit_json(_joint(results, store, args))
         except (StoreError, ValueError) as error:
             return fail("fit", str(error), EXIT_USAGE)
     for result in results:
@@ -157,15 +158,15 @@ def run(args: argparse.Namespace) -> int:
         return _print_json(results, joint, exit_status(results))
     rows = []
     for r in results:
-        fit = r["fit"] or {}
+        fit = restore_nonfinite(r["fit"] or {})  # a stored d1 = inf shows as inf, not "-"
         stderr = fit.get("stderr") or {}
         rows.append({
             "target": r["target"], "status": verdict_cell(r), "model": fit.get("model", "-"),
-            "v0 [cm/s]": format_with_error(fit.get("v0"), stderr.get("v0")),
-            "k [g/s^2]": format_with_error(fit.get("k"), stderr.get("k")),
-            "d1 [cm]": format_with_error(fit.get("d1"), stderr.get("d1")),
-            "k truth": format_number(r["truth"].get("k")),
-            "d1 truth": format_number(r["truth"].get("d1")),
+            "v0 [cm/s]": format_with_error(fit.get("v0_cm_s"), stderr.get("v0_cm_s")),
+            "k [g/s^2]": format_with_error(fit.get("k_g_s2"), stderr.get("k_g_s2")),
+            "d1 [cm]": format_with_error(fit.get("d1_cm"), stderr.get("d1_cm")),
+            "k truth": format_number(r["truth"].get("k_g_s2")),
+            "d1 truth": format_number(r["truth"].get("d1_cm")),
             "depth [cm]": format_number((fit.get("impact") or {}).get("depth_cm")),
         })
     print(format_table(rows, ["target", "status", "model", "v0 [cm/s]", "k [g/s^2]", "d1 [cm]",
@@ -174,9 +175,10 @@ def run(args: argparse.Namespace) -> int:
     if reasons:
         print("\n" + reasons)
     if joint is not None:
+        joint = restore_nonfinite(joint)
         stderr = joint.get("stderr") or {}
-        print(f"\njoint: k = {format_with_error(joint.get('k'), stderr.get('k'))} g/s^2, "
-              f"d1 = {format_with_error(joint.get('d1'), stderr.get('d1'))} cm, "
+        print(f"\njoint: k = {format_with_error(joint.get('k_g_s2'), stderr.get('k_g_s2'))} g/s^2, "
+              f"d1 = {format_with_error(joint.get('d1_cm'), stderr.get('d1_cm'))} cm, "
               f"consistent: {joint.get('consistent')}")
     return exit_status(results)
 

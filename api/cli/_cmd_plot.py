@@ -14,6 +14,7 @@ Matplotlib with the Agg backend (no display needed).
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 import matplotlib
@@ -24,7 +25,7 @@ import numpy as np  # noqa: E402
 
 import acquisition  # noqa: E402
 import fitting  # noqa: E402
-from api.core import StoreError, TrialMeta  # noqa: E402
+from api.core import StoreError, TrialMeta, fit_json, fit_params  # noqa: E402
 from api.pipeline import (  # noqa: E402
     impact_segment,
     judge_track,
@@ -76,6 +77,7 @@ def _from_file(path: Path, args) -> tuple[dict, dict | None, str]:
         fit, _ = judged_fit(arrays, mass_g=mass_g, recording_meta=recording.meta,
                             free_fall_cm=(recording.meta.get("sample") or {}).get("free_fall_cm"),
                             track_verdict=verdict)
+        fit = fit_json(fit)
     return arrays, fit, path.name
 
 
@@ -95,6 +97,7 @@ def _from_trial(trial_id: str, args) -> tuple[dict, dict | None, str]:
         if meta.projectile is not None:
             fit, _ = judged_fit(track, mass_g=meta.projectile.mass_g, g=meta.g_cm_s2,
                                 track_verdict=track.get("verdict"))
+            fit = fit_json(fit)
     return track, fit, f"trial {trial_id} track {track['version']}"
 
 
@@ -129,15 +132,16 @@ def plot_track(track: dict, fit: dict | None, title: str, out: Path) -> dict:
     if fit is not None and impact is not None:
         segment, _ = impact_segment(track, g=float(fit.get("g_cm_s2") or fitting.G_CM_S2))
         depth, speed = segment["depth_cm"], segment["speed_cm_s"]
-        d1 = fit.get("d1")
-        model = fitting.speed_at_depth(depth, fit["v0"], m=fit["mass_g"], k=fit["k"],
-                                       d1=np.inf if d1 is None else d1,
+        law = fit_params(fit)
+        d1 = None if math.isinf(law["d1"]) else law["d1"]
+        model = fitting.speed_at_depth(depth, law["v0"], m=fit["mass_g"], k=law["k"],
+                                       d1=law["d1"],
                                        g=float(fit.get("g_cm_s2") or fitting.G_CM_S2),
-                                       f0=fit.get("f0") or 0.0)
+                                       f0=law["f0"])
         speed_axis.plot(depth, speed, ".", ms=2, color="C0", label="data")
         order = np.argsort(depth)
         speed_axis.plot(depth[order], np.asarray(model)[order], "-", color="C1",
-                        label=f"Eq. 2 fit: k = {fit['k']:.4g} g/s², d1 = "
+                        label=f"Eq. 2 fit: k = {law['k']:.4g} g/s², d1 = "
                               f"{'inf' if d1 is None else f'{d1:.3g}'} cm")
         residual_axis.axhline(0, color="k", lw=0.5)
         residual_axis.plot(depth, speed - model, ".", ms=2, color="C0")

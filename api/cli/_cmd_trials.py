@@ -24,7 +24,7 @@ import shutil
 from dataclasses import replace
 from pathlib import Path
 
-from api.core import NotFound, TrialMeta
+from api.core import NotFound, TrialMeta, read_fit_json, restore_nonfinite
 from api.store import TrialStore
 
 from ._export import csv_cell, track_csv
@@ -88,9 +88,15 @@ def _store(args) -> TrialStore | None:
     return TrialStore(directory) if (directory / "index.sqlite").is_file() else None
 
 
+def _trial(trial: dict) -> dict:
+    """A listed trial with its latest fit summary in the fit vocabulary (also of old stores)."""
+    latest = trial.get("latest_fit")
+    return {**trial, "latest_fit": None if latest is None else read_fit_json(latest)}
+
+
 def _row(trial: dict) -> dict:
     meta = trial["meta"]
-    latest = trial.get("latest_fit") or {}
+    latest = _trial(trial)["latest_fit"] or {}
     status = latest.get("status") or "-"
     if latest.get("stale"):
         status += " (stale)"
@@ -104,14 +110,14 @@ def _row(trial: dict) -> dict:
         "source": "SYNTHETIC" if trial.get("synthetic") else (
             (trial.get("recording") or {}).get("source") or "-"),
         "tracks": len(trial["tracks"]), "fits": len(trial["fits"]), "fit status": status,
-        "k [g/s^2]": format_number(latest.get("k")),
+        "k [g/s^2]": format_number(latest.get("k_g_s2")),
     }
 
 
 def _list(store, args) -> int:
     filters = {"projectile": args.projectile, "medium": args.medium,
                "fit_status": args.fit_status, "synthetic": args.synthetic}
-    trials = store.list_trials(limit=args.limit, **filters)
+    trials = [_trial(t) for t in store.list_trials(limit=args.limit, **filters)]
     if args.json:
         print(dumps({"trials": trials, "count": store.count_trials(**filters)}))
     elif trials:
@@ -123,7 +129,7 @@ def _list(store, args) -> int:
 
 
 def _show(store, args) -> int:
-    trial = store.read_trial(args.trial_id)
+    trial = _trial(store.read_trial(args.trial_id))
     out = {**trial, "track_versions": store.track_summaries(args.trial_id, "tracks"),
            "fit_versions": store.track_summaries(args.trial_id, "fits"),
            "history": store.meta_history(args.trial_id)}
@@ -200,7 +206,7 @@ def _latest_impact(store, trial_id: str, track_version: int) -> dict | None:
 
 def _export_trial(store, trial_id: str, out: Path) -> list[str]:
     out.mkdir(parents=True, exist_ok=True)
-    trial = store.read_trial(trial_id)
+    trial = _trial(store.read_trial(trial_id))
     written = []
     (out / "trial.json").write_text(dumps({**trial, "history": store.meta_history(trial_id)}),
                                     encoding="utf-8")
@@ -225,7 +231,7 @@ def fit_rows(store) -> list[dict]:
     for trial in store.list_trials(limit=10**9):
         meta = trial["meta"]
         for version in trial["fits"]:
-            fit = store.read_fit(trial["trial_id"], version)
+            fit = restore_nonfinite(store.read_fit(trial["trial_id"], version))  # d1 inf: "inf"
             stderr = fit.get("stderr") or {}
             rows.append({
                 "trial_id": trial["trial_id"], "fit_version": version,
@@ -236,9 +242,10 @@ def fit_rows(store) -> list[dict]:
                 "projectile": (meta.get("projectile") or {}).get("slug"),
                 "medium": (meta.get("medium") or {}).get("slug"),
                 "free_fall_cm": meta.get("free_fall_cm"), "mass_g": fit.get("mass_g"),
-                "model": fit.get("model"), "k_g_s2": fit.get("k"), "k_err_g_s2": stderr.get("k"),
-                "d1_cm": fit.get("d1"), "d1_err_cm": stderr.get("d1"), "v0_cm_s": fit.get("v0"),
-                "v0_err_cm_s": stderr.get("v0"), "f0_dyn": fit.get("f0"),
+                "model": fit.get("model"), "k_g_s2": fit.get("k_g_s2"),
+                "k_err_g_s2": stderr.get("k_g_s2"), "d1_cm": fit.get("d1_cm"),
+                "d1_err_cm": stderr.get("d1_cm"), "v0_cm_s": fit.get("v0_cm_s"),
+                "v0_err_cm_s": stderr.get("v0_cm_s"), "f0_dyn": fit.get("f0_dyn"),
                 "depth_cm": (fit.get("impact") or {}).get("depth_cm"),
                 "redchi": fit.get("redchi"), "n_points": fit.get("n_points"),
                 "meta_version": fit.get("meta_version", 1), "created": fit.get("created"),

@@ -29,12 +29,16 @@ def track_csv(track: dict, impact: dict | None) -> str:
 
 
 def csv_cell(value) -> str:
+    """A CSV cell: empty for None and NaN (not measured), ``inf``/``-inf`` spelled out
+    (d1 = inf: no inertial drag), booleans as 0/1, floats at full precision."""
     if value is None:
         return ""
     if isinstance(value, (bool, np.bool_)):
         return str(int(value))
     if isinstance(value, (float, np.floating)):
-        return repr(float(value)) if np.isfinite(value) else ""
+        if np.isnan(value):
+            return ""
+        return repr(float(value)) if np.isfinite(value) else ("inf" if value > 0 else "-inf")
     return str(value)
 
 

@@ -7,13 +7,14 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from api.core import json_safe
+from api.core import json_flagged
 
 
 def dumps(value: Any) -> str:
-    """Strict JSON text of ``value`` (through ``api.core._jsonsafe.json_safe``: inf/NaN -> null)."""
+    """Strict JSON text of ``value``: inf/NaN are null, flagged in ``"nonfinite"``
+    (:func:`api.core.json_flagged`, the rule of every JSON the application writes)."""
 
-    return json.dumps(json_safe(value), indent=2, allow_nan=False)
+    return json.dumps(json_flagged(value), indent=2, allow_nan=False)
 
 
 def format_number(value: float | None, digits: int = 4) -> str:

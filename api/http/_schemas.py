@@ -8,7 +8,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 import fitting
-from api.core import catalogue_for, get_settings
+from api.core import catalogue_for, get_settings, read_fit_json
 from api.store import TRIAL_ID_PATTERN
 
 SLUG_PATTERN = r"^[a-z0-9_]{1,64}$"
@@ -176,10 +176,17 @@ class TrialPublic(BaseModel):
     tracks: list[int] = Field(description="Track versions.")
     fits: list[int] = Field(description="Fit versions.")
     latest_fit: dict[str, Any] | None = Field(description=(
-        "Summary of the latest fit: k, d1, v0, f0, model, success, status (ok, warning, "
-        "failed), track_version, meta_version and stale (the metadata changed since)."))
+        "Summary of the latest fit: k_g_s2 [g/s^2], d1_cm [cm, null = inf], v0_cm_s [cm/s], "
+        "f0_dyn [dyn], model, success, status (ok, warning, failed), track_version, "
+        "meta_version and stale (the metadata changed since)."))
     meta_version: int = Field(1, ge=1, description="Version of the metadata (1, 2, ... per edit).")
     synthetic: bool = Field(False, description="The recording comes from the synthetic camera.")
+
+    @field_validator("latest_fit")
+    @classmethod
+    def _fit_vocabulary(cls, value):
+        """Summaries indexed before the units-in-names vocabulary (k, d1, ...) read in it."""
+        return None if value is None else read_fit_json(value)
 
 
 class TrialsPublic(BaseModel):
@@ -356,6 +363,9 @@ class TrackPublic(BaseModel):
     reasons: list[VerdictReason] = Field(default_factory=list, description="Why (code, severity, message).")
     meta_version: int = Field(1, description="The trial metadata version the track used.")
     stale: bool = Field(False, description="The trial's metadata changed since this track.")
+    nonfinite: dict[str, Any] | None = Field(None, description=(
+        "Where a null stands for a non-finite number: member -> 'inf', '-inf' or 'nan', or for "
+        "a series {sample index: 'nan', ...} (docs/architecture.md, 'JSON: null and its flag')."))
 
 
 class VersionSummary(BaseModel):
@@ -368,15 +378,23 @@ class VersionsPublic(BaseModel):
     data: list[VersionSummary]
 
 
+NONFINITE = Field(None, description=(
+    "Where a null stands for a non-finite number: member -> 'inf', '-inf' or 'nan' (d1_cm: "
+    "'inf' is no inertial drag); docs/architecture.md, 'JSON: null and its flag'."))
+
+
 class FitPublic(BaseModel):
-    """A stored fit: DragFit.to_dict() (k [g/s^2], d1 [cm, null = inf], v0 [cm/s], f0 [dyn]) and more."""
+    """A stored fit, units in the names: k_g_s2, d1_cm, v0_cm_s, f0_dyn, stderr, model, ..."""
 
     model_config = ConfigDict(extra="allow")
-    k: float | None
-    d1: float | None
-    v0: float | None
-    f0: float | None
-    stderr: dict[str, Any] = Field(description="Standard errors keyed by parameter name.")
+    k_g_s2: float | None = Field(description="k [g/s^2].")
+    d1_cm: float | None = Field(description="d1 [cm]; null with nonfinite.d1_cm = 'inf' when "
+                                "the inertial term is not supported by the data.")
+    v0_cm_s: float | None = Field(description="Impact speed v0 [cm/s].")
+    f0_dyn: float | None = Field(description="Constant force f0 [dyn] (0 when not in the model).")
+    stderr: dict[str, Any] = Field(description=(
+        "Standard errors keyed by parameter name (k_g_s2, d1_cm, v0_cm_s, f0_dyn, ...)."))
+    nonfinite: dict[str, Any] | None = NONFINITE
     model: str
     version: int | None = None
     trial_id: str | None = None
@@ -387,12 +405,15 @@ class FitPublic(BaseModel):
 
 
 class JointFitPublic(BaseModel):
+    """A joint fit: k_g_s2 and d1_cm shared, v0_cm_s one per trial, per_trial fits."""
+
     model_config = ConfigDict(extra="allow")
-    k: float | None
-    d1: float | None
-    f0: float | None
-    v0: list[float | None]
+    k_g_s2: float | None = Field(description="Shared k [g/s^2].")
+    d1_cm: float | None = Field(description="Shared d1 [cm] (null + nonfinite 'inf': no inertial drag).")
+    f0_dyn: float | None = Field(description="Shared f0 [dyn].")
+    v0_cm_s: list[float | None] = Field(description="Impact speed of each trial [cm/s].")
     stderr: dict[str, Any]
+    nonfinite: dict[str, Any] | None = NONFINITE
     model: str
     consistent: bool | None = None
     trial_ids: list[str]

@@ -23,7 +23,8 @@ import acquisition
 import fitting
 
 from ._bridge import (PAPER_EXPONENTS, SCALING_LABELS, TRIAL_ID_PATTERN, NotFound, Reader, Store,
-                      analyse_store, impact_segment, json_safe, list_jobs)
+                      analyse_store, fit_params, impact_segment, json_flagged, list_jobs,
+                      read_fit_json)
 from ._images import frame_png, frame_stack, kymograph_png
 
 router = APIRouter(prefix="/web/api", include_in_schema=False)
@@ -52,17 +53,29 @@ def _finite(value) -> float | None:
     return value if math.isfinite(value) else None
 
 
+def _d1(fit: dict) -> float | None:
+    """d1 [cm] for the pages: a number, inf (no inertial drag: null flagged
+    ``"nonfinite": {"d1_cm": "inf"}`` in the JSON) or None (unknown)."""
+    value = fit.get("d1_cm")
+    if value is None and ((fit.get("nonfinite") or {}).get("d1_cm") == "inf"):
+        return math.inf
+    if value is not None and float(value) == math.inf:
+        return math.inf
+    return _finite(value)
+
+
 def _fit_row(fit: dict | None) -> dict | None:
     """What the table shows of a fit: parameters with errors, model, v0 and final depth."""
     if not fit:
         return None
+    fit = read_fit_json(fit)
     stderr = fit.get("stderr") or {}
     impact = fit.get("impact") or {}
     return {
         "version": fit.get("version"), "model": fit.get("model"), "success": fit.get("success"),
-        "k": _finite(fit.get("k")), "k_err": _finite(stderr.get("k")),
-        "d1": _finite(fit.get("d1")), "d1_err": _finite(stderr.get("d1")),
-        "v0": _finite(fit.get("v0")), "v0_err": _finite(stderr.get("v0")),
+        "k_g_s2": _finite(fit.get("k_g_s2")), "k_err_g_s2": _finite(stderr.get("k_g_s2")),
+        "d1_cm": _d1(fit), "d1_err_cm": _finite(stderr.get("d1_cm")),
+        "v0_cm_s": _finite(fit.get("v0_cm_s")), "v0_err_cm_s": _finite(stderr.get("v0_cm_s")),
         "depth_cm": _finite(impact.get("depth_cm")),
         "status": fit.get("status"),
         "reasons": [reason.get("message") for reason in fit.get("reasons") or []
@@ -73,7 +86,7 @@ def _fit_row(fit: dict | None) -> dict | None:
 def _summary_row(trial: dict) -> dict:
     meta = trial["meta"]
     projectile, medium = meta.get("projectile") or {}, meta.get("medium") or {}
-    latest = trial.get("latest_fit") or {}
+    latest = read_fit_json(trial.get("latest_fit") or {})
     return {
         "trial_id": trial["trial_id"], "created": trial["created"],
         "projectile": projectile.get("slug"), "projectile_name": projectile.get("name"),
@@ -81,8 +94,9 @@ def _summary_row(trial: dict) -> dict:
         "free_fall_cm": meta.get("free_fall_cm"), "total_drop_cm": meta.get("total_drop_cm"),
         "n_frames": (trial.get("recording") or {}).get("n_frames"),
         "tracks": len(trial["tracks"]), "fits": len(trial["fits"]),
-        "fit": {"k": _finite(latest.get("k")), "d1": _finite(latest.get("d1")),
-                "v0": _finite(latest.get("v0")), "model": latest.get("model")} if latest else None,
+        "fit": {"k_g_s2": _finite(latest.get("k_g_s2")), "d1_cm": _d1(latest),
+                "v0_cm_s": _finite(latest.get("v0_cm_s")), "model": latest.get("model")}
+        if latest else None,
     }
 
 
@@ -99,8 +113,9 @@ def _sort_value(row: dict, key: str):
     fit = row.get("fit") or {}
     value = {
         "created": row["created"], "projectile": row["projectile"], "medium": row["medium"],
-        "free_fall_cm": row["free_fall_cm"], "v0": fit.get("v0"), "depth": fit.get("depth_cm"),
-        "k": fit.get("k"), "d1": fit.get("d1"), "model": fit.get("model"),
+        "free_fall_cm": row["free_fall_cm"], "v0": fit.get("v0_cm_s"),
+        "depth": fit.get("depth_cm"), "k": fit.get("k_g_s2"),
+        "d1": fit.get("d1_cm"), "model": fit.get("model"),
         "status": (row.get("job") or {}).get("status"),
     }[key]
     return (value is None, value if value is not None else 0)
@@ -139,7 +154,7 @@ def trials_table(
     fitted = {row["trial_id"] for row in rows if row["fits"]}
 
     def complete(row: dict) -> None:
-        if row["trial_id"] in fitted and "k_err" not in (row["fit"] or {}):
+        if row["trial_id"] in fitted and "k_err_g_s2" not in (row["fit"] or {}):
             row["fit"] = _fit_row(store.read_fit(row["trial_id"]))
         if "job" not in row:
             row["job"] = _latest_job(store, row["trial_id"])
@@ -158,7 +173,7 @@ def trials_table(
     for row in page:
         complete(row)
     return {"count": count, "limit": limit, "offset": offset, "sort": sort, "order": order,
-            "data": json_safe(page)}
+            "data": json_flagged(page)}
 
 
 def _stack(store, trial_id: str):
@@ -237,10 +252,9 @@ def _curve(store, trial_id: str, version: int, max_points: int, samples: bool) -
         raise NotFound(f"trial {trial_id!r} has no fit version {version}")
     fit = store.read_fit(trial_id, version)
     g = float(fit.get("g_cm_s2") or trial["meta"].get("g_cm_s2") or fitting.G_CM_S2)
-    params = {"m": float(fit["mass_g"]), "k": float(fit["k"]),
-              "d1": math.inf if fit.get("d1") is None else float(fit["d1"]),
-              "g": g, "f0": float(fit.get("f0") or 0.0)}
-    v0 = float(fit["v0"])
+    law = fit_params(fit)
+    params = {"m": float(fit["mass_g"]), "k": law["k"], "d1": law["d1"], "g": g, "f0": law["f0"]}
+    v0 = law["v0"]
     final = float(fitting.final_depth(v0, **params))
     answer = {"trial_id": trial_id, "fit_version": version,
               "track_version": fit.get("track_version"), "final_depth_cm": final,
@@ -267,7 +281,7 @@ def _curve(store, trial_id: str, version: int, max_points: int, samples: bool) -
     answer["curve_depth_cm"] = grid
     answer["curve_speed_cm_s"] = np.asarray(fitting.speed_at_depth(grid, v0, **params),
                                             dtype=float)
-    return json_safe(answer)
+    return json_flagged(answer)
 
 
 @router.get("/trials/{trial_id}/fits/{version}/curve")
@@ -287,17 +301,21 @@ def _campaign(store) -> dict:
     groups = [{
         "projectile": g.projectile, "medium": g.medium, "n_trials": len(g.trials),
         "trial_ids": [t.trial_id for t in g.trials], "model": g.joint.get("model"),
-        "k": g.k, "k_err": g.k_err, "d1": g.d1, "d1_err": g.d1_err,
+        "k_g_s2": g.k, "k_err_g_s2": g.k_err, "d1_cm": g.d1, "d1_err_cm": g.d1_err,
         "consistent": g.joint.get("consistent"),
-        "predicted_k": g.predicted_k, "predicted_d1": g.predicted_d1,
+        "predicted_k_g_s2": g.predicted_k, "predicted_d1_cm": g.predicted_d1,
+        "n_synthetic": g.n_synthetic,
     } for g in analysis.groups]
     scalings = [{
         "name": name, "label": labels.get(name, name), "paper_exponent": exponents.get(name),
         "exponent": panel.exponent if panel else None,
         "exponent_err": panel.exponent_err if panel else None,
     } for name in exponents for panel in [analysis.scalings.get(name)]]
-    return json_safe({"n_trials": len(analysis.trials), "groups": groups, "scalings": scalings,
-                      "skipped": [{"trial_id": t, "reason": r} for t, r in analysis.skipped]})
+    return json_flagged({
+        "n_trials": len(analysis.trials), "n_synthetic": analysis.n_synthetic,
+        "groups": groups, "scalings": scalings,
+        "skipped": [{"trial_id": t, "reason": r} for t, r in analysis.skipped],
+        "left_out": [{"trial_id": t, "reason": r} for t, r in analysis.left_out]})
 
 
 @router.get("/campaign")

@@ -8,7 +8,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Path, Query, Response, status
 
-from api.core import Conflict, NotFound, json_safe
+from api.core import Conflict, NotFound, fit_json, json_flagged, json_safe
 from api.http._deps import Reader, Runner, Store, Writer
 from api.http._responses import READ, WRITE, accepted, errors
 from api.http._schemas import (
@@ -50,6 +50,8 @@ def owner(principal) -> str:
 def _csv_cell(value) -> str:
     if isinstance(value, bool):
         return "1" if value else "0"
+    if isinstance(value, float) and math.isinf(value):
+        return "inf" if value > 0 else "-inf"
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return ""
     return repr(float(value)) if isinstance(value, float) else str(value)
@@ -108,14 +110,15 @@ def read_track(
         header = [*_SERIES, "valid"]
         return _csv(header, zip(*(columns[name] for name in header)),
                     comment=f"z_origin: {z_origin}")
-    return {
+    series = {name: track[name][::every] for name in _SERIES}
+    return json_flagged({
         "trial_id": trial_id, "version": track["version"], "created": track["created"],
-        "every": every, **columns, "z_origin": z_origin,
-        "cm_per_px": json_safe(track["cm_per_px"]),
-        "settings": json_safe(track["settings"]), "quality": json_safe(track["quality"]),
-        "provenance": json_safe(track["provenance"]),
+        "every": every, **series, "valid": columns["valid"], "z_origin": z_origin,
+        "cm_per_px": track["cm_per_px"],
+        "settings": track["settings"], "quality": track["quality"],
+        "provenance": track["provenance"],
         **_verdict_fields(track),
-    }
+    })
 
 
 def _contact_of(store, trial_id: str, track_version: int) -> dict | None:
@@ -153,7 +156,7 @@ def create_fit(trial_id: TrialId, store: Store, runner: Runner, principal: Write
 @router.get("/trials/{trial_id}/fits", response_model=VersionsPublic,
             responses={**READ, **errors(404)})
 def list_fits(trial_id: TrialId, store: Store, principal: Reader) -> dict:
-    """A trial's fit versions with their summaries (k, d1, v0, f0, model)."""
+    """A trial's fit versions with their summaries (k_g_s2, d1_cm, v0_cm_s, f0_dyn, model)."""
     return {"data": store.track_summaries(trial_id, "fits")}
 
 
@@ -161,13 +164,24 @@ def list_fits(trial_id: TrialId, store: Store, principal: Reader) -> dict:
             responses={200: {"content": _CSV}, **READ, **errors(404)})
 def read_fit(trial_id: TrialId, version: Version, store: Store, principal: Reader,
              format: Format = "json"):
-    """A fit: k [g/s^2], d1 [cm], v0 [cm/s], f0 [dyn], stderr, model, ... (JSON or CSV)."""
+    """A fit: k_g_s2, d1_cm, v0_cm_s, f0_dyn, stderr, model, status, ... (JSON or CSV).
+
+    A null that stands for inf or NaN is flagged in ``nonfinite`` (d1_cm:
+    "inf" when the inertial term is not supported); the CSV spells it ``inf``.
+    """
     fit = store.read_fit(trial_id, version)
     if format == "csv":
         stderr = fit.get("stderr") or {}
-        units = {"k": "g/s^2", "d1": "cm", "v0": "cm/s", "f0": "dyn"}
-        return _csv(["parameter", "value", "stderr", "units"],
-                    [(name, fit.get(name), stderr.get(name), unit) for name, unit in units.items()])
+        flags = {**{k: v for k, v in (fit.get("nonfinite") or {}).items() if isinstance(v, str)}}
+        se_flags = (stderr.get("nonfinite") or {})
+        rows = []
+        for name, unit in (("k_g_s2", "g/s^2"), ("d1_cm", "cm"), ("v0_cm_s", "cm/s"),
+                           ("f0_dyn", "dyn")):
+            value = float(flags[name]) if fit.get(name) is None and name in flags else fit.get(name)
+            err = (float(se_flags[name]) if stderr.get(name) is None and name in se_flags
+                   else stderr.get(name))
+            rows.append((name, value, err, unit))
+        return _csv(["parameter", "value", "stderr", "units"], rows)
     return fit
 
 
@@ -211,8 +225,8 @@ def create_joint_fit(body: JointFitCreate, store: Store, runner: Runner,
 @router.get("/joint-fits/{job_id}", response_model=JointFitPublic,
             responses={**READ, **errors(404)})
 def read_joint_fit(job_id: JobId, store: Store, principal: Reader) -> dict:
-    """A joint fit's result (once its job succeeded)."""
+    """A joint fit's result (once its job succeeded): k_g_s2, d1_cm shared, v0_cm_s per trial."""
     path = joint_fit_path(store, job_id)
     if not path.is_file():
         raise NotFound(f"no joint fit result for job {job_id!r}")
-    return json.loads(path.read_text(encoding="utf-8"))
+    return json_flagged(fit_json(json.loads(path.read_text(encoding="utf-8"))))

@@ -39,11 +39,11 @@ def test_joint_fits_recover_the_drawn_truth(quick_campaign):
     for group in output["groups"]:
         # the truth is drawn about the scaling laws (fitting.scattered_drag), not on them
         truth = fitting.scattered_drag(group["projectile"], group["medium"], seed=0)
-        assert (group["k_truth"], group["d1_truth"]) == (truth.k, truth.d1)
-        assert group["k_truth"] != pytest.approx(group["k_scaling"], rel=1e-6)
-        assert _close(group["k"], group["k_truth"], group["k_err"]), group
-        assert _close(group["d1"], group["d1_truth"], group["d1_err"]), group
-        assert group["k_err"] > 0 and group["d1_err"] > 0
+        assert (group["k_truth_g_s2"], group["d1_truth_cm"]) == (truth.k, truth.d1)
+        assert group["k_truth_g_s2"] != pytest.approx(group["k_scaling_g_s2"], rel=1e-6)
+        assert _close(group["k_g_s2"], group["k_truth_g_s2"], group["k_err_g_s2"]), group
+        assert _close(group["d1_cm"], group["d1_truth_cm"], group["d1_err_cm"]), group
+        assert group["k_err_g_s2"] > 0 and group["d1_err_cm"] > 0
 
 
 def test_quick_verdicts_are_constant_where_the_scenes_are(quick_campaign):
@@ -129,8 +129,8 @@ def test_rerun_reads_the_stored_impacts(quick_campaign, monkeypatch, capsys):
     assert _cli.main(["demo", "--quick", "--no-progress", "--no-figures", "--workers", "1",
                       "--json", "--data-dir", str(data_dir)]) == 0
     again = json.loads(capsys.readouterr().out)
-    assert [(g["k"], g["consistent"]) for g in again["groups"]] == [
-        (g["k"], g["consistent"]) for g in first["groups"]]
+    assert [(g["k_g_s2"], g["consistent"]) for g in again["groups"]] == [
+        (g["k_g_s2"], g["consistent"]) for g in first["groups"]]
 
 
 def test_bad_worker_count_is_refused(tmp_path, capsys):

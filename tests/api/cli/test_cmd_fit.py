@@ -41,9 +41,10 @@ def test_file_fit_recovers_the_truth(tmp_path, capsys):
     fit, truth = result["fit"], result["truth"]
     assert result["status"] == fit["status"] == "warning"
     assert [r["code"] for r in result["reasons"]] == ["synthetic_source"]
-    assert _close(fit["k"], truth["k"], fit["stderr"]["k"])
-    assert _close(fit["d1"], truth["d1"], fit["stderr"]["d1"])
-    assert fit["v0"] == pytest.approx(truth["v0_cm_s"], rel=0.01)
+    assert _close(fit["k_g_s2"], truth["k_g_s2"], fit["stderr"]["k_g_s2"])
+    assert _close(fit["d1_cm"], truth["d1_cm"], fit["stderr"]["d1_cm"])
+    assert fit["v0_cm_s"] == pytest.approx(truth["v0_cm_s"], rel=0.01)
+    assert not {"k", "d1", "v0", "f0"} & (set(fit) | set(fit["stderr"]) | set(truth))
     assert fit["impact"]["depth_cm"] == pytest.approx(truth["final_depth_cm"], rel=0.03)
 
 
@@ -52,9 +53,10 @@ def test_joint_fit_of_files(tmp_path, capsys):
     out = _run_json(capsys, *paths, "--joint")
     assert [f["target"] for f in out["results"]] == paths
     joint, truth = out["joint"], out["results"][0]["truth"]
-    assert _close(joint["k"], truth["k"], joint["stderr"]["k"])
-    assert _close(joint["d1"], truth["d1"], joint["stderr"]["d1"])
-    assert len(joint["v0"]) == 2
+    assert _close(joint["k_g_s2"], truth["k_g_s2"], joint["stderr"]["k_g_s2"])
+    assert _close(joint["d1_cm"], truth["d1_cm"], joint["stderr"]["d1_cm"])
+    assert len(joint["v0_cm_s"]) == 2
+    assert [f["d1_cm"] is not None for f in joint["per_trial"]] == [True, True]
 
 
 def test_stored_trials_are_fitted_and_joined(quick_campaign, capsys):
@@ -68,7 +70,7 @@ def test_stored_trials_are_fitted_and_joined(quick_campaign, capsys):
     for tid in ids:
         assert store.list_fits(tid) == [1]
     truth = trials[0]["meta"]["truth"]
-    assert _close(out["joint"]["k"], truth["k"], out["joint"]["stderr"]["k"])
+    assert _close(out["joint"]["k_g_s2"], truth["k"], out["joint"]["stderr"]["k_g_s2"])
     assert out["joint"]["trial_ids"] == ids
 
 
@@ -95,7 +97,7 @@ def test_missing_mass_needs_the_option(tmp_path, capsys):
     out = _run_json(capsys, str(tmp_path / "bare.h5"), "--mass-g",
                     str(recording.meta["sample"]["mass_g"]))
     fit = out["results"][0]["fit"]
-    assert _close(fit["k"], recording.meta["truth"]["k"], fit["stderr"]["k"])
+    assert _close(fit["k_g_s2"], recording.meta["truth"]["k"], fit["stderr"]["k_g_s2"])
 
 
 @pytest.mark.parametrize("path", SAMPLE_FILES, ids=[p.name for p in SAMPLE_FILES])
@@ -104,5 +106,5 @@ def test_sample_frames_fit_their_truth(path, capsys):
     truth = recording.meta.get("truth") or {}
     assert "k" in truth and recording.meta["sample"]["mass_g"] > 0
     fit = _run_json(capsys, str(path))["results"][0]["fit"]
-    assert np.isfinite(fit["k"])
-    assert _close(fit["k"], truth["k"], fit["stderr"]["k"], rtol=0.1)
+    assert np.isfinite(fit["k_g_s2"])
+    assert _close(fit["k_g_s2"], truth["k"], fit["stderr"]["k_g_s2"], rtol=0.1)

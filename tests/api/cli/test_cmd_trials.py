@@ -102,7 +102,7 @@ def test_export_writes_csv_hdf5_json_and_all_fits(fitted, capsys, tmp_path):
     (row,) = list(csv.DictReader(open(tmp_path / "fits.csv")))
     assert (row["trial_id"], row["status"], row["reasons"], row["synthetic"]) == (
         trial_id, "warning", "synthetic_source", "1")
-    assert float(row["k_g_s2"]) == pytest.approx(fit["k"])
+    assert float(row["k_g_s2"]) == pytest.approx(fit["k_g_s2"])
 
 
 def test_delete_needs_yes(fitted, capsys):

@@ -143,7 +143,19 @@ Lab.decimals = function (err) {
   if (!(err > 0) || !isFinite(err)) return null;
   return Math.max(0, 1 - Math.floor(Math.log10(err)));
 };
+// JSON says null for inf and NaN and flags it: {"d1_cm": null, "nonfinite": {"d1_cm": "inf"}}.
+Lab.value = function (object, key) {
+  if (!object) return undefined;
+  const value = object[key];
+  const flag = value === null ? (object.nonfinite || {})[key] : undefined;
+  if (flag === "inf") return Infinity;
+  if (flag === "-inf") return -Infinity;
+  if (flag === "nan") return NaN;
+  return value;
+};
 Lab.num = function (value, digits) {
+  if (value === Infinity) return "∞";
+  if (value === -Infinity) return "−∞";
   if (value === null || value === undefined || (typeof value === "number" && !isFinite(value))) return "–";
   if (typeof value !== "number") return String(value);
   if (value !== 0 && (Math.abs(value) >= 1e6 || Math.abs(value) < 1e-3)) return value.toExponential(digits === undefined ? 3 : digits);
@@ -151,6 +163,7 @@ Lab.num = function (value, digits) {
 };
 Lab.withErr = function (value, err) {
   if (value === null || value === undefined) return "–";
+  if (typeof value === "number" && !isFinite(value)) return Lab.num(value);
   const d = Lab.decimals(err);
   if (d === null || d > 12) return Lab.num(value);
   return value.toFixed(d) + " ± " + err.toFixed(d);

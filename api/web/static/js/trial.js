@@ -40,15 +40,16 @@
     document.getElementById("fit-empty").hidden = true;
     document.getElementById("fit-version").textContent = "(version " + fit.version + ", track " + fit.track_version + ")";
     const se = fit.stderr || {};
-    const units = { k: "g/s²", d1: "cm", v0: "cm/s", f0: "dyn" };
-    table.tBodies[0].replaceChildren.apply(table.tBodies[0], Object.keys(units).map(function (name) {
-      const value = fit[name];
-      const shown = value === null ? (name === "d1" ? "∞" : "–") : Lab.withErr(value, se[name]).split(" ± ")[0];
+    const params = { k: ["k_g_s2", "g/s²"], d1: ["d1_cm", "cm"], v0: ["v0_cm_s", "cm/s"], f0: ["f0_dyn", "dyn"] };
+    table.tBodies[0].replaceChildren.apply(table.tBodies[0], Object.keys(params).map(function (name) {
+      const key = params[name][0], value = Lab.value(fit, key), err = se[key];
+      const shown = value === null || value === undefined ? "–"
+        : (typeof value === "number" && !isFinite(value) ? Lab.num(value) : Lab.withErr(value, err).split(" ± ")[0]);
       return Lab.el("tr", { id: "fit-" + name }, [
         Lab.el("th", { scope: "row", text: name }),
-        Lab.el("td", { class: "num value", text: shown, dataset: { value: value === null ? "" : value } }),
-        Lab.el("td", { class: "num err", text: se[name] ? Lab.num(se[name], 2) : "–", dataset: { value: se[name] == null ? "" : se[name] } }),
-        Lab.el("td", { text: units[name] }),
+        Lab.el("td", { class: "num value", text: shown, dataset: { value: value == null ? "" : value } }),
+        Lab.el("td", { class: "num err", text: err ? Lab.num(err, 2) : "–", dataset: { value: err == null ? "" : err } }),
+        Lab.el("td", { text: params[name][1] }),
       ]);
     }));
     table.hidden = false;
@@ -108,8 +109,8 @@
     fits.replaceChildren.apply(fits, fitDocs.map(function (f) {
       return Lab.el("tr", {}, [
         Lab.el("td", { text: String(f.version) }), Lab.el("td", { text: Lab.date(f.created) }),
-        Lab.el("td", { text: f.model }), Lab.el("td", { class: "num", text: Lab.withErr(f.k, (f.stderr || {}).k) }),
-        Lab.el("td", { class: "num", text: f.d1 === null ? "∞" : Lab.withErr(f.d1, (f.stderr || {}).d1) }),
+        Lab.el("td", { text: f.model }), Lab.el("td", { class: "num", text: Lab.withErr(f.k_g_s2, (f.stderr || {}).k_g_s2) }),
+        Lab.el("td", { class: "num", text: Lab.withErr(Lab.value(f, "d1_cm"), (f.stderr || {}).d1_cm) }),
         Lab.el("td", { text: String(f.track_version) + ", software " + (f.software_version || "–") }),
         Lab.el("td", {}, [link(base + "/fits/" + f.version, "JSON"), " ", link(base + "/fits/" + f.version + "?format=csv", "CSV")]),
       ]);

@@ -43,7 +43,8 @@ def test_track_versions_and_json(client, stored, store):
         "a_err_cm_s2": [2.0] * 4, "valid": [True, True, False, True],
         "z_origin": "first_frame", "cm_per_px": 0.0035,
         "settings": {"preset": "fast"}, "quality": {"snr": 9.5}, "provenance": {"step": "test"},
-        "status": None, "reasons": [], "meta_version": 1, "stale": False}
+        "status": None, "reasons": [], "meta_version": 1, "stale": False,
+        "nonfinite": {"z_cm": {"2": "nan"}, "v_cm_s": {"2": "nan"}}}
     every = client.get(f"/api/v1/trials/{stored}/tracks/1", params={"every": 2}).json()
     assert (every["every"], every["t_s"], every["valid"]) == (2, [0.0, 0.002], [True, False])
 
@@ -74,20 +75,58 @@ def test_track_z_is_from_the_surface_once_a_fit_located_the_contact(client, stor
 def test_fit_json_and_csv(client, stored, store):
     fit = store.read_fit(stored)
     listing = client.get(f"/api/v1/trials/{stored}/fits").json()
-    assert listing == {"data": [{"version": 1, "created": fit["created"], "k": 1.0e5, "d1": None,
-                                 "v0": 99.0, "f0": 0.0, "model": "friction", "success": None,
-                                 "status": None, "stale": False}]}
+    assert listing == {"data": [{"version": 1, "created": fit["created"], "k_g_s2": 1.0e5,
+                                 "d1_cm": None, "v0_cm_s": 99.0, "f0_dyn": 0.0,
+                                 "model": "friction", "success": None, "status": None,
+                                 "stale": False}]}
     response = client.get(f"/api/v1/trials/{stored}/fits/1")
     assert response.status_code == 200
     assert response.json() == {
-        "k": 1.0e5, "d1": None, "v0": 99.0, "f0": 0.0,
-        "stderr": {"k": 10.0, "d1": None, "v0": 0.1, "f0": 0.0}, "model": "friction",
+        "k_g_s2": 1.0e5, "d1_cm": None, "v0_cm_s": 99.0, "f0_dyn": 0.0,
+        "stderr": {"k_g_s2": 10.0, "d1_cm": None, "v0_cm_s": 0.1, "f0_dyn": 0.0,
+                   "nonfinite": {"d1_cm": "inf"}},
+        "model": "friction", "nonfinite": {"d1_cm": "inf"},
         "version": 1, "trial_id": stored, "created": fit["created"],
         "software_version": fit["software_version"], "provenance": {"step": "test"},
         "status": None, "reasons": [], "stale": False}
     csv = client.get(f"/api/v1/trials/{stored}/fits/1", params={"format": "csv"}).text
-    assert csv == ("parameter,value,stderr,units\nk,100000.0,10.0,g/s^2\nd1,,,cm\n"
-                   "v0,99.0,0.1,cm/s\nf0,0.0,0.0,dyn\n")
+    assert csv == ("parameter,value,stderr,units\nk_g_s2,100000.0,10.0,g/s^2\n"
+                   "d1_cm,inf,inf,cm\nv0_cm_s,99.0,0.1,cm/s\nf0_dyn,0.0,0.0,dyn\n")
+
+
+def _make_old_format(store, trial_id: str) -> None:
+    """Rewrite a trial's fit 1 as an earlier version stored it: k, d1, v0, f0, no flags."""
+    import json
+    import sqlite3
+
+    path = store.trial_dir(trial_id) / "fit-1.json"
+    document = json.loads(path.read_text(encoding="utf-8"))
+    old = {"k": document.pop("k_g_s2"), "d1": document.pop("d1_cm"),
+           "v0": document.pop("v0_cm_s"), "f0": document.pop("f0_dyn"),
+           "stderr": {"k": 10.0, "d1": None, "v0": 0.1, "f0": 0.0}}
+    document.pop("nonfinite", None)
+    path.write_text(json.dumps({**document, **old}), encoding="utf-8")
+    summary = {"k": old["k"], "d1": None, "v0": old["v0"], "f0": 0.0, "model": "friction",
+               "success": None, "version": 1}
+    with sqlite3.connect(store.data_dir / "index.sqlite") as conn:
+        conn.execute("UPDATE fits SET summary = ? WHERE trial_id = ? AND version = 1",
+                     (json.dumps(summary), trial_id))
+
+
+def test_a_store_written_before_the_units_in_names_vocabulary_still_reads(client, stored, store):
+    _make_old_format(store, stored)
+    fit = client.get(f"/api/v1/trials/{stored}/fits/1").json()
+    assert (fit["k_g_s2"], fit["d1_cm"], fit["v0_cm_s"], fit["f0_dyn"]) == (1.0e5, None, 99.0, 0.0)
+    assert fit["stderr"] == {"k_g_s2": 10.0, "d1_cm": None, "v0_cm_s": 0.1, "f0_dyn": 0.0}
+    assert not {"k", "d1", "v0", "f0"} & set(fit)
+    listing = client.get(f"/api/v1/trials/{stored}/fits").json()["data"]
+    assert [(s["k_g_s2"], s["v0_cm_s"]) for s in listing] == [(1.0e5, 99.0)]
+    latest = client.get(f"/api/v1/trials/{stored}").json()["latest_fit"]
+    assert (latest["k_g_s2"], latest["v0_cm_s"], latest["f0_dyn"]) == (1.0e5, 99.0, 0.0)
+    assert not {"k", "d1", "v0", "f0"} & set(latest)
+    csv = client.get(f"/api/v1/trials/{stored}/fits/1", params={"format": "csv"}).text
+    assert csv.splitlines()[1] == "k_g_s2,100000.0,10.0,g/s^2"
+    assert store.usable_fit(stored) == (1, None)  # the figures still find it
 
 
 @pytest.mark.parametrize("path", ["tracks/2", "fits/2", "tracks/0", "fits/-1"])

@@ -45,8 +45,8 @@ def test_campaign_groups_and_exponents_are_the_analysis(campaign):
     assert {g["projectile"]: g["trial_ids"] for g in answer["groups"]} == {
         name: [trial_id] for name, trial_id in ids.items()}
     for group, expected in zip(answer["groups"], analysis.groups):
-        assert (group["k"], group["d1"]) == (expected.k, expected.d1)
-        assert (group["k_err"], group["d1_err"]) == (expected.k_err, expected.d1_err)
+        assert (group["k_g_s2"], group["d1_cm"]) == (expected.k, expected.d1)
+        assert (group["k_err_g_s2"], group["d1_err_cm"]) == (expected.k_err, expected.d1_err)
         assert group["consistent"] == expected.consistent
     rows = {row["name"]: row for row in answer["scalings"]}
     assert sorted(analysis.scalings) == ["d1_vs_density", "k_vs_density"]  # one medium

@@ -89,19 +89,20 @@ def test_fit_curve_is_the_force_law_at_the_fitted_parameters(fitted):
     client, trial_id, _, store = fitted
     fit = client.get(f"/api/v1/trials/{trial_id}/fits/1").json()
     curve = client.get(f"/web/api/trials/{trial_id}/fits/1/curve?max_points=100").json()
-    params = dict(m=fit["mass_g"], k=fit["k"], d1=fit["d1"], g=fit["g_cm_s2"], f0=fit["f0"])
+    params = dict(m=fit["mass_g"], k=fit["k_g_s2"], d1=fit["d1_cm"], g=fit["g_cm_s2"],
+                  f0=fit["f0_dyn"])
     assert curve["n_points"] == fit["n_points"] == 844
     assert curve["every"] == math.ceil(844 / 100)
     depth = np.array(curve["depth_cm"])
     assert depth.size == math.ceil(844 / curve["every"])
-    model = fitting.speed_at_depth(depth, fit["v0"], **params)
+    model = fitting.speed_at_depth(depth, fit["v0_cm_s"], **params)
     np.testing.assert_allclose(curve["fit_speed_cm_s"], model, rtol=1e-12)
     np.testing.assert_allclose(curve["residual_cm_s"],
                                np.array(curve["speed_cm_s"]) - model, rtol=1e-12, atol=1e-12)
     assert curve["final_depth_cm"] == pytest.approx(
-        float(fitting.final_depth(fit["v0"], **params)), rel=1e-12)
+        float(fitting.final_depth(fit["v0_cm_s"], **params)), rel=1e-12)
     assert curve["curve_depth_cm"][0] == 0.0
-    assert curve["curve_speed_cm_s"][0] == pytest.approx(fit["v0"], rel=1e-12)
+    assert curve["curve_speed_cm_s"][0] == pytest.approx(fit["v0_cm_s"], rel=1e-12)
     assert curve["curve_depth_cm"][-1] == pytest.approx(curve["final_depth_cm"], rel=1e-12)
     assert curve["impact"] == fit["impact"]
     quick = client.get(f"/web/api/trials/{trial_id}/fits/1/curve?samples=false").json()
@@ -123,8 +124,9 @@ def test_trials_table_rows_sorting_and_dates(fitted):
     row = page["data"][0]
     assert row["fit"] == {
         "version": 1, "model": fit["model"], "success": True,
-        "k": fit["k"], "k_err": fit["stderr"]["k"], "d1": fit["d1"],
-        "d1_err": fit["stderr"]["d1"], "v0": fit["v0"], "v0_err": fit["stderr"]["v0"],
+        "k_g_s2": fit["k_g_s2"], "k_err_g_s2": fit["stderr"]["k_g_s2"], "d1_cm": fit["d1_cm"],
+        "d1_err_cm": fit["stderr"]["d1_cm"], "v0_cm_s": fit["v0_cm_s"],
+        "v0_err_cm_s": fit["stderr"]["v0_cm_s"],
         "depth_cm": fit["impact"]["depth_cm"], "status": fit.get("status"),
         "reasons": [reason["message"] for reason in fit.get("reasons") or []]}
     assert row["job"]["kind"] == "fit" and row["job"]["status"] == "succeeded"
@@ -163,15 +165,17 @@ def test_track_file_is_the_stored_hdf5(fitted):
 def test_campaign_numbers_are_the_joint_fit(fitted):
     client, trial_id, _, _ = fitted
     campaign = client.get("/web/api/campaign").json()
-    assert campaign["n_trials"] == 1 and campaign["skipped"] == []
+    assert campaign["n_trials"] == 1 and campaign["skipped"] == campaign["left_out"] == []
+    assert campaign["n_synthetic"] == 1  # the sample is a synthetic-camera recording
     (group,) = campaign["groups"]
     assert (group["projectile"], group["medium"], group["trial_ids"]) == (
         "steel_ball_2p54cm", "glass_beads", [trial_id])
     k, d1 = fitting.predict_drag(fitting.PROJECTILES["steel_ball_2p54cm"],
                                  fitting.MEDIA["glass_beads"])
-    assert (group["predicted_k"], group["predicted_d1"]) == (pytest.approx(k), pytest.approx(d1))
+    assert (group["predicted_k_g_s2"], group["predicted_d1_cm"]) == (pytest.approx(k),
+                                                                     pytest.approx(d1))
     fit = client.get(f"/api/v1/trials/{trial_id}/fits/1").json()
-    assert group["k"] == pytest.approx(fit["k"], rel=1e-3)  # one trial: the same force law
+    assert group["k_g_s2"] == pytest.approx(fit["k_g_s2"], rel=1e-3)  # one trial: the same law
     assert [s["name"] for s in campaign["scalings"]] == [
         "d1_vs_density", "k_vs_density", "d1_vs_mu", "k_vs_mu"]
     assert [s["paper_exponent"] for s in campaign["scalings"]] == [1.0, -0.5, -1.0, 1.0]

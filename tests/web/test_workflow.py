@@ -79,12 +79,12 @@ def test_create_upload_process_fit_and_campaign(live_server, page, screenshot_di
         trial = client.get(f"/api/v1/trials/{trial_id}").json()
         assert trial["tracks"] == [1] and trial["fits"] == [1]
         fit = client.get(f"/api/v1/trials/{trial_id}/fits/1").json()
-    for name in ("k", "d1", "v0"):
+    for name, key in (("k", "k_g_s2"), ("d1", "d1_cm"), ("v0", "v0_cm_s")):
         cell = page.locator(f"#fit-{name} td.value")
-        assert float(cell.get_attribute("data-value")) == fit[name]
-        assert _number(cell.inner_text()) == pytest.approx(fit[name], abs=fit["stderr"][name])
+        assert float(cell.get_attribute("data-value")) == fit[key]
+        assert _number(cell.inner_text()) == pytest.approx(fit[key], abs=fit["stderr"][key])
         error = page.locator(f"#fit-{name} td.err")
-        assert float(error.get_attribute("data-value")) == fit["stderr"][name]
+        assert float(error.get_attribute("data-value")) == fit["stderr"][key]
     assert page.inner_text("#fit-model-name") == fit["model"]
     assert page.inner_text("#fit-verdict").startswith(fit["status"])
     assert page.locator("#fit-candidates tbody tr").count() == len(fit["candidates"])
@@ -118,8 +118,8 @@ def test_create_upload_process_fit_and_campaign(live_server, page, screenshot_di
     page.goto(live_server.url + "/trials")
     row = page.locator(f"#trials tbody tr[data-trial-id='{trial_id}']")
     row.wait_for()
-    assert float(row.locator("td.c-k").get_attribute("data-value")) == fit["k"]
-    assert float(row.locator("td.c-d1").get_attribute("data-value")) == fit["d1"]
+    assert float(row.locator("td.c-k").get_attribute("data-value")) == fit["k_g_s2"]
+    assert float(row.locator("td.c-d1").get_attribute("data-value")) == fit["d1_cm"]
     assert "fit: succeeded" in row.inner_text()
     screenshots(page, screenshot_dir, "trials")
 
@@ -139,13 +139,14 @@ def test_create_upload_process_fit_and_campaign(live_server, page, screenshot_di
         refit = client.get(f"/api/v1/trials/{trial_id}/fits/2").json()
     assert refit["track_version"] == 2
     page.wait_for_function(f"document.querySelector(\"tr[data-trial-id='{trial_id}'] td.c-k\")"
-                           f".dataset.value == '{refit['k']!r}'")
+                           f".dataset.value == '{refit['k_g_s2']!r}'")
 
     page.goto(live_server.url + "/campaign")
     page.wait_for_function(
         "document.getElementById('campaign-status').textContent.includes('group')",
         timeout=120_000)
-    assert page.inner_text("#campaign-status") == "1 fitted trial(s) in 1 group(s)."
+    synthetic = "; synthetic source: 1 of 1 (not measurements)" if trial["synthetic"] else ""
+    assert page.inner_text("#campaign-status") == f"1 fitted trial(s) in 1 group(s){synthetic}."
     group = page.locator("#groups tbody tr").first
     assert group.locator("td").nth(0).inner_text() == STEEL
     page.wait_for_function("document.querySelectorAll('#figures figure[data-state]').length == 5",
@@ -154,6 +155,9 @@ def test_create_upload_process_fit_and_campaign(live_server, page, screenshot_di
                                        "fs => fs.map(f => [f.id, f.dataset.state])")
     assert states == [[f"figure-fig{n}", "done"] for n in range(1, 6)]
     assert page.eval_on_selector("#figure-fig1 img", "img => img.naturalWidth") > 0
+    vectors = page.eval_on_selector_all("#figure-fig2 figcaption a",
+                                        "as => as.map(a => a.getAttribute('href'))")
+    assert vectors == ["/api/v1/figures/fig2?format=svg", "/api/v1/figures/fig2?format=pdf"]
     screenshots(page, screenshot_dir, "campaign")
     assert page.failed_responses == []
     assert [e for e in page.console_errors if not e.startswith("Failed to load resource")] == []

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import NamedTuple
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -177,8 +178,10 @@ def time_to_stop(v0, *, m, k, d1, g=G_CM_S2, f0=0.0):
     Notes
     -----
     ``t_stop = int_0^d ds / u(s)`` with ``u(s)`` the exact Eq. 2 and ``d``
-    Eq. 3, by Gauss-Legendre quadrature in ``s = d (1 - cos theta)/2`` (the
-    substitution makes the integrand smooth at both ends); when the 64- and
+    Eq. 3, in ``s = d (1 - cos theta)/2`` (the substitution makes the
+    integrand smooth at both ends): the integral of its Chebyshev
+    interpolant at 64 points (Fejer's first rule), when the 32-point one
+    agrees to 1e-10; else Gauss-Legendre quadrature, and when its 64- and
     128-node rules disagree by more than 1e-10 the stop is the first zero of
     the speed of Eq. 1 integrated in time (DOP853/Radau, rtol 1e-12) over a
     horizon started at the quadrature's estimate. The cost is therefore
@@ -207,12 +210,19 @@ def time_to_stop(v0, *, m, k, d1, g=G_CM_S2, f0=0.0):
             out[i] = np.inf
             continue
         _check_stiffness(stop, cc)
-        estimate, converged = _stop_time_quadrature(v, kk, cc, gg, stop)
-        if converged:
-            out[i] = estimate
-            continue
-        out[i] = _stop_time_ode(v, kk, cc, gg, estimate)
+        out[i] = _stop_time(v, kk, cc, gg, stop)
     return out.reshape(shape)[()]
+
+
+def _stop_time(v: float, kk: float, cc: float, gg: float, stop: float) -> float:
+    """The stop time of one parameter set: the Chebyshev clock, else Gauss-Legendre, else the ODE."""
+    clock = _stop_clock(stop, (v, kk, cc, gg))
+    if clock is not None:
+        return clock.t_stop
+    estimate, converged = _stop_time_quadrature(v, kk, cc, gg, stop)
+    if converged:
+        return estimate
+    return _stop_time_ode(v, kk, cc, gg, estimate)
 
 
 def _stop_time_ode(v: float, kk: float, cc: float, gg: float, estimate: float) -> float:
@@ -291,6 +301,113 @@ def impact_trajectory(t_s, v0, *, m, k, d1, g=G_CM_S2, f0=0.0):
     return depth.reshape(shape)[()], speed.reshape(shape)[()]
 
 
+_CLOCK_ORDERS = (32, 64)  # Chebyshev orders of the stop clock (the first checks the second)
+_CLOCK_RTOL = 1e-10  # their stop times must agree to this
+_CLOCK_GRID = 129  # points of the clock's table for the first guess of its inverse
+
+
+class _Clock(NamedTuple):
+    """``t(x)`` with ``theta = pi (x + 1) / 2`` as Chebyshev coefficients, ``dt/dx`` too."""
+
+    series: np.ndarray  # t(x) [s], n + 1 coefficients, t(-1) = 0
+    rate: np.ndarray  # dt/dx [s], n coefficients
+    t_stop: float  # t(1) [s]
+
+
+def _chebyshev_basis(x: np.ndarray, n: int) -> np.ndarray:
+    """``T_k(x) = Re(e^{i k arccos x})`` for k < n at each x (rows), by repeated products."""
+    turn = np.exp(1j * np.arccos(np.clip(x, -1.0, 1.0)))
+    powers = np.empty((x.size, n), dtype=complex)
+    powers[:, 0] = 1.0
+    powers[:, 1:] = turn[:, None]
+    return np.cumprod(powers, axis=1).real
+
+
+@functools.lru_cache(maxsize=1)
+def _clock_rules():
+    """The clock's linear maps, from Eq. 2's values at the points (computed once).
+
+    Returns ``theta`` (every order's first-kind Chebyshev points, one
+    evaluation), the coarse order's stop-time weights (Fejer's first rule),
+    the fine order's maps to the coefficients of ``dt/dx`` and of ``t(x)``
+    (the antiderivative vanishing at x = -1), and the table's grid with the
+    basis there.
+    """
+    maps = []
+    for n in _CLOCK_ORDERS:
+        angle = math.pi * (np.arange(n) + 0.5) / n
+        to_rate = (0.5 * math.pi) * (2.0 / n) * np.cos(np.outer(np.arange(n), angle))
+        to_rate[0] *= 0.5  # values -> Chebyshev coefficients of dt/dx (d/dx = pi/2 d/dtheta)
+        integrate = np.polynomial.chebyshev.chebint(np.eye(n), lbnd=-1.0, axis=0)  # (n + 1, n)
+        maps.append((np.cos(angle), to_rate, integrate @ to_rate))
+    (coarse_x, _, coarse_series), (fine_x, fine_rate, fine_series) = maps
+    theta = 0.5 * math.pi * (np.concatenate([coarse_x, fine_x]) + 1.0)
+    grid = np.linspace(-1.0, 1.0, _CLOCK_GRID)
+    return (theta, coarse_series.sum(axis=0), fine_rate, fine_series, grid,
+            _chebyshev_basis(grid, fine_series.shape[0]))
+
+
+def _stop_clock(stop: float, params) -> _Clock | None:
+    """The time since contact as a Chebyshev series in theta (``s = d sin^2(theta/2)``).
+
+    ``dt/dtheta = d sin(theta) / (2 u)`` is smooth on [0, pi] (see
+    :func:`_theta_integrand`); its interpolant at 64 Chebyshev points,
+    integrated term by term, is ``t(theta)`` (at ``theta = pi`` this is
+    Fejer's first rule for the stop time). None when the 32-point rule's
+    stop time differs by more than ``_CLOCK_RTOL`` (an integrand that changes
+    faster than 32 points resolve) or a value is not finite and positive.
+    """
+    theta, coarse_weights, to_rate, to_series, _, _ = _clock_rules()
+    values, _ = _theta_integrand(theta, stop, params)
+    if not (np.all(np.isfinite(values)) and np.all(values > 0)):
+        return None
+    n_coarse = coarse_weights.size
+    coarse = float(coarse_weights @ values[:n_coarse])
+    series = to_series @ values[n_coarse:]
+    t_stop = float(np.sum(series))  # T_k(1) = 1
+    if not (math.isfinite(t_stop) and t_stop > 0 and abs(t_stop - coarse) <= _CLOCK_RTOL * t_stop):
+        return None
+    return _Clock(series, to_rate @ values[n_coarse:], t_stop)
+
+
+def _invert_clock(n: int, stop: float, params, clock: _Clock):
+    """``(t_s, theta(t_s), u(theta))`` at ``t_s = linspace(0, t_stop, n)`` (inner samples) from
+    the clock: a cubic Hermite guess from its table, then Newton steps on the series; None
+    when they do not reach ``_INVERSION_RTOL`` of the stop time."""
+    *_, grid, on_grid = _clock_rules()
+    times = np.linspace(0.0, clock.t_stop, n)
+    t_s = times[1:-1]
+    table = on_grid @ clock.series
+    slopes = on_grid[:, :clock.rate.size] @ clock.rate  # dt/dx at the grid
+    if not np.all(np.diff(table) > 0):
+        return None
+    cell = np.clip(np.searchsorted(table, t_s, side="right") - 1, 0, grid.size - 2)
+    low, span = table[cell], table[cell + 1] - table[cell]
+    width = grid[cell + 1] - grid[cell]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        f = np.clip((t_s - low) / span, 0.0, 1.0)
+        m_low, m_high = span / (width * slopes[cell]), span / (width * slopes[cell + 1])
+        hermite = np.isfinite(m_low) & np.isfinite(m_high) & (m_low > 0) & (m_high > 0)
+        curve = np.where(hermite, f * f * (3 - 2 * f) + f * (1 - f) ** 2 * m_low
+                         + f * f * (f - 1) * m_high, f)
+    x = grid[cell] + np.clip(curve, 0.0, 1.0) * width
+    tolerance = _INVERSION_RTOL * clock.t_stop
+    for _ in range(_NEWTON_STEPS + 1):
+        basis = _chebyshev_basis(x, clock.series.size)
+        residual = basis @ clock.series - t_s
+        rate = basis[:, :clock.rate.size] @ clock.rate
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = np.where(np.isfinite(rate) & (rate > 0), residual / rate, 0.0)
+        x = np.clip(x - step, -1.0, 1.0)
+        if np.all(np.abs(residual) <= tolerance):
+            break  # converged; the step just taken (quadratic from there) polishes it
+    else:
+        return None
+    theta = 0.5 * math.pi * (x + 1.0)
+    _, speed = _theta_integrand(theta, stop, params)
+    return times, theta, speed
+
+
 _PANELS = 128  # panels of stop_trajectory's cumulative quadrature in theta
 _PANEL_NODES = 4  # Gauss-Legendre nodes per panel (error ~ (pi/128)^8 of a smooth integrand)
 _NEWTON_STEPS = 3
@@ -321,9 +438,10 @@ def _panel_rule():
     return nodes, weights, edges, half, np.concatenate([inner, *whole, edges])
 
 
-def _theta_of_time(n: int, stop: float, params):
+def _theta_of_time(n: int, stop: float, params, t_stop_known: float | None = None):
     """``(t_s, theta(t_s), u(theta))`` at ``t_s = linspace(0, t_stop, n)`` (inner samples);
-    None where the quadrature or the inversion fails."""
+    None where the quadrature or the inversion fails. ``t_stop_known`` (the clock's, which
+    :func:`time_to_stop` gives) is used as the stop time when the rules agree with it."""
     nodes, weights, edges, half, everywhere = _panel_rule()
     values, _ = _theta_integrand(everywhere, stop, params)
     n_inner = _PANELS * _PANEL_NODES
@@ -342,6 +460,10 @@ def _theta_of_time(n: int, stop: float, params):
     total = cumulative[-1]
     if not (math.isfinite(total) and abs(total - t_stop) <= 1e-9 * t_stop):
         return None
+    if t_stop_known is not None:
+        if abs(t_stop_known - t_stop) > 1e-9 * t_stop:
+            return None
+        t_stop = t_stop_known
     cumulative *= t_stop / total  # the stop time of the 128-node rule, to the last digit
     times = np.linspace(0.0, t_stop, n)
     t_s = times[1:-1]
@@ -452,11 +574,13 @@ def stop_trajectory(v0, *, m, k, d1, g=G_CM_S2, f0=0.0, n_points=100):
         return np.zeros(n), np.zeros(n), np.zeros(n)
     _check_stiffness(stop, c)
     if n == 2:  # contact and stop: the stop time alone
-        t_stop, converged = _stop_time_quadrature(v, kappa, c, grav, stop)
-        if not converged:
-            t_stop = _stop_time_ode(v, kappa, c, grav, t_stop)
+        t_stop = _stop_time(v, kappa, c, grav, stop)
         return np.array([0.0, t_stop]), np.array([0.0, stop]), np.array([v, 0.0])
-    solved = _theta_of_time(n, stop, (v, kappa, c, grav))
+    clock = _stop_clock(stop, (v, kappa, c, grav))
+    solved = None if clock is None else _invert_clock(n, stop, (v, kappa, c, grav), clock)
+    if solved is None:  # the clock's series does not hold: Gauss-Legendre panels
+        solved = _theta_of_time(n, stop, (v, kappa, c, grav),
+                                None if clock is None else clock.t_stop)
     if solved is None:  # the quadrature does not hold here: time_to_stop and the ODE answer
         d1_cm = 1.0 / c if c > 0 else math.inf
         t_s = np.linspace(0.0, float(time_to_stop(v, m=1.0, k=kappa, d1=d1_cm, g=grav)), n)

@@ -51,6 +51,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             "Writes need `Authorization: Bearer <key>` with scope write."
         ),
         lifespan=_lifespan,
+        # no OpenTelemetry: FastAPI's per-request checks for a configured provider cost
+        # ~0.05 ms of every answer (bench_api.py)
+        telemetry={"tracing": False, "metrics": False, "logs": False,
+                   "operation_spans": False, "auto_configure": False},
     )
     app.state.services = {}
     if settings is not None:

@@ -6,8 +6,8 @@ every key (``mass_g``, ``k_g_s2``, ``d1_cm``, ``v0_cm_s``, ``f0_dyn``,
 ``g_cm_s2``, ``depth_cm``, ``stop_time_s``). The final depth and v(depth)
 are closed forms (Eqs. 2-3); the stop time and the trajectory are computed
 only when asked for (``n_points > 0``): for a projectile that stops, from
-Eq. 2 and a quadrature of dt = ds / v (``stop_trajectory``, ~1 ms; the ODE
-took ~3 ms), else by the ODE over 1 s.
+Eq. 2 and a Chebyshev series of t(depth) (``stop_trajectory``, ~0.5 ms of
+CPU; the ODE took ~3.7 ms), else by the ODE over 1 s.
 """
 
 from __future__ import annotations
@@ -47,17 +47,22 @@ def _motion(v0: float, m: float, k: float, d1: float, g: float, f0: float, n_poi
     benchmark) are a dictionary look-up; an error is not cached.
     """
     law = {"m": m, "k": k, "d1": d1, "g": g, "f0": f0}
-    depth = float(np.asarray(fitting.final_depth(v0, **law)))
-    stops = math.isfinite(depth)
     trajectory = {"t_s": [], "depth_cm": [], "speed_cm_s": []}
     t_stop = None
-    if n_points >= 2 and stops:
-        # contact to rest from Eq. 2 and a quadrature of dt = ds / v (not the ODE)
-        t_s, traj_depth, traj_speed = fitting.stop_trajectory(v0, **law, n_points=n_points)
-        t_stop = float(t_s[-1])
-        traj_depth[-1] = depth  # the last sample is the stop: at rest at the final depth
-        trajectory = {"t_s": t_s, "depth_cm": traj_depth, "speed_cm_s": traj_speed}
-    elif n_points:
+    if n_points >= 2:
+        # contact to rest from Eq. 2 and its Chebyshev clock t(depth) (not the ODE); its last
+        # sample is the final depth of Eq. 3, so that is not solved twice
+        try:
+            t_s, traj_depth, traj_speed = fitting.stop_trajectory(v0, **law, n_points=n_points)
+        except ValueError:
+            if math.isfinite(float(np.asarray(fitting.final_depth(v0, **law)))):
+                raise
+        else:
+            trajectory = {"t_s": t_s, "depth_cm": traj_depth, "speed_cm_s": traj_speed}
+            return float(traj_depth[-1]), float(t_s[-1]), json_safe(trajectory)
+    depth = float(np.asarray(fitting.final_depth(v0, **law)))
+    stops = math.isfinite(depth)
+    if n_points:
         # one sample (the contact), or a projectile that never stops, followed for 1 s
         t_stop = float(fitting.time_to_stop(v0, **law)) if stops else None
         t_s = np.linspace(0.0, 1.0 if t_stop is None else t_stop, n_points)
@@ -110,12 +115,13 @@ def predict_from_parameters(*, mass_g: float, k_g_s2: float, d1_cm: float | None
         depths = list(np.linspace(0.0, depth, int(n_depths)))
     speeds = (np.atleast_1d(fitting.speed_at_depth(np.asarray(depths, dtype=float),
                                                    v0_cm_s, **law))
-              if depths else np.zeros(0))
+              if depths else [])
     out = json_safe({
         "mass_g": mass_g, "k_g_s2": k_g_s2, "d1_cm": d1_cm, "v0_cm_s": v0_cm_s,
         "f0_dyn": f0_dyn, "g_cm_s2": g_cm_s2, "depth_cm": depth, "stop_time_s": t_stop,
         "trajectory": None,
-        "speed_at_depth": {"depth_cm": np.asarray(depths, dtype=float), "speed_cm_s": speeds},
+        "speed_at_depth": {"depth_cm": np.asarray(depths, dtype=float) if depths else [],
+                           "speed_cm_s": speeds},
         "free_fall_cm": None, "total_drop_cm": None, "empirical_depth_cm": None,
     })
     out["trajectory"] = trajectory  # JSON-safe already (cached), in its place

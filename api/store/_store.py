@@ -22,6 +22,7 @@ import re
 import secrets
 import shutil
 import sqlite3
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from datetime import datetime
@@ -106,14 +107,59 @@ CREATE TABLE IF NOT EXISTS api_keys (
 
 ACTIVE_JOB_STATES = ("queued", "running")
 
+# A trial row with its versions and latest fit summary in one statement (the
+# versions as "1,2,3"; their order is restored in Python, group_concat keeps none).
+_TRIAL_COLUMNS = """
+    trials.trial_id, trials.created, trials.meta, trials.recording, trials.meta_version,
+    (SELECT group_concat(version) FROM tracks WHERE tracks.trial_id = trials.trial_id)
+        AS track_versions,
+    (SELECT group_concat(version) FROM fits WHERE fits.trial_id = trials.trial_id)
+        AS fit_versions,
+    (SELECT summary FROM fits WHERE fits.trial_id = trials.trial_id
+        ORDER BY version DESC LIMIT 1) AS latest_fit
+"""
 
-def _is_synthetic(meta: dict, recording_json: str | None) -> bool:
+
+class CorruptTrial(Conflict):
+    """A trial whose index row cannot be read (its stored JSON does not parse or is not an
+    object); 409, the detail says which part. Listings mark the trial instead."""
+
+
+def _is_synthetic(meta: dict, recording: dict | None) -> bool:
     """Whether a trial's recording (or, before one, its metadata) comes from the synthetic camera."""
-    if recording_json:
-        source = (json.loads(recording_json) or {}).get("source")
+    if recording is not None:
+        source = recording.get("source")
     else:
-        source = meta.get("source") or (meta.get("camera") or {}).get("source")
+        camera = meta.get("camera")
+        source = meta.get("source") or (camera.get("source") if isinstance(camera, dict) else None)
     return str(source or "").startswith("synthetic")
+
+
+def _stored_object(text, what: str, problems: list[str], *, required: bool) -> dict | None:
+    """A JSON object stored in the index, or None with the reason appended to ``problems``."""
+    if text is None:
+        if required:
+            problems.append(f"{what} is missing")
+        return None
+    try:
+        value = json.loads(text)
+    except (TypeError, ValueError, RecursionError) as error:
+        problems.append(f"{what} is not valid JSON ({type(error).__name__}: {str(error)[:120]})")
+        return None
+    if not isinstance(value, dict):
+        problems.append(f"{what} is not a JSON object (got {type(value).__name__})")
+        return None
+    return value
+
+
+def _versions(text, what: str, problems: list[str]) -> list[int]:
+    if not text:
+        return []
+    try:
+        return sorted(int(part) for part in str(text).split(","))
+    except ValueError:
+        problems.append(f"{what} are not integers")
+        return []
 
 
 def check_trial_id(trial_id: object) -> str:
@@ -135,6 +181,7 @@ class TrialStore(VersionedResults):
         self.trials_dir = self.data_dir / "trials"
         self.trials_dir.mkdir(parents=True, exist_ok=True)
         self.index_path = self.data_dir / "index.sqlite"
+        self._local = threading.local()
         with self.connect() as conn:
             conn.execute("PRAGMA journal_mode=WAL")
             conn.executescript(_SCHEMA)
@@ -144,18 +191,52 @@ class TrialStore(VersionedResults):
                              " DEFAULT 1")
 
     # -- index plumbing -------------------------------------------------------
-    @contextmanager
-    def connect(self) -> Iterator[sqlite3.Connection]:
-        """An autocommit connection to the index, closed afterwards."""
+    def _open_connection(self) -> sqlite3.Connection:
         conn = sqlite3.connect(self.index_path, timeout=30.0, isolation_level=None)
         try:
             conn.row_factory = sqlite3.Row
             conn.execute("PRAGMA busy_timeout=30000")
             conn.execute("PRAGMA foreign_keys=ON")
             conn.execute("PRAGMA synchronous=FULL")
+        except BaseException:
+            conn.close()
+            raise
+        return conn
+
+    @contextmanager
+    def connect(self) -> Iterator[sqlite3.Connection]:
+        """An autocommit connection to the index.
+
+        Each thread keeps one connection and reuses it (opening one and
+        setting its pragmas costs ~0.15 ms, as much as a trial's read); a
+        nested call gets a fresh one, closed afterwards. A connection is
+        handed back outside any transaction: one left open is rolled back,
+        and one that cannot be is closed.
+        """
+        local = self._local
+        if getattr(local, "pid", None) != os.getpid():  # new thread, or a forked child
+            local.conn, local.busy, local.pid = None, False, os.getpid()
+        if local.busy:  # nested: a connection of its own, closed afterwards
+            conn = self._open_connection()
+            try:
+                yield conn
+            finally:
+                conn.close()
+            return
+        conn = local.conn
+        if conn is None:
+            conn = local.conn = self._open_connection()
+        local.busy = True
+        try:
             yield conn
         finally:
-            conn.close()
+            local.busy = False
+            if conn.in_transaction:
+                try:
+                    conn.execute("ROLLBACK")
+                except sqlite3.Error:
+                    local.conn = None
+                    conn.close()
 
     @contextmanager
     def transaction(self) -> Iterator[sqlite3.Connection]:
@@ -207,31 +288,35 @@ class TrialStore(VersionedResults):
             )
         return trial_id
 
-    def _trial_dict(self, conn: sqlite3.Connection, row: sqlite3.Row) -> dict:
-        trial_id = row["trial_id"]
-        tracks = [r[0] for r in conn.execute(
-            "SELECT version FROM tracks WHERE trial_id = ? ORDER BY version", (trial_id,))]
-        fits = [r[0] for r in conn.execute(
-            "SELECT version FROM fits WHERE trial_id = ? ORDER BY version", (trial_id,))]
-        latest = conn.execute(
-            "SELECT summary FROM fits WHERE trial_id = ? ORDER BY version DESC LIMIT 1",
-            (trial_id,),
-        ).fetchone()
-        meta_version = int(row["meta_version"])
-        latest_fit = json.loads(latest[0]) if latest else None
+    @staticmethod
+    def _trial_dict(row: sqlite3.Row) -> dict:
+        """A trial from a row of ``_TRIAL_COLUMNS``; ``error`` says what in it cannot be read
+        (None when nothing): such parts are given as empty (meta {}, recording None...)."""
+        problems: list[str] = []
+        meta = _stored_object(row["meta"], "the stored metadata (meta)", problems, required=True)
+        recording = _stored_object(row["recording"], "the stored recording summary", problems,
+                                   required=False)
+        latest_fit = _stored_object(row["latest_fit"], "the latest fit's stored summary",
+                                    problems, required=False)
+        try:
+            meta_version = int(row["meta_version"])
+        except (TypeError, ValueError):
+            problems.append(f"meta_version is not an integer ({row['meta_version']!r})")
+            meta_version = 1
         if latest_fit is not None:
             latest_fit["stale"] = latest_fit.get("meta_version", 1) != meta_version
-        meta = json.loads(row["meta"])
+        meta = {} if meta is None else meta
         return {
-            "trial_id": trial_id,
+            "trial_id": row["trial_id"],
             "created": row["created"],
             "meta": meta,
             "meta_version": meta_version,
-            "synthetic": _is_synthetic(meta, row["recording"]),
-            "recording": json.loads(row["recording"]) if row["recording"] else None,
-            "tracks": tracks,
-            "fits": fits,
+            "synthetic": _is_synthetic(meta, recording),
+            "recording": recording,
+            "tracks": _versions(row["track_versions"], "the track versions", problems),
+            "fits": _versions(row["fit_versions"], "the fit versions", problems),
             "latest_fit": latest_fit,
+            "error": "; ".join(problems) or None,
         }
 
     def update_trial_meta(self, trial_id: str, meta: dict) -> int:
@@ -285,9 +370,22 @@ class TrialStore(VersionedResults):
             raise Conflict(f"trial {trial_id!r} has an active job {busy[0]!r}")
 
     def read_trial(self, trial_id: str) -> dict:
-        """A trial's id, creation time, metadata, recording summary and versions."""
+        """A trial's id, creation time, metadata, recording summary and versions.
+
+        Raises :class:`NotFound` for an unknown id and :class:`CorruptTrial`
+        (409) when the trial's index row cannot be read, saying what is wrong.
+        """
         with self.connect() as conn:
-            return self._trial_dict(conn, self._require_trial(conn, trial_id))
+            row = conn.execute(f"SELECT {_TRIAL_COLUMNS} FROM trials WHERE trial_id = ?",
+                               (check_trial_id(trial_id),)).fetchone()
+        if row is None:
+            raise NotFound(f"unknown trial {trial_id!r}")
+        trial = self._trial_dict(row)
+        if trial["error"] is not None:
+            raise CorruptTrial(f"trial {trial_id!r} cannot be read from the index: "
+                               f"{trial['error']}; correct or delete it")
+        del trial["error"]
+        return trial
 
     @staticmethod
     def _filters(filters: dict) -> tuple[str, list]:
@@ -324,14 +422,20 @@ class TrialStore(VersionedResults):
     def list_trials(self, *, limit: int = 100, offset: int = 0, **filters) -> list[dict]:
         """Trials matching ``filters`` (projectile, medium, created_after,
         created_before, free_fall_min_cm, free_fall_max_cm, has_recording,
-        fit_status: the latest fit's verdict, synthetic), oldest first."""
+        fit_status: the latest fit's verdict, synthetic), oldest first.
+
+        One statement for the page. A trial whose index row cannot be read
+        is listed all the same, with ``error`` saying what is wrong (None
+        for every other trial) and the unreadable parts empty.
+        """
         where, values = self._filters(filters)
         with self.connect() as conn:
             rows = conn.execute(
-                f"SELECT * FROM trials{where} ORDER BY created, trial_id LIMIT ? OFFSET ?",
+                f"SELECT {_TRIAL_COLUMNS} FROM trials{where} ORDER BY created, trial_id"
+                " LIMIT ? OFFSET ?",
                 (*values, int(limit), int(offset)),
             ).fetchall()
-            return [self._trial_dict(conn, row) for row in rows]
+        return [self._trial_dict(row) for row in rows]
 
     def count_trials(self, **filters) -> int:
         """How many trials match ``filters`` (as in :meth:`list_trials`)."""

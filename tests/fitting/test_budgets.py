@@ -62,6 +62,7 @@ def test_ode_evaluation_budget_raises_by_name(monkeypatch):
 
 def test_horizon_budget_raises_by_name(monkeypatch):
     """When the quadrature does not converge, the ODE horizon grows at most MAX_HORIZON_STEPS times."""
+    monkeypatch.setattr(_trajectory, "_stop_clock", lambda *args: None)
     monkeypatch.setattr(_trajectory, "_stop_time_quadrature", lambda *args: (1e-9, False))
     monkeypatch.setattr(_trajectory, "MAX_HORIZON_STEPS", 2)
     with pytest.raises(SolverBudgetExceeded, match="after 2 horizon extensions"):

@@ -68,3 +68,33 @@ def test_rejects_arrays_and_bad_parameters():
         stop_trajectory(np.array([1.0, 2.0]), m=1.0, k=1e5, d1=1.0)
     with pytest.raises(ValueError, match="`m` must be"):
         stop_trajectory(100.0, m=-1.0, k=1e5, d1=1.0)
+
+
+@pytest.mark.parametrize("v0, m, k, d1, g, f0", CASES)
+def test_the_chebyshev_clock_answers_and_agrees_with_gauss_legendre(v0, m, k, d1, g, f0):
+    """The paper's range is answered by the clock (no fallback), within 1e-10 of the 128-node
+    Gauss-Legendre stop time."""
+    from fitting._depth import _depth_core, force_law_params
+    from fitting._trajectory import _stop_clock, _stop_time_quadrature
+
+    params = tuple(float(a) for a in force_law_params(v0, m, k, d1, g, f0))
+    stop = float(_depth_core(*(np.array([x]) for x in params))[0])
+    clock = _stop_clock(stop, params)
+    assert clock is not None
+    legendre, converged = _stop_time_quadrature(*params, stop)
+    assert converged and clock.t_stop == pytest.approx(legendre, rel=1e-10)
+    assert clock.t_stop == float(fitting.time_to_stop(v0, m=m, k=k, d1=d1, g=g, f0=f0))
+
+
+def test_panels_answer_when_the_clock_inversion_fails(monkeypatch):
+    """Without the clock's inverse, Gauss-Legendre panels give the same samples (to 1e-9)
+    at the same times (the clock's stop time)."""
+    from fitting import _trajectory
+
+    law = dict(m=66.9, k=1.0e5, d1=5.0)
+    t_s, depth, speed = stop_trajectory(300.0, **law, n_points=40)
+    monkeypatch.setattr(_trajectory, "_invert_clock", lambda *args: None)
+    panel_t, panel_depth, panel_speed = stop_trajectory(300.0, **law, n_points=40)
+    np.testing.assert_array_equal(panel_t, t_s)
+    np.testing.assert_allclose(panel_depth, depth, rtol=0, atol=1e-9 * depth[-1])
+    np.testing.assert_allclose(panel_speed, speed, rtol=0, atol=1e-9 * 300.0)

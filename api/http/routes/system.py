@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import errno
+import functools
 import os
 import shutil
 import time
@@ -45,6 +46,12 @@ HEALTH_MIN_FREE_BYTES = 256 * 1024**2
 HEALTH_PROBE_TTL_S = 2.0
 _PROBE_BYTES = b"impactlab health probe\n" * 171  # ~4 KiB: one file-system block
 _probes: dict[str, tuple[float, str | None]] = {}
+
+
+@functools.cache
+def _version() -> str:
+    """The software version (read from the package metadata once: it costs ~1 ms)."""
+    return software_version()
 
 
 def _write_probe(data_dir: Path) -> str | None:
@@ -98,7 +105,7 @@ def health(data_dir: Path, *, min_free_bytes: int = HEALTH_MIN_FREE_BYTES,
     if free is not None and free < min_free_bytes:
         reasons.append(f"free space {free} bytes ({free / 1024**2:.1f} MiB) is under the "
                        f"threshold of {min_free_bytes} bytes ({min_free_bytes / 1024**2:.0f} MiB)")
-    return HealthPublic(status="degraded" if reasons else "ok", version=software_version(),
+    return HealthPublic(status="degraded" if reasons else "ok", version=_version(),
                         time=utc_now(), data_dir_writable=problem is None, free_bytes=free,
                         min_free_bytes=min_free_bytes, reasons=reasons)
 

@@ -2,19 +2,21 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from datetime import datetime, UTC
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Path, Query, Response, status
+from pydantic import ValidationError
 
-from api.core import (CameraCalibration, Catalogue, TrialMeta, catalogue_for, medium_record,
-                      projectile_record)
+from api.core import (CameraCalibration, Catalogue, TrialMeta, catalogue_for, json_safe,
+                      medium_record, projectile_record)
 from api.http._deps import Config, Reader, Store, Writer
 from api.http._responses import READ, WRITE, errors
 from api.http._schemas import (MetaHistoryPublic, TrialCreate, TrialPublic, TrialsPublic,
                                TrialUpdate)
-from api.store import TRIAL_ID_PATTERN
+from api.store import TRIAL_ID_PATTERN, CorruptTrial
 
 router = APIRouter(prefix="/api/v1/trials", tags=["trials"])
 
@@ -41,6 +43,31 @@ def create_trial(body: TrialCreate, store: Store, principal: Writer, settings: C
     return store.read_trial(store.create_trial(meta.to_dict()))
 
 
+def _public_json(trial: dict) -> bytes:
+    """One listed trial as JSON (``TrialPublic``); a trial that is not, listed with ``error``.
+
+    A trial whose stored row cannot be read or does not validate as
+    ``TrialPublic`` keeps its place in the listing: its id, creation time,
+    what could be read, and ``error`` saying what is wrong (GET of that
+    trial answers 409 with the same words).
+    """
+    error = trial.get("error")
+    if error is None:
+        try:
+            return TrialPublic.model_validate(trial).model_dump_json().encode()
+        except ValidationError as invalid:
+            issues = "; ".join(f"{'.'.join(map(str, issue['loc']))}: {issue['msg']}"
+                               for issue in invalid.errors(include_url=False)[:5])
+            error = f"the stored trial does not validate ({issues})"
+    created = trial.get("created")
+    marked = {
+        "trial_id": trial["trial_id"], "created": created if isinstance(created, str) else "",
+        "meta": {}, "recording": None, "tracks": [], "fits": [], "latest_fit": None,
+        "meta_version": 1, "synthetic": False, "error": error,
+    }
+    return json.dumps(json_safe(marked), separators=(",", ":")).encode()
+
+
 @router.get("", response_model=TrialsPublic, responses=READ)
 def list_trials(
     store: Store,
@@ -62,19 +89,21 @@ def list_trials(
     offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
 ) -> dict:
     """List trials, oldest first, filtered by materials, date, drop height, the latest fit's
-    verdict and the synthetic flag."""
+    verdict and the synthetic flag. A trial whose stored record cannot be read is listed
+    with `error` saying what is wrong."""
     filters = {
         "projectile": projectile, "medium": medium,
         "created_after": _utc(created_after), "created_before": _utc(created_before),
         "free_fall_min_cm": free_fall_min_cm, "free_fall_max_cm": free_fall_max_cm,
         "has_recording": has_recording, "fit_status": fit_status, "synthetic": synthetic,
     }
-    return {
-        "data": store.list_trials(limit=limit, offset=offset, **filters),
-        "count": store.count_trials(**filters),
-        "limit": limit,
-        "offset": offset,
-    }
+    trials = store.list_trials(limit=limit, offset=offset, **filters)
+    count = store.count_trials(**filters)
+    # each trial is validated on its own (one bad row cannot fail the page) and
+    # serialized by pydantic's JSON encoder, which is what the response model did
+    body = b"".join((b'{"data":[', b",".join(_public_json(trial) for trial in trials),
+                     b'],"count":%d,"limit":%d,"offset":%d}' % (count, limit, offset)))
+    return Response(body, media_type="application/json")
 
 
 def _utc(moment: datetime | None) -> str | None:
@@ -86,10 +115,19 @@ def _utc(moment: datetime | None) -> str | None:
     return moment.replace(tzinfo=None).isoformat(timespec="microseconds") + "+00:00"
 
 
-@router.get("/{trial_id}", response_model=TrialPublic, responses={**READ, **errors(404)})
+@router.get("/{trial_id}", response_model=TrialPublic,
+            responses={**READ, **errors(404, 409)})
 def read_trial(trial_id: TrialId, store: Store, principal: Reader) -> dict:
-    """A trial: metadata, recording summary, track and fit versions, latest fit."""
-    return store.read_trial(trial_id)
+    """A trial: metadata, recording summary, track and fit versions, latest fit (409, saying
+    what is wrong, when its stored record cannot be read)."""
+    trial = store.read_trial(trial_id)
+    try:
+        return TrialPublic.model_validate(trial)
+    except ValidationError as invalid:
+        issues = "; ".join(f"{'.'.join(map(str, issue['loc']))}: {issue['msg']}"
+                           for issue in invalid.errors(include_url=False)[:5])
+        raise CorruptTrial(f"trial {trial_id!r} cannot be read from the index: the stored "
+                           f"trial does not validate ({issues}); correct or delete it") from None
 
 
 def updated_meta(current: dict, body: TrialUpdate, catalogue: Catalogue | None = None) -> TrialMeta:

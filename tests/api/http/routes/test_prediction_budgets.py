@@ -34,6 +34,7 @@ def test_the_issue_prediction_answers(client):
 
 def test_the_ode_fallback_past_its_budget_is_422(client, monkeypatch):
     """Where the quadrature does not hold, the ODE answers, bounded: 422 past its budget."""
+    monkeypatch.setattr(_trajectory, "_stop_clock", lambda *args: None)
     monkeypatch.setattr(_trajectory, "_theta_of_time", lambda *args: None)
     monkeypatch.setattr(_trajectory, "MAX_RHS_EVALUATIONS", 1000)
     _predict._motion.cache_clear()

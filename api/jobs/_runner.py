@@ -20,6 +20,7 @@ restart".
 
 from __future__ import annotations
 
+import collections
 import json
 import logging
 import os
@@ -218,6 +219,18 @@ def run_job(data_dir: str, job_id: str, parent_pid: int | None = None,
 
 
 # -- server side -------------------------------------------------------------------
+class _Submission:
+    """A job row waiting for its commit (see :meth:`JobRunner._insert`)."""
+
+    __slots__ = ("row", "owner", "done", "error", "lead")
+
+    def __init__(self, row: tuple, owner: str) -> None:
+        self.row, self.owner = row, owner
+        self.done = threading.Event()
+        self.error: BaseException | None = None
+        self.lead = False
+
+
 class JobRunner:
     """Submits jobs of one store to a process (or thread) pool, within the queue limits."""
 
@@ -228,6 +241,10 @@ class JobRunner:
         self._lock = threading.Lock()
         self._closing = False
         self._owners: dict[str, str] = {}  # active job id -> who submitted it
+        self._owned: collections.Counter[str] = collections.Counter()  # who -> active jobs
+        self._batch_lock = threading.Lock()  # the submissions waiting for a commit
+        self._pending: list[_Submission] = []
+        self._leading = False
 
     def _pool(self) -> Executor:
         with self._lock:
@@ -239,46 +256,114 @@ class JobRunner:
                     self._executor = spawn_pool(self.settings.job_workers)
             return self._executor
 
-    def _check_queue(self, conn, owner: str) -> None:
-        """Raise :class:`TooManyJobs` when the queue, or ``owner``'s share, is full."""
-        queued = int(conn.execute("SELECT COUNT(*) FROM jobs WHERE status = 'queued'")
-                     .fetchone()[0])
+    def _own(self, job_id: str, owner: str) -> None:
+        """Count an active job for its owner (once; under ``self._lock``)."""
+        if job_id not in self._owners:
+            self._owners[job_id] = owner
+            self._owned[owner] += 1
+
+    def _disown(self, job_id: str) -> str:
+        """Forget an ended job; its owner (under ``self._lock``)."""
+        owner = self._owners.pop(job_id, None)
+        if owner is None:
+            return "anonymous"
+        self._owned[owner] -= 1
+        if self._owned[owner] <= 0:
+            del self._owned[owner]
+        return owner
+
+    def _refusal(self, queued: int, mine: int) -> TooManyJobs | None:
+        """Why a job cannot be queued now (``queued`` in the table, ``mine`` of its caller's
+        active), or None."""
         retry = max(1, min(60, queued // self.settings.job_workers))
         if queued >= self.settings.max_queued_jobs:
-            raise TooManyJobs(f"the job queue is full ({queued} queued, max_queued_jobs = "
-                              f"{self.settings.max_queued_jobs}); retry later", retry)
-        with self._lock:
-            mine = sum(1 for who in self._owners.values() if who == owner)
+            return TooManyJobs(f"the job queue is full ({queued} queued, max_queued_jobs = "
+                               f"{self.settings.max_queued_jobs}); retry later", retry)
         if mine >= self.settings.max_queued_jobs_per_key:
-            raise TooManyJobs(f"this caller has {mine} active jobs (max_queued_jobs_per_key = "
-                              f"{self.settings.max_queued_jobs_per_key}); retry when one ends",
-                              retry)
+            return TooManyJobs(f"this caller has {mine} active jobs (max_queued_jobs_per_key = "
+                               f"{self.settings.max_queued_jobs_per_key}); retry when one ends",
+                               retry)
+        return None
 
     def submit(self, kind: str, trial_id: str | None, params: dict, *,
                owner: str = "anonymous") -> dict:
         """Queue a job; return its public fields (status ``queued``).
 
         Raises :class:`TooManyJobs` when the queue (or ``owner``'s share of
-        it) is full. The check and the insert are one transaction.
+        it) is full. The check and the insert are one transaction; the
+        submissions of concurrent callers share it (group commit: one fsync
+        for all of them, each answered once its row is durable).
         """
         job_id = secrets.token_hex(8)
         created = utc_now()
-        with self.store.transaction() as conn:
-            self._check_queue(conn, owner)
-            conn.execute(
-                "INSERT INTO jobs (job_id, kind, trial_id, status, progress, params, created)"
-                " VALUES (?, ?, ?, 'queued', 0, ?, ?)",
-                (job_id, kind, trial_id, json.dumps(json_safe(params), allow_nan=False), created),
-            )
+        row = (job_id, kind, trial_id, json.dumps(json_safe(params), allow_nan=False), created)
+        self._insert(_Submission(row, owner))
         job = {"job_id": job_id, "kind": kind, "trial_id": trial_id, "status": "queued",
                "progress": 0.0, "created": created, "started": None, "finished": None,
                "result_url": None, "error": None}
         self._dispatch(job_id, owner)
         return job
 
+    def _insert(self, submission: "_Submission") -> None:
+        """Insert a job row with the others waiting (one leader commits them all)."""
+        with self._batch_lock:
+            self._pending.append(submission)
+            if not self._leading:
+                self._leading = submission.lead = True
+        if not submission.lead:
+            submission.done.wait()  # committed by a leader, or made the next leader
+        if submission.lead:
+            with self._batch_lock:
+                batch, self._pending = self._pending, []
+            try:
+                self._commit_batch(batch)
+            finally:
+                with self._batch_lock:
+                    if self._pending:  # those who came meanwhile: the first one leads next
+                        self._pending[0].lead = True
+                        self._pending[0].done.set()
+                    else:
+                        self._leading = False
+                for other in batch:
+                    if other is not submission:
+                        other.done.set()
+        if submission.error is not None:
+            raise submission.error
+
+    def _commit_batch(self, batch: list["_Submission"]) -> None:
+        """One transaction: each submission checked against the limits in order, then inserted
+        (its owner counted at once); a failed transaction fails them all."""
+        inserted: list[str] = []
+        try:
+            with self.store.transaction() as conn:
+                queued = int(conn.execute("SELECT COUNT(*) FROM jobs WHERE status = 'queued'")
+                             .fetchone()[0])
+                for submission in batch:
+                    with self._lock:
+                        mine = self._owned[submission.owner]
+                    refusal = self._refusal(queued, mine)
+                    if refusal is not None:
+                        submission.error = refusal
+                        continue
+                    conn.execute(
+                        "INSERT INTO jobs (job_id, kind, trial_id, status, progress, params,"
+                        " created) VALUES (?, ?, ?, 'queued', 0, ?, ?)", submission.row)
+                    queued += 1
+                    with self._lock:
+                        self._own(submission.row[0], submission.owner)
+                    inserted.append(submission.row[0])
+        except BaseException as error:
+            with self._lock:
+                for job_id in inserted:
+                    self._disown(job_id)
+            for submission in batch:
+                if submission.error is None:
+                    submission.error = error
+            raise
+
     def _dispatch(self, job_id: str, owner: str) -> None:
         with self._lock:
-            self._owners[job_id] = owner
+            self._own(job_id, owner)
         args = (run_job, str(self.store.data_dir), job_id, os.getpid(),
                 float(self.settings.job_timeout_s))
         try:
@@ -292,7 +377,7 @@ class JobRunner:
 
     def _finished(self, future: Future, job_id: str) -> None:
         with self._lock:
-            owner = self._owners.pop(job_id, "anonymous")
+            owner = self._disown(job_id)
         if future.cancelled():
             if not self._closing:
                 _fail(self.store, job_id, "cancelled")

@@ -450,3 +450,51 @@ def test_a_dying_worker_fails_only_its_own_job(settings, store, auth):
         runner.shutdown()
     assert died["status"] == "failed" and died["error"].startswith("worker died")
     assert behind["status"] == "failed" and "preset" in behind["error"], behind
+
+
+def test_concurrent_submissions_share_commits_and_keep_the_limits(store, paused_runner):
+    """16 threads submit at once: the rows are committed in shared transactions, yet exactly
+    max_queued_jobs_per_key per caller and max_queued_jobs in all are accepted."""
+    import threading
+
+    from api.core import Settings, TooManyJobs
+
+    settings = Settings(data_dir=store.data_dir, job_executor="thread", max_queued_jobs=20,
+                        max_queued_jobs_per_key=6)
+    runner = JobRunner(store, settings)
+    commits = []
+    real_commit = JobRunner._commit_batch
+
+    def counting_commit(self, batch):
+        commits.append(len(batch))
+        return real_commit(self, batch)
+
+    outcomes: dict[str, list] = {"a": [], "b": [], "c": [], "d": []}
+    start = threading.Barrier(16)
+
+    def client(owner):
+        start.wait()
+        for _ in range(3):
+            try:
+                outcomes[owner].append(runner.submit("fit", None, {}, owner=owner)["job_id"])
+            except TooManyJobs as refusal:
+                outcomes[owner].append(refusal)
+
+    JobRunner._commit_batch = counting_commit
+    try:
+        threads = [threading.Thread(target=client, args=("abcd"[i % 4],)) for i in range(16)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+    finally:
+        JobRunner._commit_batch = real_commit
+    accepted = {owner: [o for o in got if isinstance(o, str)] for owner, got in outcomes.items()}
+    assert sum(map(len, accepted.values())) == 20  # the queue's limit
+    assert all(len(ids) <= 6 for ids in accepted.values())  # each caller's limit
+    assert sum(commits) == 48  # every submission went through a commit, once
+    with store.connect() as conn:
+        rows = {r[0] for r in conn.execute("SELECT job_id FROM jobs WHERE status = 'queued'")}
+    assert rows == {job_id for ids in accepted.values() for job_id in ids}
+    refusals = [o for got in outcomes.values() for o in got if not isinstance(o, str)]
+    assert len(refusals) == 28 and all(r.retry_after_s >= 1 for r in refusals)

@@ -1,6 +1,8 @@
 """One JSON rule across the layers: ``fitting.json_safe`` (used by acquisition and
 api) and velocimetry's private copy (velocimetry imports no project package)
-give the same answers: NaN and +-inf as None, numpy as Python."""
+give the same answers: NaN and +-inf as None, numpy as Python; and what leaves the
+application (``api.core.json_flagged``): the same nulls, each flagged in a ``nonfinite``
+map, plus the one fit vocabulary (``api.core.fit_json``)."""
 
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ import numpy as np
 import pytest
 
 import fitting
+from api.core import NONFINITE_KEY, fit_json, json_flagged, read_fit_json, restore_nonfinite
 from api.core import json_safe as api_json_safe
 from velocimetry import _track
 
@@ -52,8 +55,6 @@ def test_api_uses_fittings_rule():
 
 
 # --- what leaves the application: the same nulls, each flagged beside it ---
-
-from api.core import NONFINITE_KEY, fit_json, json_flagged, read_fit_json, restore_nonfinite
 
 FLAG_CASES = [
     ({"d1_cm": math.inf, "k_g_s2": 2.0}, {"d1_cm": None, "k_g_s2": 2.0,

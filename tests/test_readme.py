@@ -14,6 +14,7 @@ import socket
 import subprocess
 import sys
 from pathlib import Path
+from xml.etree import ElementTree
 
 import pytest
 
@@ -68,9 +69,14 @@ def test_readme_block_runs(name, index, block, tmp_path):
         for path in ("drop.png", "trial.png", "all-fits.csv", "export/track-1.csv",
                      "figs/fig1_speed_vs_depth.png"):
             assert (tmp_path / path).is_file(), path
+        assert (tmp_path / "figs/fig2_depth_vs_density.pdf").read_bytes()[:5] == b"%PDF-"
+        # the edited trial's fit is stale: the figures say they left it out
+        assert "1 trials drawn; left out: 1 stale; 1 synthetic (not measurements)" in result.stdout
         assert "joint: k = " in result.stdout and "warning (synthetic_source)" in result.stdout
     else:
         assert (tmp_path / "fig1.png").read_bytes()[:4] == b"\x89PNG"
+        svg = ElementTree.fromstring((tmp_path / "fig2.svg").read_bytes())
+        assert svg.tag == "{http://www.w3.org/2000/svg}svg"
         # the last lines: frames uploaded; k, d1, verdict; failed fits; metadata version; depth
         frames, fit, failed, meta_version, depth = result.stdout.strip().splitlines()[-5:]
         k, d1, status = fit.split()

@@ -3,14 +3,20 @@
 from __future__ import annotations
 
 import math
+import shutil
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
 
+import acquisition
 import fitting
+from api.campaign import _figures, cached_figure, figure_bytes, render_figure
+from api.campaign import figure_state, selection_summary
 from api.campaign import _figures_data as data
 from api.campaign import CampaignAnalysis, GroupResult, TrialResult, analyse_store, scaling_fits
 from api.campaign import FIGURES, figure_png, write_figures
+from api.pipeline import fit_stored_trial
 from api.store import TrialStore
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -217,13 +223,6 @@ def test_api_serves_the_figures(quick_campaign, tmp_path):
 
 # --- a tiny store: which fits the figures (and the joint fits) take, the cache, formats ---
 
-import shutil
-import xml.etree.ElementTree as ET
-
-import acquisition
-from api.campaign import _figures, cached_figure, figure_bytes, render_figure
-from api.campaign import figure_state, selection_summary
-from api.pipeline import fit_stored_trial
 
 STEEL, BEADS = "steel_ball_2p54cm", "glass_beads"
 

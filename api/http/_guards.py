@@ -41,6 +41,7 @@ from starlette.routing import Match
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from api.core import DataDirBusy
+from api.store import Principal
 
 from ._deps import (
     PRINCIPAL_KEY,
@@ -52,6 +53,7 @@ from ._deps import (
 )
 
 DATA_DIR_BUSY = "another impactlab server is using this data directory"
+OPEN = Principal(key_id=None, scope="open")  # a write without a key in open mode
 
 WRITE_METHODS = frozenset({"POST", "PUT", "PATCH", "DELETE"})
 _SETTINGS_KEY = "impactlab.settings"
@@ -215,9 +217,13 @@ class RequestGuards:
                 needs = self._needs[id(route)] = _needs(route)
             needed = "write" if "write" in needs else "read" if "read" in needs else None
             if needed is not None and (needed == "write" or settings.require_key_for_reads):
+                authorization = headers.get("authorization")
                 try:
-                    principal = await run_in_threadpool(self._authorize, scope["app"], settings,
-                                                        headers.get("authorization"), needed)
+                    if authorization is None and needed == "write" and settings.open_mode:
+                        principal = OPEN  # nothing to look up: no thread hop
+                    else:
+                        principal = await run_in_threadpool(self._authorize, scope["app"],
+                                                            settings, authorization, needed)
                     scope[PRINCIPAL_KEY] = (needed, principal)  # the route's dependency reuses it
                 except HTTPException as refusal:
                     await JSONResponse({"detail": refusal.detail}, status_code=refusal.status_code,

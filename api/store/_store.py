@@ -23,6 +23,7 @@ import secrets
 import shutil
 import sqlite3
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from datetime import datetime
@@ -162,6 +163,28 @@ def _versions(text, what: str, problems: list[str]) -> list[int]:
         return []
 
 
+_LOCK_POLL_S = (0.0002, 0.005)  # first and longest pause between tries of the write lock
+_LOCK_TIMEOUT_S = 30.0
+
+
+def _begin_immediate(conn: sqlite3.Connection) -> None:
+    """BEGIN IMMEDIATE, polling the write lock (see :meth:`TrialStore.transaction`)."""
+    conn.execute("PRAGMA busy_timeout=0")
+    try:
+        pause, deadline = _LOCK_POLL_S[0], time.monotonic() + _LOCK_TIMEOUT_S
+        while True:
+            try:
+                conn.execute("BEGIN IMMEDIATE")
+                return
+            except sqlite3.OperationalError as error:
+                if "locked" not in str(error) or time.monotonic() > deadline:
+                    raise
+            time.sleep(pause)
+            pause = min(2.0 * pause, _LOCK_POLL_S[1])
+    finally:
+        conn.execute("PRAGMA busy_timeout=30000")
+
+
 def check_trial_id(trial_id: object) -> str:
     """Return ``trial_id`` if it is a well-formed id, else raise :class:`NotFound`."""
     if not isinstance(trial_id, str) or TRIAL_ID_RE.fullmatch(trial_id) is None:
@@ -240,9 +263,15 @@ class TrialStore(VersionedResults):
 
     @contextmanager
     def transaction(self) -> Iterator[sqlite3.Connection]:
-        """A write transaction (BEGIN IMMEDIATE), committed on success."""
+        """A write transaction (BEGIN IMMEDIATE), committed on success.
+
+        The write lock is polled every 0.2-5 ms (up to 30 s, then "database
+        is locked"): SQLite's own busy handler sleeps up to 100 ms between
+        tries, so a writer waiting behind a short transaction of another
+        process (a job worker's) would idle long after the lock is free.
+        """
         with self.connect() as conn:
-            conn.execute("BEGIN IMMEDIATE")
+            _begin_immediate(conn)
             try:
                 yield conn
             except BaseException:

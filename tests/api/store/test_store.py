@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from api import Conflict, NotFound, TrialStore
-from api.store import TRIAL_ID_RE
+from api.store import TRIAL_ID_RE, CorruptTrial
 from tests.api.support import tiny_recording
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -245,3 +245,67 @@ def test_replacing_a_recording_is_explicit_and_versioned(store):
     assert (trial["meta_version"], trial["meta"]["recording_version"]) == (2, 2)
     assert store.read_track(trial_id)["stale"] is True
     assert store.check() == []
+
+
+def test_a_corrupt_row_is_marked_in_listings_and_refused_by_name(store):
+    first, bad = store.create_trial(META), store.create_trial(META)
+    with store.connect() as conn:
+        conn.execute("UPDATE trials SET meta = '{', recording = '[1]' WHERE trial_id = ?", (bad,))
+    listed = {t["trial_id"]: t for t in store.list_trials()}
+    assert listed[first]["error"] is None and listed[first]["meta"] == store.read_trial(first)["meta"]
+    assert (listed[bad]["meta"], listed[bad]["recording"], listed[bad]["error"]) == (
+        {}, None, "the stored metadata (meta) is not valid JSON (JSONDecodeError: Expecting "
+                  "property name enclosed in double quotes: line 1 column 2 (char 1)); the stored "
+                  "recording summary is not a JSON object (got list)")
+    with pytest.raises(CorruptTrial, match=f"trial '{bad}' cannot be read from the index: the "
+                                           "stored metadata"):
+        store.read_trial(bad)
+    assert isinstance(CorruptTrial("x"), Conflict)
+
+
+def test_connections_are_reused_per_thread_and_handed_back_clean(store):
+    import threading
+
+    with store.connect() as outer:
+        with store.connect() as nested:  # a nested use gets a connection of its own
+            assert nested is not outer
+    with store.connect() as again:
+        assert again is outer
+        again.execute("BEGIN IMMEDIATE")  # left open by mistake: rolled back on the way out
+        again.execute("INSERT INTO api_keys VALUES ('k', 'h', 'read', NULL, 'now')")
+    with store.connect() as conn:
+        assert not conn.in_transaction
+        assert conn.execute("SELECT COUNT(*) FROM api_keys").fetchone()[0] == 0
+    seen = []
+
+    def other_thread():
+        with store.connect() as conn:
+            seen.append(conn)
+
+    worker = threading.Thread(target=other_thread)
+    worker.start()
+    worker.join()
+    assert seen[0] is not outer  # each thread its own (sqlite3 objects are per thread)
+
+
+def test_a_writer_waits_for_the_write_lock_and_gives_up_by_name(store, monkeypatch):
+    import sqlite3
+    import threading
+
+    from api.store import _store
+
+    holder = sqlite3.connect(store.index_path, isolation_level=None, check_same_thread=False)
+    holder.execute("BEGIN IMMEDIATE")
+    released = threading.Timer(0.2, lambda: holder.execute("ROLLBACK"))
+    released.start()
+    trial_id = store.create_trial(META)  # polls the lock until the holder lets go
+    released.join()
+    assert store.read_trial(trial_id)["meta"] == META
+    holder.execute("BEGIN IMMEDIATE")
+    monkeypatch.setattr(_store, "_LOCK_TIMEOUT_S", 0.05)
+    with pytest.raises(sqlite3.OperationalError, match="database is locked"):
+        store.create_trial(META)
+    holder.execute("ROLLBACK")
+    holder.close()
+    with store.connect() as conn:  # the busy timeout is back for every other statement
+        assert conn.execute("PRAGMA busy_timeout").fetchone()[0] == 30000

@@ -151,3 +151,44 @@ def test_malformed_id_is_422_and_unknown_is_404(client, auth):
     response = client.delete("/api/v1/trials/0123456789abcdef", headers=auth)
     assert response.status_code == 404
     assert response.json() == {"detail": "unknown trial '0123456789abcdef'"}
+
+
+@pytest.mark.parametrize("column, stored, problem", [
+    ("meta", "{not json", "the stored metadata (meta) is not valid JSON (JSONDecodeError: "
+                          "Expecting property name enclosed in double quotes: line 1 column 2 "
+                          "(char 1))"),
+    ("meta", '["a", "list"]', "the stored metadata (meta) is not a JSON object (got list)"),
+    ("recording", '"abc"', "the stored recording summary is not a JSON object (got str)"),
+    ("recording", '{"n_frames": "many"}',
+     "the stored trial does not validate (recording.n_frames: Input should be a valid integer, "
+     "unable to parse string as an integer; recording.rows: Field required; recording.cols: "
+     "Field required; recording.dtype: Field required; recording.size_bytes: Field required)"),
+    ("meta_version", "x", "meta_version is not an integer ('x')"),
+])
+def test_a_bad_stored_row_never_breaks_the_listing(client, auth, store, column, stored, problem):
+    """Issue 12: one corrupt index row (unparsable or invalid JSON, a wrong type) is listed with
+    an error marker; the other trials are listed as before; GET of it is a 409 saying what."""
+    ids = [client.post("/api/v1/trials", json=TRIAL_BODY, headers=auth).json()["trial_id"]
+           for _ in range(3)]
+    good = client.get("/api/v1/trials").json()["data"]
+    with store.connect() as conn:
+        conn.execute(f"UPDATE trials SET {column} = ? WHERE trial_id = ?", (stored, ids[1]))
+    response = client.get("/api/v1/trials")
+    assert response.status_code == 200
+    body = response.json()
+    assert body["count"] == 3
+    assert [t["trial_id"] for t in body["data"]] == [t["trial_id"] for t in good]
+    listed = {t["trial_id"]: t for t in body["data"]}
+    assert listed[ids[0]] == next(t for t in good if t["trial_id"] == ids[0])
+    assert listed[ids[2]] == next(t for t in good if t["trial_id"] == ids[2])
+    created = listed[ids[1]]["created"]
+    assert listed[ids[1]] == {"trial_id": ids[1], "created": created, "meta": {},
+                              "recording": None, "tracks": [], "fits": [], "latest_fit": None,
+                              "meta_version": 1, "synthetic": False, "error": problem}
+    one = client.get(f"/api/v1/trials/{ids[1]}")
+    assert (one.status_code, one.json()) == (409, {
+        "detail": f"trial '{ids[1]}' cannot be read from the index: {problem}; correct or "
+                  "delete it"})
+    # the bad trial can still be deleted, and then the listing is clean
+    assert client.delete(f"/api/v1/trials/{ids[1]}", headers=auth).status_code == 204
+    assert [t["trial_id"] for t in client.get("/api/v1/trials").json()["data"]] == [ids[0], ids[2]]

@@ -214,10 +214,22 @@ def list_job_status(
              responses={**WRITE, **errors(404, 409), **QUEUE_FULL})
 def create_joint_fit(body: JointFitCreate, store: Store, runner: Runner,
                      principal: Writer, response: Response) -> dict:
-    """Start a joint fit (shared k, d1; v0 per trial) over trials with tracks; 202 + job."""
+    """Start a joint fit (shared k, d1; v0 per trial) over trials with tracks; 202 + job.
+
+    Each trial's latest track is fitted; like the campaign's joint fits and
+    the figures, a track made under older metadata (``stale``) or judged
+    ``failed`` is refused (409): reprocess the trial first.
+    """
     for trial_id in body.trial_ids:
         if not store.read_trial(trial_id)["tracks"]:
             raise Conflict(f"trial {trial_id!r} has no track yet")
+        latest = store.track_summaries(trial_id, "tracks")[-1]
+        if latest["stale"]:
+            raise Conflict(f"trial {trial_id!r}: its latest track (version {latest['version']}) "
+                           "is stale (the metadata changed since); POST .../tracks first")
+        if latest.get("status") == "failed":
+            raise Conflict(f"trial {trial_id!r}: its latest track (version {latest['version']}) "
+                           "was judged failed; see its reasons, correct and reprocess")
     return accepted(response, runner.submit("joint_fit", None, body.model_dump(),
                                             owner=owner(principal)))
 

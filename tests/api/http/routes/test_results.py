@@ -139,3 +139,21 @@ def test_missing_versions(client, stored, path):
     else:
         assert response.status_code == 422
         assert response.json()["detail"][0]["loc"] == ["path", "version"]
+
+
+def test_joint_fit_refuses_stale_and_failed_tracks(client, auth, stored, store):
+    other = client.post("/api/v1/trials", json=TRIAL_BODY, headers=auth).json()["trial_id"]
+    track = store.read_track(stored)
+    store.add_track(other, track, {"step": "test"}, verdict={"status": "failed", "reasons": []})
+    response = client.post("/api/v1/joint-fits", json={"trial_ids": [stored, other]},
+                           headers=auth)
+    assert (response.status_code, response.json()) == (409, {"detail": (
+        f"trial {other!r}: its latest track (version 1) was judged failed; see its reasons, "
+        "correct and reprocess")})
+    patched = client.patch(f"/api/v1/trials/{stored}", json={"notes": "edited"}, headers=auth)
+    assert patched.status_code == 200
+    response = client.post("/api/v1/joint-fits", json={"trial_ids": [stored, other]},
+                           headers=auth)
+    assert (response.status_code, response.json()) == (409, {"detail": (
+        f"trial {stored!r}: its latest track (version 1) is stale (the metadata changed "
+        "since); POST .../tracks first")})

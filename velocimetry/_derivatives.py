@@ -80,14 +80,17 @@ def local_polynomial(t_s, y, y_err=None, *, window: int = 21, order: int = 2):
         tau = (t[idx] - t[rows, None]) / scale  # (m, window)
         vander = tau[..., None] ** powers  # (m, window, q)
         w = weight[idx]
-        normal = np.einsum("nwi,nw,nwj->nij", vander, w, vander)
+        vw = vander * w[..., None]
+        normal = np.einsum("nwi,nwj->nij", vw, vander)
         normal += 1e-12 * np.trace(normal, axis1=1, axis2=2)[:, None, None] * np.eye(order + 1)
-        ops = np.linalg.solve(normal, np.transpose(vander * w[..., None], (0, 2, 1)))  # (m, q, window)
-        coef = np.einsum("nqw,nw->nq", ops, y[idx])
+        inverse = np.linalg.inv(normal)
+        coef = np.einsum("nqp,np->nq", inverse, np.einsum("nwp,nw->np", vw, y[idx]))
         for k in range(min(order, 2) + 1):
             values[k][rows] = coef[:, k] * factors[k]
         if have_err:
-            var = np.einsum("nqw,nw->nq", ops**2, err[idx] ** 2)
+            # weights 1/err^2: cov = N^-1 (V^T W E^2 W V) N^-1 = N^-1 (a non-finite error: NaN)
+            var = np.diagonal(inverse, axis1=1, axis2=2).copy()
+            var[~np.isfinite(err[idx]).all(axis=1)] = np.nan
             for k in range(3):
                 errors[k][rows] = np.sqrt(var[:, k]) * abs(factors[k]) if k <= order else 0.0
     return (*values, *errors)

@@ -35,6 +35,11 @@ class Estimate:
         A slowly varying error common to neighbouring frames (not in the
         track's third differences), added to ``shift_err_px`` after the
         errors are calibrated to the track's white noise.
+    map_err_px : (m,) ndarray or None, px
+        A second slow error: from the noise of the learned map each frame
+        was registered to (frames that see the same part of the map share
+        it, so it is common to the frames that fix the origin), in the
+        units of ``shift_err_px`` before calibration.
     """
 
     shift_px: np.ndarray
@@ -47,6 +52,7 @@ class Estimate:
     frames_used: np.ndarray
     notes: list = field(default_factory=list)
     slow_err_px: np.ndarray | None = None
+    map_err_px: np.ndarray | None = None
 
 
 def evenly(index: np.ndarray, count: int) -> np.ndarray:

@@ -47,6 +47,39 @@ from ._profiles import envelope
 FINE_KNOTS = 8
 
 
+REST_WEIGHT = 0.05  # a frame at rest counts this fraction of a moving frame in the choice of learning frames
+MOVING_PX = 0.02  # px per frame above which a frame moves
+
+
+def along_the_rod(shift_px: np.ndarray, count: int, pitch_px: float) -> np.ndarray:
+    """Up to ``count`` frames spread evenly over the recording, rests thinned (sorted indices).
+
+    The map and the light are learned on these frames. Spread evenly in
+    time, a long rest (a projectile that stopped, held before release)
+    would dominate them: thousands of frames at one position, where the
+    camera-fixed light and the rod's print cannot be told apart and every
+    sample of the map is seen at one sub-pixel phase (on a 20,000-frame
+    recording of the 85 cm drop, 89 % at rest, that made every preset
+    1.7-4.8x the bound). So a frame at rest (moving at most ``MOVING_PX``
+    since the previous one) counts ``REST_WEIGHT`` of a moving frame. (Spread
+    along the rod's travel instead, the slow frames, most of a decelerating
+    recording, get too few: 85 cm, fast, 1.2 -> 1.6-1.9x.) With ``count`` at
+    least the number of frames, every moving frame is kept and rests are
+    thinned.
+    """
+    m = shift_px.size
+    if m < 3:
+        return np.arange(m)
+    travel = np.abs(np.diff(shift_px))
+    moving = np.concatenate([[True], travel > MOVING_PX])
+    step = np.where(moving, 1.0, REST_WEIGHT)
+    along = np.cumsum(step) - step[0]
+    count = min(int(count), m)
+    targets = np.linspace(0.0, along[-1], count)
+    picks = np.searchsorted(along, targets - 1e-9, side="left")
+    return np.unique(np.clip(picks, 0, m - 1))
+
+
 def _initial_light(profiles: np.ndarray, pitch_px: float, degree: int) -> np.ndarray:
     sub = evenly(np.arange(profiles.shape[0]), 256)
     env = envelope(profiles[sub], pitch_px)
@@ -205,7 +238,7 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
         the printed-square-wave template.
     settings : dict
         Resolved settings: map_iterations, map_frames (the map is learned
-        and iterated on up to this many frames, evenly spread; all frames
+        and iterated on up to this many frames, spread along the rod's travel; all frames
         are registered at the end), gn_steps, template_frames, cross_fit,
         map_knots_per_px, warp_bin_px, light_degree.
     progress : callable(fraction), optional
@@ -214,7 +247,7 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
     m, length = p.shape
     d = np.asarray(shift[index], dtype=float).copy()
     degree = settings["light_degree"]
-    learn = evenly(np.arange(m), settings["map_frames"])
+    learn = along_the_rod(d, settings["map_frames"], pitch)
     light = _initial_light(np.asarray(p[evenly(learn, 256)], dtype=float), pitch, degree)
     offset = np.zeros(m)
     gain = np.empty(m)
@@ -231,6 +264,7 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
     template = combined = None
     err = np.empty(m)
     noise = np.empty(m)
+    share = np.zeros(m)
     for iteration in range(iterations + 1):
         final = iteration == iterations
         if final and learn.size < m:
@@ -281,6 +315,7 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
                                          steps=steps, weights=weights)
                 d[sel], offset[sel], gain[sel] = reg.shift_px, reg.offset, reg.gain
                 err[sel], noise[sel], stretch[sel] = reg.shift_err_px, reg.noise, reg.frame_stretch
+                share[sel] = reg.map_share
         combined = maps[0]
         if progress is not None:
             progress((iteration + 1) / (iterations + 1))
@@ -294,10 +329,12 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
     if locking:
         d -= peak_locking(t_s, d, err)
     slow = np.zeros(m) if iterations == 0 else np.interp(np.arange(m), learn, slow_learn)
+    map_err = err * np.sqrt(share)
     refined, scale_err = map_pitch(combined, combined.seen, pitch)
     contrast = np.abs(gain) * template.peak_to_peak() * light.mean()
     return Estimate(
-        shift_px=d, shift_err_px=err, contrast=contrast, noise=noise, pitch_px=refined, slow_err_px=slow,
+        shift_px=d, shift_err_px=err, contrast=contrast, noise=noise, pitch_px=refined,
+        slow_err_px=slow, map_err_px=map_err,
         scale_rel_err=scale_err, estimator="rodmap:square-template" if square else "rodmap",
         frames_used=learn, notes=[],
     )

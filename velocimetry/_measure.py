@@ -136,13 +136,15 @@ def _phasors(profiles: np.ndarray, pitch: float, flat: bool):
     phasors = np.empty(n, dtype=complex)
     ok = np.ones(n, dtype=bool)
     window = np.hanning(length)
+    leak = _phase.fundamental(np.ones((1, length)), pitch, window)[0]  # a constant's phasor
     for first in range(0, n, 4096):
-        block = np.asarray(profiles[first : first + 4096], dtype=float)
+        block = profiles[first : first + 4096]
         if flat:
-            data, ok[first : first + block.shape[0]] = flatten(block, pitch)
-        else:
-            data = block - block.mean(axis=1, keepdims=True)
-        phasors[first : first + block.shape[0]] = _phase.fundamental(data, pitch, window)
+            data, ok[first : first + block.shape[0]] = flatten(np.asarray(block, dtype=float), pitch)
+            phasors[first : first + block.shape[0]] = _phase.fundamental(data, pitch, window)
+        else:  # the phasor of (profile - its mean), without the copy
+            phasors[first : first + block.shape[0]] = (_phase.fundamental(block, pitch, window)
+                                                       - block.mean(axis=1) * leak)
     return phasors, ok
 
 
@@ -226,8 +228,12 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
     if estimator == "rodmap" and settings["calibrate_errors"]:
         calibration = float(np.clip(calibrate_errors(shift[index], err[index], t_s[index]), 0.5, 4.0))
         err[index] *= calibration
+    map_err = np.zeros(n)
+    if result.map_err_px is not None:
+        map_err[index] = calibration * result.map_err_px
     if result.slow_err_px is not None:
         err[index] = np.hypot(err[index], result.slow_err_px)
+    err[index] = np.hypot(err[index], map_err[index])
     frames_used = index[result.frames_used]
     sigma_pixel = _pixel_noise(source, roi, evenly(frames_used, 16))
     if not np.isfinite(sigma_pixel) or sigma_pixel <= 0:
@@ -245,6 +251,9 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
     err[~valid] = np.nan
     reference = int(np.flatnonzero(valid)[0])
     origin, origin_err = _origin(shift, err, t_s, valid, settings)
+    # the first frames see the same part of the map: its noise is common to them, not averaged
+    first = np.flatnonzero(valid)[: settings["sg_window"]]
+    origin_err = float(np.hypot(origin_err, np.mean(map_err[first])))
     shift = shift - origin
 
     motion = _motion_checks(shift, err, t_s, valid, pitch, settings)

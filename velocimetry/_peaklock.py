@@ -17,10 +17,15 @@ samples: the error depends on the part of the map in view and on the motion
 blur), to the residuals of a local polynomial (Savitzky-Golay) smoother of
 the shifts; the regressors go through the same smoother, so its partial
 following of slow oscillations is accounted for. Where the rod moves too
-slowly for the oscillation to stand out (at rest, the error is a constant
-and is not identified) a Gaussian prior of ``prior_px`` on the coefficients
-keeps the correction at 0. Frames far from the smooth track (an impact
-inside the window) are down-weighted (Huber, one re-fit).
+slowly for the oscillation to stand out (at rest the error is a constant,
+not identified by the motion; in slow motion it drifts with the phase)
+a Gaussian prior of ``prior_px`` on the coefficients keeps the correction
+near 0, and a random-walk prior between knots (``step_px``) lets a weakly
+seen stretch take its neighbours' values. (A weaker prior, 30 mpx, would
+correct a rest as the motion next to it, but it amplifies the noise of a
+slow track: 13 mpx error for a rod creeping 3 px in 400 frames.) Frames far from the
+smooth track (an impact inside the window) are down-weighted (Huber, one
+re-fit).
 """
 
 from __future__ import annotations
@@ -34,6 +39,8 @@ def smoother_weights(t_s: np.ndarray, window: int, order: int):
 
     ``smooth[i] = sum_k weights[i, k] y[start[i] + k]`` (unweighted fit of
     degree ``order`` to the ``window`` nearest samples on the true times).
+    Windows of evenly spaced samples share their weights (one solve per
+    position in the window); only windows with a gap are solved one by one.
     """
     t = np.asarray(t_s, dtype=float)
     n = t.size
@@ -42,15 +49,28 @@ def smoother_weights(t_s: np.ndarray, window: int, order: int):
     start = np.clip(np.arange(n) - window // 2, 0, n - window)
     scale = max((t[-1] - t[0]) / max(n - 1, 1) * window / 2.0, 1e-300)
     powers = np.arange(order + 1)
-    out = np.empty((n, window))
-    for first in range(0, n, 8192):
-        rows = np.arange(first, min(first + 8192, n))
-        idx = start[rows, None] + np.arange(window)[None, :]
-        vander = ((t[idx] - t[rows, None]) / scale)[..., None] ** powers  # (m, window, q)
+
+    def solve(tau):  # (m, window) offsets / scale -> (m, window) weights of the value
+        vander = tau[..., None] ** powers
         normal = np.einsum("nwi,nwj->nij", vander, vander)
         normal += 1e-12 * np.trace(normal, axis1=1, axis2=2)[:, None, None] * np.eye(order + 1)
-        ops = np.linalg.solve(normal, np.transpose(vander, (0, 2, 1)))  # (m, q, window)
-        out[rows] = ops[:, 0, :]
+        return np.linalg.solve(normal, np.transpose(vander, (0, 2, 1)))[:, 0, :]
+
+    dt = np.diff(t)
+    step = float(np.median(dt)) if dt.size else 1.0
+    uneven = np.concatenate([[0], np.cumsum(np.abs(dt - step) > 1e-9 * abs(step))])
+    even = uneven[start + window - 1] == uneven[start]  # no gap inside the window
+    out = np.empty((n, window))
+    position = np.arange(n) - start
+    if even.any():
+        lags = np.arange(window)[None, :] - np.arange(window)[:, None]  # [position, k]
+        table = solve(lags * (step / scale))
+        out[even] = table[position[even]]
+    rest = np.flatnonzero(~even)
+    for first in range(0, rest.size, 8192):
+        rows = rest[first : first + 8192]
+        idx = start[rows, None] + np.arange(window)[None, :]
+        out[rows] = solve((t[idx] - t[rows, None]) / scale)
     return start, out
 
 

@@ -88,8 +88,9 @@ estimator : "rodmap" (every preset: each frame registered to the rod's own
     "phase" (phase of the stripe fundamental, Hann window) or "template"
     (maximum-likelihood fit of a periodic template).
 map_iterations : ("rodmap") map-learning iterations before the final registration.
-map_frames : ("rodmap") frames (evenly spread) the map is learned and iterated
-    on; every frame is registered to it at the end.
+map_frames : ("rodmap") frames the map is learned and iterated on, spread
+    evenly along the rod's travel (a long rest is thinned: it would dominate
+    the map at one sub-pixel phase); every frame is registered to it at the end.
 cross_fit : ("rodmap") register two interleaved halves of the frames each to
     the map learned from the other (no frame measured against its own noise).
 map_knots_per_px, warp_bin_px, light_degree : ("rodmap") resolution of the

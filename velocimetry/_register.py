@@ -27,8 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import solveh_banded
+from scipy.signal import fftconvolve
 
-_CHUNK = 512
+_CHUNK = 1024
 
 
 def _weights(t: np.ndarray):
@@ -175,14 +176,17 @@ def learn_map(profiles, shift_px, offset, gain, light, origin_px, size, knots_pe
     span = int(hist_index.max()) + 1
     kernel = np.zeros(k * (length - 1) + 1)
     kernel[::k] = light2
-    for a in range(4):
-        for b in range(a, 4):
-            hist = np.bincount(hist_index, weights=w_all[a] * w_all[b] * gain * gain, minlength=span)
-            full = np.convolve(hist, kernel)  # row r of full = knot index lo_knot + r - 1 + a
-            start = lo_knot - 1 + a
-            _deposit(bands[3 - (b - a)], full, start)
+    pairs = [(a, b) for a in range(4) for b in range(a, 4)]
+    gain2 = gain * gain
+    hists = np.stack([np.bincount(hist_index, weights=w_all[a] * w_all[b] * gain2, minlength=span)
+                      for a, b in pairs] + [np.bincount(hist_index, minlength=span).astype(float)])
+    kernels = np.stack([kernel] * len(pairs) + [(kernel > 0).astype(float)])
+    # one FFT convolution for all (row r of a result = knot index lo_knot + r - 1 + a)
+    full = fftconvolve(hists, kernels, axes=1)
+    for (a, b), row in zip(pairs, full):
+        _deposit(bands[3 - (b - a)], row, lo_knot - 1 + a)
     frames_seen = np.zeros(size)
-    _deposit(frames_seen, np.convolve(np.bincount(hist_index, minlength=span), kernel > 0), lo_knot)
+    _deposit(frames_seen, np.rint(full[-1]), lo_knot)
     for first in range(0, n, _CHUNK):
         sl = slice(first, min(first + _CHUNK, n))
         knot = knot_all[sl]
@@ -229,6 +233,7 @@ class Registered:
     noise: np.ndarray  # residual rms of each profile
     stretch: float  # pooled relative stretch of the frames against the map (map scale error)
     frame_stretch: np.ndarray  # (n,) each frame's own stretch against the map
+    map_share: np.ndarray | None = None  # (n,) variance of the shift from the map's noise / shift_err^2
 
 
 def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2, weights=None,
@@ -252,6 +257,7 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
     noise = np.empty(n)
     st_num = st_den = 0.0
     frame_stretch = np.empty(n)
+    map_share = np.zeros(n)
     for first in range(0, n, _CHUNK):
         sl = slice(first, min(first + _CHUNK, n))
         p = np.asarray(profiles[sl], dtype=np.float32)
@@ -295,6 +301,12 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
         inv = np.linalg.inv(normal)
         err[sl] = np.sqrt(np.maximum(inv[:, 2, 2] * sigma2, 0.0))
         noise[sl] = np.sqrt(sigma2)
+        if conf is not None:
+            # the map's own noise at row x has variance ~ sigma^2 / N_x (N_x frames taught it), and the
+            # rows are weighted by w = N / (N + 1): its share of the shift variance is
+            # sum w (1 - w) jd^2 / sum w jd^2 (the noise's is ~1)
+            jd2w = jd * jd * w
+            map_share[sl] = np.einsum("ij,ij->i", jd2w, 1.0 - conf) / np.maximum(jd2w.sum(1), 1e-30)
         # stretch: the residual's projection on x * jd, pooled (a map scale error)
         xj = jd * x[None, :] * w
         num_i, den_i = np.einsum("ij,ij->i", xj, r), np.einsum("ij,ij->i", xj * x[None, :], jd)
@@ -303,7 +315,7 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
         st_den += float(den_i.sum())
         d_out[sl], a_out[sl], g_out[sl] = d, a, g
     stretch = st_num / st_den if st_den > 0 else 0.0
-    return Registered(d_out, err, a_out, g_out, noise, stretch, frame_stretch)
+    return Registered(d_out, err, a_out, g_out, noise, stretch, frame_stretch, map_share)
 
 
 def update_light(profiles, shift_px, offset, gain, maps, halves, *, degree=8):

@@ -100,12 +100,9 @@ class _Solution:
         self.ndata = int(sum(int(mk.sum()) for mk in masks))
         self.nvarys = len(self.x)
         dof = max(self.ndata - self.nvarys, 1)
-        self.redchi = self.chisqr / dof
-        jac = result.jac
-        try:
-            cov = np.linalg.inv(jac.T @ jac)
-        except np.linalg.LinAlgError:
-            cov = np.linalg.pinv(jac.T @ jac)
+        # speed rows first, then one prior row per depth offset (fit_core.solve_problem)
+        speed_fun, jac = result.fun[: self.ndata], result.jac
+        self.redchi = float(speed_fun @ speed_fun) / dof
         self.estimated = not all(t.err_given for t in trials)
         sizes = [int(mk.sum()) for mk in masks]
         edges = np.concatenate([[0], np.cumsum(sizes)])
@@ -113,7 +110,7 @@ class _Solution:
         self.tau = float(np.average(taus, weights=np.maximum(sizes, 1)))
         self.inflation = _noise_inflation(self.redchi, dof, self.tau, self.estimated,
                                           min(sizes) if sizes else 1)
-        self.covar = cov * self.inflation
+        self.covar = _covariance(jac, self.ndata, self.inflation)
         self.set_reference(self.inflation)
 
     def set_reference(self, inflation: float) -> None:
@@ -124,6 +121,27 @@ class _Solution:
 
 
 _TAU_THRESHOLD = 1.3
+
+
+def _covariance(jac: np.ndarray, n_speed: int, inflation: float) -> np.ndarray:
+    """Parameter covariance with the speed rows' noise scaled by ``inflation``, priors not.
+
+    The first ``n_speed`` rows of ``jac`` are speed residuals, whose noise
+    the residuals measured (level and correlation: ``inflation``); the rest
+    are the depth offsets' Gaussian priors (the contact position's error
+    from :func:`fitting.locate_impact`), which the speed residuals say
+    nothing about. Scaling the whole covariance instead shrank a prior
+    with the speed noise whenever inflation < 1 (through the camera
+    pipeline 0.2-0.3 at 15-50 cm drops: the contact's error entered at half
+    its size and the (ln k, 1/d1) errors of single trials came out 2x small
+    across their correlation).
+    """
+    speed, prior = jac[:n_speed], jac[n_speed:]
+    information = speed.T @ speed / inflation + prior.T @ prior
+    try:
+        return np.linalg.inv(information)
+    except np.linalg.LinAlgError:
+        return np.linalg.pinv(information)
 
 
 

@@ -221,3 +221,121 @@ def _x_scale(problem: Problem, trials: list[Trial], m: float, g: float) -> np.nd
     if problem.offsets:
         scale += [float(t.depth_err) for t in trials]
     return np.array(scale)
+
+
+# --- serially correlated noise: a model of it fitted to a fit's residuals -----------------
+
+_MAX_LAG_FRACTION = 0.25
+
+
+def _toeplitz_times(acov: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``Gamma @ x`` for the symmetric Toeplitz matrix of autocovariances ``acov`` (lag 0..n-1)."""
+    n = x.shape[0]
+    kernel = np.concatenate([acov, [0.0], acov[1:][::-1]])
+    spectrum = np.fft.rfft(kernel)
+    shape = (-1,) + (1,) * (x.ndim - 1)
+    return np.fft.irfft(np.fft.rfft(x, 2 * n, axis=0) * spectrum.reshape(shape), 2 * n, axis=0)[:n]
+
+
+def _lag_sums(a: np.ndarray, b: np.ndarray, max_lag: int) -> np.ndarray:
+    """``sum_t a[t, j] b[t + l, j]`` summed over columns j, for lags l = 0..max_lag."""
+    n = a.shape[0]
+    fa = np.fft.rfft(a, 2 * n, axis=0)
+    fb = np.fft.rfft(b, 2 * n, axis=0)
+    out = np.fft.irfft(np.conj(fa) * fb, 2 * n, axis=0)[: max_lag + 1]
+    return out.sum(axis=1) if out.ndim > 1 else out
+
+
+@dataclass(frozen=True)
+class CorrelatedNoise:
+    """Stationary noise: white plus a sum of exponentially correlated parts.
+
+    ``acov(l) = white_var [l == 0] + sum_i corr_var[i] exp(-l / corr_samples[i])``
+    in the data's own units (before weighting), ``l`` in samples.
+    """
+
+    white_var: float
+    corr_var: tuple
+    corr_samples: tuple
+
+    def acov(self, n: int) -> np.ndarray:
+        lags = np.arange(n, dtype=float)
+        out = np.zeros(n)
+        for var, length in zip(self.corr_var, self.corr_samples):
+            out += var * np.exp(-lags / max(length, 1e-12))
+        out[0] += self.white_var
+        return out
+
+
+_LENGTH_GRID = 20
+
+
+def fit_correlated_noise(jac: np.ndarray, residual: np.ndarray, weights: np.ndarray) -> CorrelatedNoise:
+    """White + two exponential components whose *fit residuals* match the observed ones.
+
+    The residuals of a least-squares fit are ``r = (I - H) W e`` (``W`` the
+    weights, ``H`` the hat matrix of the weighted Jacobian): the fit absorbs
+    the noise components that look like a change of its parameters, which
+    for slowly wandering noise is most of it, so the residuals' own
+    autocorrelation understates what the parameters felt. Here the model's
+    *expected* residual lag sums ``E sum_t r_t r_{t+l} = s_l((I-H) W Gamma W (I-H))``
+    (linear in the variances for fixed correlation lengths) are fitted to
+    the observed ones over lags ``0 .. n/4`` by non-negative least squares,
+    scanning a short and a long correlation length on a geometric grid.
+    """
+    from scipy.optimize import nnls
+
+    n, _ = jac.shape
+    max_lag = max(int(_MAX_LAG_FRACTION * n), 2)
+    u, sv, _ = np.linalg.svd(jac, full_matrices=False)
+    q = u[:, sv > sv[0] * 1e-10] if sv.size and sv[0] > 0 else u[:, :0]
+    w = np.asarray(weights, dtype=float)
+    observed = _lag_sums(residual, residual, max_lag)
+    ww = _lag_sums(w, w, max_lag)
+    size = 2 * n
+    fq = np.fft.rfft(q, size, axis=0)
+    fwq = np.fft.rfft(w[:, None] * q, size, axis=0)
+
+    def expected(acov):
+        # lag sums of (I - H) W Gamma W (I - H), H = q q': s_l(Sigma) - s_l(H Sigma)
+        # - s_l(Sigma H) + s_l(H Sigma H), each a sum over columns of cross-correlations
+        kernel = np.fft.rfft(np.concatenate([acov, [0.0], acov[1:][::-1]]))
+        p = w[:, None] * np.fft.irfft(fwq * kernel[:, None], size, axis=0)[:n]  # Sigma q
+        fp = np.fft.rfft(p, size, axis=0)
+        fqc = fq @ (q.T @ p)                                                    # FFT of q (q' Sigma q)
+        cross = (np.conj(fq) * fp + np.conj(fp) * fq - np.conj(fqc) * fq).sum(axis=1)
+        return acov[: max_lag + 1] * ww - np.fft.irfft(cross, size)[: max_lag + 1]
+
+    white = np.zeros(n)
+    white[0] = 1.0
+    lengths = np.geomspace(1.0, max(n / 2.0, 2.0), _LENGTH_GRID)
+    columns = [expected(white)] + [expected(np.exp(-np.arange(n) / length)) for length in lengths]
+    scale = np.maximum([np.abs(col).max() for col in columns], 1e-300)
+    columns = [col / sc for col, sc in zip(columns, scale)]
+    best = None
+    for i in range(len(lengths)):
+        for j in range(i, len(lengths)):
+            pick = [0, 1 + i] + ([1 + j] if j > i else [])
+            coef, rnorm = nnls(np.column_stack([columns[k] for k in pick]), observed)
+            if best is None or rnorm < best[0]:
+                best = (rnorm, pick, coef)
+    _, pick, coef = best
+    coef = coef / scale[pick]
+    return CorrelatedNoise(float(coef[0]), tuple(float(c) for c in coef[1:]),
+                           tuple(float(lengths[k - 1]) for k in pick[1:]))
+
+
+def correlated_covariance(jac: np.ndarray, weights: np.ndarray, noise: CorrelatedNoise) -> np.ndarray:
+    """Parameter covariance of weighted least squares under ``noise`` (a sandwich).
+
+    ``B J' W Gamma W J B`` with ``B = (J'J)^-1`` (column-equilibrated), ``J``
+    the weighted Jacobian and ``Gamma`` the noise's Toeplitz covariance.
+    """
+    n = jac.shape[0]
+    norms = np.linalg.norm(jac, axis=0)
+    norms[norms == 0] = 1.0
+    scaled = jac / norms
+    bread = np.linalg.pinv(scaled.T @ scaled)
+    w = np.asarray(weights, dtype=float)
+    meat = scaled.T @ (w[:, None] * _toeplitz_times(noise.acov(n), w[:, None] * scaled))
+    return (bread @ meat @ bread) / np.outer(norms, norms)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from ._fit import _noise_inflation, integrated_autocorrelation
+from ._fit_core import correlated_covariance, fit_correlated_noise
 from ._trajectory import _one_trajectory
 
 __all__ = ["MovingTrack", "ContactGuess", "RefinedContact", "force_law_refinement"]
@@ -66,9 +66,9 @@ class RefinedContact:
     ----------
     t_contact, t_contact_err : float, s
     z_contact, z_contact_err : float, cm
-        ``z_contact_err`` scaled by the residuals' integrated autocorrelation
-        time (velocimetry's position errors are correlated by print
-        irregularities).
+        Errors from the covariance under a correlated-noise model fitted to
+        the residuals (``fitting._fit_core.fit_correlated_noise``):
+        velocimetry's position errors wander with print irregularities.
     v0, v0_err : float, cm/s
     t_release : float, s
         NaN when the rod was not held.
@@ -164,7 +164,6 @@ def force_law_refinement(track: MovingTrack, guess: ContactGuess) -> RefinedCont
     if best is None or not np.isfinite(best.cost):
         return None
     chi2 = 2.0 * best.cost
-    dof = max(tt.size - 5, 1)
     # column-equilibrated inverse: (t_c, delta) are strongly correlated for a
     # held rod and a plain pseudo-inverse would drop that flat direction
     norms = np.linalg.norm(best.jac, axis=0)
@@ -176,17 +175,14 @@ def force_law_refinement(track: MovingTrack, guess: ContactGuess) -> RefinedCont
         # a stop before the first sample after contact leaves the drag
         # parameters unconstrained (zero columns): they carry no information
         cov = np.linalg.pinv(scaled.T @ scaled) / np.outer(norms, norms)
-    # noise level and correlation from the residuals: velocimetry's position
-    # errors on real prints are correlated (tau 10-80 samples) and understated;
-    # never below the white-noise covariance
-    redchi = chi2 / dof
-    white = max(redchi, 1.0) if estimated_noise else 1.0
-    moving = best.fun[: max(min(i_rest, hi) - lo, 16)]
-    m_dof = max(moving.size - 5, 1)
-    m_redchi = float(moving @ moving) / m_dof
-    tau = max(integrated_autocorrelation(moving), 1.0)
-    inflation = max(_noise_inflation(m_redchi, m_dof, tau, estimated_noise, moving.size), white)
-    cov = cov * inflation
+    # velocimetry's position errors wander slowly (print irregularities over
+    # 5-20 ms, RMS 0.1-0.2 um on the demo's drops) and the fit absorbs most of
+    # that wander into the contact, so the residuals alone (a redchi x tau
+    # inflation) understated the contact's error 1.4-2.4x at 3-50 cm: a noise
+    # model (white + two exponentials) fitted to the residuals' lag sums *as
+    # the fit leaves them*, and the parameters' covariance under it
+    plain = cov
+    cov = correlated_covariance(best.jac, ww, fit_correlated_noise(best.jac, best.fun, ww))
     first_time, first_z, third = (float(x) for x in best.x[:3])
     if held:
         tr, tc = first_time, first_time + third
@@ -197,7 +193,7 @@ def force_law_refinement(track: MovingTrack, guess: ContactGuess) -> RefinedCont
         # near delta = 0: use the profile likelihood (others re-fitted) instead
         delta_err = max(delta_err if third > 3.0 * delta_err else 0.0,
                         _profile_half_width(residual, best, bounds, x_scale, chi2, dt)
-                        * math.sqrt(inflation / white))
+                        * math.sqrt(max(cov[2, 2], 0.0) / plain[2, 2]) if plain[2, 2] > 0 else math.inf)
         v0_fit, v0_err = g * third, g * delta_err
         tc_err = math.sqrt(max(cov[0, 0], 0.0) + delta_err**2)
         gd = g * third

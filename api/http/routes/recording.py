@@ -138,24 +138,35 @@ def create_acquisition(trial_id: TrialId, body: AcquisitionCreate, store: Store,
                        settings: Annotated[Settings, Depends(get_settings)]) -> dict:
     """Record into a trial with no recording yet (synthetic or a camera); 202 + job.
 
-    n_frames x rows x cols x 8 bytes must fit the server's memory budget
+    n_frames x rows x cols x 8 bytes (synthetic; a camera: its own frame size, read from
+    the opened camera, x its bytes per pixel) must fit the server's memory budget
     (max_decoded_bytes; without n_frames, max_acquisition_frames counts), else 422.
+    Frames are streamed to disk as they come.
     A camera source that does not answer is a 503 at once ("auto" falls back to
     the synthetic camera and says so in the recording's metadata, unless the
     server's ``require_camera`` setting forbids it: then the job fails).
     """
     trial = _check_no_recording(store, trial_id)
-    probe_camera(body.source, trial["meta"], body.frame_rate_hz)
+    geometry = probe_camera(body.source, trial["meta"], body.frame_rate_hz)
     if body.n_frames is not None and body.n_frames > settings.max_acquisition_frames:
         raise ValueError(f"`n_frames` must be <= {settings.max_acquisition_frames}, "
                          f"got {body.n_frames}")
     n_frames = settings.max_acquisition_frames if body.n_frames is None else body.n_frames
-    rows = _DEFAULT_ROWS if body.rows is None else body.rows
-    cols = _DEFAULT_COLS if body.cols is None else body.cols
-    check_decoded_bytes(n_frames * rows * cols * _RENDER_BYTES_PER_PX,
-                        f"body: an acquisition of n_frames x rows x cols = {n_frames} x {rows} x "
-                        f"{cols} ({_RENDER_BYTES_PER_PX} bytes per pixel while rendering)",
-                        settings.max_decoded_bytes)
+    if geometry is None:  # the synthetic camera: the request's size, rendered in float64
+        rows = _DEFAULT_ROWS if body.rows is None else body.rows
+        cols = _DEFAULT_COLS if body.cols is None else body.cols
+        check_decoded_bytes(n_frames * rows * cols * _RENDER_BYTES_PER_PX,
+                            f"body: an acquisition of n_frames x rows x cols = {n_frames} x "
+                            f"{rows} x {cols} ({_RENDER_BYTES_PER_PX} bytes per pixel while "
+                            "rendering)", settings.max_decoded_bytes)
+    else:  # the opened camera's own frames (its ROI), as they will be stored and processed
+        if body.n_frames is None and geometry.n_frames is not None:
+            n_frames = min(n_frames, geometry.n_frames)
+        check_decoded_bytes(n_frames * geometry.rows * geometry.cols * geometry.itemsize,
+                            f"body: an acquisition of n_frames x rows x cols = {n_frames} x "
+                            f"{geometry.rows} x {geometry.cols} from {body.source!r} (its frame "
+                            f"size; {geometry.itemsize} bytes per pixel)",
+                            settings.max_decoded_bytes)
     params = {**body.model_dump(), "require_camera": settings.require_camera}
     return accepted(response, runner.submit("acquire", trial_id, params,
                                             owner=principal.key_id or principal.scope))

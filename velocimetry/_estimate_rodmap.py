@@ -25,8 +25,11 @@ coordinates and every frame registered to its slice of it (see
 7. the final shifts cross-fitted: the frames in two interleaved halves, each
    registered to the map learned from the other, so no frame is measured
    against its own noise (honest residuals and errors). The last warp
-   correction's own uncertainty (its stretch means' errors, accumulated
-   along the rod from the first frame) is the slow error ``slow_err_px``;
+   correction, from the stretch of the final (cross-fitted) registration of
+   all frames, removes the warp the last map kept (surface release: drift
+   1.7 -> 0.7 mpx, RMS/CRLB 1.20 -> 1.10); its own uncertainty (its stretch
+   means' errors, accumulated along the rod from the first frame) is the
+   slow error ``slow_err_px``;
 8. peak locking removed (setting ``peak_locking``): the frames and the map
    cannot tell a one-pixel-periodic error of the shifts from a matching
    warp of the map, but the smooth motion can (see :mod:`._peaklock`).
@@ -320,15 +323,20 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
         if progress is not None:
             progress((iteration + 1) / (iterations + 1))
         if final:
+            if iterations > 0:
+                # the final (cross-fitted) registration's stretch: the warp the map kept
+                correction, slow = _register.warp_correction(d, stretch, 0, bin_px=settings["warp_bin_px"],
+                                                             with_error=True)
+                d += correction
             break
-        correction, slow_learn = _register.warp_correction(d[learn], stretch[learn], 0,
-                                                           bin_px=settings["warp_bin_px"], with_error=True)
+        correction = _register.warp_correction(d[learn], stretch[learn], 0, bin_px=settings["warp_bin_px"])
         d[learn] += correction
         light = _register.update_light(pl, d[learn], offset[learn], gain[learn], [combined],
                                        [np.arange(learn.size)], degree=degree)
     if locking:
         d -= peak_locking(t_s, d, err)
-    slow = np.zeros(m) if iterations == 0 else np.interp(np.arange(m), learn, slow_learn)
+    if iterations == 0:
+        slow = np.zeros(m)
     map_err = err * np.sqrt(share)
     refined, scale_err = map_pitch(combined, combined.seen, pitch)
     contrast = np.abs(gain) * template.peak_to_peak() * light.mean()

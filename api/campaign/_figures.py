@@ -78,6 +78,14 @@ def _with_error(value, err) -> str:
     return f"{value:.{digits}f} ± {err:.{digits}f}"
 
 
+def _bars(err):
+    """Error-bar lengths with the unknown (0, NaN, None) ones left undrawn (no bare caps)."""
+    if err is None:
+        return None
+    err = np.asarray(err, dtype=float)
+    return np.where(np.isfinite(err) & (err > 0), err, np.nan)
+
+
 def _new_figure(n_panels: int = 1):
     figure = Figure(figsize=(3.4 * n_panels, 3.1), dpi=100, layout="constrained")
     FigureCanvasAgg(figure)
@@ -139,7 +147,7 @@ def draw_figure1(analysis: CampaignAnalysis) -> Figure:
             shade = _shade(color, 0.6 * (1.0 - index / max(1, n - 1)) if n > 1 else 0.0)
             err = trial["speed_err_cm_s"]
             axes.errorbar(-trial["depth_cm"][::step], trial["speed_cm_s"][::step],
-                          yerr=None if err is None else err[::step], fmt="o", ms=2.5,
+                          yerr=None if err is None else _bars(err[::step]), fmt="o", ms=2.5,
                           elinewidth=0.5, color=shade, label=f"v0 = {trial['v0_cm_s']:.0f} cm/s")
             axes.plot(-trial["curve_depth_cm"], trial["per_trial_speed_cm_s"], ":", color="0.5",
                       lw=0.8)
@@ -152,8 +160,8 @@ def draw_figure1(analysis: CampaignAnalysis) -> Figure:
                                 np.concatenate([np.full(m[0].size, m[2]) for m in marks]))
         _labels(axes, x="z [cm]", y="speed |v| [cm/s]")
         axes.set_title(
-            f"{panel['projectile']} ({panel['density_g_cm3']:.3g} g/cm³) into {panel['medium']}\n"
-            f"joint k = {_with_error(panel['k'], panel['k_err'])} g/s², "
+            f"{panel['projectile']} ({panel['density_g_cm3']:.3g} g/cm³)\n"
+            f"into {panel['medium']}: joint k = {_with_error(panel['k'], panel['k_err'])} g/s²,\n"
             f"d1 = {_with_error(panel['d1'], panel['d1_err'])} cm", fontsize=FONT["title"])
         _legend(axes, extra, ncols=2 if n > 4 else 1)
     return _finish(figure, numbers["note"])
@@ -169,7 +177,7 @@ def draw_figure2(analysis: CampaignAnalysis) -> Figure:
         for consistent, marker in ((True, "o"), (False, "x")):
             sel = mask & (numbers["consistent"] == consistent)
             if sel.any():
-                axes.errorbar(numbers["x"][sel], numbers["y"][sel], yerr=numbers["y_err"][sel],
+                axes.errorbar(numbers["x"][sel], numbers["y"][sel], yerr=_bars(numbers["y_err"][sel]),
                               fmt=marker, ms=5, color=color, mfc="none", elinewidth=0.6,
                               capsize=1.5,
                               label=f"{medium}" + ("" if consistent else " (k, d1 vary)"))
@@ -242,7 +250,7 @@ def _scaling_axes(axes, panel: dict, *, x_factor: float = 1.0, label: str, xlabe
             marker, filled = _marker(projectile)
             color = medium_color(panel["media"][index] if panel["media"] else None)
             size = 3.0 + 2.0 * float(sizes[index]) if sizes.size else 5.0
-            axes.errorbar([x], [y], yerr=[err], fmt=marker, ms=size, color=color,
+            axes.errorbar([x], [y], yerr=_bars([err]), fmt=marker, ms=size, color=color,
                           mfc=color if filled else "none", capsize=2, elinewidth=0.6)
         shown = set()
         for x, y, text in zip(xs, panel["y"], panel["labels"]):
@@ -309,7 +317,7 @@ def draw_figure5(analysis: CampaignAnalysis) -> Figure:
     for medium in dict.fromkeys(numbers["medium"]):
         mask = np.array([m == medium for m in numbers["medium"]])
         axes.errorbar(numbers["x"][mask], numbers["depth_cm"][mask],
-                      yerr=numbers["depth_err_cm"][mask], fmt="o", ms=4, mfc="none",
+                      yerr=_bars(numbers["depth_err_cm"][mask]), fmt="o", ms=4, mfc="none",
                       elinewidth=0.6, color=medium_color(medium), label=str(medium))
     extra = _mark_synthetic(axes, numbers["x"], numbers["depth_cm"], numbers["synthetic"])
     for name, curve in numbers["curves"].items():

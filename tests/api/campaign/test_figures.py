@@ -441,3 +441,13 @@ def test_figures_command_writes_pdf(tiny, capsys, tmp_path):
                       "format": "pdf", "n_trials": 2,
                       "left_out": {"failed": 1, "older track": 1, "stale": 1}, "n_synthetic": 1}
     assert (out / "fig2_depth_vs_density.pdf").read_bytes()[:5] == b"%PDF-"
+
+
+@pytest.mark.parametrize("name", sorted(FIGURES))
+def test_nothing_is_cut_off_at_the_figure_edge(exact_analysis, name):
+    figure = render_figure(exact_analysis, name)
+    figure.canvas.draw()
+    drawn = figure.get_tightbbox(figure.canvas.get_renderer())  # every drawn artist [in]
+    page = figure.bbox_inches
+    assert (drawn.x0 >= page.x0 - 0.01 and drawn.y0 >= page.y0 - 0.01
+            and drawn.x1 <= page.x1 + 0.01 and drawn.y1 <= page.y1 + 0.01), (drawn, page)

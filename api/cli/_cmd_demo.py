@@ -123,7 +123,13 @@ def exponent_rows(analysis) -> list[dict]:
     return rows
 
 
-def _text(groups, exponents, report, paths, data_dir, elapsed_s) -> str:
+def left_out_rows(analysis) -> list[dict]:
+    """The trials the analysis left out (failed, stale or older-track fits; unreadable)."""
+    return ([{"trial_id": t, "reason": r} for t, r in analysis.left_out]
+            + [{"trial_id": t, "reason": r} for t, r in analysis.skipped])
+
+
+def _text(groups, exponents, report, paths, data_dir, elapsed_s, left_out=()) -> str:
 
     table = format_table(
         [{
@@ -182,6 +188,8 @@ def _text(groups, exponents, report, paths, data_dir, elapsed_s) -> str:
         "",
         f"trials: {len(report.outcomes)} ({report.count('done')} processed now, "
         f"{report.count('skipped')} reused, {report.count('failed')} failed)",
+        *(["left out of the analysis and figures: " + ", ".join(
+            f"{row['trial_id']} ({row['reason']})" for row in left_out)] if left_out else []),
         f"data: {data_dir} (trial store; `impactlab figures --data-dir {data_dir}` redraws)",
     ]
     for key, path in paths.items():
@@ -208,9 +216,10 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(dumps({
             "data_dir": str(data_dir), "seed": args.seed, "groups": groups, "exponents": exponents,
+            "left_out": left_out_rows(analysis),
             "figures": {key: str(path) for key, path in paths.items()},
             "reprocess": report.to_dict(), "elapsed_s": elapsed,
         }))
     else:
-        print(_text(groups, exponents, report, paths, data_dir, elapsed))
+        print(_text(groups, exponents, report, paths, data_dir, elapsed, left_out_rows(analysis)))
     return 1 if report.count("failed") else 0

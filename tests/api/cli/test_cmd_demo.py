@@ -32,6 +32,7 @@ def test_quick_campaign_covers_the_planned_drops(quick_campaign):
     store = TrialStore(data_dir)
     assert store.count_trials() == len(specs)
     assert output["reprocess"]["failed"] == 0
+    assert output["left_out"] == []  # every quick drop's fit is usable (none failed or stale)
 
 
 def test_joint_fits_recover_the_drawn_truth(quick_campaign):

@@ -60,10 +60,19 @@ def _flags(value):
 def _flagged(value):
     if isinstance(value, Mapping):
         out, flags = {}, {}
+        earlier = value.get(NONFINITE_KEY)
+        earlier = earlier if isinstance(earlier, Mapping) else {}
         for key, item in value.items():
-            if key == NONFINITE_KEY:  # an already flagged object: flags are recomputed
+            if key == NONFINITE_KEY:  # an already flagged object: its flags are kept...
                 continue
             flag = _flags(item) if not isinstance(item, Mapping) else None
+            before = earlier.get(str(key))
+            if before is not None and (item is None or isinstance(item, list)):
+                # ... for the members still null (a document read back from JSON)
+                if isinstance(flag, dict) and isinstance(before, Mapping):
+                    flag = {**before, **flag}
+                elif flag is None:
+                    flag = before
             if flag is not None:
                 flags[str(key)] = flag
             out[key] = _flagged(item)
@@ -97,8 +106,9 @@ def json_flagged(value):
         dict that held a non-finite number directly, or in a list it holds,
         gains ``"nonfinite"``: member -> ``"inf"``/``"-inf"``/``"nan"``, or for a
         list member {position: label} (nested lists nest the map). A
-        ``"nonfinite"`` member already present is recomputed, so flagging a
-        flagged document changes nothing. A bare non-finite number or list
+        ``"nonfinite"`` member already present is kept for the members still
+        null and recomputed for the others, so flagging a flagged document
+        read back from JSON changes nothing. A bare non-finite number or list
         outside any dict has no dict to carry a flag and is only null.
 
     Examples

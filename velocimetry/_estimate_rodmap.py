@@ -77,7 +77,7 @@ def along_the_rod(shift_px: np.ndarray, count: int, pitch_px: float) -> np.ndarr
     moving = np.concatenate([[True], travel > MOVING_PX])
     step = np.where(moving, 1.0, REST_WEIGHT)
     along = np.cumsum(step) - step[0]
-    count = min(int(count), m)
+    count = min(int(count), m, int(np.ceil(along[-1])) + 1)  # targets at most one moving frame apart
     targets = np.linspace(0.0, along[-1], count)
     picks = np.searchsorted(along, targets - 1e-9, side="left")
     return np.unique(np.clip(picks, 0, m - 1))

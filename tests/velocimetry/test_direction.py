@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from tests.stripes import render_stripes
-from velocimetry import displacements_px, track
+from velocimetry import track
 from velocimetry._phase import initial_step_px
 
 ROWS, COLS, ROD = 256, 16, (4, 12)

@@ -21,10 +21,12 @@ from velocimetry import track
 
 pytestmark = pytest.mark.slow
 
-LIMITS = {"fast": 2.5, "balanced": 1.6, "accurate": 1.5}  # RMS / CRLB, common offset removed
+LIMITS = {"fast": 2.0, "balanced": 1.45, "accurate": 1.3}  # RMS / CRLB, common offset removed (measured 0.99-1.14)
 
 
-@pytest.fixture(scope="module", params=["steel-40cm", "steel-rest-release"])
+# steel-85cm (sharp edges, pitch near 9.5 px) and the surface release missed the bound by
+# 1.3-2.9x before the peak-locking correction and the last warp correction
+@pytest.fixture(scope="module", params=["steel-40cm", "steel-rest-release", "steel-85cm", "steel-surface-release"])
 def scene(request):
     return realistic_scene(request.param, seed=11, n_frames=500)
 
@@ -45,18 +47,18 @@ def test_accuracy_near_the_bound_without_drift(scene, preset):
     centred = error - error.mean()
     ratio = np.sqrt(np.mean(centred**2)) / np.sqrt(np.mean(scene.crlb_px**2))
     assert ratio < LIMITS[preset]
-    assert np.max(np.abs(centred)) < 0.010  # px: no print-induced excursions
+    assert np.max(np.abs(centred)) < 0.008  # px: no print-induced excursions (measured 2-5 mpx)
     running = np.convolve(centred, np.ones(101) / 101, mode="valid")
-    assert np.max(np.abs(running)) < 0.004  # px
+    assert np.max(np.abs(running)) < 0.002  # px (measured 0.13-0.71 mpx)
 
 
 @pytest.mark.parametrize("preset", ["fast", "balanced", "accurate"])
 def test_errors_are_honest(scene, preset):
     _, error, z_err = _errors(scene, preset)
     ratio = np.sqrt(np.mean(error**2)) / np.sqrt(np.mean(z_err**2))
-    assert 0.65 < ratio < 1.5  # per scene one origin draw: wider than the benchmark's 0.8-1.25
+    assert 0.7 < ratio < 1.35  # per scene one origin draw: wider than the benchmark's 0.8-1.25 (measured 0.9-1.02)
     within = np.mean(np.abs(error) <= z_err)
-    assert 0.5 < within < 0.86
+    assert 0.55 < within < 0.82  # measured 0.68-0.74
 
 
 def test_scale_uncertainty_from_the_pitch(scene):

@@ -1,0 +1,62 @@
+"""Peak locking (a shift error periodic in the sub-pixel phase) found from the track's smoothness,
+and the choice of the frames the rod map is learned on."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from velocimetry._estimate_rodmap import REST_WEIGHT, along_the_rod
+from velocimetry._peaklock import peak_locking, smoother_weights
+
+
+def _fall(n, rng, *, amplitude=0.003, noise=0.001, dropped=()):
+    t = np.delete(np.arange(n + len(dropped)) * 5e-5, list(dropped))
+    truth = 0.2 + 1.1 * t / 5e-5 + 2.0e3 * t**2 / 5e-5  # px: 1.1 -> ~1.5 px per frame
+    locking = amplitude * np.sin(2 * np.pi * truth) + 0.3 * amplitude * np.cos(4 * np.pi * truth)
+    measured = truth + locking + rng.normal(0.0, noise, t.size)
+    return t, truth, locking, measured
+
+
+def test_the_sub_pixel_phase_error_is_found_and_removed(rng):
+    t, truth, locking, measured = _fall(2000, rng, dropped=(300, 301, 1200))
+    correction = peak_locking(t, measured, np.full(t.size, 0.001))
+    residual = correction - locking
+    assert np.std(residual) < 0.2 * np.std(locking)  # 3 mpx sine -> < 0.6 mpx left
+    corrected = measured - correction - truth
+    assert np.std(corrected) < 1.1e-3  # at the noise (1 mpx)
+
+
+def test_no_correction_without_locking(rng):
+    t, truth, _, measured = _fall(2000, rng, amplitude=0.0)
+    correction = peak_locking(t, measured, np.full(t.size, 0.001))
+    # 68 coefficients fitted to 2,000 noisy frames take ~(68/2000)^0.5 of the noise (measured 0.23)
+    assert np.std(correction) < 3e-4
+
+
+def test_a_rod_at_rest_or_creeping_is_left_alone(rng):
+    n = 1000
+    t = np.arange(n) * 5e-5
+    for track_px in (np.full(n, 0.37), np.linspace(0.0, 3.0, n)):  # at rest; 3 px in 1000 frames
+        measured = track_px + rng.normal(0.0, 0.001, n)
+        correction = peak_locking(t, measured, np.full(n, 0.001))
+        assert np.max(np.abs(correction)) < 1.5e-3  # not identified: held near 0 by the prior
+
+
+def test_smoother_weights_fit_quadratics_exactly_across_gaps():
+    t = np.delete(np.arange(300) * 1e-4, [50, 51, 200])
+    start, weights = smoother_weights(t, 15, 2)
+    y = 3.0 - 2.0e3 * t + 4.0e6 * t**2
+    smooth = np.einsum("nk,nk->n", weights, y[start[:, None] + np.arange(15)])
+    assert np.allclose(smooth, y, rtol=1e-9, atol=1e-9)
+
+
+def test_learning_frames_thin_a_long_rest():
+    moving = np.cumsum(np.full(2000, 1.3))
+    shift = np.concatenate([moving, np.full(18000, moving[-1])])  # 90 % of the recording at rest
+    picks = along_the_rod(shift, 1000, 9.0)
+    at_rest = np.mean(picks >= 2000)
+    expected = REST_WEIGHT * 18000 / (2000 + REST_WEIGHT * 18000)
+    assert abs(at_rest - expected) < 0.02
+    assert np.all(np.diff(picks) > 0)
+    every = along_the_rod(shift, 10**9, 9.0)  # as many as frames: every moving frame, rests thinned
+    assert np.all(np.isin(np.arange(2000), every)) and every.size <= 2000 + REST_WEIGHT * 18000 + 1

@@ -263,6 +263,7 @@ def grating_tables(args) -> None:
 # --- realistic scenes: track end to end, beside the pairwise baselines ------------------
 
 QUICK_SCENES = ("steel-40cm", "steel-5cm-dropped", "steel-rest-release", "steel-40cm-snr6")
+LONG_SCENE = "steel-85cm"  # --long-frames: this scene again at that length (rest after ~2,200 frames)
 
 
 def fft_positions(frames, roi, pitch_px):
@@ -341,12 +342,31 @@ def scene_metrics(estimate_px, truth_px, crlb_px, z_err_px=None):
     return out
 
 
+def drift_floor_mpx(crlb_px, *, draws=200, seed=0):
+    """Median drift (largest |running mean over 101 frames|, offset removed) of white noise at the bound.
+
+    What an ideal estimator at the CRLB shows as "drift" on that scene: at
+    SNR 5-6 it is ~1.3 mpx, so the drift target of 1 mpx is below the noise there.
+    """
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(draws):
+        e = rng.normal(0.0, crlb_px)
+        e -= e.mean()
+        run = np.convolve(e, np.ones(101) / 101, mode="valid") if e.size > 101 else e
+        out.append(np.max(np.abs(run)))
+    return float(np.median(out) * 1e3)
+
+
 def realistic_tables(args) -> list:
     """Every method on every scene; prints the table and returns its rows."""
     from acquisition import SCENES, realistic_scene
     from velocimetry import find_rod, stripe_pitch_px, track
 
     names = list(QUICK_SCENES) if args.quick else list(args.scenes or SCENES)
+    runs = [(name, args.frames, name) for name in names]
+    if args.long_frames:
+        runs.append((LONG_SCENE, args.long_frames, f"{LONG_SCENE} x{args.long_frames}"))
     have_openpiv = True
     try:
         import openpiv  # noqa: F401
@@ -354,12 +374,14 @@ def realistic_tables(args) -> list:
         have_openpiv = False
         print("note: openpiv not installed (optional 'bench' extra): its rows are skipped")
     rows = []
-    for name in names:
+    for scene_name, n_frames, name in runs:
         start = time.perf_counter()
-        scene = realistic_scene(name, seed=args.seed, n_frames=args.frames)
+        scene = realistic_scene(scene_name, seed=args.seed, n_frames=n_frames)
         rec = scene.recording
         frames, t_s = rec.frames, rec.timestamps_s
         truth = scene.shift_px
+        family = scene.family if n_frames == args.frames else f"{n_frames:,} frames"
+        floor = drift_floor_mpx(scene.crlb_px)
         print(f"  {name}: rendered {len(frames)} frames in {time.perf_counter() - start:.1f} s", file=sys.stderr)
         for preset in PRESETS:
             with warnings.catch_warnings():
@@ -369,21 +391,22 @@ def realistic_tables(args) -> list:
                                        preset=preset)
             estimate = -tr.z_cm / scene.cm_per_px
             metrics = scene_metrics(estimate, truth, scene.crlb_px, tr.z_err_cm / scene.cm_per_px)
-            rows.append(dict(scene=name, family=scene.family, method=preset, n=len(frames),
+            rows.append(dict(scene=name, family=family, method=preset, n=len(frames), floor=floor,
                              fps=len(frames) / wall, cpu_fps=len(frames) / max(cpu, 1e-9), **metrics))
         roi = find_rod(frames[:: max(1, len(frames) // 16)])
         pitch = stripe_pitch_px(frames[:64], roi=roi)
         positions, wall, cpu = _timed(fft_positions, frames, roi, pitch)
-        rows.append(dict(scene=name, family=scene.family, method="fft-xcorr", n=len(frames), fps=len(frames) / wall,
+        rows.append(dict(scene=name, family=family, method="fft-xcorr", n=len(frames), floor=floor,
+                         fps=len(frames) / wall,
                          cpu_fps=len(frames) / max(cpu, 1e-9), **scene_metrics(positions, truth, scene.crlb_px)))
         if have_openpiv:
             count = min(len(frames), args.openpiv_pairs + 1)
             positions, wall, cpu = _timed(openpiv_positions, frames[:count], roi)
-            rows.append(dict(scene=name, family=scene.family, method="openpiv", n=count, fps=count / wall,
+            rows.append(dict(scene=name, family=family, method="openpiv", n=count, floor=floor, fps=count / wall,
                              cpu_fps=count / max(cpu, 1e-9),
                              **scene_metrics(positions, truth[:count], scene.crlb_px[:count])))
         print(f"  {name}: done in {time.perf_counter() - start:.1f} s", file=sys.stderr)
-    header = (f"{'scene':22s} {'method':10s} {'RMS/CRLB':>9s} {'max mpx':>8s} {'drift mpx':>9s} "
+    header = (f"{'scene':28s} {'method':10s} {'RMS/CRLB':>9s} {'max mpx':>8s} {'drift mpx':>9s} {'floor':>6s} "
               f"{'honesty':>8s} {'within':>7s} {'frames/s':>9s} {'per CPU s':>9s}")
     print(f"realistic printed rods, 512x48, {args.frames} frames per scene (OpenPIV: first "
           f"{args.openpiv_pairs + 1}), seed {args.seed}; track end to end")
@@ -391,10 +414,10 @@ def realistic_tables(args) -> list:
     print("-" * len(header))
     for r in rows:
         hon = "" if not np.isfinite(r["honesty"]) else f"{r['honesty']:8.2f} {r['within']:7.2f}"
-        print(f"{r['scene']:22s} {r['method']:10s} {r['rms_crlb']:9.2f} {r['max_mpx']:8.1f} {r['drift_mpx']:9.2f} "
-              f"{hon:>16s} {r['fps']:9.0f} {r['cpu_fps']:9.0f}")
+        print(f"{r['scene']:28s} {r['method']:10s} {r['rms_crlb']:9.2f} {r['max_mpx']:8.1f} {r['drift_mpx']:9.2f} "
+              f"{r['floor']:6.2f} {hon:>16s} {r['fps']:9.0f} {r['cpu_fps']:9.0f}")
     print("RMS/CRLB, max, drift: position error with the common offset removed (drift: largest |running mean "
-          "over 101 frames|). honesty: RMS(actual)/RMS(z_err), within: fraction of frames with |error| <= z_err "
+          "over 101 frames|; floor: the median drift of white noise at the scene's CRLB). honesty: RMS(actual)/RMS(z_err), within: fraction of frames with |error| <= z_err "
           "(origin included). frames/s: wall clock; per CPU s: frames per second of this process's CPU time.")
     return rows
 
@@ -434,7 +457,7 @@ def frontier_png(rows, out: Path) -> Path:
 
 def markdown_table(rows) -> str:
     """The README's table: per method, the range over scenes."""
-    lines = ["| method | RMS/CRLB (median, worst) | max error, mpx (worst) | drift, mpx (worst) | "
+    lines = ["| method | RMS/CRLB (median, worst) | max error, mpx (worst) | drift, mpx (worst; white-noise floor there) | "
              "honesty RMS ratio (range) | within +-1 z_err (range) | frames/s wall (median) | "
              "frames per CPU-s (median) |", "|---|---|---|---|---|---|---|---|"]
     for method in dict.fromkeys(r["method"] for r in rows):
@@ -444,9 +467,10 @@ def markdown_table(rows) -> str:
         within = [r["within"] for r in sel if np.isfinite(r["within"])]
         hon_txt = f"{min(hon):.2f}-{max(hon):.2f}" if hon else "n/a"
         within_txt = f"{min(within):.2f}-{max(within):.2f}" if within else "n/a"
+        worst_drift = max(sel, key=lambda r: r["drift_mpx"])
         lines.append(
             f"| {method} | {np.median(ratio):.2f}, {max(ratio):.2f} | {max(r['max_mpx'] for r in sel):.1f} | "
-            f"{max(r['drift_mpx'] for r in sel):.2f} | {hon_txt} | {within_txt} | "
+            f"{worst_drift['drift_mpx']:.2f} ({worst_drift['floor']:.2f}) | {hon_txt} | {within_txt} | "
             f"{np.median([r['fps'] for r in sel]):,.0f} | {np.median([r['cpu_fps'] for r in sel]):,.0f} |")
     return "\n".join(lines)
 
@@ -513,6 +537,8 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="one scene per family, 600 frames (< 2 minutes)")
     parser.add_argument("--frames", type=int, default=None, help="frames per scene (default 2000; quick 600)")
     parser.add_argument("--scenes", nargs="*", default=None, help="scene names (default: all)")
+    parser.add_argument("--long-frames", type=int, default=0,
+                        help=f"also {LONG_SCENE} at this many frames (e.g. 20000; its own family in the table)")
     parser.add_argument("--seed", type=int, default=20261215)
     parser.add_argument("--openpiv-pairs", type=int, default=None, help="pairs for OpenPIV (slow; default 300, quick 60)")
     parser.add_argument("--markdown", action="store_true", help="also print the README table")
@@ -537,7 +563,12 @@ def main(argv=None) -> int:
     print(f"wrote {path}")
     if args.markdown:
         print()
-        print(markdown_table(rows))
+        standard = [r for r in rows if not r["scene"].endswith(f"x{args.long_frames}")] if args.long_frames else rows
+        print(markdown_table(standard))
+        if args.long_frames:
+            print()
+            print(f"{LONG_SCENE}, {args.long_frames:,} frames (89 % at rest):")
+            print(markdown_table([r for r in rows if r["scene"].endswith(f"x{args.long_frames}")]))
     if args.grating:
         grating_tables(argparse.Namespace(**{**vars(args), "seed": 20261213}))
     return 0

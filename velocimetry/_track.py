@@ -31,8 +31,10 @@ class Track:
         Local-polynomial derivatives of z (settings ``sg_window``, ``sg_order``).
     z_err_cm, v_err_cm_s, a_err_cm_s2 : (n,) ndarray
         1-sigma errors propagated from the per-frame position noise; z_err
-        includes the origin's error (the local polynomial's at the first
-        valid frame). They do not include the scale error (see
+        also holds the slow errors common to neighbouring frames (the
+        learned map's own noise, the uncertainty of its warp correction)
+        and the origin's error (the local polynomial's at the first valid
+        frame). They do not include the scale error (see
         ``scale_rel_err``).
     valid : (n,) ndarray of bool
         Frames that were measured (not blank, saturated or outliers).
@@ -207,12 +209,16 @@ def track(
     """Track the striped rod: z(t), v(t), a(t) with per-sample errors.
 
     The rod's columns are found (or ``roi`` used) and averaged into one
-    profile per frame; the illumination envelope is divided out; the stripe
-    pitch is estimated; every frame's shift is measured against a fixed
-    reference (the fundamental's phase for "fast", a maximum-likelihood
-    stripe template for "balanced"/"accurate"), with the one-pitch ambiguity
-    resolved by a constant-velocity predictor on the timestamps, started in
-    the declared ``direction`` (setting; default "down"). v and a come
+    profile per frame; the stripe pitch is estimated; a first pass (the
+    stripes' fundamental phase) gives every frame's shift, with the
+    one-pitch ambiguity resolved by a constant-velocity predictor on the
+    timestamps, started in the declared ``direction`` (setting; default
+    "down"); then the rod's own printed profile is learned in rod
+    coordinates, apart from the camera-fixed light, and every frame is
+    registered to it (every preset; they differ in how many frames teach
+    the map and how many Gauss-Newton steps register; see
+    ``velocimetry._estimate_rodmap``), the map's slow warp and the shifts'
+    sub-pixel-phase error (peak locking) removed. v and a come
     from local polynomials (Savitzky-Golay on the true times), with errors
     propagated through the filter weights.
 

@@ -303,7 +303,7 @@ def impact_trajectory(t_s, v0, *, m, k, d1, g=G_CM_S2, f0=0.0):
 
 _CLOCK_ORDERS = (32, 64)  # Chebyshev orders of the stop clock (the first checks the second)
 _CLOCK_RTOL = 1e-10  # their stop times must agree to this
-_CLOCK_GRID = 129  # points of the clock's table for the first guess of its inverse
+_CLOCK_GRID = 513  # points of the clock's table for the first guess of its inverse
 
 
 class _Clock(NamedTuple):

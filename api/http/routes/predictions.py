@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import asyncio
+import weakref
+from functools import partial
 from typing import Annotated
 
+import anyio
+import anyio.to_thread
 from fastapi import APIRouter
 from pydantic import BaseModel, Field, model_validator
 
@@ -77,16 +82,41 @@ class PredictionPublic(BaseModel):
     empirical_depth_cm: float | None = Field(None, description="Paper Eq. 12 [cm].")
 
 
+PREDICTION_THREADS = 2
+"""Predictions computed at once (threads; the others wait their turn)."""
+_limiters: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # event loop -> limiter
+
+
+async def _compute(function, *args, **kwargs):
+    """Run a prediction in the thread pool, at most ``PREDICTION_THREADS`` at once.
+
+    A prediction is pure CPU under the GIL: 16 threads computing at once only
+    trade the GIL back and forth (measured: ~1 ms of extra CPU per request at
+    16 clients, bench_api.py). Two at a time keep a slow prediction (the ODE
+    fallback, bounded by its budget) from holding up every other one.
+    """
+    loop = asyncio.get_running_loop()
+    limiter = _limiters.get(loop)
+    if limiter is None:
+        limiter = _limiters[loop] = anyio.CapacityLimiter(PREDICTION_THREADS)
+    return await anyio.to_thread.run_sync(partial(function, *args, **kwargs), limiter=limiter)
+
+
 @router.post("/parameters", response_model=PredictionPublic, responses=READ)
-def predict_parameters(body: ParametersPrediction, principal: Reader) -> dict:
+async def predict_parameters(body: ParametersPrediction, principal: Reader) -> dict:
     """Final depth, stop time, v(depth) and trajectory from m, k, d1, v0 (and f0)."""
-    return predict_from_parameters(**body.model_dump())
+    return await _compute(predict_from_parameters, **body.model_dump())
 
 
 @router.post("/materials", response_model=PredictionPublic, responses=READ)
-def predict_materials(body: MaterialsPrediction, principal: Reader, settings: Config) -> dict:
+async def predict_materials(body: MaterialsPrediction, principal: Reader,
+                            settings: Config) -> dict:
     """The same from projectile, medium and drop height through the scaling laws."""
-    catalogue = catalogue_for(settings.catalogue)
+    return await _compute(_from_materials, body, settings.catalogue)
+
+
+def _from_materials(body: MaterialsPrediction, catalogue_path) -> dict:
+    catalogue = catalogue_for(catalogue_path)  # (reads the lab's file when it changed)
     projectile = projectile_record(body.projectile, catalogue).to_fitting()
     medium = medium_record(body.medium, catalogue).to_fitting()
     return predict_from_materials(

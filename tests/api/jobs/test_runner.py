@@ -82,14 +82,15 @@ def test_process_then_fit_recovers_the_drag(client, auth, store):
     fit = client.get(job["result_url"]).json()
     truth = store.read_recording(trial_id).meta["truth"]
     assert fit["version"] == 1 and fit["track_version"] == 1
-    assert fit["v0"] == pytest.approx(truth["v0_cm_s"], rel=0.05)
-    assert fit["k"] == pytest.approx(truth["k"], rel=0.3)
-    assert set(fit["stderr"]) >= {"k", "v0"}
+    assert fit["v0_cm_s"] == pytest.approx(truth["v0_cm_s"], rel=0.05)
+    assert fit["k_g_s2"] == pytest.approx(truth["k"], rel=0.3)
+    assert set(fit["stderr"]) >= {"k_g_s2", "v0_cm_s"}
     listing = client.get(f"{PREFIX}/trials/{trial_id}/fits").json()["data"]
     assert [item["version"] for item in listing] == [1]
     table = client.get(job["result_url"], params={"format": "csv"}).text.splitlines()
-    assert table[0] == "parameter,value,stderr,units" and table[1].startswith("k,")
-    assert client.get(f"{PREFIX}/trials/{trial_id}").json()["latest_fit"]["k"] == fit["k"]
+    assert table[0] == "parameter,value,stderr,units" and table[1].startswith("k_g_s2,")
+    assert client.get(f"{PREFIX}/trials/{trial_id}").json()["latest_fit"]["k_g_s2"] == \
+        fit["k_g_s2"]
 
 
 def test_preconditions_are_409_and_404(client, auth):
@@ -202,9 +203,9 @@ def test_joint_fit_over_two_trials(client, auth, store):
     joint = client.get(job["result_url"]).json()
     truth = store.read_recording(ids[0]).meta["truth"]
     assert joint["trial_ids"] == ids and joint["track_versions"] == [1, 1]
-    assert len(joint["v0"]) == 2
-    assert joint["v0"][0] == pytest.approx(truth["v0_cm_s"], rel=0.05)
-    assert joint["k"] == pytest.approx(truth["k"], rel=0.3)
+    assert len(joint["v0_cm_s"]) == 2
+    assert joint["v0_cm_s"][0] == pytest.approx(truth["v0_cm_s"], rel=0.05)
+    assert joint["k_g_s2"] == pytest.approx(truth["k"], rel=0.3)
     response = client.post(f"{PREFIX}/joint-fits", json={"trial_ids": [ids[0], ids[0]]},
                            headers=auth)
     assert response.status_code == 422

@@ -54,7 +54,8 @@ def test_tracks_and_fits_are_versioned(store):
     assert store.add_fit(trial_id, {"k": 1.0, "d1": np.inf, "v0": 2.0, "f0": 0.0,
                                     "model": "inertial+friction"}, {"p": 1}) == 1
     fit = store.read_fit(trial_id)
-    assert fit == {"k": 1.0, "d1": None, "v0": 2.0, "f0": 0.0, "model": "inertial+friction",
+    assert fit == {"k_g_s2": 1.0, "d1_cm": None, "v0_cm_s": 2.0, "f0_dyn": 0.0,
+                   "nonfinite": {"d1_cm": "inf"}, "model": "inertial+friction",
                    "version": 1, "created": fit["created"], "trial_id": trial_id,
                    "software_version": fit["software_version"], "provenance": {"p": 1},
                    "stale": False}
@@ -206,7 +207,7 @@ def test_killed_version_writer_leaves_a_consistent_index(store):
     for version in tracks:
         assert store.read_track(trial_id, version)["t_s"].shape == (50000,)
     for version in fits:
-        assert store.read_fit(trial_id, version)["k"] == 1.0
+        assert store.read_fit(trial_id, version)["k_g_s2"] == 1.0
 
 
 def test_recording_of_a_trial_deleted_meanwhile_is_not_found(store, monkeypatch):

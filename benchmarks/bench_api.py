@@ -17,8 +17,13 @@ pipeline keeps the last 1024 parameter sets' trajectories) and distinct
 parameters per request (v0 varies: every request computes). Before the HTTP
 table, an in-process table compares the prediction's parts with what they
 replaced, in the same run: the trajectory by the ODE (``time_to_stop`` +
-``impact_trajectory``) against ``stop_trajectory`` (Eq. 2 and a
-quadrature), and ``json_safe`` element by element against whole arrays.
+``impact_trajectory``), by Eq. 2 with Gauss-Legendre panels for t(depth)
+(``stop_trajectory`` before the Chebyshev clock) and by Eq. 2 with the
+clock (``stop_trajectory`` now); the stop time alone by the 64 + 128-node
+Gauss-Legendre rules against the clock; and ``json_safe`` element by element
+against whole arrays. The client's own CPU per request is printed too: the
+clients are threads of this process, so on a busy machine the rates are
+bounded by them as much as by the server (the ceiling shows that bound).
 
 Job submissions (POST .../fits) queue real jobs: the server runs with a
 large queue limit and one worker, so the cell measures the submission path.
@@ -96,25 +101,31 @@ def run_cell(base: str, request, clients: int, n_requests: int, seconds: float, 
     statuses: dict[int, int] = {}
     lock = threading.Lock()
     counter = iter(range(n_requests))
-    deadline = time.monotonic() + seconds
+    # the clients (and their connections' setup) are made before the clock starts
+    sessions = [httpx.Client(base_url=base, timeout=60) for _ in range(clients)]
+    start = threading.Barrier(clients + 1)
+    deadline = [0.0]
 
-    def worker():
-        with httpx.Client(base_url=base, timeout=60) as http:
-            while time.monotonic() < deadline:
+    def worker(http):
+        start.wait()
+        with http:
+            while time.monotonic() < deadline[0]:
                 with lock:
                     if next(counter, None) is None:
                         return
-                start = time.perf_counter()
+                began = time.perf_counter()
                 response = request(http)
-                elapsed = time.perf_counter() - start
+                elapsed = time.perf_counter() - began
                 with lock:
                     latencies.append(elapsed)
                     statuses[response.status_code] = statuses.get(response.status_code, 0) + 1
 
-    threads = [threading.Thread(target=worker) for _ in range(clients)]
-    cpu0, client0, wall = cpu_seconds(pid), time.process_time(), time.perf_counter()
+    threads = [threading.Thread(target=worker, args=(http,)) for http in sessions]
     for thread in threads:
         thread.start()
+    cpu0, client0, wall = cpu_seconds(pid), time.process_time(), time.perf_counter()
+    deadline[0] = time.monotonic() + seconds
+    start.wait()
     for thread in threads:
         thread.join()
     wall = time.perf_counter() - wall
@@ -144,6 +155,7 @@ def _json_safe_elementwise(value):
 def inprocess_table(repeats: int = 200) -> None:
     """Per-call CPU of the prediction's parts, the old way beside the new (same run)."""
     import fitting
+    from fitting import _trajectory
     from fitting._trajectory import stop_trajectory
 
     law = {"m": PREDICTION["mass_g"], "k": PREDICTION["k_g_s2"], "d1": PREDICTION["d1_cm"]}
@@ -153,10 +165,25 @@ def inprocess_table(repeats: int = 200) -> None:
         t_stop = float(fitting.time_to_stop(v0, **law))
         return fitting.impact_trajectory(np.linspace(0.0, t_stop, n), v0, **law)
 
+    def without_clock(call):
+        def run():
+            clock, _trajectory._stop_clock = _trajectory._stop_clock, lambda *args: None
+            try:
+                return call()
+            finally:
+                _trajectory._stop_clock = clock
+        return run
+
     arrays = {name: np.random.default_rng(0).random(n) for name in ("t_s", "depth_cm", "speed")}
     rows = [("trajectory: ODE (time_to_stop + impact_trajectory)", ode),
-            ("trajectory: stop_trajectory (Eq. 2 + quadrature)",
+            ("trajectory: Eq. 2 + Gauss-Legendre panels (before)",
+             without_clock(lambda: stop_trajectory(v0, **law, n_points=n))),
+            ("trajectory: Eq. 2 + Chebyshev clock (now)",
              lambda: stop_trajectory(v0, **law, n_points=n)),
+            ("stop time: Gauss-Legendre 64 + 128 nodes (before)",
+             without_clock(lambda: fitting.time_to_stop(v0, **law))),
+            ("stop time: Chebyshev clock, 32 + 64 points (now)",
+             lambda: fitting.time_to_stop(v0, **law)),
             ("json_safe: element by element (3 x 100 floats)",
              lambda: _json_safe_elementwise(arrays)),
             ("json_safe: whole arrays (3 x 100 floats)", lambda: fitting.json_safe(arrays))]
@@ -235,21 +262,32 @@ def main() -> int:
         ]
         if args.only:
             cells = [cell for cell in cells if "ceiling" in cell[0] or args.only in cell[0]]
+        # the async ceiling again at the end: the machine's load drifts during a run, and
+        # the ratios are taken against the better of the two (the stricter comparison)
+        cells.append(("ceiling: trivial async GET (again)", ceiling_base, ceiling.pid,
+                      lambda http: http.get("/async")))
         print(f"impactlab serve on {base}, {os.cpu_count()} CPUs, uvicorn 1 process, "
-              f"{args.clients} clients, <= {args.seconds:g} s per cell")
-        print(f"{'endpoint':38s} {'requests':>8s} {'req/s':>8s} {'p50 ms':>8s} {'p99 ms':>8s} "
-              f"{'srv CPU ms/req':>14s} {'req/srv-CPU-s':>13s} {'vs async':>8s} {'errors':>6s}")
-        ceiling_rate = None
+              f"{args.clients} clients, <= {args.seconds:g} s per cell, load average "
+              f"{os.getloadavg()[0]:.1f} at the start")
+        measured = []
         for name, url, pid, request in cells:
             with httpx.Client(base_url=url) as warm:
                 request(warm)
-            cell = run_cell(url, request, args.clients, args.requests, args.seconds, pid)
-            if ceiling_rate is None:
-                ceiling_rate = cell["rate"]
+            measured.append((name, run_cell(url, request, args.clients, args.requests,
+                                            args.seconds, pid)))
+        ceiling_rate = max(cell["rate"] for name, cell in measured
+                           if name.startswith("ceiling: trivial async"))
+        print(f"load average {os.getloadavg()[0]:.1f} at the end; 'vs async' is the share of "
+              f"the better async ceiling ({ceiling_rate:.1f} req/s)")
+        print(f"{'endpoint':38s} {'requests':>8s} {'req/s':>8s} {'p50 ms':>8s} {'p99 ms':>8s} "
+              f"{'srv CPU ms/req':>14s} {'req/srv-CPU-s':>13s} {'cli CPU ms/req':>14s} "
+              f"{'vs async':>8s} {'errors':>6s}")
+        for name, cell in measured:
             per_cpu = 1e3 / cell["cpu_ms"] if cell["cpu_ms"] > 0 else float("inf")
             print(f"{name:38s} {cell['n']:8d} {cell['rate']:8.1f} {cell['p50']:8.2f} "
                   f"{cell['p99']:8.2f} {cell['cpu_ms']:14.3f} {per_cpu:13.0f} "
-                  f"{cell['rate'] / ceiling_rate:8.2f} {cell['errors']:6d}")
+                  f"{cell['client_cpu_ms']:14.3f} {cell['rate'] / ceiling_rate:8.2f} "
+                  f"{cell['errors']:6d}")
             if cell["errors"]:
                 print(f"{'':38s} statuses {cell['statuses']}")
     finally:

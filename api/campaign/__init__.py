@@ -10,10 +10,10 @@ from ._analysis import (COVERAGE, PAPER_EXPONENTS, SCALING_LABELS, CampaignAnaly
                         TrialResult, analyse_store, scaling_fits, truth_exponents)
 from ._demo import (QUICK_HEIGHTS_CM, TrialSpec, campaign_specs, run_campaign,
                     trial_meta_from_recording, within)
-from ._figures import (FIGURES, FORMATS, cached_figure, cached_figures, figure_bytes,
-                       figure_cache_path, figure_png, figure_state, medium_color, render_figure,
-                       selection_summary,
-                       write_figures, write_store_figures)
+from ._figure_cache import (cached_figure, cached_figures, figure_cache_path, figure_state,
+                            selection_summary, write_store_figures)
+from ._figures import (FIGURES, FORMATS, figure_bytes, figure_png, medium_color, render_figure,
+                       write_figures)
 from api.pipeline import cut_segment as stored_segment
 from ._truth import SHALLOW_MODES, drawn_truth, scene_is_shallow, shape_effect_reason
 

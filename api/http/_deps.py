@@ -32,6 +32,20 @@ def app_settings(app) -> Settings:
     return app.dependency_overrides.get(get_settings, get_settings)()
 
 
+_resolved: dict = {}  # data_dir as configured -> its resolved path (a syscall per component)
+
+
+def _data_key(settings: Settings) -> str:
+    """The key of ``settings.data_dir`` in ``app.state.services``: the resolved path (once)."""
+    data_dir = settings.data_dir
+    if not data_dir.is_absolute():  # relative to the working directory, which may change
+        return str(data_dir.resolve())
+    key = _resolved.get(data_dir)
+    if key is None:
+        key = _resolved[data_dir] = str(data_dir.resolve())
+    return key
+
+
 def _service(request: Request, settings: Settings) -> tuple[TrialStore, JobRunner]:
     return services(request.app, settings)
 
@@ -46,7 +60,7 @@ def services(app, settings: Settings) -> tuple[TrialStore, JobRunner]:
     left queued.
     """
     services = app.state.services
-    key = str(settings.data_dir.resolve())
+    key = _data_key(settings)
     with _lock:
         if key not in services:
             acquire_server_lock(settings.data_dir)
@@ -73,7 +87,7 @@ def services(app, settings: Settings) -> tuple[TrialStore, JobRunner]:
 async def _services_async(request: Request) -> tuple[TrialStore, JobRunner]:
     """:func:`services` without a thread hop once they exist (the first use does I/O)."""
     settings = app_settings(request.app)
-    made = request.app.state.services.get(str(settings.data_dir.resolve()))
+    made = request.app.state.services.get(_data_key(settings))
     if made is not None:
         return made
     return await run_in_threadpool(services, request.app, settings)

@@ -50,7 +50,10 @@ FREE_FALL_SIGMA = 5.0
 FREE_FALL_REL = 0.05
 """... and farther than this fraction of g is flagged (warning) ..."""
 FREE_FALL_FAIL_REL = 0.25
-"""... and failed beyond this fraction of g."""
+"""... and failed beyond this fraction of g, unless the force law fits poorly (``poor_fit``):
+then the contact itself may be mislocated (a gradual shallow-penetration onset has no
+acceleration jump to find; measured on the demo's light 50 cm drops: located late, the
+pre-contact fit then holds early penetration, -233 +/- 94 cm/s^2), and it is a warning."""
 MIN_FREE_FALL_SAMPLES = 8
 """Fewest pre-contact samples for the acceleration check."""
 MIN_SAMPLES_WARN = 20
@@ -265,7 +268,7 @@ def free_fall_acceleration(track: Mapping, impact: Mapping) -> FreeFallCheck | N
 
 
 def _free_fall_reasons(check: FreeFallCheck | None, *, g: float, impact: Mapping,
-                       free_fall_cm, frame_rate_hz, cm_per_px) -> list[dict]:
+                       free_fall_cm, frame_rate_hz, cm_per_px, poor_fit: bool = False) -> list[dict]:
     if check is None:
         return [_reason("free_fall_unchecked", "info",
                         "too few samples before contact to check the free fall against -g")]
@@ -273,9 +276,12 @@ def _free_fall_reasons(check: FreeFallCheck | None, *, g: float, impact: Mapping
     off = abs(a + g)
     if off <= FREE_FALL_SIGMA * err or off <= FREE_FALL_REL * g:
         return []
-    severity = "failed" if off > FREE_FALL_FAIL_REL * g else "warning"
+    severity = "failed" if off > FREE_FALL_FAIL_REL * g and not poor_fit else "warning"
     text = (f"the pre-contact acceleration is {a:.4g} +/- {err:.2g} cm/s^2, not -g = {-g:g}: "
-            "wrong frame rate or calibration")
+            + ("the force law fits poorly, so the contact may be mislocated (a drag that grows "
+               "gradually, as while a light projectile is not yet immersed, has no jump to find), "
+               "or a wrong frame rate or calibration" if poor_fit else
+               "wrong frame rate or calibration"))
     ratio_a = -a / g  # = c r^2 (scale factor c, claimed/true frame-rate ratio r)
     expected = free_fall_speed_cm_s(free_fall_cm, g)
     v0 = _finite(impact.get("v0_cm_s"))
@@ -329,7 +335,8 @@ def fit_verdict(fit: Mapping, *, track: Mapping | None = None, impact: Mapping |
         reasons.append(_reason("not_converged", "failed",
                                f"the fit did not converge: {fit.get('message') or 'no message'}"))
     redchi = _finite(fit.get("redchi"))
-    if fit.get("success", True) and redchi is not None and redchi > POOR_FIT_REDCHI:
+    poor_fit = bool(fit.get("success", True) and redchi is not None and redchi > POOR_FIT_REDCHI)
+    if poor_fit:
         reasons.append(_reason("poor_fit", "warning",
                                f"reduced chi-square {redchi:.3g}: the force law does not "
                                "describe these data within their errors"))
@@ -347,5 +354,5 @@ def fit_verdict(fit: Mapping, *, track: Mapping | None = None, impact: Mapping |
         reasons += _free_fall_reasons(
             free_fall_acceleration(track, impact), g=g, impact=impact,
             free_fall_cm=free_fall_cm, frame_rate_hz=meta.get("frame_rate_hz"),
-            cm_per_px=track.get("cm_per_px") or meta.get("cm_per_px"))
+            cm_per_px=track.get("cm_per_px") or meta.get("cm_per_px"), poor_fit=poor_fit)
     return Verdict(tuple(reasons))

@@ -61,15 +61,12 @@ def test_full_demo_marks_the_shape_effect_region_not_constant(full_demo):
     assert all(g["in_scaling_fit"] == g["consistent"] for g in constant)
 
 
-# Measured (20 kHz, seed 0): 3 of the 9 constant groups get p < 0.05 (steel
-# 2.54 cm in glass beads 0.0013, 5.08 cm 0.003, 2.54 cm in rice 0.026); over
-# four such runs 11 of 38 dense groups. Single trials' c = 1/d1 and v0 pulls
-# reach +/-4 on exact force-law drops from 15-50 cm: the track/segment errors
-# are too small there (pipeline/velocimetry, not the campaign). Strict: this
-# starts failing as an XPASS once those errors are honest.
+# Before the contact's error was honest (20 kHz, seed 0): 3 of the 9 constant
+# groups got p < 0.05, over four such runs 11 of 38. The cause was measured:
+# locate_impact's z_contact_err_cm was 1.4-2.4x too small (velocimetry's
+# position errors wander, and the contact fit absorbs the wander), and the
+# per-trial fits shrank that error with the speed noise inflation.
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="false alarms above the nominal rate on exact force-law "
-                   "drops (per-trial c, v0 errors understated at 15-50 cm); see the comment")
 def test_full_demo_constant_groups_are_constant(full_demo):
     constant = [g for g in full_demo["groups"] if not g["region"]]
     # the nominal false-alarm rate is 5 %; P(>= 3 of 9) = 0.8 %

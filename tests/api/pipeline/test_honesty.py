@@ -130,3 +130,32 @@ def test_the_tracks_scale_error_reaches_the_fit():
     extra_v0 = math.sqrt(scaled.stderr["v0"] ** 2 - plain.stderr["v0"] ** 2)
     assert extra_v0 == pytest.approx(1e-3 * plain.v0, rel=0.1)
     assert scaled.stderr["k"] > plain.stderr["k"]
+
+
+_PULL_DROPS = [(projectile, height, 300 + 10 * j + i)
+               for j, projectile in enumerate(("steel_ball_2p54cm", "tungsten_carbide_ball",
+                                               "steel_ball_1p27cm", "steel_ball_5p08cm"))
+               for i, height in enumerate((3.0, 15.0, 50.0))]
+
+
+@pytest.mark.slow
+def test_pulls_of_v0_k_d1_through_camera_piv_fit_have_unit_spread():
+    # issue 16.3: 12 exact force-law drops (the benchmark runs 48) through the
+    # synthetic camera, velocimetry.track and the pipeline's fit; for each of
+    # v0, k and d1 the sum of squared pulls is chi2 with 12 dof when the
+    # errors are honest: inside its 0.001-0.999 quantiles (pull RMS 0.52-1.64).
+    # Measured on the 48 drops of benchmarks/bench_fitting.py: see its table 5.
+    pulls = {"v0": [], "k": [], "d1": []}
+    for spec in _PULL_DROPS:
+        segment, _impact, truth, mass_g = _segment(*spec)
+        fit = fitting.fit_trial(segment["depth_cm"], segment["speed_cm_s"], m=mass_g,
+                                speed_err_cm_s=segment["speed_err_cm_s"],
+                                depth_err_cm=segment["depth_err_cm"], model="inertial+friction")
+        pulls["v0"].append((fit.v0 - truth["v0_cm_s"]) / fit.stderr["v0"])
+        pulls["k"].append((fit.k - truth["k"]) / fit.stderr["k"])
+        pulls["d1"].append((fit.d1 - truth["d1"]) / fit.stderr["d1"])
+    n = len(_PULL_DROPS)
+    low, high = chi2.ppf(0.001, n), chi2.ppf(0.999, n)
+    for name, values in pulls.items():
+        total = float(np.sum(np.square(values)))
+        assert low < total < high, (name, np.round(values, 2))

@@ -27,9 +27,7 @@ coordinates and every frame registered to its slice of it (see
    against its own noise (honest residuals and errors). The last warp
    correction, from the stretch of the final (cross-fitted) registration of
    all frames, removes the warp the last map kept (surface release: drift
-   1.7 -> 0.7 mpx, RMS/CRLB 1.20 -> 1.10), each bin's stretch shrunk toward
-   its neighbours' by its noise (empirical Bayes: a bin's departure within
-   its noise is mostly noise); its own uncertainty (its stretch
+   1.7 -> 0.7 mpx, RMS/CRLB 1.20 -> 1.10); its own uncertainty (its stretch
    means' errors, accumulated along the rod from the first frame) is the
    slow error ``slow_err_px``;
 8. peak locking removed (setting ``peak_locking``): the frames and the map
@@ -328,7 +326,7 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
             if iterations > 0:
                 # the final (cross-fitted) registration's stretch: the warp the map kept
                 correction, slow = _register.warp_correction(d, stretch, 0, bin_px=settings["warp_bin_px"],
-                                                             with_error=True, shrink=True)
+                                                             with_error=True)
                 d += correction
             break
         correction = _register.warp_correction(d[learn], stretch[learn], 0, bin_px=settings["warp_bin_px"])

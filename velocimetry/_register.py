@@ -340,7 +340,7 @@ def update_light(profiles, shift_px, offset, gain, maps, halves, *, degree=8):
 
 
 def warp_correction(shift_px: np.ndarray, frame_stretch: np.ndarray, reference: int, *, bin_px: float = 64.0,
-                    weights=None, with_error: bool = False, shrink: bool = False):
+                    weights=None, with_error: bool = False):
     """Per-frame shift correction from the frames' stretch against the map.
 
     A slowly varying error of the shifts (the map learned it: it is warped
@@ -352,11 +352,10 @@ def warp_correction(shift_px: np.ndarray, frame_stretch: np.ndarray, reference: 
     error of C at each frame: the bins' stretch means have the spread of the
     frames' stretches over sqrt(count); their errors add up along the rod
     from the reference (a random walk: the slow error's own uncertainty).
-    With ``shrink``, each bin's mean is pulled toward the noise-weighted mean
-    of the five bins around it by the positive-part James-Stein factor
-    ``1 - var / departure^2`` (a departure within its noise is mostly
-    noise; a warp shared by neighbouring bins is kept); the error stays the
-    unshrunk one (a bound).
+    (Shrinking each bin's mean toward its neighbours' by its noise was
+    tried: the correction's error is the integral of the bins' noise, set by
+    its lowest frequencies, which smoothing keeps; 30 noise draws: 4-7 %
+    worse.)
     """
     d = np.asarray(shift_px, dtype=float)
     lo, hi = float(d.min()), float(d.max())
@@ -375,19 +374,6 @@ def warp_correction(shift_px: np.ndarray, frame_stretch: np.ndarray, reference: 
     count = np.bincount(which, minlength=edges.size - 1)
     spread = np.sqrt(np.maximum(square / np.where(filled, den, 1.0) - mean**2, 0.0))
     var_mean = np.where(count > 1, spread**2 / np.maximum(count - 1, 1), 0.0)  # of each bin's mean
-    factor = np.ones_like(mean)
-    if shrink:
-        # positive-part James-Stein per bin toward the bins around it (5 bins, their noise-weighted
-        # mean): a bin's departure within its noise is mostly noise; a warp common to the bins stays
-        prec = np.where(filled & (var_mean > 0), 1.0 / np.maximum(var_mean, 1e-300), 0.0)
-        nb = mean.size
-        lo, hi = np.clip(np.arange(nb) - 2, 0, nb), np.clip(np.arange(nb) + 3, 0, nb)
-        cum_pm = np.concatenate([[0.0], np.cumsum(prec * mean)])
-        cum_p = np.concatenate([[0.0], np.cumsum(prec)])
-        around = (cum_pm[hi] - cum_pm[lo]) / np.maximum(cum_p[hi] - cum_p[lo], 1e-300)
-        depart = mean - around
-        factor = np.where(filled, np.clip(1.0 - var_mean / np.maximum(depart**2, 1e-300), 0.0, 1.0), 0.0)
-        mean = around + factor * depart
     rate = np.interp(centres, centres[filled], mean[filled])
     # integrate the piecewise-linear stretch on a fine grid of shift
     grid = np.linspace(edges[0], edges[-1], 8 * (edges.size - 1) + 1)
@@ -397,8 +383,7 @@ def warp_correction(shift_px: np.ndarray, frame_stretch: np.ndarray, reference: 
     correction = correction - correction[reference]
     if not with_error:
         return correction
-    # each bin's error: its mean's noise (times the shrinkage factor) and, shrunk, the part removed
-    var_bin = var_mean * np.diff(edges) ** 2  # (shrunk: kept as the unshrunk noise, a bound)
+    var_bin = var_mean * np.diff(edges) ** 2  # each bin's mean's noise, times its width
     walk = np.concatenate([[0.0], np.cumsum(var_bin)])  # variance accumulated up to each edge
     at = np.interp(d, edges, walk)
     return correction, np.sqrt(np.abs(at - at[reference]))

@@ -60,3 +60,19 @@ def test_learning_frames_thin_a_long_rest():
     assert np.all(np.diff(picks) > 0)
     every = along_the_rod(shift, 10**9, 9.0)  # as many as frames: every moving frame, rests thinned
     assert np.all(np.isin(np.arange(2000), every)) and every.size <= 2000 + REST_WEIGHT * 18000 + 1
+
+
+def test_warp_correction_integrates_the_stretch_with_an_honest_error(rng):
+    from velocimetry._register import warp_correction
+
+    d = np.linspace(0.0, 2000.0, 4000)  # px of shift, 2 frames per px
+    warp = 2e-6 * np.sin(2 * np.pi * d / 1500.0)  # a slow stretch of the map: C = its integral
+    truth = 2e-6 * 1500.0 / (2 * np.pi) * (1 - np.cos(2 * np.pi * d / 1500.0))
+    clean = warp_correction(d, warp, 0)
+    assert np.max(np.abs(clean - truth)) < 0.02 * np.max(truth)
+    errors, predicted = [], []
+    for _ in range(20):  # each frame's stretch with 10x the warp in noise
+        correction, err = warp_correction(d, warp + rng.normal(0.0, 2e-5, d.size), 0, with_error=True)
+        errors.append(np.mean((correction - truth) ** 2))
+        predicted.append(np.mean(err**2))
+    assert 0.8 < np.sqrt(np.mean(errors) / np.mean(predicted)) < 1.25  # the random walk's size

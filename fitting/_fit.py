@@ -332,10 +332,12 @@ def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=G
         Projectile mass including rod.
     speed_err_cm_s : float or (n,) ndarray of float, cm/s, optional
         1-sigma speed errors; estimated from the data (second differences)
-        when omitted. The covariance is scaled by ``noise_inflation``:
-        redchi (always when errors are estimated; when given, only if
-        significantly > 1) times the residuals' integrated autocorrelation
-        time when it exceeds 1.3 (smoothed, correlated speeds).
+        when omitted. The speed residuals' noise is scaled by
+        ``noise_inflation`` in the covariance: redchi (always when errors
+        are estimated; when given, only if significantly > 1) times the
+        residuals' integrated autocorrelation time when it exceeds 1.3
+        (smoothed, correlated speeds). The depth origin's prior
+        (``depth_err_cm``) is not scaled: the speeds say nothing about it.
     model : {"auto", "inertial+friction", "friction"}
         "friction" fixes d1 = inf; "auto" picks the lower BIC.
     g : float, cm/s^2

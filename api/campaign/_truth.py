@@ -22,11 +22,11 @@ down to 6e-9), their joint k move by +0.2 to +6 % (4-6 standard errors), and
 no constant group is left to fit the exponents with, where the paper's
 circles say the steel and tungsten-carbide balls have constant k and d1.
 With the default ("region") the four light groups are not constant
-(p <= 0.002) and the dense ones constant but for the consistency test's
-false alarms. So the region sets the physics of each scene and the
-consistency test has to find it: groups with a scene in the region are
-expected "not constant", the others "constant" (which should fail only at
-the test's nominal 5 %; measured more often, 3 of 9 at seed 0: see
+(p <= 0.002) and the dense ones constant. So the region sets the physics of
+each scene and the consistency test has to find it: groups with a scene in
+the region are expected "not constant", the others "constant" (which should
+fail only at the test's nominal 5 %: 0 of 9 at seed 0 once the contact's
+error was honest, 3 of 9 before; see
 ``tests/api/campaign/test_demo_verdicts.py``). ``shallow="all"`` or ``"none"`` switch it on or
 off everywhere instead (``impactlab demo --shallow``).
 """

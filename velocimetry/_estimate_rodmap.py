@@ -32,7 +32,10 @@ coordinates and every frame registered to its slice of it (see
    slow error ``slow_err_px``;
 8. peak locking removed (setting ``peak_locking``): the frames and the map
    cannot tell a one-pixel-periodic error of the shifts from a matching
-   warp of the map, but the smooth motion can (see :mod:`._peaklock`).
+   warp of the map, but the smooth motion can (see :mod:`._peaklock`);
+   where it cannot (at rest the error is a constant), the locking's size
+   measured where the rod moved joins the slow error (a 20,000-frame
+   recording, 89 % at rest: honesty ratio 1.83-1.96 -> 0.76-0.79).
 
 The pitch (and its error, the scale uncertainty) comes from the learned map:
 the stripes' phases along the whole seen rod, fitted by a straight line.
@@ -333,8 +336,10 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
         d[learn] += correction
         light = _register.update_light(pl, d[learn], offset[learn], gain[learn], [combined],
                                        [np.arange(learn.size)], degree=degree)
+    lock_err = np.zeros(m)
     if locking:
-        d -= peak_locking(t_s, d, err)
+        correction, lock_err = peak_locking(t_s, d, err, with_error=True)
+        d -= correction
     if iterations == 0:
         slow = np.zeros(m)
     map_err = err * np.sqrt(share)
@@ -342,7 +347,7 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
     contrast = np.abs(gain) * template.peak_to_peak() * light.mean()
     return Estimate(
         shift_px=d, shift_err_px=err, contrast=contrast, noise=noise, pitch_px=refined,
-        slow_err_px=slow, map_err_px=map_err,
+        slow_err_px=np.hypot(slow, lock_err), map_err_px=map_err,
         scale_rel_err=scale_err, estimator="rodmap:square-template" if square else "rodmap",
         frames_used=learn, notes=[],
     )

@@ -103,9 +103,28 @@ def _local_basis(phases, left, frac, rows, first_knot, knots):
     return out.reshape(rows.size, knots * q)
 
 
+def _quadratic(precision, b, left, q, count, *, window=32, margin=16):
+    """``b_i^T C b_i`` with ``C = precision^-1``, ``b_i`` on the knots left_i, left_i + 1.
+
+    The inverse is taken over windows of ``window`` knots (plus ``margin``
+    on each side; exact when the whole fits one window): correlations along
+    the chain of knots decay, so the marginal blocks are those of the
+    whole inverse.
+    """
+    out = np.empty(b.shape[0])
+    for first in range(0, count - 1, window):
+        lo, hi = max(0, first - margin), min(count, first + window + 1 + margin)
+        cov = np.linalg.inv(precision[lo * q : hi * q, lo * q : hi * q])
+        rows = np.flatnonzero((left >= first) & (left < first + window))
+        cols = np.concatenate([(left[rows, None] - lo) * q + np.arange(q),
+                               (left[rows, None] + 1 - lo) * q + np.arange(q)], axis=1)
+        out[rows] = np.einsum("ni,nij,nj->n", b[rows], cov[cols[:, :, None], cols[:, None, :]], b[rows])
+    return out
+
+
 def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, harmonics: int = 2,
                  span: float = 128.0, prior_px: float = 0.003, step_px: float = 0.0005,
-                 huber: float = 4.0) -> np.ndarray:
+                 huber: float = 4.0, with_error: bool = False):
     """The sub-pixel-phase error of the shifts (px, (n,)), to be subtracted.
 
     Parameters
@@ -127,12 +146,22 @@ def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, har
         the track takes its neighbours' error).
     huber : float
         Residuals beyond this many sigma are down-weighted.
+    with_error : bool
+        Also return the correction's 1-sigma error at each sample.
 
     Returns
     -------
     correction_px : (n,) ndarray
         ``shift_px - correction_px`` is the corrected track; zeros for fewer
         than ``4 * window`` samples.
+    correction_err_px : (n,) ndarray
+        With ``with_error``: the locking the correction may have missed at
+        each sample, the RMS correction where the motion identifies it (the
+        posterior variance under a quarter of the prior's) times the square
+        root of the share of the prior variance the motion left unexplained:
+        ~0 where the rod moves, the locking's full size at rest (a constant
+        there, of unknown phase). Common to neighbouring samples: a slow
+        error.
 
     Notes
     -----
@@ -143,7 +172,7 @@ def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, har
     d = np.asarray(shift_px, dtype=float)
     n = d.size
     if n < 4 * window:
-        return np.zeros(n)
+        return (np.zeros(n), np.zeros(n)) if with_error else np.zeros(n)
     window = int(window)
     start, weights = smoother_weights(t_s, window, order)
     count, left, frac = _hats(n, max(float(span), (n - 1) / 511.0))
@@ -187,4 +216,14 @@ def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, har
             z = (resid[rows] - regress @ coef[cols]) * w[rows]
             w[rows] *= np.minimum(1.0, huber / np.maximum(np.abs(z), 1e-12))
     coefs = coef.reshape(count, q)
-    return np.einsum("nq,nq->n", phases, (1.0 - frac)[:, None] * coefs[left] + frac[:, None] * coefs[left + 1])
+    correction = np.einsum("nq,nq->n", phases, (1.0 - frac)[:, None] * coefs[left] + frac[:, None] * coefs[left + 1])
+    if not with_error:
+        return correction
+    # the error: the posterior variance of the correction relative to its prior variance (the
+    # share the motion left unexplained) times the locking's size where the motion identifies it
+    b = np.concatenate([(1.0 - frac)[:, None] * phases, frac[:, None] * phases], axis=1)
+    unexplained = _quadratic(normal, b, left, q, count) / np.maximum(_quadratic(prior, b, left, q, count), 1e-300)
+    seen = unexplained < 0.25
+    size_px = float(np.sqrt(np.mean(correction[seen] ** 2))) if seen.sum() > 4 * window else 0.0
+    var = np.clip(unexplained, 0.0, 1.0) * size_px**2
+    return correction, np.sqrt(np.maximum(var, 0.0))

@@ -76,3 +76,16 @@ def test_warp_correction_integrates_the_stretch_with_an_honest_error(rng):
         errors.append(np.mean((correction - truth) ** 2))
         predicted.append(np.mean(err**2))
     assert 0.8 < np.sqrt(np.mean(errors) / np.mean(predicted)) < 1.25  # the random walk's size
+
+
+def test_the_correction_error_is_small_where_the_rod_moves_and_the_locking_size_at_rest(rng):
+    n_move, n_rest = 1500, 1500
+    t = np.arange(n_move + n_rest) * 5e-5
+    moving = 0.2 + 1.3 * np.arange(n_move)
+    truth = np.concatenate([moving, np.full(n_rest, moving[-1] + 0.61)])
+    locking = 0.003 * np.sin(2 * np.pi * truth)
+    measured = truth + locking + rng.normal(0.0, 0.001, t.size)
+    correction, err = peak_locking(t, measured, np.full(t.size, 0.001), with_error=True)
+    assert np.median(err[100 : n_move - 200]) < 0.0005  # identified by the motion
+    size = np.sqrt(np.mean(locking[:n_move] ** 2))  # 2.1 mpx
+    assert 0.7 * size < np.median(err[n_move + 500 :]) < 1.3 * size  # at rest: its unknown phase

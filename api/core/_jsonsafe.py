@@ -40,14 +40,37 @@ def _label(value) -> str | None:
     return None
 
 
+_SCALARS = (bool, int, float, str, type(None), np.bool_, np.integer, np.floating)
+_LABELS = np.array(["nan", "inf", "-inf"])
+
+
+def _array_flags(array: np.ndarray):
+    """The {position: label} map of a numeric array's non-finite elements, in numpy steps."""
+    if array.dtype.kind not in "fc":
+        return None  # integers and booleans are always finite
+    bad = ~np.isfinite(array)
+    if not bad.any():
+        return None
+    if array.ndim != 1:
+        return _flags(array.tolist())
+    positions = np.flatnonzero(bad)
+    values = array[positions].real
+    labels = _LABELS[np.where(np.isnan(values), 0, np.where(values > 0, 1, 2))]
+    return dict(zip(map(str, positions.tolist()), labels.tolist()))
+
+
 def _flags(value):
     """The flag of one value: a label, a {position: flag} map (lists) or None."""
     label = _label(value)
     if label is not None:
         return label
+    if isinstance(value, np.ndarray) and value.dtype.kind in "biufc":
+        return _array_flags(value)
     if isinstance(value, np.ndarray):
         value = value.tolist()
     if isinstance(value, (list, tuple)):
+        if all(type(item) is float or type(item) is int for item in value):
+            return _array_flags(np.asarray(value, dtype=float))  # a plain list of numbers
         out = {}
         for index, item in enumerate(value):
             flag = _flags(item) if not isinstance(item, Mapping) else None
@@ -80,8 +103,12 @@ def _flagged(value):
             out[NONFINITE_KEY] = flags
         return out
     if isinstance(value, np.ndarray):
+        if value.dtype.kind in "biufc":
+            return value  # numbers only: json_safe converts the array in one step
         return [_flagged(item) for item in value.tolist()]
     if isinstance(value, (list, tuple)):
+        if all(isinstance(item, _SCALARS) for item in value):
+            return value  # nothing inside to flag or rename: json_safe takes it as it is
         return [_flagged(item) for item in value]
     if not isinstance(value, type) and hasattr(value, "to_dict"):
         return _flagged(value.to_dict())

@@ -181,6 +181,9 @@ class TrialPublic(BaseModel):
         "meta_version and stale (the metadata changed since)."))
     meta_version: int = Field(1, ge=1, description="Version of the metadata (1, 2, ... per edit).")
     synthetic: bool = Field(False, description="The recording comes from the synthetic camera.")
+    error: str | None = Field(None, description=(
+        "Set only in listings, for a stored trial that cannot be read: what is wrong with it "
+        "(its unreadable parts are empty; GET of that trial answers 409 with the same words)."))
 
     @field_validator("latest_fit")
     @classmethod

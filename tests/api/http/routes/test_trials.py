@@ -49,7 +49,8 @@ def test_create_read_list_delete(client, auth):
     created = response.json()
     assert created == {"trial_id": created["trial_id"], "created": created["created"],
                        "meta": expected_meta(), "recording": None, "tracks": [], "fits": [],
-                       "latest_fit": None, "meta_version": 1, "synthetic": False}
+                       "latest_fit": None, "meta_version": 1, "synthetic": False,
+                       "error": None}
     trial_id = created["trial_id"]
     assert client.get(f"/api/v1/trials/{trial_id}").json() == created
     listing = client.get("/api/v1/trials", params={"projectile": STEEL, "limit": 10})

@@ -10,7 +10,14 @@ Prints three tables side by side with their baselines:
    versus a plain scipy.optimize.curve_fit of Eq. 2;
 3. coverage of the 1-sigma intervals of k and d1 over >= 300 seeded trials;
 4. stop time: fitting.time_to_stop (quadrature) against the ODE with a growing
-   horizon that it replaced (calls per second, wall and per CPU-second).
+   horizon that it replaced (calls per second, wall and per CPU-second);
+5. pulls (estimate - truth) / stderr of v0, k and d1 over >= 40 synthetic drops
+   through the whole camera -> PIV -> fit pipeline (acquisition's synthetic
+   camera, velocimetry.track, api.pipeline.fit_segment), beside the old error
+   model measured on the same fits (the white-noise Jacobian covariance of
+   the given speed errors, contact position taken as exact), with the
+   contact position's pull and the consistency test's false alarms on
+   constant groups.
 """
 
 from __future__ import annotations
@@ -204,6 +211,83 @@ def stop_time_table(n_cases):
         print(f"{name:28s} {wall_rate:13.1f} {cpu_rate:12.1f}")
 
 
+PIPELINE_PROJECTILES = ("steel_ball_2p54cm", "tungsten_carbide_ball", "steel_ball_1p27cm",
+                        "steel_ball_5p08cm")
+PIPELINE_HEIGHTS_CM = (3.0, 15.0, 50.0)
+PIPELINE_OPTIONS = {"rows": 64, "cols": 16, "rod_width_px": 8.0, "frame_rate_hz": 20_000.0}
+"""The demo's recording options (api.campaign.DEFAULT_RECORDING_OPTIONS)."""
+
+
+def pipeline_drop(projectile, free_fall_cm, seed):
+    """One exact force-law drop through camera -> track -> fit: (fit, old-model stderr, truth, pulls)."""
+    import acquisition
+    import fitting
+    import velocimetry
+    from api.pipeline import fit_segment, track_as_dict
+
+    k, d1 = fitting.predict_drag(projectile, "glass_beads")
+    recording = acquisition.synthetic_recording(projectile, "glass_beads", free_fall_cm=free_fall_cm,
+                                                seed=seed, k=float(k), d1=float(d1), **PIPELINE_OPTIONS)
+    result = velocimetry.track(recording.frames, timestamps_s=np.asarray(recording.timestamps_s),
+                               cm_per_px=recording.meta["cm_per_px"])
+    track = {**track_as_dict(result), "settings": result.settings}
+    mass = recording.meta["sample"]["mass_g"]
+    fit, segment, impact = fit_segment(track, mass_g=mass, model="inertial+friction")
+    # the old error model: white Jacobian covariance of the given speed errors, exact contact
+    plain = fitting.fit_trial(segment["depth_cm"], segment["speed_cm_s"], m=mass,
+                              speed_err_cm_s=segment["speed_err_cm_s"], model="inertial+friction")
+    white = 1.0 / math.sqrt(plain.noise_inflation)
+    truth = recording.meta["truth"]
+    true_contact = -float(np.asarray(truth["z_cm"])[0])  # z = 0 at the surface, track z from frame 0
+    pulls = {
+        "v0": ((fit.v0 - truth["v0_cm_s"]) / fit.stderr["v0"],
+               (plain.v0 - truth["v0_cm_s"]) / (plain.stderr["v0"] * white)),
+        "k": ((fit.k - truth["k"]) / fit.stderr["k"], (plain.k - truth["k"]) / (plain.stderr["k"] * white)),
+        "d1": ((fit.d1 - truth["d1"]) / fit.stderr["d1"],
+               (plain.d1 - truth["d1"]) / (plain.stderr["d1"] * white)),
+        "z_contact": ((impact["z_contact_cm"] - true_contact) / impact["z_contact_err_cm"], math.nan),
+    }
+    trial = (segment["depth_cm"], segment["speed_cm_s"], segment["speed_err_cm_s"], segment["depth_err_cm"])
+    return pulls, trial, mass, segment["scale_rel_err"]
+
+
+def pipeline_pull_table(n_seeds):
+    """Pulls of v0, k, d1 through camera -> PIV -> fit; consistency false alarms on the groups."""
+    import fitting
+
+    wall, cpu = time.perf_counter(), time.process_time()
+    pulls, groups = {}, []
+    for seed_set in range(n_seeds):
+        for j, projectile in enumerate(PIPELINE_PROJECTILES):
+            group = []
+            for i, height in enumerate(PIPELINE_HEIGHTS_CM):
+                seed = 7000 + 100 * seed_set + 10 * j + i
+                one, trial, mass, scale = pipeline_drop(projectile, height, seed)
+                for name, values in one.items():
+                    pulls.setdefault(name, []).append(values)
+                group.append((trial, scale))
+            joint = fitting.fit_trials([t for t, _ in group], m=mass, model="inertial+friction",
+                                       scale_rel_err=[s for _, s in group])
+            groups.append(joint.consistency_pvalue)
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    n = len(pulls["v0"])
+    print(f"\n5. Pulls (estimate - truth)/stderr through camera -> PIV -> fit: {n} exact force-law drops"
+          f" ({len(PIPELINE_PROJECTILES)} dense balls into glass beads from "
+          f"{', '.join(f'{h:g}' for h in PIPELINE_HEIGHTS_CM)} cm, {n_seeds} seed sets; "
+          f"{wall:.0f} s wall, {cpu:.0f} CPU-s). Honest errors: std 1 (target 0.8-1.25);"
+          f" std of n Gaussian pulls +/- {1 / math.sqrt(2 * n):.2f}")
+    print(f"{'parameter':10s} {'mean pull':>10s} {'pull std':>9s} {'n':>4s}   {'old model: mean':>15s} {'std':>6s}")
+    for name, values in pulls.items():
+        arr = np.array(values, dtype=float)
+        new, old = arr[:, 0][np.isfinite(arr[:, 0])], arr[:, 1][np.isfinite(arr[:, 1])]
+        old_cells = (f"{old.mean():15.2f} {old.std():6.2f}" if old.size else f"{'-':>15s} {'-':>6s}")
+        print(f"{name:10s} {new.mean():10.2f} {new.std():9.2f} {new.size:4d}   {old_cells}")
+    p = np.array(groups)
+    print(f"consistency test on the {p.size} constant groups (3 drops each): "
+          f"{int((p < 0.05).sum())} with p < 0.05 (nominal {0.05 * p.size:.1f}), "
+          f"{int((p < 0.01).sum())} with p < 0.01 (nominal {0.01 * p.size:.1f})")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smaller sizes (smoke run)")
@@ -213,6 +297,7 @@ def main(argv=None):
     fit_table(5 if args.quick else 30, 5000)
     coverage_table(30 if args.quick else 300, 1000)
     stop_time_table(50 if args.quick else 300)
+    pipeline_pull_table(1 if args.quick else 4)
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ class ProjectileSpec(StrictModel):
     mass_g: float | None = Field(None, gt=0, le=1e7, description="Mass [g].")
 
     @model_validator(mode="after")
-    def _complete(self) -> "ProjectileSpec":
+    def _complete(self) -> ProjectileSpec:
         if self.shape == "cylinder" and self.length_cm is None:
             raise ValueError("`length_cm` is required for a cylinder")
         if self.shape == "sphere" and self.length_cm is not None:
@@ -366,9 +366,10 @@ class TrackPublic(BaseModel):
     reasons: list[VerdictReason] = Field(default_factory=list, description="Why (code, severity, message).")
     meta_version: int = Field(1, description="The trial metadata version the track used.")
     stale: bool = Field(False, description="The trial's metadata changed since this track.")
-    nonfinite: dict[str, Any] | None = Field(None, description=(
+    nonfinite: dict[str, Any] | None = Field(None, exclude_if=lambda flags: flags is None, description=(
         "Where a null stands for a non-finite number: member -> 'inf', '-inf' or 'nan', or for "
-        "a series {sample index: 'nan', ...} (docs/architecture.md, 'JSON: null and its flag')."))
+        "a series {sample index: 'nan', ...} (docs/architecture.md, 'JSON: null and its flag'); "
+        "absent when every number is finite."))
 
 
 class VersionSummary(BaseModel):
@@ -381,9 +382,10 @@ class VersionsPublic(BaseModel):
     data: list[VersionSummary]
 
 
-NONFINITE = Field(None, description=(
+NONFINITE = Field(None, exclude_if=lambda flags: flags is None, description=(
     "Where a null stands for a non-finite number: member -> 'inf', '-inf' or 'nan' (d1_cm: "
-    "'inf' is no inertial drag); docs/architecture.md, 'JSON: null and its flag'."))
+    "'inf' is no inertial drag); docs/architecture.md, 'JSON: null and its flag'; absent when "
+    "every number is finite."))
 
 
 class FitPublic(BaseModel):

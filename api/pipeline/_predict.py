@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 import fitting
-from api.core import InvalidInput, json_safe
+from api.core import InvalidInput, json_flagged, json_safe
 
 MOTION_CACHE_SIZE = 1024
 """Parameter sets whose depth, stop time and trajectory are kept (LRU)."""
@@ -48,7 +48,7 @@ def _motion(v0: float, m: float, k: float, d1: float, g: float, f0: float, n_poi
     """
     law = {"m": m, "k": k, "d1": d1, "g": g, "f0": f0}
     trajectory = {"t_s": [], "depth_cm": [], "speed_cm_s": []}
-    t_stop = None
+    t_stop = None  # not asked for (n_points = 0); inf for a projectile that never stops
     if n_points >= 2:
         # contact to rest from Eq. 2 and its Chebyshev clock t(depth) (not the ODE); its last
         # sample is the final depth of Eq. 3, so that is not solved twice
@@ -64,8 +64,8 @@ def _motion(v0: float, m: float, k: float, d1: float, g: float, f0: float, n_poi
     stops = math.isfinite(depth)
     if n_points:
         # one sample (the contact), or a projectile that never stops, followed for 1 s
-        t_stop = float(fitting.time_to_stop(v0, **law)) if stops else None
-        t_s = np.linspace(0.0, 1.0 if t_stop is None else t_stop, n_points)
+        t_stop = float(fitting.time_to_stop(v0, **law)) if stops else math.inf
+        t_s = np.linspace(0.0, t_stop if stops else 1.0, n_points)
         traj_depth, traj_speed = fitting.impact_trajectory(t_s, v0, **law)
         trajectory = {"t_s": t_s, "depth_cm": np.array(traj_depth, dtype=float),
                       "speed_cm_s": np.array(traj_speed, dtype=float)}
@@ -116,8 +116,8 @@ def predict_from_parameters(*, mass_g: float, k_g_s2: float, d1_cm: float | None
     speeds = (np.atleast_1d(fitting.speed_at_depth(np.asarray(depths, dtype=float),
                                                    v0_cm_s, **law))
               if depths else [])
-    out = json_safe({
-        "mass_g": mass_g, "k_g_s2": k_g_s2, "d1_cm": d1_cm, "v0_cm_s": v0_cm_s,
+    out = json_flagged({
+        "mass_g": mass_g, "k_g_s2": k_g_s2, "d1_cm": d1, "v0_cm_s": v0_cm_s,
         "f0_dyn": f0_dyn, "g_cm_s2": g_cm_s2, "depth_cm": depth, "stop_time_s": t_stop,
         "trajectory": None,
         "speed_at_depth": {"depth_cm": np.asarray(depths, dtype=float) if depths else [],
@@ -148,9 +148,6 @@ def predict_from_materials(projectile: fitting.Projectile, medium: fitting.Mediu
     out = predict_from_parameters(mass_g=projectile.mass_g, k_g_s2=float(k), d1_cm=float(d1),
                                   v0_cm_s=v0, g_cm_s2=g_cm_s2, n_points=n_points,
                                   depth_cm=depth_cm, n_depths=n_depths)
-    out["depth_cm"] = json_safe(depth)
-    out["free_fall_cm"] = h
-    out["total_drop_cm"] = json_safe(h + depth)
-    out["empirical_depth_cm"] = json_safe(float(np.asarray(
-        fitting.empirical_depth(projectile, medium, h + depth))))
-    return out
+    empirical = float(np.asarray(fitting.empirical_depth(projectile, medium, h + depth)))
+    return json_flagged({**out, "depth_cm": depth, "free_fall_cm": h, "total_drop_cm": h + depth,
+                         "empirical_depth_cm": empirical})

@@ -74,12 +74,17 @@ class PredictionPublic(BaseModel):
     f0_dyn: float | None
     g_cm_s2: float
     depth_cm: float | None = Field(description="Final depth [cm]; null if it never stops.")
-    stop_time_s: float | None = Field(description="Contact to rest [s]; null if never.")
+    stop_time_s: float | None = Field(description=(
+        "Contact to rest [s]; null with nonfinite.stop_time_s = \"inf\" if it never stops."))
     trajectory: Trajectory
     speed_at_depth: SpeedAtDepth
     free_fall_cm: float | None = None
     total_drop_cm: float | None = None
     empirical_depth_cm: float | None = Field(None, description="Paper Eq. 12 [cm].")
+    nonfinite: dict[str, str] | None = Field(None, exclude_if=lambda flags: flags is None, description=(
+        "Members whose null stands for a number that is not finite: name -> \"inf\", \"-inf\" "
+        "or \"nan\" (e.g. {\"d1_cm\": \"inf\", \"depth_cm\": \"inf\"}); absent when all are "
+        "finite."))
 
 
 PREDICTION_THREADS = 2

@@ -47,6 +47,10 @@ def test_never_stopping_gives_null_depth(client):
     assert response.status_code == 200
     body = response.json()
     assert (body["depth_cm"], body["stop_time_s"], body["d1_cm"]) == (None, None, None)
+    # the nulls say what they stand for (issue 14); a finite answer has no flags
+    assert body["nonfinite"] == {"d1_cm": "inf", "depth_cm": "inf", "stop_time_s": "inf"}
+    finite = client.post(f"{URL}/parameters", json={**LAW, "n_points": 2}).json()
+    assert "nonfinite" not in finite and finite["stop_time_s"] > 0
     # free fall with g: depth = v0 t + g t^2 / 2 at t = 1 s
     assert body["trajectory"]["depth_cm"] == pytest.approx([0.0, 150 + 122.5, 300 + 490.0])
 

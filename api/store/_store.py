@@ -39,6 +39,7 @@ from api.core import (
     atomic_path,
     fsync_path,
     json_safe,
+    read_fit_json,
     software_version,
     utc_now,
 )
@@ -332,7 +333,8 @@ class TrialStore(VersionedResults):
         except (TypeError, ValueError):
             problems.append(f"meta_version is not an integer ({row['meta_version']!r})")
             meta_version = 1
-        if latest_fit is not None:
+        if latest_fit is not None:  # summaries indexed before the fit vocabulary said k, d1, ...
+            latest_fit = read_fit_json(latest_fit)
             latest_fit["stale"] = latest_fit.get("meta_version", 1) != meta_version
         meta = {} if meta is None else meta
         return {

@@ -4,29 +4,38 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 
 import numpy as np
 import pytest
 
 from api import cli as _cli
+from api.core import TrialMeta
 from api.pipeline import fit_stored_trial, process_trial
 from api.store import TrialStore
 from tests.api.support import drop_recording
 
 
-@pytest.fixture
-def fitted(tmp_path):
-    """A store with one synthetic drop, tracked and fitted, and one bare trial."""
-    store = TrialStore(tmp_path / "data")
-    from api.core import TrialMeta
-
+@pytest.fixture(scope="module")
+def fitted_source(tmp_path_factory):
+    """A store with one synthetic drop, tracked and fitted, and one bare trial, built once."""
+    data_dir = tmp_path_factory.mktemp("fitted") / "data"
+    store = TrialStore(data_dir)
     recording = drop_recording(free_fall_cm=5.0, seed=1)
     trial_id = store.create_trial(TrialMeta.from_recording(recording).to_dict())
     store.put_recording(trial_id, recording)
     process_trial(store, trial_id)
     fit_stored_trial(store, trial_id)
     bare = store.create_trial({"projectile": None, "medium": None, "notes": "footage"})
-    return store, trial_id, bare
+    return data_dir, trial_id, bare
+
+
+@pytest.fixture
+def fitted(fitted_source, tmp_path):
+    """This test's own copy of that store: (TrialStore, fitted trial id, bare trial id)."""
+    source, trial_id, bare = fitted_source
+    shutil.copytree(source, tmp_path / "data")
+    return TrialStore(tmp_path / "data"), trial_id, bare
 
 
 def _json(capsys, *argv, code=0):

@@ -165,6 +165,7 @@ def test_delete_is_409_while_a_job_is_active(client, auth, store):
         "detail": f"trial '{trial_id}' has an active job '00000000000000dd'"}
 
 
+@pytest.mark.slow  # spawns worker processes and kills one (like the killed-server tests)
 def test_process_pool_runs_jobs_in_worker_processes(settings, store, caplog):
     trial_id = store.create_trial({"projectile": {}, "medium": {}, "camera": {}})
     store.put_recording(trial_id, tiny_recording())
@@ -427,6 +428,7 @@ def test_a_server_going_down_requeues_its_running_jobs(store, settings, monkeypa
     assert (done["status"], done["result_url"]) == ("succeeded", "/api/v1/done")
 
 
+@pytest.mark.slow  # spawns worker processes and kills one (like the killed-server tests)
 def test_a_dying_worker_fails_only_its_own_job(settings, store, auth):
     """Killing the worker fails the job it was running; the queued job behind it runs."""
     with make_client(settings) as client:

@@ -52,6 +52,7 @@ def stiffer_drop():
     return _segment("steel_ball_2p54cm", 10.0, 11, k_factor=1.10)
 
 
+@pytest.mark.slow  # needs the six drops of the statistical tests below (camera -> PIV, ~4 s)
 def test_segment_leaves_out_the_filter_window_at_contact(drops):
     for segment, _impact, _, _ in drops.values():
         assert segment["depth_err_cm"] is not None and 0 < segment["depth_err_cm"] < 1e-2
@@ -60,6 +61,7 @@ def test_segment_leaves_out_the_filter_window_at_contact(drops):
         assert np.all(np.diff(segment["depth_cm"]) > 0)
 
 
+@pytest.mark.slow  # statistical, six drops through camera -> PIV -> fit
 def test_single_trial_pulls_are_honest(drops):
     # 6 drops x 3 parameters: every |pull| < 3.5 and the mean squared pull
     # below the chi2_18 0.999 quantile / 18 (= 2.4); a 2-d (ln k, 1/d1) truth
@@ -84,6 +86,7 @@ def test_single_trial_pulls_are_honest(drops):
 # Steel: reported consistent (p >= 0.05). Delrin: still low p-values (0.001,
 # 0.012, 0.08, 0.22 over four seed sets; a known remaining deficiency, see the
 # report), checked only against the pre-fix failure (p ~ 1e-6 and below).
+@pytest.mark.slow  # statistical, six drops through camera -> PIV -> fit
 @pytest.mark.parametrize("projectile, p_min", [("delrin_ball", 1e-4), ("steel_ball_2p54cm", 0.05)])
 def test_joint_fit_of_exact_force_law_drops_is_consistent(drops, projectile, p_min):
     items = [value for spec, value in drops.items() if spec[0] == projectile]
@@ -96,6 +99,7 @@ def test_joint_fit_of_exact_force_law_drops_is_consistent(drops, projectile, p_m
     assert abs(joint.c - 1.0 / truth["d1"]) < 3.5 * joint.stderr["c"]
 
 
+@pytest.mark.slow  # statistical, six drops through camera -> PIV -> fit
 def test_joint_fit_finds_a_k_that_changes_between_drops(drops, stiffer_drop):
     # the steel group with its 10 cm drop replaced by one whose k is 10 % higher:
     # the same test that passes the exact group must call this one not constant

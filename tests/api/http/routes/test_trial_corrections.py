@@ -2,20 +2,41 @@
 
 from __future__ import annotations
 
+import shutil
+
 import pytest
 
+from api import Settings, TrialStore
 from api.pipeline import fit_stored_trial, process_trial
-from tests.api.support import TRIAL_BODY, drop_recording
+from api.store import create_key
+from tests.api.support import TRIAL_BODY, drop_recording, make_client
 
 
-@pytest.fixture
-def fitted(client, auth, store):
-    """A trial with a synthetic drop, one track and one fit (made in this process)."""
-    trial_id = client.post("/api/v1/trials", json=TRIAL_BODY, headers=auth).json()["trial_id"]
+@pytest.fixture(scope="module")
+def fitted_source(tmp_path_factory):
+    """A store holding one trial with a synthetic drop, one track and one fit, built once."""
+    data_dir = tmp_path_factory.mktemp("fitted") / "data"
+    store = TrialStore(data_dir)
+    auth = {"Authorization": f"Bearer {create_key(store, 'write', 'builder')[1]}"}
+    with make_client(Settings(data_dir=data_dir, job_executor="thread")) as client:
+        trial_id = client.post("/api/v1/trials", json=TRIAL_BODY, headers=auth).json()["trial_id"]
     store.put_recording(trial_id, drop_recording(free_fall_cm=5.0, seed=1))
     process_trial(store, trial_id)
     fit_stored_trial(store, trial_id)
-    return trial_id
+    return data_dir, trial_id
+
+
+@pytest.fixture
+def store_path(tmp_path, fitted_source):
+    """Each test's own copy of the fitted store (the api conftest's fixtures build on it)."""
+    shutil.copytree(fitted_source[0], tmp_path / "data")
+    return tmp_path / "data"
+
+
+@pytest.fixture
+def fitted(fitted_source, store_path):
+    """The id of the trial with a synthetic drop, one track and one fit (in this test's store)."""
+    return fitted_source[1]
 
 
 def test_patch_changes_only_the_given_fields_and_keeps_history(client, auth, fitted):

@@ -14,17 +14,18 @@ import json
 from pathlib import Path
 
 import fitting
-from api.core import json_safe, software_version
+from api.core import fit_json, json_flagged, software_version
 from api.jobs import spawn_pool
 
 
 def joint_fit(trials: list, *, model: str = "auto") -> dict:
-    """``fitting.fit_trials`` of the trials' stored segments (k, d1 shared), JSON-safe."""
+    """``fitting.fit_trials`` of the trials' stored segments (k, d1 shared), as fit JSON
+    (units in the names, :func:`api.core.fit_json`; non-finite numbers flagged)."""
     segments = [(t.segment_depth_cm, t.segment_speed_cm_s, t.segment_speed_err_cm_s,
                  t.segment_depth_err_cm) for t in trials]
     joint = fitting.fit_trials(segments, m=trials[0].mass_g, model=model).to_dict()
     joint["trial_ids"] = [t.trial_id for t in trials]
-    return json_safe(joint)
+    return json_flagged(fit_json(joint))
 
 
 JOINT_CACHE_DIR = "campaign"

@@ -12,7 +12,7 @@ from collections.abc import Mapping
 import numpy as np
 
 import fitting
-from api.core import InvalidInput, TrialMeta, json_safe, software_version
+from api.core import InvalidInput, TrialMeta, fit_json, json_flagged, software_version
 
 from ._segment import impact_segment
 from ._verdicts import Verdict, fit_verdict
@@ -140,7 +140,9 @@ def fit_stored_trials(store, trial_ids: list[str], *, track_versions: Mapping | 
                       model: str = "auto") -> dict:
     """Joint fit (shared k, d1; v0 per trial) over stored trials of one projectile.
 
-    Returns ``JointDragFit.to_dict()`` plus trial_ids, track_versions, mass_g.
+    Returns the joint fit as fit JSON (``api.core.fit_json`` of ``JointDragFit.to_dict()``:
+    k_g_s2, d1_cm, v0_cm_s, ...; non-finite numbers flagged) plus trial_ids,
+    track_versions, mass_g, g_cm_s2.
     """
     track_versions = dict(track_versions or {})
     masses, segments, versions, scale_errors = set(), [], [], []
@@ -162,4 +164,4 @@ def fit_stored_trials(store, trial_ids: list[str], *, track_versions: Mapping | 
     out = dict(result.to_dict())
     out.update({"trial_ids": list(trial_ids), "track_versions": versions, "mass_g": mass_g,
                 "g_cm_s2": g})
-    return json_safe(out)
+    return json_flagged(fit_json(out))

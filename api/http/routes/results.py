@@ -6,6 +6,8 @@ import json
 import math
 from typing import Annotated, Literal
 
+import numpy as np
+
 from fastapi import APIRouter, Path, Query, Response, status
 
 from api.core import Conflict, NotFound, fit_json, json_flagged, json_safe
@@ -104,16 +106,16 @@ def read_track(
     n = len(track["t_s"])
     if max_points is not None:
         every = max(every, math.ceil(n / max_points))
-    columns = {name: json_safe(track[name][::every]) for name in _SERIES}
-    columns["valid"] = [bool(v) for v in track["valid"][::every]]
+    valid = np.asarray(track["valid"][::every], dtype=bool).tolist()
     if format == "csv":
+        columns = {name: json_safe(track[name][::every]) for name in _SERIES}
         header = [*_SERIES, "valid"]
-        return _csv(header, zip(*(columns[name] for name in header)),
+        return _csv(header, zip(*(columns[name] for name in _SERIES), valid),
                     comment=f"z_origin: {z_origin}")
     series = {name: track[name][::every] for name in _SERIES}
     return json_flagged({
         "trial_id": trial_id, "version": track["version"], "created": track["created"],
-        "every": every, **series, "valid": columns["valid"], "z_origin": z_origin,
+        "every": every, **series, "valid": valid, "z_origin": z_origin,
         "cm_per_px": track["cm_per_px"],
         "settings": track["settings"], "quality": track["quality"],
         "provenance": track["provenance"],

@@ -269,10 +269,10 @@ def test_round_trip_property(tmp_path_factory, bits, n, rows, quads, first, seed
                for t, e in zip(recording.timestamps_s, expected))
 
 
-def test_impactlab_process_and_acquire_read_a_cine(tmp_path):
+def test_impactlab_process_and_acquire_read_a_cine(tmp_path, capsys):
     import json
-    import subprocess
-    import sys
+
+    from api import cli
 
     drop = acquisition.synthetic_recording("steel_ball_2p54cm", "glass_beads", free_fall_cm=5.0,
                                            n_frames=300, rows=256, cols=24)
@@ -280,11 +280,11 @@ def test_impactlab_process_and_acquire_read_a_cine(tmp_path):
     write_cine(path, drop.frames, frame_rate_hz=20_000, bits=16, real_bpp=12, first_image_no=0)
     cm_per_px = str(drop.meta["cm_per_px"])
 
-    def impactlab(*args):
-        done = subprocess.run([sys.executable, "-m", "api", *args], capture_output=True,
-                              text=True, timeout=300)
-        assert done.returncode == 0, done.stderr
-        return done.stdout
+    def impactlab(*args):  # the command in this process (python -m api: tests/api/cli/test_main.py)
+        code = cli.main(list(args))
+        out, err = capsys.readouterr()
+        assert code == 0, err
+        return out
 
     summary = json.loads(impactlab("process", str(path), "--cm-per-px", cm_per_px,
                                    "--json"))["results"][0]["summary"]

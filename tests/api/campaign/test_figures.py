@@ -333,12 +333,18 @@ def test_filtered_fits_are_not_drawn_and_the_figure_says_so(tiny):
     assert "synthetic source" in texts  # the legend entry of the "s" marker
 
 
-def test_the_cache_returns_the_same_bytes_without_drawing_again(tiny, monkeypatch):
-    store, ids = tiny
-    renders = []
+@pytest.fixture
+def renders(monkeypatch) -> list:
+    """(figure, format) of every figure actually drawn (not served from the cache)."""
+    drawn = []
     original = _figures._render
     monkeypatch.setattr(_figures, "_render",
-                        lambda *args: renders.append(args[1:]) or original(*args))
+                        lambda *args: drawn.append(args[1:]) or original(*args))
+    return drawn
+
+
+def test_the_cache_returns_the_same_bytes_without_drawing_again(tiny, renders):
+    store, ids = tiny
     first = cached_figure(store, "fig2", fmt="svg")
     assert cached_figure(store, "fig2", fmt="svg") == first
     assert renders == [("fig2", "svg")]
@@ -404,17 +410,13 @@ def test_every_medium_has_one_colour(exact_analysis):
         assert to_rgb(legend[medium].get_color()) == to_rgb(medium_color(medium))
 
 
-def test_api_serves_svg_and_pdf_from_the_cache(tiny, monkeypatch):
+def test_api_serves_svg_and_pdf_from_the_cache(tiny, renders):
     from fastapi.testclient import TestClient
 
     from api import create_app
     from api.core import Settings
 
     store, _ = tiny
-    renders = []
-    original = _figures._render
-    monkeypatch.setattr(_figures, "_render",
-                        lambda *args: renders.append(args[1:]) or original(*args))
     with TestClient(create_app(Settings(data_dir=store.data_dir))) as client:
         svg = client.get("/api/v1/figures/fig1", params={"format": "svg"})
         assert svg.status_code == 200 and svg.headers["content-type"] == "image/svg+xml"

@@ -1,23 +1,25 @@
 """Frame spools: frames appended to a chunked HDF5 dataset on disk as a camera delivers them.
 
 An acquisition never holds its whole stack in memory: each block of frames
-goes to ``<data>/uploads/.spool-<hex>.h5`` (one HDF5 chunk per frame, the
+goes to ``<data>/uploads/.tmp-<pid>-<token>-spool.h5`` (one HDF5 chunk per frame, the
 dataset grown as blocks come), and the finished stack is read back lazily
 (``acquisition.LazyFrames``) while the store writes the trial's recording
-from it, 64 frames at a time. The spool is the server's own file (a hidden
-name, like an upload in flight); it is removed when the spool is closed.
+from it, 64 frames at a time. The spool is the server's own file, named as
+a temporary of its process (:func:`api.core.temporary_name`, like an upload
+in flight): it is removed when the spool is closed, and by the store's
+recovery if the process died holding it.
 """
 
 from __future__ import annotations
 
 import os
-import secrets
 from pathlib import Path
 
 import h5py
 import numpy as np
 
 import acquisition
+from api.core import temporary_name
 
 SPOOL_DIR = "uploads"
 
@@ -34,11 +36,11 @@ class FrameSpool:
     def __init__(self, data_dir) -> None:
         directory = Path(data_dir) / SPOOL_DIR
         directory.mkdir(parents=True, exist_ok=True)
-        self.path = directory / f".spool-{secrets.token_hex(8)}.h5"
+        self.path = temporary_name(directory / "spool.h5")
         self._file = h5py.File(self.path, "w")
         self._data = None
 
-    def __enter__(self) -> "FrameSpool":
+    def __enter__(self) -> FrameSpool:
         return self
 
     def __exit__(self, *exc_info) -> None:
@@ -66,7 +68,7 @@ class FrameSpool:
         self._data.resize(start + block.shape[0], axis=0)
         self._data[start:] = block
 
-    def frames(self) -> "acquisition.LazyFrames":
+    def frames(self) -> acquisition.LazyFrames:
         """The spooled stack, read back from disk on demand (valid until :meth:`close`)."""
         if self._data is None:
             raise ValueError("the spool holds no frames")

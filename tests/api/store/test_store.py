@@ -310,3 +310,21 @@ def test_a_writer_waits_for_the_write_lock_and_gives_up_by_name(store, monkeypat
     holder.close()
     with store.connect() as conn:  # the busy timeout is back for every other statement
         assert conn.execute("PRAGMA busy_timeout").fetchone()[0] == 30000
+
+
+def test_a_frame_spool_left_by_a_dead_process_is_removed_by_recovery(store):
+    """An acquisition killed mid-recording leaves its spool; recovery removes it (not a live one)."""
+    from api.store import FrameSpool
+
+    with FrameSpool(store.data_dir) as live:
+        live.append(np.zeros((2, 4, 3), dtype=np.uint16))
+        # the same file as a process that no longer runs would have left it
+        dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                              capture_output=True, text=True, check=True).stdout.strip()
+        left = live.path.with_name(live.path.name.replace(f"-{os.getpid()}-", f"-{dead}-", 1))
+        left.write_bytes(live.path.read_bytes())
+        assert left != live.path
+        actions = store.recover()
+        assert f"removed {left.name}" in actions and not left.exists()
+        assert live.path.exists() and live.n_frames == 2
+    assert not live.path.exists()

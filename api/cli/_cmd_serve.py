@@ -7,19 +7,20 @@ complete within ``--header-timeout`` seconds (also before each further
 request on a kept-alive connection), idle connections close after
 ``--keep-alive`` seconds, body chunks must arrive within the settings'
 ``body_timeout_s`` (the request guards), and a header block is at most
-64 KiB (h11's incomplete-event limit).
+64 KiB (answered 431 and closed past that).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import socket
 import sys
 from pathlib import Path
 
 import uvicorn
-from uvicorn.protocols.http.h11_impl import H11Protocol
+from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
 from api.core import Settings
 from api.core import DataDirBusy, configure_settings
@@ -28,20 +29,33 @@ from api.store import TrialStore
 from api.store import acquire_server_lock, release_server_lock
 
 MAX_HEADER_BYTES = 64 * 1024
+REFUSED_LINGER_S = 1.0
+"""How long a connection whose request was refused is read (and dropped) before closing."""
 _WILDCARD_HOSTS = ("0.0.0.0", "::", "")
 
 
-class HeaderTimeoutH11Protocol(H11Protocol):
-    """uvicorn's h11 protocol with a deadline for each request's headers."""
+class GuardedHttpToolsProtocol(HttpToolsProtocol):
+    """uvicorn's httptools (llhttp) protocol with a deadline and a size bound for each
+    request's headers.
+
+    httptools parses in C (h11, pure Python, cost ~0.3 ms of server CPU per
+    request: bench_api.py); unlike h11 it has no incomplete-event limit, so
+    the bytes received while a request's headers are incomplete are counted
+    here: past ``max_header_bytes`` the connection is answered 431 and closed.
+    """
 
     header_timeout_s = 10.0
+    max_header_bytes = MAX_HEADER_BYTES
 
     def connection_made(self, transport) -> None:  # noqa: D102 (uvicorn's interface)
         super().connection_made(transport)
-        self._timed_cycle = None
-        self._arm_header_timer()
+        self._await_headers()
 
-    def _arm_header_timer(self) -> None:
+    def _await_headers(self) -> None:
+        """A request's headers are awaited: count their bytes and start their deadline."""
+        self._refused = False
+        self._awaiting_headers = True
+        self._header_bytes = 0
         self._cancel_header_timer()
         self._header_timer = self.loop.call_later(self.header_timeout_s, self._header_timeout)
 
@@ -59,19 +73,51 @@ class HeaderTimeoutH11Protocol(H11Protocol):
             self.transport.close()
 
     def data_received(self, data: bytes) -> None:  # noqa: D102
+        if self._refused:
+            return  # the rest of a refused request, read and dropped until the close
+        awaiting = self._awaiting_headers
         super().data_received(data)
-        if self.cycle is not None and self.cycle is not self._timed_cycle:
-            self._timed_cycle = self.cycle  # a new request's headers are complete
-            self._cancel_header_timer()
+        if awaiting and self._awaiting_headers and not self.transport.is_closing():
+            self._header_bytes += len(data)
+            if self._header_bytes > self.max_header_bytes:
+                self._refuse_headers()
+
+    def _refuse_headers(self) -> None:
+        """Answer 431, end our side, and drop what still comes for a moment before closing
+        (closing with unread bytes would reset the connection and lose the answer)."""
+        self.logger.info("refusing a request whose headers exceed %d bytes", self.max_header_bytes)
+        self._refused = True
+        self._cancel_header_timer()
+        self.transport.write(_HEADERS_TOO_LARGE)
+        if self.transport.can_write_eof():
+            self.transport.write_eof()
+        self.loop.call_later(REFUSED_LINGER_S, self.transport.close)
+
+    def on_headers_complete(self) -> None:  # noqa: D102
+        self._awaiting_headers = False
+        self._cancel_header_timer()
+        super().on_headers_complete()
 
     def on_response_complete(self) -> None:  # noqa: D102
         super().on_response_complete()
         if not self.transport.is_closing():
-            self._arm_header_timer()
+            self._await_headers()  # the next request on a kept-alive connection
 
     def connection_lost(self, exc) -> None:  # noqa: D102
         self._cancel_header_timer()
         super().connection_lost(exc)
+
+
+def _status_answer(status: str, detail: str) -> bytes:
+    """A whole HTTP/1.1 answer with a JSON ``detail`` that closes the connection."""
+    body = json.dumps({"detail": detail}).encode()
+    return (f"HTTP/1.1 {status}\r\ncontent-type: application/json\r\ncontent-length: "
+            f"{len(body)}\r\nconnection: close\r\n\r\n").encode() + body
+
+
+_HEADERS_TOO_LARGE = _status_answer(
+    "431 Request Header Fields Too Large",
+    f"the request headers exceed {MAX_HEADER_BYTES} bytes (refused)")
 
 
 def _trusted_hosts(settings: Settings, host: str, extra: list[str]) -> tuple[str, ...]:
@@ -138,12 +184,12 @@ def run(args: argparse.Namespace) -> int:
     configure_settings(settings)  # no dependency_overrides: the fast path of FastAPI
     app = create_site()
     log.info("serving %s on http://%s:%d (docs at /docs)", settings.data_dir, args.host, args.port)
-    protocol = type("ServeH11Protocol", (HeaderTimeoutH11Protocol,),
+    protocol = type("ServeProtocol", (GuardedHttpToolsProtocol,),
                     {"header_timeout_s": float(args.header_timeout)})
     try:
         uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level,
                     http=protocol, timeout_keep_alive=args.keep_alive,
-                    timeout_graceful_shutdown=10, h11_max_incomplete_event_size=MAX_HEADER_BYTES)
+                    timeout_graceful_shutdown=10)
     finally:
         release_server_lock(settings.data_dir)
     return 0

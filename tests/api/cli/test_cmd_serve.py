@@ -94,6 +94,30 @@ def test_slow_clients_do_not_hold_sockets(tmp_path):
         stop_process(process)
 
 
+def test_oversized_headers_are_refused_and_the_server_goes_on(tmp_path):
+    """Headers past 64 KiB (sent slowly enough to beat no deadline) get 431 and a close."""
+    process, base = serve_process(tmp_path / "data")
+    port = int(base.rsplit(":", 1)[1])
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=30) as sock:
+            sock.sendall(b"GET /api/v1/health HTTP/1.1\r\nHost: 127.0.0.1\r\n")
+            filler = b"X-Filler: " + b"a" * 4000 + b"\r\n"
+            answer = b""
+            try:
+                for _ in range(40):  # 160 KB of headers, never ended
+                    sock.sendall(filler)
+            except BrokenPipeError:
+                pass  # the server ended its side while we were still sending
+            while chunk := sock.recv(4096):
+                answer += chunk
+        assert answer.startswith(b"HTTP/1.1 431 ")
+        assert b"exceed 65536 bytes" in answer
+        ordinary = httpx.get(f"{base}/api/v1/health", headers={"X-Filler": "a" * 30000})
+        assert ordinary.status_code == 200  # large but within the bound
+    finally:
+        stop_process(process)
+
+
 def test_serve_answers_the_pages_and_offline_docs(tmp_path):
     """``impactlab serve`` is the whole site: pages at /, /docs without a CDN."""
     process, base = serve_process(tmp_path / "data")

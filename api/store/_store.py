@@ -319,9 +319,13 @@ class TrialStore(VersionedResults):
         return trial_id
 
     @staticmethod
-    def _trial_dict(row: sqlite3.Row) -> dict:
-        """A trial from a row of ``_TRIAL_COLUMNS``; ``error`` says what in it cannot be read
-        (None when nothing): such parts are given as empty (meta {}, recording None...)."""
+    def trial_from_row(row: sqlite3.Row) -> dict:
+        """A trial from one of :meth:`trial_rows`; ``error`` says what in it cannot be read
+        (None when nothing): such parts are given as empty (meta {}, recording None...).
+
+        A function of the row alone: equal rows give equal trials (the HTTP
+        listing keeps each row's JSON by the row's values).
+        """
         problems: list[str] = []
         meta = _stored_object(row["meta"], "the stored metadata (meta)", problems, required=True)
         recording = _stored_object(row["recording"], "the stored recording summary", problems,
@@ -411,7 +415,7 @@ class TrialStore(VersionedResults):
                                (check_trial_id(trial_id),)).fetchone()
         if row is None:
             raise NotFound(f"unknown trial {trial_id!r}")
-        trial = self._trial_dict(row)
+        trial = self.trial_from_row(row)
         if trial["error"] is not None:
             raise CorruptTrial(f"trial {trial_id!r} cannot be read from the index: "
                                f"{trial['error']}; correct or delete it")
@@ -459,14 +463,19 @@ class TrialStore(VersionedResults):
         is listed all the same, with ``error`` saying what is wrong (None
         for every other trial) and the unreadable parts empty.
         """
+        return [self.trial_from_row(row)
+                for row in self.trial_rows(limit=limit, offset=offset, **filters)]
+
+    def trial_rows(self, *, limit: int = 100, offset: int = 0, **filters) -> list[sqlite3.Row]:
+        """The index rows of :meth:`list_trials` (one statement), each made a trial by
+        :meth:`trial_from_row`; a row's values are the whole of what its trial says."""
         where, values = self._filters(filters)
         with self.connect() as conn:
-            rows = conn.execute(
+            return conn.execute(
                 f"SELECT {_TRIAL_COLUMNS} FROM trials{where} ORDER BY created, trial_id"
                 " LIMIT ? OFFSET ?",
                 (*values, int(limit), int(offset)),
             ).fetchall()
-        return [self._trial_dict(row) for row in rows]
 
     def count_trials(self, **filters) -> int:
         """How many trials match ``filters`` (as in :meth:`list_trials`)."""

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import threading
+from collections import OrderedDict
 from dataclasses import replace
 from datetime import datetime, UTC
 from typing import Annotated, Literal
@@ -16,7 +18,7 @@ from api.http._deps import Config, Reader, Store, Writer
 from api.http._responses import READ, WRITE, errors
 from api.http._schemas import (MetaHistoryPublic, TrialCreate, TrialPublic, TrialsPublic,
                                TrialUpdate)
-from api.store import TRIAL_ID_PATTERN, CorruptTrial
+from api.store import TRIAL_ID_PATTERN, CorruptTrial, TrialStore
 
 router = APIRouter(prefix="/api/v1/trials", tags=["trials"])
 
@@ -41,6 +43,30 @@ def create_trial(body: TrialCreate, store: Store, principal: Writer, settings: C
     """Create a trial from validated metadata; the server chooses its id."""
     meta = trial_meta(body, catalogue_for(settings.catalogue))
     return store.read_trial(store.create_trial(meta.to_dict()))
+
+
+LISTED_JSON_ROWS = 4096
+"""Index rows whose listed JSON is kept (LRU), by the row's values: a listing of
+unchanged trials is then the SQL statement and a look-up per row (~0.5 ms of
+validation and encoding saved per 50-trial page: bench_api.py)."""
+_listed_json: OrderedDict[tuple, bytes] = OrderedDict()
+_listed_lock = threading.Lock()
+
+
+def _listed(row) -> bytes:
+    """The JSON of one listed trial from its index row, kept by the row's values."""
+    key = tuple(row)
+    with _listed_lock:
+        body = _listed_json.get(key)
+        if body is not None:
+            _listed_json.move_to_end(key)
+            return body
+    body = _public_json(TrialStore.trial_from_row(row))
+    with _listed_lock:
+        _listed_json[key] = body
+        while len(_listed_json) > LISTED_JSON_ROWS:
+            _listed_json.popitem(last=False)
+    return body
 
 
 def _public_json(trial: dict) -> bytes:
@@ -97,11 +123,11 @@ def list_trials(
         "free_fall_min_cm": free_fall_min_cm, "free_fall_max_cm": free_fall_max_cm,
         "has_recording": has_recording, "fit_status": fit_status, "synthetic": synthetic,
     }
-    trials = store.list_trials(limit=limit, offset=offset, **filters)
+    rows = store.trial_rows(limit=limit, offset=offset, **filters)
     count = store.count_trials(**filters)
     # each trial is validated on its own (one bad row cannot fail the page) and
     # serialized by pydantic's JSON encoder, which is what the response model did
-    body = b"".join((b'{"data":[', b",".join(_public_json(trial) for trial in trials),
+    body = b"".join((b'{"data":[', b",".join(_listed(row) for row in rows),
                      b'],"count":%d,"limit":%d,"offset":%d}' % (count, limit, offset)))
     return Response(body, media_type="application/json")
 

@@ -193,3 +193,25 @@ def test_a_bad_stored_row_never_breaks_the_listing(client, auth, store, column, 
     # the bad trial can still be deleted, and then the listing is clean
     assert client.delete(f"/api/v1/trials/{ids[1]}", headers=auth).status_code == 204
     assert [t["trial_id"] for t in client.get("/api/v1/trials").json()["data"]] == [ids[0], ids[2]]
+
+
+def test_the_listing_follows_every_change_and_keeps_a_bounded_memo(client, auth, monkeypatch):
+    """Listed JSON is kept by each index row's values: a correction, a new fit summary or a
+    deletion shows at once, and no more than LISTED_JSON_ROWS rows are kept."""
+    from api.http.routes import trials as route
+
+    monkeypatch.setattr(route, "LISTED_JSON_ROWS", 2)
+    ids = [client.post("/api/v1/trials", json={**TRIAL_BODY, "notes": f"n{i}"},
+                       headers=auth).json()["trial_id"] for i in range(4)]
+    first = client.get("/api/v1/trials").json()["data"]
+    assert [t["meta"]["notes"] for t in first] == ["n0", "n1", "n2", "n3"]
+    assert len(route._listed_json) <= 2
+    patched = client.patch(f"/api/v1/trials/{ids[2]}", json={"notes": "corrected"}, headers=auth)
+    assert patched.status_code == 200
+    again = client.get("/api/v1/trials").json()["data"]
+    assert [t["meta"]["notes"] for t in again] == ["n0", "n1", "corrected", "n3"]
+    assert again[2] == patched.json() and again[2]["meta_version"] == 2
+    assert [t for i, t in enumerate(again) if i != 2] == [t for i, t in enumerate(first) if i != 2]
+    assert client.delete(f"/api/v1/trials/{ids[0]}", headers=auth).status_code == 204
+    assert [t["trial_id"] for t in client.get("/api/v1/trials").json()["data"]] == ids[1:]
+    assert len(route._listed_json) <= 2

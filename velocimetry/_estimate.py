@@ -40,6 +40,11 @@ class Estimate:
         was registered to (frames that see the same part of the map share
         it, so it is common to the frames that fix the origin), in the
         units of ``shift_err_px`` before calibration.
+    walk_err_px : (m,) ndarray or None, px
+        A third slow error: the warp correction's own noise, accumulated
+        along the track from the first frame (a random walk of the frames'
+        stretch noise, which comes from the same residual noise as
+        ``shift_err_px``), before calibration.
     """
 
     shift_px: np.ndarray
@@ -53,6 +58,7 @@ class Estimate:
     notes: list = field(default_factory=list)
     slow_err_px: np.ndarray | None = None
     map_err_px: np.ndarray | None = None
+    walk_err_px: np.ndarray | None = None
 
 
 def evenly(index: np.ndarray, count: int) -> np.ndarray:

@@ -51,6 +51,7 @@ from ._peaklock import peak_locking
 from ._profiles import envelope
 
 FINE_KNOTS = 8
+MODEL_STRETCH = True
 
 
 REST_WEIGHT = 0.05  # a frame at rest counts this fraction of a moving frame in the choice of learning frames
@@ -314,6 +315,7 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
             targets = [np.flatnonzero(owner == 1), np.flatnonzero(owner == 0)]
             rodmaps = maps
         stretch = np.zeros(m)
+        stretch_var = np.zeros(m)
         for target, rodmap in zip(targets, rodmaps):
             for first in range(0, target.size, 16384):
                 sel = target[first : first + 16384]
@@ -322,14 +324,16 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
                 d[sel], offset[sel], gain[sel] = reg.shift_px, reg.offset, reg.gain
                 err[sel], noise[sel], stretch[sel] = reg.shift_err_px, reg.noise, reg.frame_stretch
                 share[sel] = reg.map_share
+                stretch_var[sel] = reg.stretch_var
         combined = maps[0]
         if progress is not None:
             progress((iteration + 1) / (iterations + 1))
         if final:
             if iterations > 0:
                 # the final (cross-fitted) registration's stretch: the warp the map kept
-                correction, slow = _register.warp_correction(d, stretch, 0, bin_px=settings["warp_bin_px"],
-                                                             with_error=True)
+                correction, slow = _register.warp_correction(
+                    d, stretch, 0, bin_px=settings["warp_bin_px"], with_error=True,
+                    stretch_var=stretch_var if MODEL_STRETCH else None)
                 d += correction
             break
         correction = _register.warp_correction(d[learn], stretch[learn], 0, bin_px=settings["warp_bin_px"])
@@ -347,7 +351,7 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
     contrast = np.abs(gain) * template.peak_to_peak() * light.mean()
     return Estimate(
         shift_px=d, shift_err_px=err, contrast=contrast, noise=noise, pitch_px=refined,
-        slow_err_px=np.hypot(slow, lock_err), map_err_px=map_err,
+        slow_err_px=lock_err, map_err_px=map_err, walk_err_px=slow,
         scale_rel_err=scale_err, estimator="rodmap:square-template" if square else "rodmap",
         frames_used=learn, notes=[],
     )

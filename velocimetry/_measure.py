@@ -17,6 +17,7 @@ from ._pitch import stripe_pitch_px
 from ._profiles import flatten
 from ._source import FrameSource
 
+CALIBRATE_WALK = 1.0
 _SNR_DEFINITION = "peak-to-peak stripe contrast / per-pixel noise sigma (single frame, before column averaging)"
 
 
@@ -231,6 +232,8 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
     map_err = np.zeros(n)
     if result.map_err_px is not None:
         map_err[index] = calibration * result.map_err_px
+    if result.walk_err_px is not None:
+        err[index] = np.hypot(err[index], CALIBRATE_WALK * calibration * result.walk_err_px)
     if result.slow_err_px is not None:
         err[index] = np.hypot(err[index], result.slow_err_px)
     err[index] = np.hypot(err[index], map_err[index])
@@ -302,34 +305,54 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
                        scale_rel_err=float(result.scale_rel_err), origin_err_px=origin_err, t_s=t_s)
 
 
-def _origin(shift_px, err_px, t_s, valid, settings, *, longest=201):
+def _origin(shift_px, err_px, t_s, valid, settings, *, longest=401, extra_orders=2):
     """The first valid frame's position from a polynomial over its neighbours.
 
     Displacements are measured from it, so its error is common to every
-    frame: the fit (degree ``sg_order``) uses the widest window of valid
-    frames, from ``longest`` down to ``sg_window`` (halving), whose residuals
-    are consistent with their errors (reduced chi-square < 1.5: no impact
-    or release inside). Its error is ~3/sqrt(window) of one frame's for a
-    quadratic.
+    frame. Candidate fits: degree ``sg_order`` to ``sg_order + extra_orders``
+    over the first valid frames, windows from ``longest`` down to
+    ``sg_window`` (in steps of 0.8x); a fit is consistent when its
+    chi-square is within three standard deviations of its degrees of
+    freedom (no impact or release inside that the polynomial misses).
+    Among the consistent fits the one with the smallest error at the first
+    frame is taken (a quadratic's error there is ~3/sqrt(window) of one
+    frame's; a longer window with one more degree usually beats a short
+    one). With no consistent fit, the shortest quadratic, its error scaled
+    by its chi-square.
     """
     index = np.flatnonzero(valid)
     order = settings["sg_order"]
     if index.size < order + 2:
         return float(shift_px[index[0]]), float(err_px[index[0]])
+    windows = []
     window = min(longest, index.size)
     while True:
+        windows.append(window)
+        if window <= settings["sg_window"]:
+            break
+        window = max(settings["sg_window"], int(window * 0.8))
+    best = None
+    fallback = None
+    for window in windows:
         head = index[:window]
         t = t_s[head] - t_s[head[0]]
         scale = max(float(t[-1]), 1e-300)
-        basis = np.vander(t / scale, order + 1, increasing=True)
         w = 1.0 / np.maximum(err_px[head], 1e-12)
-        coef, *_ = np.linalg.lstsq(basis * w[:, None], shift_px[head] * w, rcond=None)
-        chi2 = float(np.sum(((basis @ coef - shift_px[head]) * w) ** 2)) / max(window - order - 1, 1)
-        if chi2 < 1.5 or window <= settings["sg_window"]:
-            break
-        window = max(settings["sg_window"], window // 2)
-    cov = np.linalg.pinv((basis * w[:, None]).T @ (basis * w[:, None]))
-    return float(coef[0]), float(np.sqrt(cov[0, 0] * max(1.0, chi2)))
+        for degree in range(order, order + extra_orders + 1):
+            dof = window - degree - 1
+            if dof < 4:
+                continue
+            basis = np.vander(t / scale, degree + 1, increasing=True) * w[:, None]
+            coef, *_ = np.linalg.lstsq(basis, shift_px[head] * w, rcond=None)
+            chi2 = float(np.sum((basis @ coef - shift_px[head] * w) ** 2)) / dof
+            cov = np.linalg.pinv(basis.T @ basis)
+            error = float(np.sqrt(cov[0, 0]))
+            if chi2 < 1.0 + 3.0 * np.sqrt(2.0 / dof):
+                if best is None or error < best[1]:
+                    best = (float(coef[0]), error)
+            elif degree == order:
+                fallback = (float(coef[0]), error * np.sqrt(max(1.0, chi2)))
+    return best if best is not None else fallback
 
 
 def calibrate_errors(shift_px, err_px, t_s):

@@ -222,8 +222,12 @@ def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, har
     # the error: the posterior variance of the correction relative to its prior variance (the
     # share the motion left unexplained) times the locking's size where the motion identifies it
     b = np.concatenate([(1.0 - frac)[:, None] * phases, frac[:, None] * phases], axis=1)
-    unexplained = _quadratic(normal, b, left, q, count) / np.maximum(_quadratic(prior, b, left, q, count), 1e-300)
+    posterior = _quadratic(normal, b, left, q, count)
+    unexplained = posterior / np.maximum(_quadratic(prior, b, left, q, count), 1e-300)
     seen = unexplained < 0.25
-    size_px = float(np.sqrt(np.mean(correction[seen] ** 2))) if seen.sum() > 4 * window else 0.0
+    # the locking's size: the mean square correction where the motion identifies it, less the
+    # correction's own noise there (a noisy fit of no locking has a non-zero RMS)
+    size2 = float(np.mean(correction[seen] ** 2 - posterior[seen])) if seen.sum() > 4 * window else 0.0
+    size_px = float(np.sqrt(max(size2, 0.0)))
     var = np.clip(unexplained, 0.0, 1.0) * size_px**2
     return correction, np.sqrt(np.maximum(var, 0.0))

@@ -234,6 +234,7 @@ class Registered:
     stretch: float  # pooled relative stretch of the frames against the map (map scale error)
     frame_stretch: np.ndarray  # (n,) each frame's own stretch against the map
     map_share: np.ndarray | None = None  # (n,) variance of the shift from the map's noise / shift_err^2
+    stretch_var: np.ndarray | None = None  # (n,) variance of frame_stretch from the frame's residual noise
 
 
 def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2, weights=None,
@@ -257,6 +258,7 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
     noise = np.empty(n)
     st_num = st_den = 0.0
     frame_stretch = np.empty(n)
+    stretch_var = np.empty(n)
     map_share = np.zeros(n)
     for first in range(0, n, _CHUNK):
         sl = slice(first, min(first + _CHUNK, n))
@@ -311,11 +313,13 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
         xj = jd * x[None, :] * w
         num_i, den_i = np.einsum("ij,ij->i", xj, r), np.einsum("ij,ij->i", xj * x[None, :], jd)
         frame_stretch[sl] = num_i / np.where(den_i > 0, den_i, np.inf)
+        # var(num) = sigma^2 sum (w x jd)^2 for white residual noise
+        stretch_var[sl] = sigma2 * np.einsum("ij,ij->i", xj, xj) / np.where(den_i > 0, den_i, np.inf) ** 2
         st_num += float(num_i.sum())
         st_den += float(den_i.sum())
         d_out[sl], a_out[sl], g_out[sl] = d, a, g
     stretch = st_num / st_den if st_den > 0 else 0.0
-    return Registered(d_out, err, a_out, g_out, noise, stretch, frame_stretch, map_share)
+    return Registered(d_out, err, a_out, g_out, noise, stretch, frame_stretch, map_share, stretch_var)
 
 
 def update_light(profiles, shift_px, offset, gain, maps, halves, *, degree=8):
@@ -340,7 +344,7 @@ def update_light(profiles, shift_px, offset, gain, maps, halves, *, degree=8):
 
 
 def warp_correction(shift_px: np.ndarray, frame_stretch: np.ndarray, reference: int, *, bin_px: float = 64.0,
-                    weights=None, with_error: bool = False):
+                    weights=None, with_error: bool = False, stretch_var=None):
     """Per-frame shift correction from the frames' stretch against the map.
 
     A slowly varying error of the shifts (the map learned it: it is warped
@@ -374,6 +378,11 @@ def warp_correction(shift_px: np.ndarray, frame_stretch: np.ndarray, reference: 
     count = np.bincount(which, minlength=edges.size - 1)
     spread = np.sqrt(np.maximum(square / np.where(filled, den, 1.0) - mean**2, 0.0))
     var_mean = np.where(count > 1, spread**2 / np.maximum(count - 1, 1), 0.0)  # of each bin's mean
+    if stretch_var is not None:
+        # each bin mean's variance from the frames' own stretch noise (the spread also holds the
+        # stretch's real variation within a bin, which the correction follows)
+        model = np.bincount(which, weights=w * w * stretch_var, minlength=edges.size - 1)
+        var_mean = np.where(filled, model / np.where(filled, den, 1.0) ** 2, 0.0)
     rate = np.interp(centres, centres[filled], mean[filled])
     # integrate the piecewise-linear stretch on a fine grid of shift
     grid = np.linspace(edges[0], edges[-1], 8 * (edges.size - 1) + 1)

@@ -151,7 +151,7 @@ def load_catalogue(path: str | Path | None) -> Catalogue:
 def catalogue_for(path: str | Path | None) -> Catalogue:
     """:func:`load_catalogue`, read again only when the file changes (size or mtime)."""
     if path is None:
-        return Catalogue()
+        return _NO_LAB_CATALOGUE
     path = Path(path)
     try:
         stat = path.stat()
@@ -159,6 +159,9 @@ def catalogue_for(path: str | Path | None) -> Catalogue:
     except OSError:
         stamp = None
     return _cached_catalogue(str(path), stamp)
+
+
+_NO_LAB_CATALOGUE = Catalogue()
 
 
 @lru_cache(maxsize=8)

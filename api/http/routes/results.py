@@ -12,6 +12,7 @@ from fastapi import APIRouter, Path, Query, Response, status
 
 from api.core import Conflict, NotFound, fit_json, json_flagged, json_safe
 from api.http._deps import Reader, Runner, Store, Writer
+from api.http._memo import AnswerMemo
 from api.http._responses import READ, WRITE, accepted, errors
 from api.http._schemas import (
     ErrorBody,
@@ -100,20 +101,38 @@ def read_track(
     track has located the contact, else from the first frame; ``z_origin``
     (and the CSV's first line, ``# z_origin: ...``) says which.
     """
+    trial = store.read_trial(trial_id)  # 404 for an unknown trial, 409 for a corrupt row
+    # a track file never changes; the answer also depends on the fits (the newest of this
+    # track places z = 0 at the surface) and on the metadata version (stale): all in the key
+    key = (trial_id, trial["created"], version, trial["meta_version"], tuple(trial["fits"]),
+           format, every, max_points)
+    body = TRACK_ANSWERS.get(key, lambda: _track_answer(store, trial_id, version, format,
+                                                        every, max_points))
+    return Response(body, media_type="text/csv" if format == "csv" else "application/json")
+
+
+TRACK_ANSWERS = AnswerMemo(max_entries=256, max_bytes=128 * 2**20)
+"""Encoded track answers (JSON or CSV), by everything they depend on: a repeated read is
+a look-up instead of an HDF5 read, a flagging pass and an encoding (bench_api.py)."""
+
+
+def _track_answer(store, trial_id: str, version: int, format: str, every: int,
+                  max_points: int | None) -> bytes:
+    """A track answer's bytes: CSV, or JSON as the response model ``TrackPublic`` gives it."""
     track = store.read_track(trial_id, version)
     z_cm, z_origin = z_from_surface(track, _contact_of(store, trial_id, int(track["version"])))
     track = {**track, "z_cm": z_cm}
     n = len(track["t_s"])
     if max_points is not None:
         every = max(every, math.ceil(n / max_points))
-    valid = np.asarray(track["valid"][::every], dtype=bool).tolist()
+    valid = np.asarray(track["valid"][::every], dtype=bool)
     if format == "csv":
         columns = {name: json_safe(track[name][::every]) for name in _SERIES}
         header = [*_SERIES, "valid"]
-        return _csv(header, zip(*(columns[name] for name in _SERIES), valid),
-                    comment=f"z_origin: {z_origin}")
-    series = {name: track[name][::every] for name in _SERIES}
-    return json_flagged({
+        return _csv(header, zip(*(columns[name] for name in _SERIES), valid.tolist()),
+                    comment=f"z_origin: {z_origin}").body
+    series = {name: np.asarray(track[name][::every], dtype=float) for name in _SERIES}
+    document = json_flagged({
         "trial_id": trial_id, "version": track["version"], "created": track["created"],
         "every": every, **series, "valid": valid, "z_origin": z_origin,
         "cm_per_px": track["cm_per_px"],
@@ -121,6 +140,7 @@ def read_track(
         "provenance": track["provenance"],
         **_verdict_fields(track),
     })
+    return TrackPublic.model_validate(document).model_dump_json().encode()
 
 
 def _contact_of(store, trial_id: str, track_version: int) -> dict | None:

@@ -11,7 +11,7 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Response
 from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, Field
 
@@ -127,10 +127,23 @@ async def read_health(store: Store, principal: Reader) -> HealthPublic:
 
 
 @router.get("/materials", response_model=MaterialsPublic, responses=READ)
-def read_materials(principal: Reader, settings: Config) -> MaterialsPublic:
+def read_materials(principal: Reader, settings: Config) -> Response:
     """The catalogue: the paper's projectiles and media (Tables I and II), then the lab's own
     (the server's ``catalogue`` file); ``source`` says which."""
-    lab = catalogue_for(settings.catalogue)
+    lab = catalogue_for(settings.catalogue)  # the same object until the file changes
+    held, body = _last_materials
+    if held is not lab:
+        body = _materials_json(lab)
+        _last_materials[:] = [lab, body]
+    return Response(body, media_type="application/json")
+
+
+_last_materials: list = [None, b""]
+"""The catalogue last answered and its JSON (a catalogue is immutable; the lab's file,
+when it changes, gives a new one)."""
+
+
+def _materials_json(lab) -> bytes:
     return MaterialsPublic(
         projectiles=[{**describe_projectile(slug), "source": "paper"}
                      for slug in sorted(fitting.PROJECTILES)]
@@ -139,4 +152,4 @@ def read_materials(principal: Reader, settings: Config) -> MaterialsPublic:
         media=[{**describe_medium(slug), "source": "paper"} for slug in sorted(fitting.MEDIA)]
         + [{**lab.media[slug].to_dict(), "slug": slug, "source": "lab"}
            for slug in sorted(lab.media)],
-    )
+    ).model_dump_json().encode()

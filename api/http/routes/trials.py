@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import threading
-from collections import OrderedDict
 from dataclasses import replace
 from datetime import datetime, UTC
 from typing import Annotated, Literal
@@ -15,6 +13,7 @@ from pydantic import ValidationError
 from api.core import (CameraCalibration, Catalogue, TrialMeta, catalogue_for, json_safe,
                       medium_record, projectile_record)
 from api.http._deps import Config, Reader, Store, Writer
+from api.http._memo import AnswerMemo
 from api.http._responses import READ, WRITE, errors
 from api.http._schemas import (MetaHistoryPublic, TrialCreate, TrialPublic, TrialsPublic,
                                TrialUpdate)
@@ -45,28 +44,15 @@ def create_trial(body: TrialCreate, store: Store, principal: Writer, settings: C
     return store.read_trial(store.create_trial(meta.to_dict()))
 
 
-LISTED_JSON_ROWS = 4096
-"""Index rows whose listed JSON is kept (LRU), by the row's values: a listing of
-unchanged trials is then the SQL statement and a look-up per row (~0.5 ms of
-validation and encoding saved per 50-trial page: bench_api.py)."""
-_listed_json: OrderedDict[tuple, bytes] = OrderedDict()
-_listed_lock = threading.Lock()
+LISTED = AnswerMemo(max_entries=4096, max_bytes=32 * 2**20)
+"""Each listed trial's JSON, by its index row's values: a listing of unchanged trials
+is then the SQL statement and a look-up per row (~0.5 ms of validation and encoding
+saved per 50-trial page: bench_api.py)."""
 
 
 def _listed(row) -> bytes:
-    """The JSON of one listed trial from its index row, kept by the row's values."""
-    key = tuple(row)
-    with _listed_lock:
-        body = _listed_json.get(key)
-        if body is not None:
-            _listed_json.move_to_end(key)
-            return body
-    body = _public_json(TrialStore.trial_from_row(row))
-    with _listed_lock:
-        _listed_json[key] = body
-        while len(_listed_json) > LISTED_JSON_ROWS:
-            _listed_json.popitem(last=False)
-    return body
+    """The JSON of one listed trial from its index row (kept by the row's values)."""
+    return LISTED.get(tuple(row), lambda: _public_json(TrialStore.trial_from_row(row)))
 
 
 def _public_json(trial: dict) -> bytes:

@@ -61,6 +61,9 @@ def test_track_csv(client, stored):
 
 
 def test_track_z_is_from_the_surface_once_a_fit_located_the_contact(client, stored, store):
+    """Read before and after the fit: the answer kept for the first read is not the second's."""
+    before = client.get(f"/api/v1/trials/{stored}/tracks/1").json()
+    assert before["z_origin"] == "first_frame"
     store.add_fit(stored, {"k": 1.0e5, "d1": np.inf, "v0": 99.0, "f0": 0.0, "track_version": 1,
                            "impact": {"z_contact_cm": -0.1}, "model": "friction"},
                   {"step": "test"})

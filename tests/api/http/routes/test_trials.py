@@ -196,16 +196,17 @@ def test_a_bad_stored_row_never_breaks_the_listing(client, auth, store, column, 
 
 
 def test_the_listing_follows_every_change_and_keeps_a_bounded_memo(client, auth, monkeypatch):
-    """Listed JSON is kept by each index row's values: a correction, a new fit summary or a
-    deletion shows at once, and no more than LISTED_JSON_ROWS rows are kept."""
+    """Listed JSON is kept by each index row's values: a correction or a deletion shows at
+    once, and no more than the memo's bound of rows is kept."""
+    from api.http._memo import AnswerMemo
     from api.http.routes import trials as route
 
-    monkeypatch.setattr(route, "LISTED_JSON_ROWS", 2)
+    monkeypatch.setattr(route, "LISTED", AnswerMemo(max_entries=2, max_bytes=10**6))
     ids = [client.post("/api/v1/trials", json={**TRIAL_BODY, "notes": f"n{i}"},
                        headers=auth).json()["trial_id"] for i in range(4)]
     first = client.get("/api/v1/trials").json()["data"]
     assert [t["meta"]["notes"] for t in first] == ["n0", "n1", "n2", "n3"]
-    assert len(route._listed_json) <= 2
+    assert len(route.LISTED) <= 2
     patched = client.patch(f"/api/v1/trials/{ids[2]}", json={"notes": "corrected"}, headers=auth)
     assert patched.status_code == 200
     again = client.get("/api/v1/trials").json()["data"]
@@ -214,4 +215,4 @@ def test_the_listing_follows_every_change_and_keeps_a_bounded_memo(client, auth,
     assert [t for i, t in enumerate(again) if i != 2] == [t for i, t in enumerate(first) if i != 2]
     assert client.delete(f"/api/v1/trials/{ids[0]}", headers=auth).status_code == 204
     assert [t["trial_id"] for t in client.get("/api/v1/trials").json()["data"]] == ids[1:]
-    assert len(route._listed_json) <= 2
+    assert len(route.LISTED) <= 2

@@ -24,6 +24,7 @@ from ._materials import (
 from ._results import DragFit, JointDragFit, json_safe
 from ._shallow import SHAPES as SHALLOW_SHAPES
 from ._shallow import ShallowImpact, immersed_fraction, shallow_impact, shallow_impact_trajectory
+from ._segment_noise import ContactNoise, SegmentNoise, segment_noise
 from ._scatter import D1_SCATTER, K_SCATTER, DragTruth, scattered_drag
 from ._scaling import ScalingFit, scaling_exponents, scaling_record
 from ._trajectory import impact_trajectory, stop_trajectory, time_to_stop
@@ -46,6 +47,9 @@ __all__ = [
     "SHALLOW_SHAPES",
     "fit_trial",
     "fit_trials",
+    "segment_noise",
+    "SegmentNoise",
+    "ContactNoise",
     "DragFit",
     "JointDragFit",
     "Impact",

@@ -12,6 +12,7 @@ from ._checks import check_finite, check_positive
 from ._fit_core import STOP_SIGMAS, Problem, Trial, noise_estimate, solve_problem
 from ._fit_scale import add_scale_covariance, check_scale_err, scale_errs_per_trial
 from ._results import DragFit, JointDragFit
+from ._segment_noise import SegmentNoise, model_slope, propagated_meat
 
 __all__ = ["fit_trial", "fit_trials"]
 
@@ -24,8 +25,12 @@ _LOWER_BOUND_Z = 1.6448536269514722  # one-sided 95%
 
 
 def _as_trial(depth_cm, speed_cm_s, speed_err_cm_s, index: int | None,
-              depth_err_cm=None) -> tuple[Trial, np.ndarray]:
+              depth_err_cm=None, segment_noise=None) -> tuple[Trial, np.ndarray]:
     where = "" if index is None else f" of trial {index}"
+    name = "segment_noise" if index is None else f"segment_noise of trial {index}"
+    if segment_noise is not None and not isinstance(segment_noise, SegmentNoise):
+        raise TypeError(f"`{name}` must be a fitting.SegmentNoise (fitting.segment_noise), "
+                        f"got {type(segment_noise).__name__}")
     if depth_err_cm is not None:
         depth_err_cm = float(check_positive(depth_err_cm, "depth_err_cm"))
     depth = check_finite(depth_cm, "depth_cm")
@@ -41,11 +46,14 @@ def _as_trial(depth_cm, speed_cm_s, speed_err_cm_s, index: int | None,
     else:
         err = np.broadcast_to(check_positive(speed_err_cm_s, "speed_err_cm_s"), depth.shape).astype(float)
         given = True
+    if segment_noise is not None and segment_noise.size != depth.size:
+        raise ValueError(f"`{name}` describes {segment_noise.size} samples, `depth_cm`{where} has "
+                         f"{depth.size}")
     moving = speed > STOP_SIGMAS * err
     if moving.sum() < _MIN_MOVING:
         raise ValueError(f"`speed_cm_s`{where} has {int(moving.sum())} samples above {STOP_SIGMAS:g} "
                          f"speed errors; at least {_MIN_MOVING} are needed to fit the force law")
-    return Trial(depth, speed, err, given, depth_err=depth_err_cm), moving
+    return Trial(depth, speed, err, given, depth_err=depth_err_cm, noise=segment_noise), moving
 
 
 def _with_offsets(trials: list[Trial]) -> bool:
@@ -110,7 +118,11 @@ class _Solution:
         self.tau = float(np.average(taus, weights=np.maximum(sizes, 1)))
         self.inflation = _noise_inflation(self.redchi, dof, self.tau, self.estimated,
                                           min(sizes) if sizes else 1)
-        self.covar = _covariance(jac, self.ndata, self.inflation)
+        self.propagated = any(t.noise is not None for t in trials)
+        if self.propagated:
+            self.covar = _propagated_covariance(self, trials, m, g)
+        else:
+            self.covar = _covariance(jac, self.ndata, self.inflation)
         self.set_reference(self.inflation)
 
     def set_reference(self, inflation: float) -> None:
@@ -121,6 +133,42 @@ class _Solution:
 
 
 _TAU_THRESHOLD = 1.3
+
+
+def _propagated_covariance(sol: "_Solution", trials: list[Trial], m: float, g: float) -> np.ndarray:
+    """Sandwich covariance ``B (sum_i M_i) B`` with each trial's noise propagated from its track.
+
+    ``B`` is the inverse information of the weighted fit as it was solved
+    (the given weights, unit prior rows). A trial with a ``SegmentNoise``
+    contributes ``Y Sigma Y'`` (:func:`fitting._segment_noise.propagated_meat`:
+    the track's position noise through the derivative filter, the depths and
+    the contact); one without contributes its rows' white information,
+    scaled by the noise inflation (as :func:`_covariance`).
+    """
+    jac = sol.result.jac
+    problem = sol.problem
+    norms = np.linalg.norm(jac, axis=0)
+    norms[norms == 0] = 1.0
+    scaled = jac / norms
+    bread = np.linalg.pinv(scaled.T @ scaled)
+    ln_kappa, c, f0, ps = problem.unpack(sol.x)
+    kappa, grav = math.exp(ln_kappa), g - f0 / m
+    deltas = problem.depth_offsets(sol.x)
+    sizes = [int(mk.sum()) for mk in sol.masks]
+    edges = np.concatenate([[0], np.cumsum(sizes)])
+    meat = np.zeros((jac.shape[1], jac.shape[1]))
+    for i, (trial, mask) in enumerate(zip(trials, sol.masks)):
+        rows = scaled[edges[i]:edges[i + 1]]
+        prior = scaled[edges[-1] + i:edges[-1] + i + 1] if problem.offsets else None
+        if trial.noise is None:
+            meat += sol.inflation * rows.T @ rows
+            if prior is not None:
+                meat += prior.T @ prior
+            continue
+        slope = model_slope(trial.depth[mask] + deltas[i], ps[i], kappa, c, grav, m)
+        meat += propagated_meat(trial.noise, mask, rows, trial.err[mask], prior,
+                                trial.depth_err if problem.offsets else None, slope)
+    return (bread @ meat @ bread) / np.outer(norms, norms)
 
 
 def _covariance(jac: np.ndarray, n_speed: int, inflation: float) -> np.ndarray:
@@ -319,7 +367,7 @@ def _single_fit(trial: Trial, first_mask, model: str, m: float, g: float,
 
 
 def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=G_CM_S2,
-              depth_err_cm=None, scale_rel_err=0.0) -> DragFit:
+              depth_err_cm=None, scale_rel_err=0.0, segment_noise=None) -> DragFit:
     """Fit k, d1 and v0 of Eq. 2 to one trial's speed versus depth.
 
     Parameters
@@ -357,6 +405,18 @@ def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=G
         derivative of the estimates with respect to the scale (re-fits at
         ``1 +/- 1e-4``): to first order v0 and d1 scale with it, k barely.
         Default 0 (no scale error).
+    segment_noise : SegmentNoise, optional
+        How the depths and speeds were made from a position track
+        (:func:`fitting.segment_noise`: the local-polynomial derivative
+        filter, the contact position's response and the track's
+        position-noise model from :func:`fitting.locate_impact`). When
+        given, ``covar`` and ``stderr`` are that noise propagated through
+        the fit (a sandwich ``B Y Sigma Y' B``, first order), replacing the
+        ``noise_inflation`` scaling: filtered speeds are anti-correlated
+        over the filter window (their noise integrates to position noise),
+        which a white or tau-inflated model overstates 1.4-1.6x for k, d1
+        and v0 through the camera pipeline, and the contact shares its
+        error with the nearby depths. Without it, the inflation model.
 
     Returns
     -------
@@ -394,7 +454,8 @@ def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=G
     g = float(check_positive(g, "g"))
     _check_model(model, _SINGLE_MODELS, "fit_trial")
     scale_rel_err = check_scale_err(scale_rel_err)
-    trial, first_mask = _as_trial(depth_cm, speed_cm_s, speed_err_cm_s, None, depth_err_cm)
+    trial, first_mask = _as_trial(depth_cm, speed_cm_s, speed_err_cm_s, None, depth_err_cm,
+                                  segment_noise)
     return _single_fit(trial, first_mask, model, m, g, scale_rel_err)
 
 
@@ -416,7 +477,7 @@ def _own_dispersion(trials: list[Trial], masks, m: float, g: float):
         alone = _solve_variant(problem, [trial], [mask], m, g, recut=True)
         scale = math.sqrt(alone.inflation) if math.isfinite(alone.inflation) else 1.0
         out.append(Trial(trial.depth, trial.speed, trial.err * scale, trial.err_given,
-                         cut_err=trial.stop_err, depth_err=trial.depth_err))
+                         cut_err=trial.stop_err, depth_err=trial.depth_err, noise=trial.noise))
         out_masks.append(alone.masks[0])
     return out, out_masks
 

@@ -41,6 +41,8 @@ class Trial:
     ``err`` by each trial's own noise inflation but keeps the cut.
     ``depth_err`` [cm] is the 1-sigma uncertainty of the depth origin (the
     contact position): a nuisance depth offset with that Gaussian prior.
+    ``noise`` (a ``SegmentNoise``) says how depth and speed derive from a
+    position track; the covariance is then propagated from its noise model.
     """
 
     depth: np.ndarray
@@ -49,6 +51,7 @@ class Trial:
     err_given: bool
     cut_err: np.ndarray | None = None
     depth_err: float | None = None
+    noise: object | None = None
 
     @property
     def stop_err(self) -> np.ndarray:

@@ -21,7 +21,7 @@ scalar refinement); its uncertainty comes from the curvature of that profile.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -39,6 +39,7 @@ from ._changepoints import (
 from ._checks import check_finite, check_positive
 from ._errors import ImpactNotFound
 from ._impact_refine import ContactGuess, MovingTrack, force_law_refinement
+from ._segment_noise import ContactNoise
 
 __all__ = ["Impact", "locate_impact"]
 
@@ -78,6 +79,11 @@ class Impact:
     z_contact_err_cm : float, cm
         1-sigma uncertainty of ``z_contact_cm`` (NaN when the force-law
         refinement failed); pass it to ``fit_trial(depth_err_cm=...)``.
+    position_noise : ContactNoise or None
+        The track's position-noise model fitted around the contact and the
+        contact position's linear response to the positions (None when the
+        force-law refinement failed); :func:`fitting.segment_noise` turns it
+        into ``fit_trial(segment_noise=...)``. Not part of :meth:`to_dict`.
     """
 
     t_contact_s: float
@@ -94,11 +100,15 @@ class Impact:
     noise_cm: float
     rms_residual_cm: float
     z_contact_err_cm: float = math.nan
+    position_noise: ContactNoise | None = field(default=None, repr=False, compare=False)
 
     def to_dict(self) -> dict:
-        """JSON-safe dict of the fields (inf and NaN become None)."""
+        """JSON-safe dict of the scalar fields (inf and NaN become None; no ``position_noise``)."""
         out = {}
-        for key, value in asdict(self).items():
+        for item in fields(self):
+            if item.name == "position_noise":
+                continue
+            key, value = item.name, getattr(self, item.name)
             if isinstance(value, float) and not math.isfinite(value):
                 value = None
             out[key] = value
@@ -260,7 +270,9 @@ def locate_impact(t_s, z_cm, *, z_err_cm=None, g=G_CM_S2, scale_rel_err=0.0) -> 
         ContactGuess(t_c, z_c, v0, t_r if held else math.nan),
     )
     z_c_err = math.nan
+    position_noise = None
     if refined is not None:
+        position_noise = refined.noise
         t_c, z_c, v0, v0_err = refined.t_contact, refined.z_contact, refined.v0, refined.v0_err
         t_c_err, sse, n_window, z_c_err = (refined.t_contact_err, refined.chi2, refined.n_window,
                                            refined.z_contact_err)
@@ -285,6 +297,7 @@ def locate_impact(t_s, z_cm, *, z_err_cm=None, g=G_CM_S2, scale_rel_err=0.0) -> 
         stop_index=min(max(stop_index, contact_index), n), t_stop_s=float(t_stop),
         depth_cm=float(depth), stopped=bool(stopped), t_release_s=float(t_r),
         noise_cm=float(sigma), rms_residual_cm=float(rms), z_contact_err_cm=float(z_c_err),
+        position_noise=position_noise,
     )
 
 

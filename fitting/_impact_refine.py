@@ -14,6 +14,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ._fit_core import correlated_covariance, fit_correlated_noise
+from ._segment_noise import ContactNoise
 from ._trajectory import _one_trajectory
 
 __all__ = ["MovingTrack", "ContactGuess", "RefinedContact", "force_law_refinement"]
@@ -76,6 +77,9 @@ class RefinedContact:
         Weighted residual sum of squares.
     n_window : int
         Samples in the fitted window.
+    noise : ContactNoise
+        The fitted position-noise model and ``z_contact``'s linear response
+        to the track's positions (for errors propagated into a speed fit).
     """
 
     t_contact: float
@@ -87,6 +91,7 @@ class RefinedContact:
     chi2: float
     n_window: int
     z_contact_err: float
+    noise: ContactNoise | None = None
 
 
 def force_law_refinement(track: MovingTrack, guess: ContactGuess) -> RefinedContact | None:
@@ -182,7 +187,8 @@ def force_law_refinement(track: MovingTrack, guess: ContactGuess) -> RefinedCont
     # model (white + two exponentials) fitted to the residuals' lag sums *as
     # the fit leaves them*, and the parameters' covariance under it
     plain = cov
-    cov = correlated_covariance(best.jac, ww, fit_correlated_noise(best.jac, best.fun, ww))
+    noise_model = fit_correlated_noise(best.jac, best.fun, ww)
+    cov = correlated_covariance(best.jac, ww, noise_model)
     first_time, first_z, third = (float(x) for x in best.x[:3])
     if held:
         tr, tc = first_time, first_time + third
@@ -205,8 +211,15 @@ def force_law_refinement(track: MovingTrack, guess: ContactGuess) -> RefinedCont
         tr = math.nan
         zc_var = cov[1, 1]
     zc_err = math.sqrt(max(zc_var, cov[1, 1], 0.0))
+    # z_contact's linear response to the positions: d p = plain J' diag(ww) d z
+    grad = np.zeros(best.x.size)
+    grad[1] = 1.0
+    if held:
+        grad[2] = -g * third  # z_c = z_r - g delta^2 / 2
+    response = ((grad @ plain) @ best.jac.T) * ww
     return RefinedContact(t_contact=tc, z_contact=zc, v0=v0_fit, v0_err=v0_err, t_contact_err=tc_err,
-                          t_release=tr, chi2=chi2, n_window=int(tt.size), z_contact_err=zc_err)
+                          t_release=tr, chi2=chi2, n_window=int(tt.size), z_contact_err=zc_err,
+                          noise=ContactNoise(noise_model, int(lo), response))
 
 
 def _profile_half_width(residual, best, bounds, x_scale, chi2_min: float, dt: float) -> float:

@@ -13,11 +13,19 @@ Prints three tables side by side with their baselines:
    horizon that it replaced (calls per second, wall and per CPU-second);
 5. pulls (estimate - truth) / stderr of v0, k and d1 over >= 40 synthetic drops
    through the whole camera -> PIV -> fit pipeline (acquisition's synthetic
-   camera, velocimetry.track, api.pipeline.fit_segment), beside the old error
-   model measured on the same fits (the white-noise Jacobian covariance of
-   the given speed errors, contact position taken as exact), with the
-   contact position's pull and the consistency test's false alarms on
-   constant groups.
+   camera, velocimetry.track, api.pipeline.fit_segment), for three error
+   models on the same fits: the track's position noise propagated into the
+   fit (``fit_trial(segment_noise=fitting.segment_noise(...))``), the api's
+   pipeline today (noise inflation) and the old white Jacobian covariance
+   with the contact taken as exact; with the contact position's pull and the
+   consistency test's false alarms on constant groups. Two seed sets: 5a the
+   table's own (7000+), 5b a check set (9000+) that no choice was made on.
+
+   The api does not pass ``segment_noise`` yet: here it is built as the api
+   would (``locate_impact`` on the track's valid samples keeps its
+   ``position_noise``; the segment's sample indices repeat
+   ``api.pipeline.cut_segment``'s cut; the filter is its cubic on the
+   track's ``sg_window``).
 """
 
 from __future__ import annotations
@@ -218,8 +226,34 @@ PIPELINE_OPTIONS = {"rows": 64, "cols": 16, "rod_width_px": 8.0, "frame_rate_hz"
 """The demo's recording options (api.campaign.DEFAULT_RECORDING_OPTIONS)."""
 
 
+def _segment_indices(track, impact, n_samples):
+    """Valid-sample index of each segment sample: api.pipeline.cut_segment's cut, repeated here.
+
+    (The api's segment does not carry its indices yet; see the module docstring.)
+    """
+    from api.pipeline._segment import _filter_window
+
+    window = _filter_window(track)
+    half = window // 2
+    start = impact["contact_index"] + half
+    stop = impact["stop_index"] - (half if impact.get("stopped") else 0)
+    if stop - start < 8:
+        start, stop = impact["contact_index"], impact["stop_index"]
+    indices = np.arange(start, stop)
+    if indices.size != n_samples:  # the cut dropped non-finite samples: no simple map
+        return None, window
+    return indices, window
+
+
 def pipeline_drop(projectile, free_fall_cm, seed):
-    """One exact force-law drop through camera -> track -> fit: (fit, old-model stderr, truth, pulls)."""
+    """One exact force-law drop through camera -> track -> fit: pulls of three error models.
+
+    ``propagated``: fit_trial(segment_noise=...), the track's position noise
+    propagated through the derivative filter, depths and contact (what the
+    api would pass, see the module docstring); ``inflation``: the api's
+    pipeline today (api.pipeline.fit_segment); ``old``: the white Jacobian
+    covariance of the given speed errors with the contact taken as exact.
+    """
     import acquisition
     import fitting
     import velocimetry
@@ -233,35 +267,56 @@ def pipeline_drop(projectile, free_fall_cm, seed):
     track = {**track_as_dict(result), "settings": result.settings}
     mass = recording.meta["sample"]["mass_g"]
     fit, segment, impact = fit_segment(track, mass_g=mass, model="inertial+friction")
+    # the propagated model: locate_impact on the same valid samples as the api, its noise model
+    valid = np.asarray(track["valid"], dtype=bool) & np.isfinite(np.asarray(track["z_cm"], float))
+    t_s = np.asarray(track["t_s"], float)[valid]
+    z_err = np.asarray(track["z_err_cm"], float)[valid]
+    located = fitting.locate_impact(t_s, np.asarray(track["z_cm"], float)[valid], z_err_cm=z_err,
+                                    scale_rel_err=segment["scale_rel_err"])
+    indices, window = _segment_indices(track, impact, segment["depth_cm"].size)
+    propagated = None
+    if indices is not None and located.position_noise is not None:
+        noise = fitting.segment_noise(located, t_s, indices, window=window, order=3, z_err_cm=z_err)
+        propagated = fitting.fit_trial(segment["depth_cm"], segment["speed_cm_s"], m=mass,
+                                       speed_err_cm_s=segment["speed_err_cm_s"], model="inertial+friction",
+                                       depth_err_cm=segment["depth_err_cm"],
+                                       scale_rel_err=segment["scale_rel_err"], segment_noise=noise)
     # the old error model: white Jacobian covariance of the given speed errors, exact contact
     plain = fitting.fit_trial(segment["depth_cm"], segment["speed_cm_s"], m=mass,
                               speed_err_cm_s=segment["speed_err_cm_s"], model="inertial+friction")
     white = 1.0 / math.sqrt(plain.noise_inflation)
     truth = recording.meta["truth"]
     true_contact = -float(np.asarray(truth["z_cm"])[0])  # z = 0 at the surface, track z from frame 0
-    pulls = {
-        "v0": ((fit.v0 - truth["v0_cm_s"]) / fit.stderr["v0"],
-               (plain.v0 - truth["v0_cm_s"]) / (plain.stderr["v0"] * white)),
-        "k": ((fit.k - truth["k"]) / fit.stderr["k"], (plain.k - truth["k"]) / (plain.stderr["k"] * white)),
-        "d1": ((fit.d1 - truth["d1"]) / fit.stderr["d1"],
-               (plain.d1 - truth["d1"]) / (plain.stderr["d1"] * white)),
-        "z_contact": ((impact["z_contact_cm"] - true_contact) / impact["z_contact_err_cm"], math.nan),
-    }
+
+    def pull(one, name, scale=1.0):
+        if one is None:
+            return math.nan
+        return (getattr(one, name) - truth[{"v0": "v0_cm_s"}.get(name, name)]) / (one.stderr[name] * scale)
+
+    pulls = {name: (pull(propagated, name), pull(fit, name), pull(plain, name, white))
+             for name in ("v0", "k", "d1")}
+    pulls["z_contact"] = ((impact["z_contact_cm"] - true_contact) / impact["z_contact_err_cm"],
+                          math.nan, math.nan)
     trial = (segment["depth_cm"], segment["speed_cm_s"], segment["speed_err_cm_s"], segment["depth_err_cm"])
     return pulls, trial, mass, segment["scale_rel_err"]
 
 
-def pipeline_pull_table(n_seeds):
+PIPELINE_SEED_SETS = {"table": 7000, "check": 9000}
+"""Seed bases of table 5: the table's own drops and a check set no choice was made on."""
+
+
+def pipeline_pull_table(n_seeds, seed_set_name="table"):
     """Pulls of v0, k, d1 through camera -> PIV -> fit; consistency false alarms on the groups."""
     import fitting
 
+    base = PIPELINE_SEED_SETS[seed_set_name]
     wall, cpu = time.perf_counter(), time.process_time()
     pulls, groups = {}, []
     for seed_set in range(n_seeds):
         for j, projectile in enumerate(PIPELINE_PROJECTILES):
             group = []
             for i, height in enumerate(PIPELINE_HEIGHTS_CM):
-                seed = 7000 + 100 * seed_set + 10 * j + i
+                seed = base + 100 * seed_set + 10 * j + i
                 one, trial, mass, scale = pipeline_drop(projectile, height, seed)
                 for name, values in one.items():
                     pulls.setdefault(name, []).append(values)
@@ -271,19 +326,33 @@ def pipeline_pull_table(n_seeds):
             groups.append(joint.consistency_pvalue)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     n = len(pulls["v0"])
-    print(f"\n5. Pulls (estimate - truth)/stderr through camera -> PIV -> fit: {n} exact force-law drops"
+    print(f"\n5{'ab'[list(PIPELINE_SEED_SETS).index(seed_set_name)]}. Pulls (estimate - truth)/stderr "
+          f"through camera -> PIV -> fit, {seed_set_name} seeds ({base}+): {n} exact force-law drops"
           f" ({len(PIPELINE_PROJECTILES)} dense balls into glass beads from "
           f"{', '.join(f'{h:g}' for h in PIPELINE_HEIGHTS_CM)} cm, {n_seeds} seed sets; "
           f"{wall:.0f} s wall, {cpu:.0f} CPU-s). Honest errors: std 1 (target 0.8-1.25);"
           f" std of n Gaussian pulls +/- {1 / math.sqrt(2 * n):.2f}")
-    print(f"{'parameter':10s} {'mean pull':>10s} {'pull std':>9s} {'n':>4s}   {'old model: mean':>15s} {'std':>6s}")
+    print(f"{'':10s} {'propagated (segment_noise)':>27s}   {'inflation (api today)':>22s}"
+          f"   {'old model':>14s}")
+    print(f"{'parameter':10s} {'mean':>8s} {'std':>6s} {'n':>4s}   {'mean':>8s} {'std':>6s} {'n':>4s}"
+          f"   {'mean':>7s} {'std':>6s}")
     for name, values in pulls.items():
         arr = np.array(values, dtype=float)
-        new, old = arr[:, 0][np.isfinite(arr[:, 0])], arr[:, 1][np.isfinite(arr[:, 1])]
-        old_cells = (f"{old.mean():15.2f} {old.std():6.2f}" if old.size else f"{'-':>15s} {'-':>6s}")
-        print(f"{name:10s} {new.mean():10.2f} {new.std():9.2f} {new.size:4d}   {old_cells}")
+        cells = []
+        for col in range(3):
+            good = arr[:, col][np.isfinite(arr[:, col])]
+            cells.append((good.mean(), good.std(), good.size) if good.size else None)
+        if name == "z_contact":  # the contact's own error (locate_impact), one column
+            cells = [cells[0], None, None]
+
+        def cell(c, width=8, with_n=True):
+            if c is None:
+                return f"{'-':>{width}s} {'-':>6s}" + (f" {'-':>4s}" if with_n else "")
+            return f"{c[0]:{width}.2f} {c[1]:6.2f}" + (f" {c[2]:4d}" if with_n else "")
+
+        print(f"{name:10s} {cell(cells[0])}   {cell(cells[1])}   {cell(cells[2], 7, False)}")
     p = np.array(groups)
-    print(f"consistency test on the {p.size} constant groups (3 drops each): "
+    print(f"consistency test on the {p.size} constant groups (3 drops each, fit_trials as the api calls it): "
           f"{int((p < 0.05).sum())} with p < 0.05 (nominal {0.05 * p.size:.1f}), "
           f"{int((p < 0.01).sum())} with p < 0.01 (nominal {0.01 * p.size:.1f})")
 
@@ -297,7 +366,8 @@ def main(argv=None):
     fit_table(5 if args.quick else 30, 5000)
     coverage_table(30 if args.quick else 300, 1000)
     stop_time_table(50 if args.quick else 300)
-    pipeline_pull_table(1 if args.quick else 4)
+    for name in PIPELINE_SEED_SETS:
+        pipeline_pull_table(1 if args.quick else 4, name)
 
 
 if __name__ == "__main__":

@@ -487,10 +487,13 @@ def fit_trials(trials, *, m, model="auto", g=G_CM_S2, scale_rel_err=0.0) -> Join
 
     Parameters
     ----------
-    trials : sequence of (depth_cm, speed_cm_s, speed_err_cm_s or None[, depth_err_cm])
+    trials : sequence of (depth_cm, speed_cm_s, speed_err_cm_s or None[, depth_err_cm[, segment_noise]])
         Each as in :func:`fit_trial` (cm, cm/s, cm/s; the optional fourth
-        element is the depth origin's 1-sigma error [cm], used when every
-        trial has it). Each trial's errors are first scaled by its own noise
+        element is the depth origin's 1-sigma error [cm] or None, used when
+        every trial has it; the optional fifth a :class:`SegmentNoise` or
+        None, whose trial's noise is then propagated into the covariances
+        as in ``fit_trial(segment_noise=...)``; the consistency test stays
+        the likelihood ratio on the inflation scale). Each trial's errors are first scaled by its own noise
         inflation (a fit of that trial alone), so trials of different noise
         level and correlation are weighted and tested on one scale.
     m : float, g
@@ -538,10 +541,11 @@ def fit_trials(trials, *, m, model="auto", g=G_CM_S2, scale_rel_err=0.0) -> Join
         raise ValueError("`trials` must hold at least one trial")
     parsed, masks = [], []
     for i, item in enumerate(items):
-        if len(item) not in (3, 4):
+        if len(item) not in (3, 4, 5):
             raise ValueError(f"trial {i} of `trials` must be (depth_cm, speed_cm_s, speed_err_cm_s or None)"
-                             " or with a fourth element depth_err_cm")
-        trial, mask = _as_trial(*item[:3], i, item[3] if len(item) == 4 else None)
+                             " or with a fourth element depth_err_cm (and a fifth, segment_noise)")
+        trial, mask = _as_trial(*item[:3], i, item[3] if len(item) >= 4 else None,
+                                item[4] if len(item) == 5 else None)
         parsed.append(trial)
         masks.append(mask)
     n = len(parsed)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import velocimetry
-from fitting import SegmentNoise, fit_trial, impact_trajectory, locate_impact, segment_noise
+from fitting import SegmentNoise, fit_trial, fit_trials, impact_trajectory, locate_impact, segment_noise
 from fitting._segment_noise import _derivative_rows
 
 M, K, D1 = 70.0, 6e4, 3.0
@@ -138,3 +138,18 @@ def test_segment_noise_checks_its_arguments(rng):
     with pytest.raises(TypeError, match="`segment_noise` must be a fitting.SegmentNoise"):
         fit_trial(depth, speed, m=M, segment_noise="white")
     assert "position_noise" not in impact.to_dict()
+
+
+def test_joint_fit_of_one_trial_with_segment_noise_equals_fit_trial(rng):
+    t, z, z_err = _drop(rng, 150.0, 1e-5, 5e-6)
+    single, impact = _pipeline_fit(t, z, z_err, propagate=True)
+    _, dz_dt, _, _, dz_dt_err, _ = velocimetry.local_polynomial(t, z, z_err, window=WINDOW, order=3)
+    idx = np.arange(impact.contact_index + WINDOW // 2, impact.stop_index - WINDOW // 2)
+    noise = segment_noise(impact, t, idx, window=WINDOW, order=3, z_err_cm=z_err)
+    joint = fit_trials([(impact.z_contact_cm - z[idx], -dz_dt[idx], dz_dt_err[idx],
+                         impact.z_contact_err_cm, noise)], m=M, model="inertial+friction")
+    assert np.isclose(joint.k, single.k, rtol=1e-6)  # its weights carry the inflation (prior unscaled)
+    # the joint fit rescales each trial's weights by its own inflation: the
+    # propagated covariance is the same noise under other weights, near equal
+    assert joint.stderr["k"] == pytest.approx(single.stderr["k"], rel=0.05)
+    assert joint.stderr["c"] == pytest.approx(single.stderr["c"], rel=0.05)

@@ -59,6 +59,7 @@ class Estimate:
     slow_err_px: np.ndarray | None = None
     map_err_px: np.ndarray | None = None
     walk_err_px: np.ndarray | None = None
+    map_knots_per_px: int | None = None  # the irregularity map's resolution used (rod map)
 
 
 def evenly(index: np.ndarray, count: int) -> np.ndarray:

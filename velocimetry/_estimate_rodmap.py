@@ -12,7 +12,7 @@ coordinates and every frame registered to its slice of it (see
    scale could absorb any one-pixel-periodic warp together with a matching
    per-frame error (peak locking);
 3. the rod's irregularities ``Delta(u)`` (edge errors, duty, ink) as a
-   coarse spline (1 knot/px) in rod coordinates, learned from all frames'
+   coarse spline (``map_knots_per_px``, 2 knots/px) in rod coordinates, learned from all frames'
    residuals; the rod map is ``R = T + Delta`` (for a near-integer pitch,
    where the frames sample only a few phases of the period, ``Delta`` is
    left out: it could take part in peak locking);
@@ -51,6 +51,7 @@ from ._peaklock import peak_locking
 from ._profiles import envelope
 
 FINE_KNOTS = 8
+FINE_MAP_TRAVEL_PX = 64.0  # travel from which the irregularity map has 2 knots per px
 MODEL_STRETCH = True
 
 
@@ -263,6 +264,9 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
     gain /= np.mean(light)
     locking = settings["peak_locking"] and t_s is not None
     coarse = settings["map_knots_per_px"]
+    if coarse is None:  # see PRESETS: finer only where the motion can tell peak locking apart
+        travel = float(np.max(d) - np.min(d)) if m else 0.0
+        coarse = 2 if (locking and travel >= FINE_MAP_TRAVEL_PX) else 1
     fine = 32 if square else FINE_KNOTS  # knots/px of the sampled map (kinks of sharp square waves: finer)
     steps = settings["gn_steps"]
     iterations = settings["map_iterations"]
@@ -353,5 +357,5 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
         shift_px=d, shift_err_px=err, contrast=contrast, noise=noise, pitch_px=refined,
         slow_err_px=lock_err, map_err_px=map_err, walk_err_px=slow,
         scale_rel_err=scale_err, estimator="rodmap:square-template" if square else "rodmap",
-        frames_used=learn, notes=[],
+        frames_used=learn, notes=[], map_knots_per_px=int(coarse),
     )

@@ -299,6 +299,8 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
     }
     quality["scale_rel_err"] = result.scale_rel_err
     quality["error_calibration"] = calibration
+    if result.map_knots_per_px is not None:
+        quality["map_knots_per_px"] = result.map_knots_per_px
     if progress is not None:
         progress(0.95)
     return Measurement(shift, err, valid, pitch, tuple(int(v) for v in roi), harmonics, reference, quality,

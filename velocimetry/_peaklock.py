@@ -156,12 +156,12 @@ def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, har
         than ``4 * window`` samples.
     correction_err_px : (n,) ndarray
         With ``with_error``: the locking the correction may have missed at
-        each sample, the RMS correction where the motion identifies it (the
-        posterior variance under a quarter of the prior's) times the square
-        root of the share of the prior variance the motion left unexplained:
-        ~0 where the rod moves, the locking's full size at rest (a constant
-        there, of unknown phase). Common to neighbouring samples: a slow
-        error.
+        each sample: the locking's size (the RMS correction net of the
+        fit's own noise) where the motion identifies it (the posterior
+        variance under a quarter of the prior's), times the square root of the share of the prior variance
+        the motion left unexplained: ~0 where the rod moves, the locking's
+        full size at rest (a constant there, of unknown phase). Common to
+        neighbouring samples: a slow error.
 
     Notes
     -----
@@ -228,6 +228,6 @@ def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, har
     # the locking's size: the mean square correction where the motion identifies it, less the
     # correction's own noise there (a noisy fit of no locking has a non-zero RMS)
     size2 = float(np.mean(correction[seen] ** 2 - posterior[seen])) if seen.sum() > 4 * window else 0.0
-    size_px = float(np.sqrt(max(size2, 0.0)))
-    var = np.clip(unexplained, 0.0, 1.0) * size_px**2
+    size2 = max(size2, 0.0)
+    var = np.clip(unexplained, 0.0, 1.0) * size2
     return correction, np.sqrt(np.maximum(var, 0.0))

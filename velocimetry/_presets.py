@@ -19,7 +19,7 @@ _COMMON = {
     "rod_map_passes": 0,  # ("template") passes learning this rod's own print irregularities
     "refine_pitch": True,  # correct the pitch from all frames' stretch
     "illumination_order": 2,  # ("template") Legendre degree of the fitted offset and gain along the rod
-    "map_knots_per_px": 1,  # ("rodmap") knots per px of the rod's irregularity map
+    "map_knots_per_px": None,  # ("rodmap") knots per px of the rod's irregularity map; None = by travel
     "warp_bin_px": 64.0,  # ("rodmap") shift bins of the warp (slow-error) correction
     "light_degree": 8,  # ("rodmap") Legendre degree of the camera-fixed light along the rows
     "calibrate_errors": True,  # ("rodmap") scale the errors to the track's own white noise
@@ -94,8 +94,13 @@ map_frames : ("rodmap") frames the map is learned and iterated on, spread
 cross_fit : ("rodmap") register two interleaved halves of the frames each to
     the map learned from the other (no frame measured against its own noise).
 map_knots_per_px, warp_bin_px, light_degree : ("rodmap") resolution of the
-    irregularity map (knots per px; finer maps can absorb a one-pixel-periodic
-    warp, i.e. peak locking), shift bins of the slow-error (warp) correction,
+    irregularity map (knots per px; None: 2 when the rod travels at least
+    ``FINE_MAP_TRAVEL_PX`` (64 px) and ``peak_locking`` is on, else 1. Two
+    knots per px follow printed edges of 0.3 px blur (30 seeded realistic
+    scenes: worst RMS/CRLB 1.27 -> 1.15) but can carry a one-pixel-periodic
+    warp together with a matching shift error, peak locking, which only a
+    long travel lets ``peak_locking`` remove: a rod creeping 2 px went from
+    0.6 to 3-4 mpx at 2 knots/px), shift bins of the slow-error (warp) correction,
     and the Legendre degree of the camera-fixed light.
 peak_locking : ("rodmap") remove the shifts' error periodic in their sub-pixel
     phase (two harmonics, coefficients varying along the track), fitted to
@@ -147,7 +152,7 @@ direction_margin : the fraction of a pitch a first step may go against
 
 _INT_MIN = {"pitch_frames": 1, "predictor_lag": 1, "passes": 1, "gn_steps": 1,
             "template_frames": 1, "sg_window": 3, "sg_order": 1, "rod_map_passes": 0,
-            "illumination_order": 0, "map_iterations": 0, "map_frames": 8, "map_knots_per_px": 1,
+            "illumination_order": 0, "map_iterations": 0, "map_frames": 8,
             "light_degree": 0}
 _FLOAT_RANGE = {"rod_threshold": (0.0, 1.0), "blank_fraction": (0.0, 1.0),
                 "outlier_sigma": (0.0, float("inf")), "outlier_floor_px": (0.0, float("inf")), "low_snr": (0.0, float("inf")),
@@ -184,6 +189,11 @@ def resolve_settings(preset: str, overrides: dict) -> dict:
     for name in ("flatten", "refine_pitch", "cross_fit", "calibrate_errors", "peak_locking"):
         if not isinstance(settings[name], bool):
             raise TypeError(f"`{name}` must be a bool, got {settings[name]!r}")
+    knots = settings["map_knots_per_px"]
+    if knots is not None:
+        if isinstance(knots, bool) or not isinstance(knots, numbers.Integral) or knots < 1:
+            raise ValueError(f"`map_knots_per_px` must be None or an integer >= 1, got {knots!r}")
+        settings["map_knots_per_px"] = int(knots)
     for name in ("pitch_px", "taper_px"):
         value = settings[name]
         if value is not None:

@@ -7,6 +7,7 @@ from scipy import ndimage
 
 from ._checks import check_frames
 from ._errors import NoStripes
+from ._parallel import parallel_map, workers
 
 try:  # cv2 sums integer columns ~5x faster than numpy; optional
     import cv2
@@ -31,8 +32,11 @@ def column_profiles(frames: np.ndarray, roi: tuple[int, int, int, int]) -> np.nd
     out = np.empty((n, r1 - r0), dtype=float)
     use_cv2 = cv2 is not None and frames.dtype.type in _CV2_DTYPES
     rows, cols = frames.shape[1:]
-    for start in range(0, n, _CHUNK):
-        chunk = frames[start : start + _CHUNK]
+    # blocks of frames on the thread pool (cv2 and numpy release the GIL)
+    block = min(_CHUNK, max(128, -(-n // workers())))
+
+    def one_block(start):
+        chunk = frames[start : start + block]
         m = chunk.shape[0]
         if use_cv2:
             if not chunk.flags.c_contiguous:
@@ -51,7 +55,9 @@ def column_profiles(frames: np.ndarray, roi: tuple[int, int, int, int]) -> np.nd
             out[start : start + m] = sums[:, r0:r1]
         else:
             out[start : start + m] = chunk[:, r0:r1, c0:c1].sum(axis=2, dtype=float)
-    out /= ncols
+        out[start : start + m] /= ncols
+
+    parallel_map(one_block, range(0, n, block))
     return out
 
 

@@ -29,6 +29,8 @@ import numpy as np
 from scipy.linalg import solveh_banded
 from scipy.signal import fftconvolve
 
+from ._parallel import parallel_map
+
 _CHUNK = 1024
 
 
@@ -256,11 +258,11 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
     g_out = np.array(gain, dtype=float)
     err = np.empty(n)
     noise = np.empty(n)
-    st_num = st_den = 0.0
     frame_stretch = np.empty(n)
     stretch_var = np.empty(n)
     map_share = np.zeros(n)
-    for first in range(0, n, _CHUNK):
+
+    def one_chunk(first):
         sl = slice(first, min(first + _CHUNK, n))
         p = np.asarray(profiles[sl], dtype=np.float32)
         d, a, g = d_out[sl].copy(), a_out[sl].copy(), g_out[sl].copy()
@@ -315,9 +317,12 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
         frame_stretch[sl] = num_i / np.where(den_i > 0, den_i, np.inf)
         # var(num) = sigma^2 sum (w x jd)^2 for white residual noise
         stretch_var[sl] = sigma2 * np.einsum("ij,ij->i", xj, xj) / np.where(den_i > 0, den_i, np.inf) ** 2
-        st_num += float(num_i.sum())
-        st_den += float(den_i.sum())
         d_out[sl], a_out[sl], g_out[sl] = d, a, g
+        return float(num_i.sum()), float(den_i.sum())
+
+    sums = parallel_map(one_chunk, range(0, n, _CHUNK))
+    st_num = sum(v[0] for v in sums)
+    st_den = sum(v[1] for v in sums)
     stretch = st_num / st_den if st_den > 0 else 0.0
     return Registered(d_out, err, a_out, g_out, noise, stretch, frame_stretch, map_share, stretch_var)
 

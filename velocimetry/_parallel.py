@@ -1,0 +1,38 @@
+"""Independent chunks of work on a small pool of threads (numpy and cv2 release the GIL)."""
+
+from __future__ import annotations
+
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+_LOCK = threading.Lock()
+_POOL: list = []
+
+
+def workers() -> int:
+    """Threads used: the CPUs this process may run on, at most 4."""
+    try:
+        count = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        count = os.cpu_count() or 1
+    return max(1, min(4, count))
+
+
+def _pool():
+    with _LOCK:
+        if not _POOL:
+            _POOL.append(ThreadPoolExecutor(max_workers=workers(), thread_name_prefix="velocimetry"))
+        return _POOL[0]
+
+
+def parallel_map(function, items) -> list:
+    """``[function(item) for item in items]``, the items run on the pool when there are several.
+
+    The calls must be independent (each writes its own slice of the outputs).
+    Called from a pool thread, or with one worker, it runs in the calling thread.
+    """
+    items = list(items)
+    if len(items) < 2 or workers() < 2 or threading.current_thread().name.startswith("velocimetry"):
+        return [function(item) for item in items]
+    return list(_pool().map(function, items))

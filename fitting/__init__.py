@@ -4,6 +4,7 @@ Pure physics and statistics on numpy/scipy, in CGS units (cm, s, g, dyn).
 The public names are listed in ``__all__``; code lives in private modules.
 """
 
+from ._budget import time_budget
 from ._constants import G_CM_S2
 from ._depth import final_depth, speed_at_depth
 from ._errors import ImpactNotFound, NoRealDepth, SolverBudgetExceeded
@@ -57,6 +58,7 @@ __all__ = [
     "NoRealDepth",
     "ImpactNotFound",
     "SolverBudgetExceeded",
+    "time_budget",
     "Projectile",
     "Medium",
     "PROJECTILES",

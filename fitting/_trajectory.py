@@ -12,6 +12,7 @@ from scipy.integrate import solve_ivp
 from ._constants import G_CM_S2
 from ._checks import check_nonnegative
 from ._depth import _depth_core, _speed_sq, force_law_params
+from ._budget import check_time_budget
 from ._errors import SolverBudgetExceeded
 
 __all__ = ["impact_trajectory", "stop_trajectory", "time_to_stop"]
@@ -22,6 +23,7 @@ MAX_RHS_EVALUATIONS = 100_000
 """Budget of right-hand-side evaluations of one ODE solution (SolverBudgetExceeded past it)."""
 MAX_HORIZON_STEPS = 12
 """Times time_to_stop may extend its integration horizon (x4 each) before giving up."""
+_CLOCK_CHECK_EVERY = 64  # ODE evaluations between looks at the thread's time budget
 _QUADRATURE_NODES = (64, 128)
 _QUADRATURE_RTOL = 1e-10
 
@@ -92,6 +94,8 @@ def _one_trajectory(t_s: np.ndarray, v0: float, kappa: float, c: float, grav: fl
         calls[0] += 1
         if calls[0] > MAX_RHS_EVALUATIONS:
             raise _Budget
+        if not calls[0] % _CLOCK_CHECK_EVERY:
+            check_time_budget("the force-law ODE")
         x, y = state
         return (y, accel - drag * y * y - spring * x)
 
@@ -214,7 +218,12 @@ def time_to_stop(v0, *, m, k, d1, g=G_CM_S2, f0=0.0):
     return out.reshape(shape)[()]
 
 
-def _stop_time(v: float, kk: float, cc: float, gg: float, stop: float) -> float:
+_NO_QUADRATURE = ("the stop time's quadratures do not converge for these parameters and "
+                  "ode_fallback=False")
+
+
+def _stop_time(v: float, kk: float, cc: float, gg: float, stop: float, *,
+               ode_fallback: bool = True) -> float:
     """The stop time of one parameter set: the Chebyshev clock, else Gauss-Legendre, else the ODE."""
     clock = _stop_clock(stop, (v, kk, cc, gg))
     if clock is not None:
@@ -222,6 +231,8 @@ def _stop_time(v: float, kk: float, cc: float, gg: float, stop: float) -> float:
     estimate, converged = _stop_time_quadrature(v, kk, cc, gg, stop)
     if converged:
         return estimate
+    if not ode_fallback:
+        raise SolverBudgetExceeded(_NO_QUADRATURE)
     return _stop_time_ode(v, kk, cc, gg, estimate)
 
 
@@ -504,7 +515,7 @@ def _theta_of_time(n: int, stop: float, params, t_stop_known: float | None = Non
     return times, theta, speed
 
 
-def stop_trajectory(v0, *, m, k, d1, g=G_CM_S2, f0=0.0, n_points=100):
+def stop_trajectory(v0, *, m, k, d1, g=G_CM_S2, f0=0.0, n_points=100, ode_fallback=True):
     """Depth and speed at ``n_points`` times evenly spaced from contact to the stop.
 
     The cheap trajectory of a projectile that stops: the exact v(depth) of
@@ -519,6 +530,11 @@ def stop_trajectory(v0, *, m, k, d1, g=G_CM_S2, f0=0.0, n_points=100):
         scalars (one parameter set).
     n_points : int
         Number of samples, >= 2: ``t_s = linspace(0, t_stop, n_points)``.
+    ode_fallback : bool
+        Where the quadratures do not hold, integrate the ODE (True) or raise
+        SolverBudgetExceeded (False): without it the cost is bounded by a
+        few fixed-size quadratures (~1 ms), which a service may compute
+        inline and leave the rest to a worker.
 
     Returns
     -------
@@ -536,7 +552,8 @@ def stop_trajectory(v0, *, m, k, d1, g=G_CM_S2, f0=0.0, n_points=100):
         :func:`impact_trajectory`), `n_points` < 2, a parameter is not a
         scalar, and the argument errors of :func:`fitting.final_depth`.
     SolverBudgetExceeded
-        As :func:`time_to_stop`.
+        As :func:`time_to_stop`; with ``ode_fallback=False``, where the
+        quadratures do not hold.
 
     Notes
     -----
@@ -574,13 +591,15 @@ def stop_trajectory(v0, *, m, k, d1, g=G_CM_S2, f0=0.0, n_points=100):
         return np.zeros(n), np.zeros(n), np.zeros(n)
     _check_stiffness(stop, c)
     if n == 2:  # contact and stop: the stop time alone
-        t_stop = _stop_time(v, kappa, c, grav, stop)
+        t_stop = _stop_time(v, kappa, c, grav, stop, ode_fallback=ode_fallback)
         return np.array([0.0, t_stop]), np.array([0.0, stop]), np.array([v, 0.0])
     clock = _stop_clock(stop, (v, kappa, c, grav))
     solved = None if clock is None else _invert_clock(n, stop, (v, kappa, c, grav), clock)
     if solved is None:  # the clock's series does not hold: Gauss-Legendre panels
         solved = _theta_of_time(n, stop, (v, kappa, c, grav),
                                 None if clock is None else clock.t_stop)
+    if solved is None and not ode_fallback:
+        raise SolverBudgetExceeded(_NO_QUADRATURE)
     if solved is None:  # the quadrature does not hold here: time_to_stop and the ODE answer
         d1_cm = 1.0 / c if c > 0 else math.inf
         t_s = np.linspace(0.0, float(time_to_stop(v, m=1.0, k=kappa, d1=d1_cm, g=grav)), n)

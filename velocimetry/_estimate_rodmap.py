@@ -47,6 +47,7 @@ import numpy as np
 
 from . import _register, _square, _template
 from ._estimate import Estimate, evenly, normalised
+from ._parallel import parallel_map
 from ._peaklock import peak_locking
 from ._profiles import envelope
 
@@ -55,7 +56,8 @@ FINE_MAP_TRAVEL_PX = 64.0  # travel from which the irregularity map has 2 knots 
 MODEL_STRETCH = True
 
 
-REST_WEIGHT = 0.05  # a frame at rest counts this fraction of a moving frame in the choice of learning frames
+REST_WEIGHT = 0.001  # a frame at rest counts this fraction of a moving frame in the choice of learning frames
+MIN_LEARN_FRAMES = 64  # learning frames at least (spread in time when the rod hardly moves)
 MOVING_PX = 0.02  # px per frame above which a frame moves
 
 
@@ -69,7 +71,13 @@ def along_the_rod(shift_px: np.ndarray, count: int, pitch_px: float) -> np.ndarr
     sample of the map is seen at one sub-pixel phase (on a 20,000-frame
     recording of the 85 cm drop, 89 % at rest, that made every preset
     1.7-4.8x the bound). So a frame at rest (moving at most ``MOVING_PX``
-    since the previous one) counts ``REST_WEIGHT`` of a moving frame. (Spread
+    since the previous one) counts ``REST_WEIGHT`` of a moving frame: rest
+    frames teach the map a warp at their one sub-pixel phase that shifts the
+    whole rest (on that recording the rest sat +3.8 / +1.9 / +1.0 / +0.3 mpx
+    off the motion at weights 0.2 / 0.05 / 0.01 / 0.001, RMS/CRLB 2.5 / 1.5 /
+    1.1 / 0.97), so they are registered to the map, hardly learned from
+    (at least ``MIN_LEARN_FRAMES`` frames are learned, spread in time, when
+    the rod hardly moves). (Spread
     along the rod's travel instead, the slow frames, most of a decelerating
     recording, get too few: 85 cm, fast, 1.2 -> 1.6-1.9x.) With ``count`` at
     least the number of frames, every moving frame is kept and rests are
@@ -84,8 +92,11 @@ def along_the_rod(shift_px: np.ndarray, count: int, pitch_px: float) -> np.ndarr
     along = np.cumsum(step) - step[0]
     count = min(int(count), m, int(np.ceil(along[-1])) + 1)  # targets at most one moving frame apart
     targets = np.linspace(0.0, along[-1], count)
-    picks = np.searchsorted(along, targets - 1e-9, side="left")
-    return np.unique(np.clip(picks, 0, m - 1))
+    picks = np.unique(np.clip(np.searchsorted(along, targets - 1e-9, side="left"), 0, m - 1))
+    floor = min(m, MIN_LEARN_FRAMES, int(count))
+    if picks.size < floor:  # a rod (almost) always at rest: frames spread in time as well
+        picks = np.union1d(picks, evenly(np.arange(m), floor))
+    return picks
 
 
 def _initial_light(profiles: np.ndarray, pitch_px: float, degree: int) -> np.ndarray:
@@ -297,16 +308,18 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
         halves = [np.arange(0, learn.size, 2), np.arange(1, learn.size, 2)]
         if not (final and settings["cross_fit"] and learn.size >= 8):
             halves = [np.arange(learn.size)]
-        maps = []
-        for half in halves:
+
+        def half_map(half):
             irregular = _register.learn_map(pl, dl, al, gl, light, origin_c, size_c, coarse, base=base,
                                             frames=half)
             # at a (near) integer pitch even the coarse map could take part in peak locking
             # (the frames sample a few phases of the period): the square wave alone is fitted
             values = base_values if square else base_values + irregular.evaluate_u(u_fine)
             seen = np.interp(u_fine, _register.knot_u(origin_c, coarse, size_c), irregular.seen)
-            maps.append(_register.RodMap(origin_f, fine, _register.spline_map(values, origin_f, fine).coef, seen,
-                                         seen / (seen + 1.0)))
+            return _register.RodMap(origin_f, fine, _register.spline_map(values, origin_f, fine).coef, seen,
+                                    seen / (seen + 1.0))
+
+        maps = parallel_map(half_map, halves)  # the halves' maps are independent
         if not final:
             targets, rodmaps = [learn], maps
         elif len(maps) == 1:

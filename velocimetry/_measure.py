@@ -319,8 +319,8 @@ def _origin(shift_px, err_px, t_s, valid, settings, *, longest=401, extra_orders
     Among the consistent fits the one with the smallest error at the first
     frame is taken (a quadratic's error there is ~3/sqrt(window) of one
     frame's; a longer window with one more degree usually beats a short
-    one). With no consistent fit, the shortest quadratic, its error scaled
-    by its chi-square.
+    one). With no consistent fit, the fit whose error scaled by the root of
+    its reduced chi-square is smallest.
     """
     index = np.flatnonzero(valid)
     order = settings["sg_order"]
@@ -335,25 +335,34 @@ def _origin(shift_px, err_px, t_s, valid, settings, *, longest=401, extra_orders
         window = max(settings["sg_window"], int(window * 0.8))
     best = None
     fallback = None
+    head = index[: windows[0]]
+    t = t_s[head] - t_s[head[0]]
+    w = 1.0 / np.maximum(err_px[head], 1e-12)
+    y = shift_px[head] * w
+    top = order + extra_orders
     for window in windows:
-        head = index[:window]
-        t = t_s[head] - t_s[head[0]]
-        scale = max(float(t[-1]), 1e-300)
-        w = 1.0 / np.maximum(err_px[head], 1e-12)
-        for degree in range(order, order + extra_orders + 1):
+        tau = t[:window] / max(float(t[window - 1]), 1e-300)
+        vander = np.vander(tau, top + 1, increasing=True) * w[:window, None]
+        for degree in range(order, top + 1):
             dof = window - degree - 1
             if dof < 4:
                 continue
-            basis = np.vander(t / scale, degree + 1, increasing=True) * w[:, None]
-            coef, *_ = np.linalg.lstsq(basis, shift_px[head] * w, rcond=None)
-            chi2 = float(np.sum((basis @ coef - shift_px[head] * w) ** 2)) / dof
-            cov = np.linalg.pinv(basis.T @ basis)
-            error = float(np.sqrt(cov[0, 0]))
+            basis = vander[:, : degree + 1]
+            normal = basis.T @ basis
+            try:
+                cov = np.linalg.inv(normal)
+            except np.linalg.LinAlgError:
+                continue
+            coef = cov @ (basis.T @ y[:window])
+            chi2 = float(np.sum((basis @ coef - y[:window]) ** 2)) / dof
+            error = float(np.sqrt(max(cov[0, 0], 0.0)))
             if chi2 < 1.0 + 3.0 * np.sqrt(2.0 / dof):
                 if best is None or error < best[1]:
                     best = (float(coef[0]), error)
-            elif degree == order:
-                fallback = (float(coef[0]), error * np.sqrt(max(1.0, chi2)))
+            else:
+                scaled = error * np.sqrt(chi2)
+                if fallback is None or scaled < fallback[1]:
+                    fallback = (float(coef[0]), scaled)
     return best if best is not None else fallback
 
 

@@ -31,7 +31,7 @@ from scipy.signal import fftconvolve
 
 from ._parallel import parallel_map
 
-_CHUNK = 1024
+_CHUNK = 512  # frames per block (blocks run on the thread pool)
 
 
 def _weights(t: np.ndarray):

@@ -152,7 +152,10 @@ class DragFit(_FitResult):
     noise_inflation : float
         Factor applied to the Jacobian covariance: redchi (always when errors
         are estimated; if given, only when significantly above 1) times
-        ``autocorrelation_time`` when that exceeds 1.3.
+        ``autocorrelation_time`` when that exceeds 1.3. Not applied when the
+        fit was given ``segment_noise`` (the covariance is then propagated
+        from the track's position noise); still reported, and still the
+        scale of ``aic``/``bic``.
     autocorrelation_time : float
         Integrated autocorrelation time of the normalised residuals in sample
         order (Geyer's initial positive sequence; 1 for white noise).

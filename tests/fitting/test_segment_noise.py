@@ -153,3 +153,21 @@ def test_joint_fit_of_one_trial_with_segment_noise_equals_fit_trial(rng):
     # propagated covariance is the same noise under other weights, near equal
     assert joint.stderr["k"] == pytest.approx(single.stderr["k"], rel=0.05)
     assert joint.stderr["c"] == pytest.approx(single.stderr["c"], rel=0.05)
+
+
+def test_scale_error_is_still_carried_with_segment_noise(rng):
+    # Track.scale_rel_err adds (d x / d scale)^2 scale_rel_err^2 to the
+    # propagated covariance: v0 scales with the lengths, so its variance
+    # gains (v0 eps)^2
+    t, z, z_err = _drop(rng, 150.0, 1e-5, 5e-6, rate_hz=20_000.0)
+    impact = locate_impact(t, z, z_err_cm=z_err)
+    _, dz_dt, _, _, dz_dt_err, _ = velocimetry.local_polynomial(t, z, z_err, window=WINDOW, order=3)
+    idx = np.arange(impact.contact_index + WINDOW // 2, impact.stop_index - WINDOW // 2)
+    noise = segment_noise(impact, t, idx, window=WINDOW, order=3, z_err_cm=z_err)
+    args = (impact.z_contact_cm - z[idx], -dz_dt[idx])
+    kwargs = dict(m=M, speed_err_cm_s=dz_dt_err[idx], model="inertial+friction",
+                  depth_err_cm=impact.z_contact_err_cm, segment_noise=noise)
+    without = fit_trial(*args, **kwargs)
+    with_scale = fit_trial(*args, scale_rel_err=1e-3, **kwargs)
+    expected = math.hypot(without.stderr["v0"], 1e-3 * without.v0)
+    assert with_scale.stderr["v0"] == pytest.approx(expected, rel=0.02)

@@ -86,6 +86,10 @@ class Settings(BaseModel):
         default=16, ge=1, description="Jobs queued at once per API key (or anonymous caller).")
     job_timeout_s: float = Field(
         default=3600.0, gt=0, description="Longest run of one job before it is failed [s].")
+    compute_timeout_s: float = Field(
+        default=10.0, gt=0, le=3600.0, description=(
+            "Longest computation of one request (a prediction's ODE) before it answers 422, and "
+            "longest wait for a free prediction thread before it answers 429 [s]."))
 
     @classmethod
     def from_env(cls, environ: dict[str, str] | None = None) -> "Settings":

@@ -7,7 +7,10 @@ every key (``mass_g``, ``k_g_s2``, ``d1_cm``, ``v0_cm_s``, ``f0_dyn``,
 are closed forms (Eqs. 2-3); the stop time and the trajectory are computed
 only when asked for (``n_points > 0``): for a projectile that stops, from
 Eq. 2 and a Chebyshev series of t(depth) (``stop_trajectory``, ~0.5 ms of
-CPU; the ODE took ~3.7 ms), else by the ODE over 1 s.
+CPU; the ODE took ~3.7 ms), else by the ODE over 1 s. ``quick=True`` never
+integrates the ODE (:class:`NeedsSolver` instead), which bounds its cost to
+a few ms: the server computes those inline and the rest in worker threads
+under a time budget (api/http/routes/predictions.py).
 """
 
 from __future__ import annotations
@@ -39,12 +42,19 @@ def _solver_guard(compute):
     return guarded
 
 
+class NeedsSolver(Exception):
+    """A quick prediction (``quick=True``) that needs the ODE: compute it where that may take
+    seconds (a worker thread with a time budget), not inline."""
+
+
 @functools.lru_cache(maxsize=MOTION_CACHE_SIZE)
-def _motion(v0: float, m: float, k: float, d1: float, g: float, f0: float, n_points: int):
+def _motion(v0: float, m: float, k: float, d1: float, g: float, f0: float, n_points: int,
+            quick: bool = False):
     """Final depth, stop time and trajectory (JSON-safe lists) of one parameter set, cached.
 
     Pure in its arguments, so repeated predictions (a page's sliders, a
-    benchmark) are a dictionary look-up; an error is not cached.
+    benchmark) are a dictionary look-up; an error is not cached. ``quick``
+    raises :class:`NeedsSolver` rather than integrate the ODE.
     """
     law = {"m": m, "k": k, "d1": d1, "g": g, "f0": f0}
     trajectory = {"t_s": [], "depth_cm": [], "speed_cm_s": []}
@@ -53,7 +63,12 @@ def _motion(v0: float, m: float, k: float, d1: float, g: float, f0: float, n_poi
         # contact to rest from Eq. 2 and its Chebyshev clock t(depth) (not the ODE); its last
         # sample is the final depth of Eq. 3, so that is not solved twice
         try:
-            t_s, traj_depth, traj_speed = fitting.stop_trajectory(v0, **law, n_points=n_points)
+            t_s, traj_depth, traj_speed = fitting.stop_trajectory(
+                v0, **law, n_points=n_points, ode_fallback=not quick)
+        except fitting.SolverBudgetExceeded:
+            if quick:
+                raise NeedsSolver from None
+            raise
         except ValueError:
             if math.isfinite(float(np.asarray(fitting.final_depth(v0, **law)))):
                 raise
@@ -62,6 +77,8 @@ def _motion(v0: float, m: float, k: float, d1: float, g: float, f0: float, n_poi
             return float(traj_depth[-1]), float(t_s[-1]), json_safe(trajectory)
     depth = float(np.asarray(fitting.final_depth(v0, **law)))
     stops = math.isfinite(depth)
+    if n_points and quick:
+        raise NeedsSolver  # a projectile that never stops is followed by the ODE
     if n_points:
         # one sample (the contact), or a projectile that never stops, followed for 1 s
         t_stop = float(fitting.time_to_stop(v0, **law)) if stops else math.inf
@@ -77,7 +94,7 @@ def predict_from_parameters(*, mass_g: float, k_g_s2: float, d1_cm: float | None
                             v0_cm_s: float, f0_dyn: float = 0.0,
                             g_cm_s2: float = fitting.G_CM_S2, n_points: int = 100,
                             depth_cm: list[float] | None = None,
-                            n_depths: int = 0) -> dict:
+                            n_depths: int = 0, quick: bool = False) -> dict:
     """Final depth, stop time, v(depth) and the trajectory z(t), v(t) after contact.
 
     Parameters
@@ -93,6 +110,10 @@ def predict_from_parameters(*, mass_g: float, k_g_s2: float, d1_cm: float | None
     n_depths : int
         Alternatively, that many depths evenly from the surface to the
         final depth (``impactlab predict --profile N``).
+    quick : bool
+        Answer only from the closed forms and fixed-size quadratures (at
+        most a few ms, fit to compute inline in a server's event loop):
+        raise :class:`NeedsSolver` where the answer needs the ODE.
 
     Returns
     -------
@@ -103,7 +124,8 @@ def predict_from_parameters(*, mass_g: float, k_g_s2: float, d1_cm: float | None
     """
     d1 = math.inf if d1_cm is None else float(d1_cm)
     depth, t_stop, trajectory = _motion(float(v0_cm_s), float(mass_g), float(k_g_s2), d1,
-                                        float(g_cm_s2), float(f0_dyn), int(n_points))
+                                        float(g_cm_s2), float(f0_dyn), int(n_points),
+                                        bool(quick))
     trajectory = {key: list(values) for key, values in trajectory.items()}  # callers' copies
     stops = math.isfinite(depth)
     law = {"m": mass_g, "k": k_g_s2, "d1": d1, "g": g_cm_s2, "f0": f0_dyn}
@@ -132,11 +154,13 @@ def predict_from_parameters(*, mass_g: float, k_g_s2: float, d1_cm: float | None
 def predict_from_materials(projectile: fitting.Projectile, medium: fitting.Medium, *,
                            free_fall_cm: float | None, total_drop_cm: float | None = None,
                            g_cm_s2: float = fitting.G_CM_S2, n_points: int = 100,
-                           depth_cm: list[float] | None = None, n_depths: int = 0) -> dict:
+                           depth_cm: list[float] | None = None, n_depths: int = 0,
+                           quick: bool = False) -> dict:
     """Scaling-law (k, d1) (Eqs. 9-10), then :func:`predict_from_parameters`.
 
     One of ``free_fall_cm`` (h) and ``total_drop_cm`` (H = h + d) is given;
-    the answer adds both heights and the empirical depth of Eq. 12 at that H.
+    the answer adds both heights and the empirical depth of Eq. 12 at that H;
+    ``quick`` as there.
     """
     if (free_fall_cm is None) == (total_drop_cm is None):
         raise InvalidInput("give exactly one of `free_fall_cm` and `total_drop_cm`")
@@ -147,7 +171,7 @@ def predict_from_materials(projectile: fitting.Projectile, medium: fitting.Mediu
     v0 = math.sqrt(2.0 * g_cm_s2 * max(h, 0.0))
     out = predict_from_parameters(mass_g=projectile.mass_g, k_g_s2=float(k), d1_cm=float(d1),
                                   v0_cm_s=v0, g_cm_s2=g_cm_s2, n_points=n_points,
-                                  depth_cm=depth_cm, n_depths=n_depths)
+                                  depth_cm=depth_cm, n_depths=n_depths, quick=quick)
     empirical = float(np.asarray(fitting.empirical_depth(projectile, medium, h + depth)))
     return json_flagged({**out, "depth_cm": depth, "free_fall_cm": h, "total_drop_cm": h + depth,
                          "empirical_depth_cm": empirical})

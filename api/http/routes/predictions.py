@@ -3,21 +3,22 @@
 from __future__ import annotations
 
 import asyncio
+import time
 import weakref
 from functools import partial
 from typing import Annotated
 
 import anyio
 import anyio.to_thread
-from fastapi import APIRouter
+from fastapi import APIRouter, Response
 from pydantic import BaseModel, Field, model_validator
 
 import fitting
-from api.core import catalogue_for, medium_record, projectile_record
+from api.core import TooManyJobs, catalogue_for, medium_record, projectile_record
 from api.http._deps import Config, Reader
 from api.http._responses import READ
 from api.http._schemas import MaterialRefs, StrictModel
-from api.pipeline import predict_from_materials, predict_from_parameters
+from api.pipeline import NeedsSolver, predict_from_materials, predict_from_parameters
 
 router = APIRouter(prefix="/api/v1/predictions", tags=["predictions"])
 
@@ -88,42 +89,84 @@ class PredictionPublic(BaseModel):
 
 
 PREDICTION_THREADS = 2
-"""Predictions computed at once (threads; the others wait their turn)."""
+"""Predictions that need the ODE computed at once (threads; the others wait their turn)."""
 _limiters: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # event loop -> limiter
 
 
-async def _compute(function, *args, **kwargs):
-    """Run a prediction in the thread pool, at most ``PREDICTION_THREADS`` at once.
+async def _predict(function, settings, *args, **kwargs) -> Response:
+    """A prediction's JSON: inline when quick, else in a thread within the time budget.
 
-    A prediction is pure CPU under the GIL: 16 threads computing at once only
-    trade the GIL back and forth (measured: ~1 ms of extra CPU per request at
-    16 clients, bench_api.py). Two at a time keep a slow prediction (the ODE
-    fallback, bounded by its budget) from holding up every other one.
+    Nearly every prediction is closed forms plus fixed-size quadratures
+    (``quick=True``: ~1 ms at most, less than a thread hand-off and its GIL
+    traffic costs), so it is computed in the event loop. One that needs the
+    ODE (:class:`NeedsSolver`) goes to at most ``PREDICTION_THREADS``
+    threads: it waits at most ``compute_timeout_s`` for one (then 429 with
+    Retry-After) and computes under ``fitting.time_budget`` of what is
+    left of that (then 422 naming the budget), so no request holds a thread
+    longer and none hangs.
     """
+    try:
+        answer = function(*args, **kwargs, quick=True)
+    except NeedsSolver:
+        answer = await _in_thread(function, settings.compute_timeout_s, *args, **kwargs)
+    return Response(PredictionPublic.model_validate(answer).model_dump_json(),
+                    media_type="application/json")
+
+
+async def _in_thread(function, budget_s: float, *args, **kwargs):
     loop = asyncio.get_running_loop()
     limiter = _limiters.get(loop)
     if limiter is None:
         limiter = _limiters[loop] = anyio.CapacityLimiter(PREDICTION_THREADS)
-    return await anyio.to_thread.run_sync(partial(function, *args, **kwargs), limiter=limiter)
+    deadline, acquired = time.monotonic() + budget_s, False
+    with anyio.move_on_after(budget_s):
+        await limiter.acquire()
+        acquired = True
+    if not acquired:
+        raise TooManyJobs(f"every prediction thread stayed busy for {budget_s:g} s "
+                          "(compute_timeout_s); retry later", retry_after_s=max(1, round(budget_s)))
+    try:
+        return await anyio.to_thread.run_sync(
+            partial(_within, deadline, budget_s, function, *args, **kwargs))
+    finally:
+        limiter.release()
+
+
+def _within(deadline: float, budget_s: float, function, *args, **kwargs):
+    """``function`` under the time left of the request's budget (in the worker thread)."""
+    past = fitting.SolverBudgetExceeded(f"the prediction ran past its time budget of "
+                                        f"{budget_s:g} s (compute_timeout_s): ask for less "
+                                        "extreme parameters")
+    left = deadline - time.monotonic()
+    if left <= 0:
+        raise past
+    try:
+        with fitting.time_budget(left):
+            return function(*args, **kwargs)
+    except fitting.SolverBudgetExceeded:
+        if time.monotonic() >= deadline:
+            raise past from None
+        raise  # an iteration budget, named by the solver
 
 
 @router.post("/parameters", response_model=PredictionPublic, responses=READ)
-async def predict_parameters(body: ParametersPrediction, principal: Reader) -> dict:
+async def predict_parameters(body: ParametersPrediction, principal: Reader,
+                             settings: Config) -> Response:
     """Final depth, stop time, v(depth) and trajectory from m, k, d1, v0 (and f0)."""
-    return await _compute(predict_from_parameters, **body.model_dump())
+    return await _predict(predict_from_parameters, settings, **body.model_dump())
 
 
 @router.post("/materials", response_model=PredictionPublic, responses=READ)
 async def predict_materials(body: MaterialsPrediction, principal: Reader,
-                            settings: Config) -> dict:
+                            settings: Config) -> Response:
     """The same from projectile, medium and drop height through the scaling laws."""
-    return await _compute(_from_materials, body, settings.catalogue)
+    return await _predict(_from_materials, settings, body, settings.catalogue)
 
 
-def _from_materials(body: MaterialsPrediction, catalogue_path) -> dict:
+def _from_materials(body: MaterialsPrediction, catalogue_path, *, quick: bool = False) -> dict:
     catalogue = catalogue_for(catalogue_path)  # (reads the lab's file when it changed)
     projectile = projectile_record(body.projectile, catalogue).to_fitting()
     medium = medium_record(body.medium, catalogue).to_fitting()
     return predict_from_materials(
         projectile, medium, free_fall_cm=body.free_fall_cm, total_drop_cm=body.total_drop_cm,
-        g_cm_s2=body.g_cm_s2, n_points=body.n_points, depth_cm=body.depth_cm)
+        g_cm_s2=body.g_cm_s2, n_points=body.n_points, depth_cm=body.depth_cm, quick=quick)

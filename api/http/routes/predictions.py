@@ -93,21 +93,31 @@ PREDICTION_THREADS = 2
 _limiters: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # event loop -> limiter
 
 
-async def _predict(function, settings, *args, **kwargs) -> Response:
+INLINE_MAX_POINTS = 1000
+"""Longest trajectory computed in the event loop (~3 ms; up to 5000 points take ~15 ms,
+which a worker thread computes instead)."""
+
+
+async def _predict(function, settings, points: int, *args, **kwargs) -> Response:
     """A prediction's JSON: inline when quick, else in a thread within the time budget.
 
     Nearly every prediction is closed forms plus fixed-size quadratures
-    (``quick=True``: ~1 ms at most, less than a thread hand-off and its GIL
-    traffic costs), so it is computed in the event loop. One that needs the
+    (``quick=True``: ~1 ms for 100 points, less than a thread hand-off and
+    its GIL traffic cost), so up to ``INLINE_MAX_POINTS`` points it is
+    computed in the event loop. One that needs the
     ODE (:class:`NeedsSolver`) goes to at most ``PREDICTION_THREADS``
     threads: it waits at most ``compute_timeout_s`` for one (then 429 with
     Retry-After) and computes under ``fitting.time_budget`` of what is
     left of that (then 422 naming the budget), so no request holds a thread
     longer and none hangs.
     """
-    try:
-        answer = function(*args, **kwargs, quick=True)
-    except NeedsSolver:
+    answer = None
+    if points <= INLINE_MAX_POINTS:
+        try:
+            answer = function(*args, **kwargs, quick=True)
+        except NeedsSolver:
+            pass
+    if answer is None:
         answer = await _in_thread(function, settings.compute_timeout_s, *args, **kwargs)
     return Response(PredictionPublic.model_validate(answer).model_dump_json(),
                     media_type="application/json")
@@ -153,14 +163,14 @@ def _within(deadline: float, budget_s: float, function, *args, **kwargs):
 async def predict_parameters(body: ParametersPrediction, principal: Reader,
                              settings: Config) -> Response:
     """Final depth, stop time, v(depth) and trajectory from m, k, d1, v0 (and f0)."""
-    return await _predict(predict_from_parameters, settings, **body.model_dump())
+    return await _predict(predict_from_parameters, settings, body.n_points, **body.model_dump())
 
 
 @router.post("/materials", response_model=PredictionPublic, responses=READ)
 async def predict_materials(body: MaterialsPrediction, principal: Reader,
                             settings: Config) -> Response:
     """The same from projectile, medium and drop height through the scaling laws."""
-    return await _predict(_from_materials, settings, body, settings.catalogue)
+    return await _predict(_from_materials, settings, body.n_points, body, settings.catalogue)
 
 
 def _from_materials(body: MaterialsPrediction, catalogue_path, *, quick: bool = False) -> dict:

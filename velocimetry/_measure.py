@@ -11,7 +11,7 @@ from . import _phase, _template
 from ._errors import NoStripes
 from ._estimate import evenly
 from ._estimate_phase import estimate_phase
-from ._estimate_rodmap import estimate_rodmap
+from ._estimate_rodmap import along_the_rod, estimate_rodmap
 from ._estimate_template import estimate_template
 from ._pitch import stripe_pitch_px
 from ._profiles import flatten
@@ -192,11 +192,25 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
     if progress is not None:
         progress(0.35)
 
-    wrapped = _phase.wrapped_shift_px(phasors, pitch)
-    shift = _phase.unwrap_by_prediction(
-        wrapped, t_s, valid, pitch, lag=settings["predictor_lag"],
-        direction=settings["direction"], margin=settings["direction_margin"],
-    )
+    def first_pass(phasors, pitch):
+        return _phase.unwrap_by_prediction(
+            _phase.wrapped_shift_px(phasors, pitch), t_s, valid, pitch, lag=settings["predictor_lag"],
+            direction=settings["direction"], margin=settings["direction_margin"],
+        )
+
+    shift = first_pass(phasors, pitch)
+    if settings["pitch_px"] is None and settings["estimator"] == "rodmap":
+        # the pitch again from frames spread along the rod's travel: frames spread in time are
+        # mostly a rest on a long recording that ends at rest, one stretch of the print whose
+        # irregularities bias the period (a 20,000-frame 85 cm drop, 89 % at rest: a first pass
+        # warped by 230 mpx over its travel, of which ~2 mpx survived the warp corrections)
+        moving = np.flatnonzero(valid)
+        picks = moving[along_the_rod(shift[moving], settings["pitch_frames"], pitch)]
+        again = stripe_pitch_px(np.asarray(profiles[picks], dtype=float))
+        if abs(again / pitch - 1.0) > 1e-7:
+            pitch = again
+            phasors, _ = _phasors(profiles, pitch, settings["flatten"])
+            shift = first_pass(phasors, pitch)
 
     harmonics = min(int(np.floor(settings["harmonic_cutoff"] * pitch)), resolvable_harmonics(length, pitch))
     harmonics = max(1, harmonics)

@@ -86,6 +86,7 @@ def along_the_rod(shift_px: np.ndarray, count: int, pitch_px: float) -> np.ndarr
     m = shift_px.size
     if m < 3:
         return np.arange(m)
+    requested = int(count)
     travel = np.abs(np.diff(shift_px))
     moving = np.concatenate([[True], travel > MOVING_PX])
     step = np.where(moving, 1.0, REST_WEIGHT)
@@ -93,7 +94,7 @@ def along_the_rod(shift_px: np.ndarray, count: int, pitch_px: float) -> np.ndarr
     count = min(int(count), m, int(np.ceil(along[-1])) + 1)  # targets at most one moving frame apart
     targets = np.linspace(0.0, along[-1], count)
     picks = np.unique(np.clip(np.searchsorted(along, targets - 1e-9, side="left"), 0, m - 1))
-    floor = min(m, MIN_LEARN_FRAMES, int(count))
+    floor = min(m, MIN_LEARN_FRAMES, requested)
     if picks.size < floor:  # a rod (almost) always at rest: frames spread in time as well
         picks = np.union1d(picks, evenly(np.arange(m), floor))
     return picks

@@ -35,6 +35,7 @@ generated recording of that size read in chunks (nothing else runs).
 
     python benchmarks/bench_velocimetry.py [--quick] [--out DIR] [--frames 2000] [--markdown]
     python benchmarks/bench_velocimetry.py --memory-gb 4 [--memory-preset accurate]
+    python benchmarks/bench_velocimetry.py --honesty-seeds 1 2 3 [--scenes ...] [--frames 2000]
 """
 
 from __future__ import annotations
@@ -422,6 +423,48 @@ def realistic_tables(args) -> list:
     return rows
 
 
+def honesty_over_seeds(args) -> None:
+    """Each preset's honesty on every scene rendered again at other seeds (same scene family).
+
+    One scene is one draw of the errors common to many frames (the origin,
+    the warp correction's random walk, the peak locking at a rest): with
+    honest per-frame errors the fraction within +-1 z_err still scatters from
+    scene to scene, and averages 68 % only over many draws. This table shows
+    that scatter and the averages over the seeds.
+    """
+    from acquisition import SCENES, realistic_scene
+    from velocimetry import track
+
+    names = list(args.scenes or SCENES)
+    per = {preset: [] for preset in PRESETS}
+    for seed in args.honesty_seeds:
+        for name in names:
+            scene = realistic_scene(name, seed=seed, n_frames=args.frames)
+            rec = scene.recording
+            for preset in PRESETS:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    tr = track(rec.frames, timestamps_s=rec.timestamps_s, cm_per_px=scene.cm_per_px, preset=preset)
+                m = scene_metrics(-tr.z_cm / scene.cm_per_px, scene.shift_px, scene.crlb_px,
+                                  tr.z_err_cm / scene.cm_per_px)
+                per[preset].append(m)
+            print(f"  honesty seeds: {name} seed {seed} done", file=sys.stderr)
+    print(f"\nhonesty over seeds {list(args.honesty_seeds)} ({len(names)} scenes each, {args.frames} frames): "
+          "pairs with RMS ratio in 0.8-1.25 and within in 0.63-0.73")
+    header = (f"{'preset':10s} {'pairs':>5s} {'both ok':>7s} {'ratio ok':>8s} {'ratio range':>12s} "
+              f"{'within range':>12s} {'mean within':>11s} {'worst RMS/CRLB':>14s}")
+    print(header)
+    print("-" * len(header))
+    for preset, ms in per.items():
+        ratio = np.array([m["honesty"] for m in ms])
+        within = np.array([m["within"] for m in ms])
+        ok_ratio = (ratio > 0.8) & (ratio < 1.25)
+        ok = ok_ratio & (within > 0.63) & (within < 0.73)
+        print(f"{preset:10s} {len(ms):5d} {int(ok.sum()):7d} {int(ok_ratio.sum()):8d} "
+              f"{ratio.min():5.2f}-{ratio.max():<6.2f} {within.min():5.2f}-{within.max():<6.2f} {within.mean():11.3f} "
+              f"{max(m['rms_crlb'] for m in ms):14.2f}")
+
+
 def frontier_png(rows, out: Path) -> Path:
     """RMS/CRLB against frames per CPU-second, one panel per scene family."""
     import matplotlib
@@ -550,12 +593,17 @@ def main(argv=None) -> int:
     parser.add_argument("--memory-gb", type=float, default=0.0,
                         help="only measure the peak memory of track on a generated recording this large (GiB)")
     parser.add_argument("--memory-preset", default="fast", help="(--memory-gb) preset")
+    parser.add_argument("--honesty-seeds", nargs="*", type=int, default=None,
+                        help="only the honesty of every preset on the scenes rendered at these seeds")
     args = parser.parse_args(argv)
     if args.memory_gb:
         memory_run(args.memory_gb, args.memory_preset)
         return 0
     if args.frames is None:
         args.frames = 600 if args.quick else 2000
+    if args.honesty_seeds:
+        honesty_over_seeds(args)
+        return 0
     if args.openpiv_pairs is None:
         args.openpiv_pairs = 60 if args.quick else 300
     rows = realistic_tables(args)

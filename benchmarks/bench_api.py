@@ -12,6 +12,12 @@ load) and the rate as a fraction of the async ceiling.
 
     python benchmarks/bench_api.py [--clients 16] [--seconds 5] [--requests 20000]
 
+Answers that are functions of stored state are kept by the server
+(api/http/_memo.py: tracks by trial, version, fits and query; each listed
+trial by its index row): "GET .../tracks/1" repeats one answer, "(uncached)"
+asks for a new ``max_points`` each time (the same whole track, a new key),
+so every request reads the HDF5 file, flags and encodes.
+
 Predictions are measured twice: the same parameters every time (the
 pipeline keeps the last 1024 parameter sets' trajectories) and distinct
 parameters per request (v0 varies: every request computes). Before the HTTP
@@ -234,6 +240,7 @@ def main() -> int:
         wait_up(f"{base}/api/v1/health", server)
         wait_up(f"{ceiling_base}/async", ceiling)
         distinct_v0 = itertools.count(200.0, 1e-3)  # a new parameter set per request
+        distinct_points = itertools.count(200)  # a new key, the same whole track, per request
         job_id = httpx.post(f"{base}/api/v1/trials/{tracked}/fits", json={}).json()["job_id"]
         cells = [
             ("ceiling: trivial async GET", ceiling_base, ceiling.pid,
@@ -248,6 +255,9 @@ def main() -> int:
              lambda http: http.get(f"/api/v1/trials/{ids[7]}")),
             ("GET /trials/{id}/tracks/1", base, server.pid,
              lambda http: http.get(f"/api/v1/trials/{tracked}/tracks/1")),
+            ("GET .../tracks/1 (uncached)", base, server.pid,
+             lambda http: http.get(f"/api/v1/trials/{tracked}/tracks/1",
+                                   params={"max_points": next(distinct_points)})),
             ("GET /jobs/{id}", base, server.pid, lambda http: http.get(f"/api/v1/jobs/{job_id}")),
             ("POST /predictions/parameters", base, server.pid,
              lambda http: http.post("/api/v1/predictions/parameters", json=PREDICTION)),

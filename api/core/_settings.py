@@ -86,6 +86,10 @@ class Settings(BaseModel):
         default=16, ge=1, description="Jobs queued at once per API key (or anonymous caller).")
     job_timeout_s: float = Field(
         default=3600.0, gt=0, description="Longest run of one job before it is failed [s].")
+    job_nice: int = Field(
+        default=10, ge=0, le=19, description=(
+            "CPU priority of the job worker processes below the server's (POSIX nice): "
+            "requests first, jobs on the CPU that is left."))
     compute_timeout_s: float = Field(
         default=10.0, gt=0, le=3600.0, description=(
             "Longest computation of one request (a prediction's ODE) before it answers 422, and "

@@ -180,7 +180,12 @@ require_write = _requirement("write", "Writes: a key with scope write (or the se
                                       "mode).")
 
 
-Config = Annotated[Settings, Depends(get_settings)]
+async def current_settings(request: Request) -> Settings:
+    """The settings (``get_settings`` or its override), without a thread-pool round trip."""
+    return app_settings(request.app)
+
+
+Config = Annotated[Settings, Depends(current_settings)]
 Store = Annotated[TrialStore, Depends(get_store)]
 Runner = Annotated[JobRunner, Depends(get_runner)]
 Reader = Annotated[Principal, Depends(require_read)]

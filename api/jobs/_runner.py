@@ -253,7 +253,7 @@ class JobRunner:
                     self._executor = ThreadPoolExecutor(self.settings.job_workers,
                                                         thread_name_prefix="impactlab-job")
                 else:
-                    self._executor = spawn_pool(self.settings.job_workers)
+                    self._executor = spawn_pool(self.settings.job_workers, self.settings.job_nice)
             return self._executor
 
     def _own(self, job_id: str, owner: str) -> None:

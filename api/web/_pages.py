@@ -12,13 +12,13 @@ from functools import lru_cache
 from pathlib import Path as FilePath
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Path, Request
+from fastapi import APIRouter, Path, Request
 from fastapi.responses import HTMLResponse
 from fastapi.templating import Jinja2Templates
 
 import fitting
 
-from ._bridge import Settings, get_settings, software_version
+from ._bridge import Config, Settings, software_version
 
 HERE = FilePath(__file__).resolve().parent
 
@@ -30,7 +30,7 @@ def templates() -> Jinja2Templates:
 
 router = APIRouter(include_in_schema=False, default_response_class=HTMLResponse)
 
-AppSettings = Annotated[Settings, Depends(get_settings)]
+AppSettings = Config
 
 
 def _context(request: Request, settings: Settings, page: str, title: str, **extra) -> dict:

@@ -5,12 +5,12 @@ from __future__ import annotations
 from functools import partial
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Depends, Query, Request, Response, status
+from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 
-from api.core import Conflict, PayloadTooLarge, Settings, get_settings
-from api.http._deps import Reader, Runner, Store, Writer
+from api.core import Conflict, PayloadTooLarge
+from api.http._deps import Config, Reader, Runner, Store, Writer
 from api.http._responses import READ, WRITE, accepted, errors
 from api.http._schemas import AcquisitionCreate, JobPublic, RecordingSummary
 from api.pipeline import (
@@ -79,7 +79,7 @@ async def upload_recording(
     request: Request,
     store: Store,
     principal: Writer,
-    settings: Annotated[Settings, Depends(get_settings)],
+    settings: Config,
     frame_interval_s: Annotated[float | None, Query(
         gt=0, le=1e3, allow_inf_nan=False,
         description="Frame interval for TIFF/NPY uploads [s].")] = None,
@@ -135,7 +135,7 @@ def download_recording(trial_id: TrialId, store: Store, principal: Reader) -> Fi
 )
 def create_acquisition(trial_id: TrialId, body: AcquisitionCreate, store: Store,
                        runner: Runner, principal: Writer, response: Response,
-                       settings: Annotated[Settings, Depends(get_settings)]) -> dict:
+                       settings: Config) -> dict:
     """Record into a trial with no recording yet (synthetic or a camera); 202 + job.
 
     n_frames x rows x cols x 8 bytes (synthetic; a camera: its own frame size, read from

@@ -311,16 +311,22 @@ def pipeline_pull_table(n_seeds, seed_set_name="table"):
 
     base = PIPELINE_SEED_SETS[seed_set_name]
     wall, cpu = time.perf_counter(), time.process_time()
-    pulls, groups = {}, []
+    pulls, groups, failures = {}, [], []
     for seed_set in range(n_seeds):
         for j, projectile in enumerate(PIPELINE_PROJECTILES):
             group = []
             for i, height in enumerate(PIPELINE_HEIGHTS_CM):
                 seed = base + 100 * seed_set + 10 * j + i
-                one, trial, mass, scale = pipeline_drop(projectile, height, seed)
+                try:
+                    one, trial, mass, scale = pipeline_drop(projectile, height, seed)
+                except Exception as error:  # a drop the pipeline cannot process: counted, named
+                    failures.append(f"{seed} ({projectile}, {height:g} cm): {type(error).__name__}: {error}")
+                    continue
                 for name, values in one.items():
                     pulls.setdefault(name, []).append(values)
                 group.append((trial, scale))
+            if len(group) < 2:
+                continue
             joint = fitting.fit_trials([t for t, _ in group], m=mass, model="inertial+friction",
                                        scale_rel_err=[s for _, s in group])
             groups.append(joint.consistency_pvalue)
@@ -332,6 +338,8 @@ def pipeline_pull_table(n_seeds, seed_set_name="table"):
           f"{', '.join(f'{h:g}' for h in PIPELINE_HEIGHTS_CM)} cm, {n_seeds} seed sets; "
           f"{wall:.0f} s wall, {cpu:.0f} CPU-s). Honest errors: std 1 (target 0.8-1.25);"
           f" std of n Gaussian pulls +/- {1 / math.sqrt(2 * n):.2f}")
+    if failures:
+        print(f"{len(failures)} drops failed and are left out:\n  " + "\n  ".join(failures))
     print(f"{'':10s} {'propagated (segment_noise)':>27s}   {'inflation (api today)':>22s}"
           f"   {'old model':>14s}")
     print(f"{'parameter':10s} {'mean':>8s} {'std':>6s} {'n':>4s}   {'mean':>8s} {'std':>6s} {'n':>4s}"

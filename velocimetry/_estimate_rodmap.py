@@ -66,6 +66,7 @@ MODEL_STRETCH = True
 
 REST_WEIGHT = 0.001  # a frame at rest counts this fraction of a moving frame in the choice of learning frames
 MIN_LEARN_FRAMES = 64  # learning frames at least (spread in time when the rod hardly moves)
+REST_FRAMES = 8  # learning frames kept in every rest of at least twice this many frames
 MOVING_PX = 0.02  # px per frame above which a frame moves
 
 
@@ -105,6 +106,15 @@ def along_the_rod(shift_px: np.ndarray, count: int, pitch_px: float) -> np.ndarr
     floor = min(m, MIN_LEARN_FRAMES, requested)
     if picks.size < floor:  # a rod (almost) always at rest: frames spread in time as well
         picks = np.union1d(picks, evenly(np.arange(m), floor))
+    # every long rest keeps a few learning frames, so that each cross-fitted half's map has seen
+    # the part of the rod in view there (a rest seen by neither half cannot be registered)
+    edges = np.flatnonzero(np.diff(np.concatenate([[1], moving.astype(np.int8), [1]])))
+    starts, stops = edges[0::2], edges[1::2]  # runs of frames at rest
+    long_rests = np.flatnonzero(stops - starts >= 2 * REST_FRAMES)
+    if long_rests.size and requested >= 2 * REST_FRAMES:
+        extra = (starts[long_rests, None] + (np.arange(REST_FRAMES)[None, :] + 0.5) / REST_FRAMES
+                 * (stops - starts)[long_rests, None]).astype(np.int64)
+        picks = np.union1d(picks, extra.ravel())
     return picks
 
 
@@ -351,6 +361,16 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
                 err[sel], noise[sel], stretch[sel] = reg.shift_err_px, reg.noise, reg.frame_stretch
                 share[sel] = reg.map_share
                 stretch_var[sel] = reg.stretch_var
+        if len(rodmaps) == 2:
+            # a frame whose view the other half's map never saw is registered to its own half's map
+            for target, rodmap in zip(targets, rodmaps[::-1]):
+                sel = target[~np.isfinite(err[target])]
+                if sel.size:
+                    reg = _register.register(p[sel], d[sel], offset[sel], gain[sel], light, rodmap,
+                                             steps=steps, weights=weights)
+                    d[sel], offset[sel], gain[sel] = reg.shift_px, reg.offset, reg.gain
+                    err[sel], noise[sel], stretch[sel] = reg.shift_err_px, reg.noise, reg.frame_stretch
+                    share[sel], stretch_var[sel] = reg.map_share, reg.stretch_var
         combined = maps[0]
         if progress is not None:
             progress((iteration + 1) / (iterations + 1))

@@ -238,6 +238,10 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
     shift[index] = result.shift_px
     err = np.full(n, np.nan)
     err[index] = result.shift_err_px
+    unmeasured = index[~np.isfinite(result.shift_err_px)]
+    if unmeasured.size:  # rows that no learned map saw (a rod racing through a short view)
+        valid[unmeasured] = False
+        notes.append(f"{unmeasured.size} frame(s) whose view no learned map saw marked invalid")
     estimator = result.estimator
     calibration = 1.0
     if estimator == "rodmap" and settings["calibrate_errors"]:

@@ -290,6 +290,9 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
             normal[:, 1, 1] = s_mm
             normal[:, 1, 2] = normal[:, 2, 1] = s_mj
             normal[:, 2, 2] = s_jj
+            # a frame whose rows the map never saw (zero weights) keeps its start: no singular solve
+            ridge = 1e-12 * np.abs(normal[:, (0, 1, 2), (0, 1, 2)]).max(axis=1) + 1e-30
+            normal[:, (0, 1, 2), (0, 1, 2)] += ridge[:, None]
             rw = r * w if weighted else r
             grad = np.stack([rw.sum(1), np.einsum("ij,ij->i", rw, m), np.einsum("ij,ij->i", rw, jd)], axis=1)
             delta = np.linalg.solve(normal, grad[..., None])[..., 0]
@@ -303,7 +306,7 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
         eff = np.broadcast_to(w > 0, p.shape).sum(axis=1)
         sigma2 = np.einsum("ij,ij->i", r * w if weighted else r, r) / np.maximum(eff - 3.0, 1.0)
         inv = np.linalg.inv(normal)
-        err[sl] = np.sqrt(np.maximum(inv[:, 2, 2] * sigma2, 0.0))
+        err[sl] = np.where(sum_w > 0, np.sqrt(np.maximum(inv[:, 2, 2] * sigma2, 0.0)), np.inf)  # unseen: no measurement
         noise[sl] = np.sqrt(sigma2)
         if conf is not None:
             # the map's own noise at row x has variance ~ sigma^2 / N_x (N_x frames taught it), and the

@@ -11,7 +11,7 @@ import pytest
 import velocimetry._parallel as parallel
 from tests.stripes import render_stripes
 from velocimetry import track
-from velocimetry._estimate_rodmap import MIN_LEARN_FRAMES, along_the_rod
+from velocimetry._estimate_rodmap import MIN_LEARN_FRAMES, REST_FRAMES, along_the_rod
 from velocimetry._measure import _origin
 
 ROWS, COLS, ROD = 256, 16, (4, 12)
@@ -59,12 +59,15 @@ def test_origin_avoids_an_impact_inside_its_window(rng):
 def test_a_rod_at_rest_still_teaches_the_map_on_frames_spread_in_time():
     shift = np.full(5000, 0.37)
     picks = along_the_rod(shift, 1024, 9.0)
-    assert MIN_LEARN_FRAMES <= picks.size <= MIN_LEARN_FRAMES + 8 and picks[0] == 0 and picks[-1] == 4999
+    assert MIN_LEARN_FRAMES <= picks.size <= MIN_LEARN_FRAMES + REST_FRAMES + 8
+    assert picks[0] == 0 and picks[-1] == 4999
     assert np.max(np.diff(picks)) <= 4999 / (MIN_LEARN_FRAMES - 1) + 1  # spread in time
     moving_then_rest = np.concatenate([0.8 * np.arange(500), np.full(4500, 400.0)])
     picks = along_the_rod(moving_then_rest, 10**9, 9.0)
     assert np.all(np.isin(np.arange(500), picks))  # every moving frame
-    assert picks.size < 500 + 10  # and hardly any of the rest
+    rest = picks[picks >= 500]
+    assert REST_FRAMES <= rest.size <= REST_FRAMES + 8  # a few of the rest, spread over it
+    assert rest.min() < 1000 and rest.max() > 4500
 
 
 def test_map_resolution_follows_the_travel(rng):
@@ -81,6 +84,20 @@ def test_map_resolution_follows_the_travel(rng):
     assert fixed.quality["map_knots_per_px"] == 3 and fixed.settings["map_knots_per_px"] == 3
     with pytest.raises(ValueError, match="`map_knots_per_px` must be None or an integer >= 1"):
         track(_frames(np.arange(20.0), rng), frame_interval_s=5e-5, cm_per_px=1.0, map_knots_per_px=0)
+
+
+def test_a_rod_racing_through_a_short_view_is_measured_or_marked(rng):
+    """64 rows at 5 px per frame: some views are seen by one cross-fitted half only (was LinAlgError)."""
+    frames = render_stripes(
+        5.0 * np.arange(300), rows=64, cols=16, rod_cols=ROD, pitch_px=7.7, dark=80, bright=160,
+        noise_sigma=2.0, rng=rng, edge_jitter_px=0.1, edge_sigma_px=0.5, dtype=np.float32,
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        tr = track(frames, frame_interval_s=5e-5, cm_per_px=1.0, preset="balanced")
+    assert np.all(np.isfinite(tr.z_err_cm[tr.valid])) and tr.valid.mean() > 0.9
+    error = -tr.z_cm[tr.valid] - 5.0 * np.flatnonzero(tr.valid)
+    assert np.std(error - error.mean()) < 0.05
 
 
 def test_threads_give_the_serial_answer(rng, monkeypatch):

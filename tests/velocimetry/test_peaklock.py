@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from velocimetry._estimate_rodmap import REST_WEIGHT, along_the_rod
+from velocimetry._estimate_rodmap import REST_FRAMES, REST_WEIGHT, along_the_rod
 from velocimetry._peaklock import peak_locking, smoother_weights
 
 
@@ -59,7 +59,7 @@ def test_learning_frames_thin_a_long_rest():
     assert abs(at_rest - expected) < 0.02
     assert np.all(np.diff(picks) > 0)
     every = along_the_rod(shift, 10**9, 9.0)  # as many as frames: every moving frame, rests thinned
-    assert np.all(np.isin(np.arange(2000), every)) and every.size <= 2000 + REST_WEIGHT * 18000 + 1
+    assert np.all(np.isin(np.arange(2000), every)) and every.size <= 2000 + REST_WEIGHT * 18000 + REST_FRAMES + 1
 
 
 def test_warp_correction_integrates_the_stretch_with_an_honest_error(rng):

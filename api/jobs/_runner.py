@@ -20,6 +20,7 @@ restart".
 
 from __future__ import annotations
 
+import asyncio
 import collections
 import json
 import logging
@@ -30,6 +31,8 @@ import threading
 import time
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool as BrokenExecutor
+
+import anyio.to_thread
 
 from api.core import NotFound, json_safe, utc_now
 from api.core import Conflict, TooManyJobs, public_message
@@ -222,13 +225,14 @@ def run_job(data_dir: str, job_id: str, parent_pid: int | None = None,
 class _Submission:
     """A job row waiting for its commit (see :meth:`JobRunner._insert`)."""
 
-    __slots__ = ("row", "owner", "done", "error", "lead")
+    __slots__ = ("row", "owner", "done", "error", "lead", "check")
 
-    def __init__(self, row: tuple, owner: str) -> None:
+    def __init__(self, row: tuple, owner: str, check=None) -> None:
         self.row, self.owner = row, owner
         self.done = threading.Event()
         self.error: BaseException | None = None
         self.lead = False
+        self.check = check  # called before the insert (submit_async); may raise to refuse
 
 
 class JobRunner:
@@ -245,6 +249,9 @@ class JobRunner:
         self._batch_lock = threading.Lock()  # the submissions waiting for a commit
         self._pending: list[_Submission] = []
         self._leading = False
+        # submit_async: submissions of the event loop waiting for their batch, and its task
+        self._loop_pending: list[tuple[_Submission, asyncio.Future]] = []
+        self._loop_flush: asyncio.Task | None = None
 
     def _pool(self) -> Executor:
         with self._lock:
@@ -303,6 +310,78 @@ class JobRunner:
                "result_url": None, "error": None}
         self._dispatch(job_id, owner)
         return job
+
+    async def submit_async(self, kind: str, trial_id: str | None, params: dict, *,
+                           owner: str = "anonymous", check=None) -> dict:
+        """:meth:`submit` for the event loop: no request holds a thread while it waits.
+
+        The submissions of concurrent requests are committed together by one
+        worker thread per batch (the group commit of :meth:`submit`, without
+        a thread and a wake-up per request), each answered once its row is
+        durable. ``check`` (no arguments) runs in that thread before the
+        insert and may raise to refuse the submission (NotFound, Conflict).
+        A committed job is dispatched by the batch, so a request cancelled
+        meanwhile (its client gone) leaves no queued job behind unrun.
+        """
+        job_id = secrets.token_hex(8)
+        created = utc_now()
+        row = (job_id, kind, trial_id, json.dumps(json_safe(params), allow_nan=False), created)
+        loop = asyncio.get_running_loop()
+        if self._loop_flush is not None and self._loop_flush.get_loop() is not loop:
+            # another event loop's batch is open (tests run several): the thread path
+            return await anyio.to_thread.run_sync(self._checked_submit, kind, trial_id, params,
+                                                  owner, check)
+        answered = loop.create_future()
+        self._loop_pending.append((_Submission(row, owner, check), answered))
+        if self._loop_flush is None:
+            self._loop_flush = loop.create_task(self._flush_loop_batches())
+        await answered
+        return {"job_id": job_id, "kind": kind, "trial_id": trial_id, "status": "queued",
+                "progress": 0.0, "created": created, "started": None, "finished": None,
+                "result_url": None, "error": None}
+
+    async def _flush_loop_batches(self) -> None:
+        """Commit the waiting loop submissions, batch after batch, until none wait."""
+        try:
+            while self._loop_pending:
+                batch, self._loop_pending = self._loop_pending, []
+                submissions = [submission for submission, _ in batch]
+                try:
+                    await anyio.to_thread.run_sync(self._checked_commit, submissions)
+                except BaseException as error:  # noqa: BLE001 (each waiting request gets it)
+                    for submission in submissions:
+                        submission.error = submission.error or error
+                for submission, answered in batch:
+                    if submission.error is None:
+                        self._dispatch(submission.row[0], submission.owner)
+                    if answered.done():
+                        continue  # the request was cancelled; its job (if any) still runs
+                    if submission.error is None:
+                        answered.set_result(None)
+                    else:
+                        answered.set_exception(submission.error)
+        finally:
+            self._loop_flush = None
+
+    def _checked_submit(self, kind, trial_id, params, owner, check) -> dict:
+        if check is not None:
+            check()
+        return self.submit(kind, trial_id, params, owner=owner)
+
+    def _checked_commit(self, submissions: list["_Submission"]) -> None:
+        """Each submission's check, then one commit of those that passed (a worker thread)."""
+        for submission in submissions:
+            if submission.check is not None:
+                try:
+                    submission.check()
+                except Exception as refusal:  # noqa: BLE001 (it answers that request)
+                    submission.error = refusal
+        passed = [submission for submission in submissions if submission.error is None]
+        if passed:
+            try:
+                self._commit_batch(passed)
+            except Exception:  # noqa: BLE001 (recorded on each submission by _commit_batch)
+                pass
 
     def _insert(self, submission: "_Submission") -> None:
         """Insert a job row with the others waiting (one leader commits them all)."""

@@ -161,18 +161,22 @@ def _verdict_fields(track: dict) -> dict:
 
 @router.post("/trials/{trial_id}/fits", status_code=status.HTTP_202_ACCEPTED,
              response_model=JobPublic, responses={**WRITE, **errors(404, 409), **QUEUE_FULL})
-def create_fit(trial_id: TrialId, store: Store, runner: Runner, principal: Writer,
-               response: Response,
-               body: FitCreate | None = None) -> dict:
+async def create_fit(trial_id: TrialId, store: Store, runner: Runner, principal: Writer,
+                     response: Response,
+                     body: FitCreate | None = None) -> dict:
     """Start a force-law fit of the trial's track (latest by default); 202 + job."""
     body = body or FitCreate()
-    tracks = store.read_trial(trial_id)["tracks"]
-    if body.track_version is not None and body.track_version not in tracks:
-        raise NotFound(f"trial {trial_id!r} has no track version {body.track_version}")
-    if not tracks:
-        raise Conflict(f"trial {trial_id!r} has no track yet; POST .../tracks first")
-    return accepted(response, runner.submit("fit", trial_id, body.model_dump(),
-                                            owner=owner(principal)))
+
+    def check() -> None:  # in the thread that commits this submission with the others
+        tracks = store.read_trial(trial_id)["tracks"]
+        if body.track_version is not None and body.track_version not in tracks:
+            raise NotFound(f"trial {trial_id!r} has no track version {body.track_version}")
+        if not tracks:
+            raise Conflict(f"trial {trial_id!r} has no track yet; POST .../tracks first")
+
+    job = await runner.submit_async("fit", trial_id, body.model_dump(), owner=owner(principal),
+                                    check=check)
+    return accepted(response, job)
 
 
 @router.get("/trials/{trial_id}/fits", response_model=VersionsPublic,

@@ -501,3 +501,48 @@ def test_concurrent_submissions_share_commits_and_keep_the_limits(store, paused_
     assert rows == {job_id for ids in accepted.values() for job_id in ids}
     refusals = [o for got in outcomes.values() for o in got if not isinstance(o, str)]
     assert len(refusals) == 28 and all(r.retry_after_s >= 1 for r in refusals)
+
+
+def test_loop_submissions_share_commits_refuse_one_by_one_and_dispatch_what_they_commit(
+        store, paused_runner, monkeypatch):
+    """submit_async (the fit route): 24 requests of the event loop at once are committed in a
+    few shared transactions; a refused check answers its own request only; the limits hold;
+    a request cancelled while it waits still has its committed job dispatched."""
+    import asyncio
+
+    from api.core import NotFound, Settings, TooManyJobs
+
+    settings = Settings(data_dir=store.data_dir, job_executor="thread", max_queued_jobs=20,
+                        max_queued_jobs_per_key=100)
+    runner = JobRunner(store, settings)
+    commits, dispatched = [], []
+    real_commit = JobRunner._commit_batch
+    monkeypatch.setattr(JobRunner, "_commit_batch",
+                        lambda self, batch: (commits.append(len(batch)), real_commit(self, batch)))
+    monkeypatch.setattr(JobRunner, "_dispatch",
+                        lambda self, job_id, owner: dispatched.append(job_id))
+
+    def refuse():
+        raise NotFound("unknown trial 'x'")
+
+    async def scenario():
+        calls = [runner.submit_async("fit", None, {"i": i}, owner="a",
+                                     check=refuse if i % 4 == 3 else None) for i in range(24)]
+        outcomes = await asyncio.gather(*calls, return_exceptions=True)
+        late = asyncio.ensure_future(runner.submit_async("fit", None, {"late": 1}, owner="b"))
+        await asyncio.sleep(0)  # queued in a batch, then the client goes away
+        late.cancel()
+        await asyncio.sleep(0.5)
+        return outcomes
+
+    outcomes = asyncio.run(scenario())
+    refused = [o for o in outcomes if isinstance(o, NotFound)]
+    accepted = [o["job_id"] for o in outcomes if isinstance(o, dict)]
+    assert len(refused) == 6 and all(str(o) == "unknown trial 'x'" for o in refused)
+    assert len(accepted) == 18  # 24 - 6 refused, all within the queue of 20
+    assert not [o for o in outcomes if isinstance(o, TooManyJobs)]
+    assert len(commits) < 18 and sum(commits) == 18 + 1  # shared transactions; the late one too
+    assert set(accepted) < set(dispatched) and len(dispatched) == 19
+    with store.connect() as conn:
+        queued = {r[0] for r in conn.execute("SELECT job_id FROM jobs WHERE status = 'queued'")}
+    assert queued == set(dispatched)

@@ -11,6 +11,7 @@ from the opened camera's real frame size (:func:`probe_camera`).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,15 +52,23 @@ def camera_options(meta: dict, frame_rate_hz: float) -> dict:
 
 def probe_camera(source: str, meta: dict, frame_rate_hz: float) -> FrameGeometry | None:
     """Open a real camera (or camera file) now and read one frame: its geometry, or None for
-    the synthetic camera ("synthetic", "auto"), whose frames the request sizes.
+    the synthetic camera ("synthetic", or "auto" when it falls back), whose frames the
+    request sizes.
 
     A missing camera is therefore a 503 before any job, and the memory budget of
-    the acquisition is that camera's frame size (ROI applied), not an assumption.
+    the acquisition is that camera's frame size (ROI applied), not an assumption;
+    "auto" is opened as the job will open it, so a real camera it finds is
+    budgeted at its own frame size too.
     """
-    if not source.startswith(("opencv:", "pylon", "file:")):
+    if not source.startswith(("opencv:", "pylon", "file:", "auto")):
         return None
     try:
-        with acquisition.open_camera(source, **camera_options(meta, frame_rate_hz)) as camera:
+        with warnings.catch_warnings():  # "auto" warns of its fallback: the job says so
+            warnings.simplefilter("ignore", RuntimeWarning)
+            camera = acquisition.open_camera(source, **camera_options(meta, frame_rate_hz))
+        with camera:
+            if isinstance(camera, acquisition.SyntheticCamera):
+                return None  # "auto" fell back: sized by the request, as "synthetic"
             first = camera.record(1).frames
             natural = camera._default_n_frames()  # the backends' length hook (a file's frames)
     except FileNotFoundError:

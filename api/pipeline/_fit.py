@@ -42,7 +42,8 @@ def fit_segment(track, *, mass_g: float, model: str = "auto", g: float | None = 
     fit = fitting.fit_trial(segment["depth_cm"], segment["speed_cm_s"], m=float(mass_g),
                             speed_err_cm_s=segment["speed_err_cm_s"], model=model, g=g,
                             depth_err_cm=segment.get("depth_err_cm"),
-                            scale_rel_err=segment.get("scale_rel_err", 0.0))
+                            scale_rel_err=segment.get("scale_rel_err", 0.0),
+                            segment_noise=segment.get("noise"))
     return fit, segment, impact
 
 
@@ -154,7 +155,7 @@ def fit_stored_trials(store, trial_ids: list[str], *, track_versions: Mapping | 
         track = store.read_track(trial_id, track_versions.get(trial_id))
         segment, _ = impact_segment(track, g=g)
         segments.append((segment["depth_cm"], segment["speed_cm_s"], segment["speed_err_cm_s"],
-                         segment["depth_err_cm"]))
+                         segment["depth_err_cm"], segment.get("noise")))
         scale_errors.append(segment.get("scale_rel_err", 0.0))
         versions.append(int(track["version"]))
     if len(masses) != 1 or len(g_values) != 1:

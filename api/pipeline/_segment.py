@@ -37,14 +37,19 @@ def _fit_speeds(t_s, z_cm, z_err_cm, window: int):
     per-frame errors each frame's own error is ``z_err / sqrt(2)``. Returns
     ``(speed_cm_s, speed_err_cm_s or None)``.
     """
-    good = np.isfinite(z_err_cm) & (z_err_cm > 0)
-    err = None
-    if good.any():
-        err = np.where(good, z_err_cm, np.median(z_err_cm[good])) / math.sqrt(2.0)
+    err = _weights_err(z_err_cm)
     window = min(window, t_s.size)
     _, dz_dt, _, _, dz_dt_err, _ = velocimetry.local_polynomial(
         t_s, z_cm, err, window=window, order=min(_SPEED_ORDER, window - 1))
     return -dz_dt, (None if err is None else dz_dt_err)
+
+
+def _weights_err(z_err_cm):
+    """Each frame's own position error (``z_err / sqrt(2)``, bad values the median), or None."""
+    good = np.isfinite(z_err_cm) & (z_err_cm > 0)
+    if not good.any():
+        return None
+    return np.where(good, z_err_cm, np.median(z_err_cm[good])) / math.sqrt(2.0)
 
 
 def track_scale_error(track: Mapping) -> float:
@@ -71,8 +76,10 @@ def impact_segment(track: Mapping, *, g: float = fitting.G_CM_S2) -> tuple[dict,
     speed_err_cm_s (or None) arrays, scale_rel_err (:func:`track_scale_error`,
     for ``fit_trial(scale_rel_err=...)``) and depth_err_cm (the contact position's
     1-sigma error, or None: pass it as ``fit_trial(depth_err_cm=...)`` or as
-    the fourth element of a ``fit_trials`` tuple); ``impact`` the JSON-safe
-    Impact fields.
+    the fourth element of a ``fit_trials`` tuple), indices and noise (the
+    ``fitting.SegmentNoise`` of the track's position-noise model, or None:
+    ``fit_trial(segment_noise=...)``, the fifth element of a ``fit_trials``
+    tuple); ``impact`` the JSON-safe Impact fields.
 
     The speeds are re-derived from ``z_cm`` with a cubic local polynomial on
     the track's window (``settings["sg_window"]``, default 21): the track's
@@ -92,10 +99,17 @@ def impact_segment(track: Mapping, *, g: float = fitting.G_CM_S2) -> tuple[dict,
     z_err = np.asarray(track["z_err_cm"], dtype=float)[valid]
     z_err_arg = z_err if np.all(np.isfinite(z_err)) and np.all(z_err > 0) else None
     scale_rel_err = track_scale_error(track)
-    impact = fitting.locate_impact(t_s, z_cm, z_err_cm=z_err_arg, g=g,
-                                   scale_rel_err=scale_rel_err)
-    impact = json_safe(impact)
-    return {**cut_segment(track, impact), "scale_rel_err": scale_rel_err}, impact
+    located = fitting.locate_impact(t_s, z_cm, z_err_cm=z_err_arg, g=g,
+                                    scale_rel_err=scale_rel_err)
+    impact = json_safe(located)
+    segment = {**cut_segment(track, impact), "scale_rel_err": scale_rel_err, "noise": None}
+    if getattr(located, "position_noise", None) is not None:
+        # how the segment's depths and speeds derive from the positions, with the track's
+        # position-noise model: the fit propagates it (fit_trial(segment_noise=...))
+        segment["noise"] = fitting.segment_noise(
+            located, t_s, segment["indices"], window=min(_filter_window(track), t_s.size),
+            order=_SPEED_ORDER, z_err_cm=_weights_err(z_err))
+    return segment, impact
 
 
 def z_from_surface(track: Mapping, impact: Mapping | None) -> tuple[np.ndarray, str]:
@@ -135,8 +149,9 @@ def cut_segment(track: Mapping, impact: Mapping) -> dict:
     Returns
     -------
     dict
-        ``depth_cm``, ``speed_cm_s``, ``speed_err_cm_s`` (or None) arrays and
-        ``depth_err_cm`` (or None).
+        ``depth_cm``, ``speed_cm_s``, ``speed_err_cm_s`` (or None) arrays,
+        ``depth_err_cm`` (or None) and ``indices`` (each sample's index among
+        the track's valid samples).
 
     Raises
     ------
@@ -180,6 +195,7 @@ def cut_segment(track: Mapping, impact: Mapping) -> dict:
         "speed_err_cm_s": None if speed_err is None else speed_err[keep],
         "depth_err_cm": depth_err if depth_err is not None and math.isfinite(depth_err)
         and depth_err > 0 else None,
+        "indices": np.arange(start, stop)[keep],  # of the valid samples
     }
     if segment["depth_cm"].size < 3:
         raise InvalidInput(

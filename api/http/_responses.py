@@ -1,6 +1,9 @@
-"""OpenAPI documentation of the error answers each route can give."""
+"""OpenAPI documentation of the error answers each route can give, and answers as JSON."""
 
 from __future__ import annotations
+
+from fastapi import Response
+from pydantic import BaseModel
 
 from ._schemas import ErrorBody
 
@@ -38,3 +41,15 @@ def accepted(response, job: dict) -> dict:
     """A 202 answer for a new job: its fields, with ``Location`` pointing at its status."""
     response.headers["Location"] = f"/api/v1/jobs/{job['job_id']}"
     return job
+
+
+def model_json(model: type[BaseModel], value) -> Response:
+    """``value`` validated as the route's ``response_model`` and encoded, as FastAPI would.
+
+    A sync route that returns a dict has FastAPI validate it in a second
+    thread-pool round trip after the route's own (~0.2-0.5 ms of server CPU
+    per request under load: bench_api.py); validated and encoded here, in
+    the route's thread, the answer is returned as is.
+    """
+    validated = value if isinstance(value, model) else model.model_validate(value)
+    return Response(validated.model_dump_json(), media_type="application/json")

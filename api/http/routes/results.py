@@ -13,7 +13,7 @@ from fastapi import APIRouter, Path, Query, Response, status
 from api.core import Conflict, NotFound, fit_json, json_flagged, json_safe
 from api.http._deps import Reader, Runner, Store, Writer
 from api.http._memo import AnswerMemo
-from api.http._responses import READ, WRITE, accepted, errors
+from api.http._responses import READ, WRITE, accepted, errors, model_json
 from api.http._schemas import (
     ErrorBody,
     FitCreate,
@@ -81,9 +81,9 @@ def create_track(trial_id: TrialId, store: Store, runner: Runner, principal: Wri
 
 @router.get("/trials/{trial_id}/tracks", response_model=VersionsPublic,
             responses={**READ, **errors(404)})
-def list_tracks(trial_id: TrialId, store: Store, principal: Reader) -> dict:
+def list_tracks(trial_id: TrialId, store: Store, principal: Reader) -> Response:
     """A trial's track versions with their summaries."""
-    return {"data": store.track_summaries(trial_id, "tracks")}
+    return model_json(VersionsPublic, {"data": store.track_summaries(trial_id, "tracks")})
 
 
 @router.get("/trials/{trial_id}/tracks/{version}", response_model=TrackPublic,
@@ -181,9 +181,9 @@ async def create_fit(trial_id: TrialId, store: Store, runner: Runner, principal:
 
 @router.get("/trials/{trial_id}/fits", response_model=VersionsPublic,
             responses={**READ, **errors(404)})
-def list_fits(trial_id: TrialId, store: Store, principal: Reader) -> dict:
+def list_fits(trial_id: TrialId, store: Store, principal: Reader) -> Response:
     """A trial's fit versions with their summaries (k_g_s2, d1_cm, v0_cm_s, f0_dyn, model)."""
-    return {"data": store.track_summaries(trial_id, "fits")}
+    return model_json(VersionsPublic, {"data": store.track_summaries(trial_id, "fits")})
 
 
 @router.get("/trials/{trial_id}/fits/{version}", response_model=FitPublic,
@@ -208,13 +208,13 @@ def read_fit(trial_id: TrialId, version: Version, store: Store, principal: Reade
                    else stderr.get(name))
             rows.append((name, value, err, unit))
         return _csv(["parameter", "value", "stderr", "units"], rows)
-    return fit
+    return model_json(FitPublic, fit)
 
 
 @router.get("/jobs/{job_id}", response_model=JobPublic, responses={**READ, **errors(404)})
-def read_job_status(job_id: JobId, store: Store, principal: Reader) -> dict:
+def read_job_status(job_id: JobId, store: Store, principal: Reader) -> Response:
     """A job's status (queued, running, succeeded, failed), progress, result URL, error."""
-    return read_job(store, job_id)
+    return model_json(JobPublic, read_job(store, job_id))
 
 
 @router.delete("/jobs/{job_id}", response_model=JobPublic,

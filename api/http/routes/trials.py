@@ -7,14 +7,15 @@ from dataclasses import replace
 from datetime import datetime, UTC
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Path, Query, Response, status
-from pydantic import ValidationError
+from fastapi import APIRouter, Path, Request, Response, status
+from fastapi.exceptions import RequestValidationError
+from pydantic import BaseModel, Field, ValidationError
 
 from api.core import (CameraCalibration, Catalogue, TrialMeta, catalogue_for, json_safe,
                       medium_record, projectile_record)
 from api.http._deps import Config, Reader, Store, Writer
 from api.http._memo import AnswerMemo
-from api.http._responses import READ, WRITE, errors
+from api.http._responses import READ, WRITE, errors, model_json
 from api.http._schemas import (MetaHistoryPublic, TrialCreate, TrialPublic, TrialsPublic,
                                TrialUpdate)
 from api.store import TRIAL_ID_PATTERN, CorruptTrial, TrialStore
@@ -80,35 +81,59 @@ def _public_json(trial: dict) -> bytes:
     return json.dumps(json_safe(marked), separators=(",", ":")).encode()
 
 
-@router.get("", response_model=TrialsPublic, responses=READ)
-def list_trials(
-    store: Store,
-    principal: Reader,
-    projectile: Annotated[str | None, Query(max_length=64, description="Catalogue slug.")] = None,
-    medium: Annotated[str | None, Query(max_length=64, description="Catalogue slug.")] = None,
-    created_after: Annotated[datetime | None, Query(description="UTC, ISO 8601.")] = None,
-    created_before: Annotated[datetime | None, Query(description="UTC, ISO 8601.")] = None,
-    free_fall_min_cm: Annotated[float | None, Query(ge=0, allow_inf_nan=False,
-                                                    description="Lowest drop height [cm].")] = None,
-    free_fall_max_cm: Annotated[float | None, Query(ge=0, allow_inf_nan=False,
-                                                    description="Highest drop height [cm].")] = None,
-    has_recording: bool | None = None,
-    fit_status: Annotated[Literal["ok", "warning", "failed"] | None, Query(
-        description="Only trials whose latest fit has this verdict.")] = None,
-    synthetic: Annotated[bool | None, Query(
-        description="Only trials from (true) or not from (false) the synthetic camera.")] = None,
-    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
-) -> dict:
+class TrialFilters(BaseModel):
+    """The listing's query: filters and the page, validated in one pydantic call (FastAPI's
+    eleven parameter look-ups cost ~0.4 ms of every listing: bench_api.py)."""
+
+    projectile: str | None = Field(None, max_length=64, description="Catalogue slug.")
+    medium: str | None = Field(None, max_length=64, description="Catalogue slug.")
+    created_after: datetime | None = Field(None, description="UTC, ISO 8601.")
+    created_before: datetime | None = Field(None, description="UTC, ISO 8601.")
+    free_fall_min_cm: float | None = Field(None, ge=0, allow_inf_nan=False,
+                                           description="Lowest drop height [cm].")
+    free_fall_max_cm: float | None = Field(None, ge=0, allow_inf_nan=False,
+                                           description="Highest drop height [cm].")
+    has_recording: bool | None = None
+    fit_status: Literal["ok", "warning", "failed"] | None = Field(
+        None, description="Only trials whose latest fit has this verdict.")
+    synthetic: bool | None = Field(
+        None, description="Only trials from (true) or not from (false) the synthetic camera.")
+    limit: int = Field(100, ge=1, le=1000)
+    offset: int = Field(0, ge=0, le=10**9)
+
+
+def _query_parameters(model: type[BaseModel]) -> list[dict]:
+    """OpenAPI query parameters of a model's fields (documented as FastAPI would)."""
+    schema = model.model_json_schema()
+    return [{"name": name, "in": "query", "required": False, "schema": field,
+             **({"description": field["description"]} if "description" in field else {})}
+            for name, field in schema["properties"].items()]
+
+
+def _trial_filters(request: Request) -> TrialFilters:
+    """The listing's query, validated in one pydantic call (422 naming the parameter)."""
+    try:
+        return TrialFilters.model_validate(dict(request.query_params))
+    except ValidationError as invalid:
+        raise RequestValidationError([{**error, "loc": ("query", *error["loc"])}
+                                      for error in invalid.errors(include_url=False)]) from None
+
+
+@router.get("", response_model=TrialsPublic, responses=READ,
+            openapi_extra={"parameters": _query_parameters(TrialFilters)})
+def list_trials(request: Request, store: Store, principal: Reader) -> Response:
     """List trials, oldest first, filtered by materials, date, drop height, the latest fit's
     verdict and the synthetic flag. A trial whose stored record cannot be read is listed
     with `error` saying what is wrong."""
+    query = _trial_filters(request)
     filters = {
-        "projectile": projectile, "medium": medium,
-        "created_after": _utc(created_after), "created_before": _utc(created_before),
-        "free_fall_min_cm": free_fall_min_cm, "free_fall_max_cm": free_fall_max_cm,
-        "has_recording": has_recording, "fit_status": fit_status, "synthetic": synthetic,
+        "projectile": query.projectile, "medium": query.medium,
+        "created_after": _utc(query.created_after), "created_before": _utc(query.created_before),
+        "free_fall_min_cm": query.free_fall_min_cm, "free_fall_max_cm": query.free_fall_max_cm,
+        "has_recording": query.has_recording, "fit_status": query.fit_status,
+        "synthetic": query.synthetic,
     }
+    limit, offset = query.limit, query.offset
     rows = store.trial_rows(limit=limit, offset=offset, **filters)
     count = store.count_trials(**filters)
     # each trial is validated on its own (one bad row cannot fail the page) and
@@ -134,7 +159,7 @@ def read_trial(trial_id: TrialId, store: Store, principal: Reader) -> dict:
     what is wrong, when its stored record cannot be read)."""
     trial = store.read_trial(trial_id)
     try:
-        return TrialPublic.model_validate(trial)
+        return model_json(TrialPublic, trial)
     except ValidationError as invalid:
         issues = "; ".join(f"{'.'.join(map(str, issue['loc']))}: {issue['msg']}"
                            for issue in invalid.errors(include_url=False)[:5])
@@ -173,9 +198,9 @@ def update_trial(trial_id: TrialId, body: TrialUpdate, store: Store, principal: 
 
 @router.get("/{trial_id}/history", response_model=MetaHistoryPublic,
             responses={**READ, **errors(404)})
-def read_trial_history(trial_id: TrialId, store: Store, principal: Reader) -> dict:
+def read_trial_history(trial_id: TrialId, store: Store, principal: Reader) -> Response:
     """Every version of a trial's metadata, oldest first."""
-    return {"data": store.meta_history(trial_id)}
+    return model_json(MetaHistoryPublic, {"data": store.meta_history(trial_id)})
 
 
 @router.delete("/{trial_id}", status_code=status.HTTP_204_NO_CONTENT,

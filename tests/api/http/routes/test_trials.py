@@ -216,3 +216,28 @@ def test_the_listing_follows_every_change_and_keeps_a_bounded_memo(client, auth,
     assert client.delete(f"/api/v1/trials/{ids[0]}", headers=auth).status_code == 204
     assert [t["trial_id"] for t in client.get("/api/v1/trials").json()["data"]] == ids[1:]
     assert len(route.LISTED) <= 2
+
+
+@pytest.mark.parametrize("query, loc, message", [
+    ({"limit": 0}, ["query", "limit"], "Input should be greater than or equal to 1"),
+    ({"fit_status": "great"}, ["query", "fit_status"], "Input should be 'ok', 'warning' or 'failed'"),
+    ({"free_fall_min_cm": "inf"}, ["query", "free_fall_min_cm"], "Input should be a finite number"),
+    ({"created_after": "yesterday"}, ["query", "created_after"], "Input should be a valid datetime"),
+])
+def test_a_bad_listing_query_is_422_naming_the_parameter(client, query, loc, message):
+    response = client.get("/api/v1/trials", params=query)
+    assert response.status_code == 422
+    detail = response.json()["detail"]
+    assert [d["loc"] for d in detail] == [loc]
+    assert detail[0]["msg"].startswith(message)
+
+
+def test_the_listing_query_is_documented_parameter_by_parameter(client):
+    operation = client.get("/openapi.json").json()["paths"]["/api/v1/trials"]["get"]
+    parameters = {p["name"]: p for p in operation["parameters"] if p["in"] == "query"}
+    assert set(parameters) == {"projectile", "medium", "created_after", "created_before",
+                               "free_fall_min_cm", "free_fall_max_cm", "has_recording",
+                               "fit_status", "synthetic", "limit", "offset"}
+    assert parameters["limit"]["schema"]["maximum"] == 1000
+    assert parameters["fit_status"]["description"] == (
+        "Only trials whose latest fit has this verdict.")

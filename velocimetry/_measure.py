@@ -338,7 +338,8 @@ def _origin(shift_px, err_px, t_s, valid, settings, *, longest=401, extra_orders
     frame is taken (a quadratic's error there is ~3/sqrt(window) of one
     frame's; a longer window with one more degree usually beats a short
     one). With no consistent fit, the fit whose error scaled by the root of
-    its reduced chi-square is smallest.
+    its reduced chi-square is smallest; with too few frames for any fit, the
+    first frame's own position.
     """
     index = np.flatnonzero(valid)
     order = settings["sg_order"]
@@ -381,6 +382,8 @@ def _origin(shift_px, err_px, t_s, valid, settings, *, longest=401, extra_orders
                 scaled = error * np.sqrt(chi2)
                 if fallback is None or scaled < fallback[1]:
                     fallback = (float(coef[0]), scaled)
+    if best is None and fallback is None:  # too few frames for any candidate's 4 dof
+        return float(shift_px[index[0]]), float(err_px[index[0]])
     return best if best is not None else fallback
 
 

@@ -109,3 +109,15 @@ def test_threads_give_the_serial_answer(rng, monkeypatch):
         serial = track(frames, frame_interval_s=5e-5, cm_per_px=1.0, preset="balanced")
     np.testing.assert_array_equal(pooled.z_cm, serial.z_cm)
     np.testing.assert_array_equal(pooled.z_err_cm, serial.z_err_cm)
+
+
+def test_a_recording_too_short_for_any_origin_fit_takes_the_first_frame():
+    """Five frames leave no origin candidate its 4 degrees of freedom: the first frame's own
+    position is the origin (it raised TypeError before)."""
+    from velocimetry._measure import _origin
+
+    shift = np.array([0.5, 0.8, 1.1, 1.4, 1.7])
+    err = np.full(5, 0.01)
+    origin = _origin(shift, err, np.arange(5) * 1e-5, np.ones(5, bool),
+                     {"sg_order": 2, "sg_window": 21})
+    assert origin == (0.5, 0.01)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from fitting import MEDIA, PROJECTILES, impact_trajectory, predict_drag
@@ -30,3 +32,15 @@ def random_case(rng):
     v0 = rng.uniform(0.0, 400.0)
     noise = float(np.exp(rng.uniform(np.log(0.1), np.log(1.0))))
     return v0, projectile.mass_g, k, d1, noise
+
+
+def ou_noise(rng, n, sigma, length):
+    """Stationary exponentially correlated (AR(1)) noise: variance sigma^2, correlation
+    length ``length`` [samples]."""
+    phi = math.exp(-1.0 / length)
+    out = np.empty(n)
+    out[0] = sigma * rng.standard_normal()
+    kicks = sigma * math.sqrt(1.0 - phi * phi) * rng.standard_normal(n)
+    for i in range(1, n):
+        out[i] = phi * out[i - 1] + kicks[i]
+    return out

@@ -16,17 +16,8 @@ import pytest
 
 from fitting import impact_trajectory, locate_impact
 from fitting._fit_core import CorrelatedNoise, correlated_covariance, fit_correlated_noise
+from tests.fitting.synth import ou_noise
 
-
-def _ou(rng, n, sigma, length):
-    """Stationary exponentially correlated (AR(1)) noise: variance sigma^2, correlation length [samples]."""
-    phi = math.exp(-1.0 / length)
-    out = np.empty(n)
-    out[0] = sigma * rng.standard_normal()
-    kicks = sigma * math.sqrt(1.0 - phi * phi) * rng.standard_normal(n)
-    for i in range(1, n):
-        out[i] = phi * out[i - 1] + kicks[i]
-    return out
 
 
 def test_white_noise_model_gives_the_plain_covariance(rng):
@@ -48,7 +39,7 @@ def test_wandering_noise_absorbed_by_a_fit_is_recovered(rng):
     jac = np.column_stack([np.ones(n), x])
     slopes, predicted, naive = [], [], []
     for _ in range(200):
-        noise = sigma_w * rng.standard_normal(n) + _ou(rng, n, sigma_c, length)
+        noise = sigma_w * rng.standard_normal(n) + ou_noise(rng, n, sigma_c, length)
         coef, *_ = np.linalg.lstsq(jac, noise, rcond=None)
         residual = noise - jac @ coef
         model = fit_correlated_noise(jac, residual, np.ones(n))
@@ -74,7 +65,7 @@ def test_contact_error_is_honest_under_wandering_position_noise(rng):
         t = np.arange(-0.01, 0.08, 1.0 / rate) + rng.uniform(0.0, 1.0 / rate)
         depth, _ = impact_trajectory(np.clip(t, 0.0, None), v0, m=70.0, k=6e4, d1=3.0)
         z = np.where(t < 0.0, -v0 * t - 490.0 * t * t, -depth)
-        noise = 5e-6 * rng.standard_normal(t.size) + _ou(rng, t.size, 2e-5, 100.0)
+        noise = 5e-6 * rng.standard_normal(t.size) + ou_noise(rng, t.size, 2e-5, 100.0)
         impact = locate_impact(t, z + noise, z_err_cm=1.5e-5)
         pulls.append(impact.z_contact_cm / impact.z_contact_err_cm)
     from scipy.stats import chi2

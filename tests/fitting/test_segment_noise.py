@@ -17,21 +17,12 @@ import pytest
 import velocimetry
 from fitting import SegmentNoise, fit_trial, fit_trials, impact_trajectory, locate_impact, segment_noise
 from fitting._segment_noise import _derivative_rows
+from tests.fitting.synth import ou_noise
 
 M, K, D1 = 70.0, 6e4, 3.0
 RATE_HZ = 10_000.0
 WINDOW = 21
 
-
-def _ou(rng, n, sigma, length):
-    """Stationary exponentially correlated noise: variance sigma^2, correlation length [samples]."""
-    phi = math.exp(-1.0 / length)
-    out = np.empty(n)
-    out[0] = sigma * rng.standard_normal()
-    kicks = sigma * math.sqrt(1.0 - phi * phi) * rng.standard_normal(n)
-    for i in range(1, n):
-        out[i] = phi * out[i - 1] + kicks[i]
-    return out
 
 
 def _drop(rng, v0, white_cm, wander_cm=0.0, wander_samples=100.0, rate_hz=RATE_HZ):
@@ -41,7 +32,7 @@ def _drop(rng, v0, white_cm, wander_cm=0.0, wander_samples=100.0, rate_hz=RATE_H
     z_true = np.where(t < 0.0, -v0 * t - 490.0 * t * t, -depth)
     noise = white_cm * rng.standard_normal(t.size)
     if wander_cm:
-        noise += _ou(rng, t.size, wander_cm, wander_samples)
+        noise += ou_noise(rng, t.size, wander_cm, wander_samples)
     return t, z_true + noise, np.full(t.size, max(white_cm, 1e-9))
 
 

@@ -380,9 +380,13 @@ def test_bad_pylon_sources_are_422(client, auth, source):
     assert response.status_code == 422
 
 
-def test_acquisition_budget_is_the_opened_cameras_frame_size(store_path, tmp_path, monkeypatch):
+@pytest.mark.parametrize("source", ["opencv:0", "auto"])
+def test_acquisition_budget_is_the_opened_cameras_frame_size(store_path, tmp_path, monkeypatch,
+                                                             source):
     """A camera with 1024 x 1024 16-bit frames: 100 frames are 210 MB, over a 64 MiB budget
-    (the 512 x 48 the budget assumed before would have let them through: 19.7 MB)."""
+    (the 512 x 48 the budget assumed before would have let them through: 19.7 MB). "auto" is
+    opened as the job will open it: a real camera it finds (this camera file in its place)
+    is budgeted at its own frames, not the synthetic camera's."""
     from api import Settings, TrialStore
     from api.store import create_key
     from tests.api.support import make_client
@@ -392,53 +396,23 @@ def test_acquisition_budget_is_the_opened_cameras_frame_size(store_path, tmp_pat
     acquisition.Recording(frames, np.array([0.0, 1e-4]), np.arange(2),
                           {"source": "test camera", "frame_rate_hz": 1e4}).save(camera_file)
     real_open = acquisition.open_camera
-    monkeypatch.setattr(acquisition, "open_camera", lambda source, **options: real_open(
-        f"file:{camera_file}" if source == "opencv:0" else source, **options))
+    monkeypatch.setattr(acquisition, "open_camera", lambda asked, **options: real_open(
+        f"file:{camera_file}" if asked == source else asked, **options))
     settings = Settings(data_dir=store_path, job_executor="thread", job_workers=1,
                         max_decoded_bytes=64 * 1024**2)
     with make_client(settings) as client:
         auth = {"Authorization": f"Bearer {create_key(TrialStore(store_path), 'write', 't')[1]}"}
         trial_id = new_trial(client, auth)
         response = client.post(f"/api/v1/trials/{trial_id}/acquisitions", headers=auth,
-                               json={"source": "opencv:0", "n_frames": 100})
+                               json={"source": source, "n_frames": 100})
         assert response.status_code == 422
         assert response.json() == {"detail": (
-            "body: an acquisition of n_frames x rows x cols = 100 x 1024 x 1024 from 'opencv:0' "
+            f"body: an acquisition of n_frames x rows x cols = 100 x 1024 x 1024 from {source!r} "
             "(its frame size; 2 bytes per pixel) would take 209715200 bytes (0.195 GiB) in "
             "memory, over this server's memory budget max_decoded_bytes = 67108864 bytes "
             "(0.0625 GiB; IMPACTLAB_MAX_DECODED_BYTES)")}
         assert client.get(f"/api/v1/jobs?trial_id={trial_id}").json()["data"] == []
         # within the budget the same camera is accepted (and its frames streamed to disk)
         response = client.post(f"/api/v1/trials/{trial_id}/acquisitions", headers=auth,
-                               json={"source": "opencv:0", "n_frames": 2})
+                               json={"source": source, "n_frames": 2})
         assert response.status_code == 202
-
-
-def test_auto_finding_a_real_camera_is_budgeted_at_its_frame_size(tmp_path, store_path,
-                                                                  monkeypatch):
-    """"auto" is opened as the job will open it: a real camera it finds (here a 1024 x 1024
-    16-bit camera file in its place) is budgeted at that camera's frames, not the synthetic
-    camera's 512 x 48."""
-    from api import Settings, TrialStore
-    from api.store import create_key
-    from tests.api.support import make_client
-
-    camera_file = tmp_path / "big-camera.h5"
-    acquisition.Recording(np.zeros((2, 1024, 1024), np.uint16), np.array([0.0, 1e-4]),
-                          np.arange(2), {"source": "test camera", "frame_rate_hz": 1e4}
-                          ).save(camera_file)
-    real_open = acquisition.open_camera
-    monkeypatch.setattr(acquisition, "open_camera", lambda source, **options: real_open(
-        f"file:{camera_file}" if source == "auto" else source, **options))
-    settings = Settings(data_dir=store_path, job_executor="thread", job_workers=1,
-                        max_decoded_bytes=64 * 1024**2)
-    with make_client(settings) as client:
-        auth = {"Authorization": f"Bearer {create_key(TrialStore(store_path), 'write', 't')[1]}"}
-        trial_id = new_trial(client, auth)
-        response = client.post(f"/api/v1/trials/{trial_id}/acquisitions", headers=auth,
-                               json={"source": "auto", "n_frames": 100})
-        assert response.status_code == 422
-        assert response.json()["detail"].startswith(
-            "body: an acquisition of n_frames x rows x cols = 100 x 1024 x 1024 from 'auto' "
-            "(its frame size; 2 bytes per pixel) would take 209715200 bytes")
-        assert client.get(f"/api/v1/jobs?trial_id={trial_id}").json()["data"] == []

@@ -36,9 +36,10 @@ def _drop(rng, v0, white_cm, wander_cm=0.0, wander_samples=100.0, rate_hz=RATE_H
     return t, z_true + noise, np.full(t.size, max(white_cm, 1e-9))
 
 
-def _pipeline_fit(t, z, z_err, *, propagate: bool):
-    """Locate, cut half a window after contact and before the stop, cubic speeds, fit."""
-    impact = locate_impact(t, z, z_err_cm=z_err)
+def _pipeline_fit(t, z, z_err, *, propagate: bool, impact=None):
+    """Locate (unless ``impact`` is given), cut half a window after contact and before the
+    stop, cubic speeds, fit."""
+    impact = locate_impact(t, z, z_err_cm=z_err) if impact is None else impact
     _, dz_dt, _, _, dz_dt_err, _ = velocimetry.local_polynomial(t, z, z_err, window=WINDOW, order=3)
     idx = np.arange(impact.contact_index + WINDOW // 2, impact.stop_index - WINDOW // 2)
     noise = segment_noise(impact, t, idx, window=WINDOW, order=3, z_err_cm=z_err) if propagate else None
@@ -98,8 +99,9 @@ def test_wandering_position_noise_pulls_are_honest_where_inflation_is_not(rng):
     for _ in range(40):
         v0 = rng.uniform(80.0, 300.0)
         track = _drop(rng, v0, 5e-6, 1.5e-5)
+        impact = None  # located once: both error models fit the same segment
         for store, propagate in ((propagated, True), (inflated, False)):
-            fit, _ = _pipeline_fit(*track, propagate=propagate)
+            fit, impact = _pipeline_fit(*track, propagate=propagate, impact=impact)
             store.append(((fit.v0 - v0) / fit.stderr["v0"], (fit.k - K) / fit.stderr["k"],
                           (fit.c - 1.0 / D1) / fit.stderr["c"]))
     honest = np.mean(np.square(propagated), axis=0)

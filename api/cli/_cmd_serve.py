@@ -83,22 +83,39 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
                 self._refuse_headers()
 
     def _refuse_headers(self) -> None:
-        """Answer 431, end our side, and drop what still comes for a moment before closing
-        (closing with unread bytes would reset the connection and lose the answer)."""
+        """Answer 431 (after the answer in flight, for a pipelined request), end our side,
+        and drop what still comes for a moment before closing (closing with unread bytes
+        would reset the connection and lose the answer)."""
         self.logger.info("refusing a request whose headers exceed %d bytes", self.max_header_bytes)
         self._refused = True
         self._cancel_header_timer()
+        if self.cycle is not None and not self.cycle.response_complete:
+            return  # on_response_complete answers, in order
+        self._send_refusal()
+
+    def _send_refusal(self) -> None:
         self.transport.write(_HEADERS_TOO_LARGE)
         if self.transport.can_write_eof():
             self.transport.write_eof()
         self.loop.call_later(REFUSED_LINGER_S, self.transport.close)
 
+    def on_message_begin(self) -> None:  # noqa: D102
+        self._awaiting_headers = True  # also a pipelined request's, parsed while one is served
+        super().on_message_begin()
+
     def on_headers_complete(self) -> None:  # noqa: D102
         self._awaiting_headers = False
+        self._header_bytes = 0
         self._cancel_header_timer()
         super().on_headers_complete()
 
     def on_response_complete(self) -> None:  # noqa: D102
+        if self._refused:  # a pipelined request was refused while this answer was made
+            self.pipeline.clear()
+            super().on_response_complete()
+            if not self.transport.is_closing():
+                self._send_refusal()
+            return
         super().on_response_complete()
         if not self.transport.is_closing():
             self._await_headers()  # the next request on a kept-alive connection

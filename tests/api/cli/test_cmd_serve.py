@@ -114,6 +114,20 @@ def test_oversized_headers_are_refused_and_the_server_goes_on(tmp_path):
         assert b"exceed 65536 bytes" in answer
         ordinary = httpx.get(f"{base}/api/v1/health", headers={"X-Filler": "a" * 30000})
         assert ordinary.status_code == 200  # large but within the bound
+        # a pipelined request's headers count as well: one answered request, then a refusal
+        with socket.create_connection(("127.0.0.1", port), timeout=30) as sock:
+            sock.sendall(b"GET /api/v1/health HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"
+                         b"GET /api/v1/health HTTP/1.1\r\nHost: 127.0.0.1\r\n")
+            answer = b""
+            try:
+                for _ in range(40):
+                    sock.sendall(filler)
+            except BrokenPipeError:
+                pass
+            while chunk := sock.recv(4096):
+                answer += chunk
+        assert answer.startswith(b"HTTP/1.1 200 ")
+        assert b"HTTP/1.1 431 " in answer
     finally:
         stop_process(process)
 

@@ -156,6 +156,17 @@ def _solve_damped(log_a: np.ndarray, b: np.ndarray) -> np.ndarray:
         log_q = np.where(np.isfinite(q), np.log(np.abs(q)), log_a)
     w = _lambert_w0_from_log(log_q - (1.0 + b), np.sign(q))
     x = 1.0 + b + w
+    # a net constant force against the motion far above the spring (b -> -inf): with
+    # B = -(1 + b) the root solves (a + B) e^-x = x + B, where 1 + b + W cancels to nothing;
+    # x = ln(a + B) - ln(B + x) from x = ln(1 + a/B) converges at once (slope 1/(B + x))
+    opposed = b < -50.0
+    if opposed.any():
+        log_big = np.log(-(1.0 + b[opposed]))
+        log_sum = np.logaddexp(log_a[opposed], log_big)
+        guess = log_sum - log_big
+        for _ in range(4):
+            guess = log_sum - np.log(np.exp(log_big) + guess)
+        x[opposed] = guess
     active = np.arange(x.size)
     last = (np.zeros(0), np.zeros(0))
     for _ in range(_MAX_NEWTON):

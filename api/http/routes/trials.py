@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
+import weakref
 from dataclasses import replace
 from datetime import datetime, UTC
 from typing import Annotated, Literal
 
+import anyio
+import anyio.to_thread
 from fastapi import APIRouter, Path, Request, Response, status
 from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, Field, ValidationError
@@ -121,11 +125,29 @@ def _trial_filters(request: Request) -> TrialFilters:
 
 @router.get("", response_model=TrialsPublic, responses=READ,
             openapi_extra={"parameters": _query_parameters(TrialFilters)})
-def list_trials(request: Request, store: Store, principal: Reader) -> Response:
+async def list_trials(request: Request, store: Store, principal: Reader) -> Response:
     """List trials, oldest first, filtered by materials, date, drop height, the latest fit's
     verdict and the synthetic flag. A trial whose stored record cannot be read is listed
     with `error` saying what is wrong."""
     query = _trial_filters(request)
+    return await anyio.to_thread.run_sync(_listing, store, query, limiter=_listing_limiter())
+
+
+LISTING_THREADS = 2
+"""Listings computed at once: each is one SQL statement and pure CPU after it, so more
+threads only contend (16 clients: 0.45 -> 0.70 of the ceiling, p99 80 -> 31 ms; bench_api.py)."""
+_listing_limiters: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # loop -> limiter
+
+
+def _listing_limiter() -> anyio.CapacityLimiter:
+    loop = asyncio.get_running_loop()
+    limiter = _listing_limiters.get(loop)
+    if limiter is None:
+        limiter = _listing_limiters[loop] = anyio.CapacityLimiter(LISTING_THREADS)
+    return limiter
+
+
+def _listing(store, query: TrialFilters) -> Response:
     filters = {
         "projectile": query.projectile, "medium": query.medium,
         "created_after": _utc(query.created_after), "created_before": _utc(query.created_before),

@@ -348,12 +348,21 @@ class JobRunner:
                 submissions = [submission for submission, _ in batch]
                 try:
                     await anyio.to_thread.run_sync(self._checked_commit, submissions)
-                except BaseException as error:  # noqa: BLE001 (each waiting request gets it)
+                except Exception as error:  # noqa: BLE001 (each waiting request gets it)
                     for submission in submissions:
                         submission.error = submission.error or error
+                except BaseException:  # cancelled (the loop is going down): none is answered
+                    for _, answered in batch + self._loop_pending:
+                        answered.cancel()
+                    self._loop_pending = []
+                    raise
                 for submission, answered in batch:
                     if submission.error is None:
-                        self._dispatch(submission.row[0], submission.owner)
+                        try:
+                            self._dispatch(submission.row[0], submission.owner)
+                        except Exception as error:  # noqa: BLE001 (queued; a restart runs it)
+                            log.exception("job %s queued but not dispatched", submission.row[0])
+                            submission.error = error
                     if answered.done():
                         continue  # the request was cancelled; its job (if any) still runs
                     if submission.error is None:

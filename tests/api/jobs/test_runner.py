@@ -546,3 +546,30 @@ def test_loop_submissions_share_commits_refuse_one_by_one_and_dispatch_what_they
     with store.connect() as conn:
         queued = {r[0] for r in conn.execute("SELECT job_id FROM jobs WHERE status = 'queued'")}
     assert queued == set(dispatched)
+
+
+def test_a_loop_submission_whose_dispatch_fails_is_answered_so_and_the_others_go_on(
+        store, paused_runner, monkeypatch):
+    """One job the pool refuses (after its commit) fails its own request only; none hangs."""
+    import asyncio
+
+    from api.core import Settings
+
+    runner = JobRunner(store, Settings(data_dir=store.data_dir, job_executor="thread"))
+    dispatched = []
+
+    def dispatch(self, job_id, owner):
+        if owner == "unlucky":
+            raise RuntimeError("cannot schedule new futures after shutdown")
+        dispatched.append(job_id)
+
+    monkeypatch.setattr(JobRunner, "_dispatch", dispatch)
+
+    async def scenario():
+        return await asyncio.wait_for(asyncio.gather(
+            *(runner.submit_async("fit", None, {}, owner=owner)
+              for owner in ("a", "unlucky", "b")), return_exceptions=True), timeout=60)
+
+    first, refused, last = asyncio.run(scenario())
+    assert isinstance(refused, RuntimeError) and "after shutdown" in str(refused)
+    assert dispatched == [first["job_id"], last["job_id"]]

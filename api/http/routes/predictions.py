@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import asyncio
 import time
-import weakref
 from functools import partial
 from typing import Annotated
 
@@ -16,7 +14,8 @@ from pydantic import BaseModel, Field, model_validator
 import fitting
 from api.core import TooManyJobs, catalogue_for, medium_record, projectile_record
 from api.http._deps import Config, Reader
-from api.http._responses import READ
+from api.http._responses import READ, model_json
+from api.http._threads import ThreadLimit
 from api.http._schemas import MaterialRefs, StrictModel
 from api.pipeline import NeedsSolver, predict_from_materials, predict_from_parameters
 
@@ -88,9 +87,8 @@ class PredictionPublic(BaseModel):
         "finite."))
 
 
-PREDICTION_THREADS = 2
+PREDICTION_THREADS = ThreadLimit(2)
 """Predictions that need the ODE computed at once (threads; the others wait their turn)."""
-_limiters: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # event loop -> limiter
 
 
 INLINE_MAX_POINTS = 1000
@@ -119,15 +117,11 @@ async def _predict(function, settings, points: int, *args, **kwargs) -> Response
             pass
     if answer is None:
         answer = await _in_thread(function, settings.compute_timeout_s, *args, **kwargs)
-    return Response(PredictionPublic.model_validate(answer).model_dump_json(),
-                    media_type="application/json")
+    return model_json(PredictionPublic, answer)
 
 
 async def _in_thread(function, budget_s: float, *args, **kwargs):
-    loop = asyncio.get_running_loop()
-    limiter = _limiters.get(loop)
-    if limiter is None:
-        limiter = _limiters[loop] = anyio.CapacityLimiter(PREDICTION_THREADS)
+    limiter = PREDICTION_THREADS.limiter()
     deadline, acquired = time.monotonic() + budget_s, False
     with anyio.move_on_after(budget_s):
         await limiter.acquire()

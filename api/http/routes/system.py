@@ -131,14 +131,14 @@ def read_materials(principal: Reader, settings: Config) -> Response:
     """The catalogue: the paper's projectiles and media (Tables I and II), then the lab's own
     (the server's ``catalogue`` file); ``source`` says which."""
     lab = catalogue_for(settings.catalogue)  # the same object until the file changes
-    held, body = _last_materials
+    held, body = _last_materials[0]
     if held is not lab:
         body = _materials_json(lab)
-        _last_materials[:] = [lab, body]
+        _last_materials[0] = (lab, body)
     return Response(body, media_type="application/json")
 
 
-_last_materials: list = [None, b""]
+_last_materials: list[tuple] = [(None, b"")]
 """The catalogue last answered and its JSON (a catalogue is immutable; the lab's file,
 when it changes, gives a new one)."""
 

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import asyncio
 import json
-import weakref
 from dataclasses import replace
 from datetime import datetime, UTC
 from typing import Annotated, Literal
@@ -19,6 +17,7 @@ from api.core import (CameraCalibration, Catalogue, TrialMeta, catalogue_for, js
                       medium_record, projectile_record)
 from api.http._deps import Config, Reader, Store, Writer
 from api.http._memo import AnswerMemo
+from api.http._threads import ThreadLimit
 from api.http._responses import READ, WRITE, errors, model_json
 from api.http._schemas import (MetaHistoryPublic, TrialCreate, TrialPublic, TrialsPublic,
                                TrialUpdate)
@@ -130,23 +129,13 @@ async def list_trials(request: Request, store: Store, principal: Reader) -> Resp
     verdict and the synthetic flag. A trial whose stored record cannot be read is listed
     with `error` saying what is wrong."""
     query = _trial_filters(request)
-    return await anyio.to_thread.run_sync(_listing, store, query, limiter=_listing_limiter())
+    return await anyio.to_thread.run_sync(_listing, store, query,
+                                          limiter=LISTING_THREADS.limiter())
 
 
-LISTING_THREADS = 2
+LISTING_THREADS = ThreadLimit(2)
 """Listings computed at once: each is one SQL statement and pure CPU after it, so more
 threads only contend (16 clients: 0.45 -> 0.70 of the ceiling, p99 80 -> 31 ms; bench_api.py)."""
-_listing_limiters: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # loop -> limiter
-
-
-def _listing_limiter() -> anyio.CapacityLimiter:
-    loop = asyncio.get_running_loop()
-    limiter = _listing_limiters.get(loop)
-    if limiter is None:
-        limiter = _listing_limiters[loop] = anyio.CapacityLimiter(LISTING_THREADS)
-    return limiter
-
-
 def _listing(store, query: TrialFilters) -> Response:
     filters = {
         "projectile": query.projectile, "medium": query.medium,

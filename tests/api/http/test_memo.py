@@ -1,4 +1,4 @@
-"""The HTTP layer's answer memo: an LRU of bytes bounded by entries and bytes."""
+"""The HTTP layer's answer memo (an LRU of bytes bounded by entries and bytes) and thread limits."""
 
 from __future__ import annotations
 
@@ -59,3 +59,21 @@ def test_bounds_hold_and_answers_are_right_for_any_sequence(requests, entries, s
         assert memo.get(key, lambda: value) == value
         assert len(memo) <= entries and memo.nbytes <= size
         assert memo.nbytes == sum(len(v) for v in memo._entries.values())
+
+
+def test_a_thread_limit_is_one_limiter_per_event_loop():
+    import asyncio
+
+    from api.http._threads import ThreadLimit
+
+    limit = ThreadLimit(2)
+
+    async def twice():
+        return limit.limiter(), limit.limiter()
+
+    first, again = asyncio.run(twice())
+    other, _ = asyncio.run(twice())
+    assert first is again and first.total_tokens == 2
+    assert other is not first
+    with pytest.raises(ValueError, match="`tokens` must be >= 1, got 0"):
+        ThreadLimit(0)

@@ -76,14 +76,12 @@ def test_a_prediction_past_its_time_budget_is_422_naming_it(settings):
 def test_waiting_past_the_budget_for_a_prediction_thread_is_429():
     """With every prediction thread taken, a prediction that needs one waits at most its
     budget, then answers 429 with Retry-After (TooManyJobs)."""
-    import anyio
-
     from api.core import TooManyJobs
     from api.http.routes import predictions
 
     async def scenario():
-        loop = asyncio.get_running_loop()
-        limiter = predictions._limiters[loop] = anyio.CapacityLimiter(1)
+        limiter = predictions.PREDICTION_THREADS.limiter()  # this test's own event loop's
+        limiter.total_tokens = 1
         await limiter.acquire_on_behalf_of("another request")
         with pytest.raises(TooManyJobs, match=r"busy for 0.2 s \(compute_timeout_s\)") as caught:
             await predictions._in_thread(lambda: "never run", 0.2)

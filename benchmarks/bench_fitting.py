@@ -14,18 +14,14 @@ Prints three tables side by side with their baselines:
 5. pulls (estimate - truth) / stderr of v0, k and d1 over >= 40 synthetic drops
    through the whole camera -> PIV -> fit pipeline (acquisition's synthetic
    camera, velocimetry.track, api.pipeline.fit_segment), for three error
-   models on the same fits: the track's position noise propagated into the
-   fit (``fit_trial(segment_noise=fitting.segment_noise(...))``), the api's
-   pipeline today (noise inflation) and the old white Jacobian covariance
-   with the contact taken as exact; with the contact position's pull and the
-   consistency test's false alarms on constant groups. Two seed sets: 5a the
+   models on the same fits: the api's pipeline (the track's position noise
+   propagated into the fit, ``fit_trial(segment_noise=...)`` with the
+   segment's ``noise``), the same segment with the speed-noise inflation
+   instead (the api before it) and the old white Jacobian covariance with
+   the contact taken as exact; with the contact position's pull and the
+   consistency test's false alarms on constant groups (``fit_trials`` with
+   each segment's noise, as the api calls it). Two seed sets: 5a the
    table's own (7000+), 5b a check set (9000+) that no choice was made on.
-
-   The api does not pass ``segment_noise`` yet: here it is built as the api
-   would (``locate_impact`` on the track's valid samples keeps its
-   ``position_noise``; the segment's sample indices repeat
-   ``api.pipeline.cut_segment``'s cut; the filter is its cubic on the
-   track's ``sg_window``).
 """
 
 from __future__ import annotations
@@ -226,32 +222,13 @@ PIPELINE_OPTIONS = {"rows": 64, "cols": 16, "rod_width_px": 8.0, "frame_rate_hz"
 """The demo's recording options (api.campaign.DEFAULT_RECORDING_OPTIONS)."""
 
 
-def _segment_indices(track, impact, n_samples):
-    """Valid-sample index of each segment sample: api.pipeline.cut_segment's cut, repeated here.
-
-    (The api's segment does not carry its indices yet; see the module docstring.)
-    """
-    from api.pipeline._segment import _filter_window
-
-    window = _filter_window(track)
-    half = window // 2
-    start = impact["contact_index"] + half
-    stop = impact["stop_index"] - (half if impact.get("stopped") else 0)
-    if stop - start < 8:
-        start, stop = impact["contact_index"], impact["stop_index"]
-    indices = np.arange(start, stop)
-    if indices.size != n_samples:  # the cut dropped non-finite samples: no simple map
-        return None, window
-    return indices, window
-
-
 def pipeline_drop(projectile, free_fall_cm, seed):
     """One exact force-law drop through camera -> track -> fit: pulls of three error models.
 
-    ``propagated``: fit_trial(segment_noise=...), the track's position noise
-    propagated through the derivative filter, depths and contact (what the
-    api would pass, see the module docstring); ``inflation``: the api's
-    pipeline today (api.pipeline.fit_segment); ``old``: the white Jacobian
+    ``propagated``: the api's pipeline (api.pipeline.fit_segment: the track's
+    position noise propagated through the derivative filter, depths and
+    contact); ``inflation``: the same segment fitted with the speed-noise
+    inflation instead (the api before it); ``old``: the white Jacobian
     covariance of the given speed errors with the contact taken as exact.
     """
     import acquisition
@@ -266,21 +243,13 @@ def pipeline_drop(projectile, free_fall_cm, seed):
                                cm_per_px=recording.meta["cm_per_px"])
     track = {**track_as_dict(result), "settings": result.settings}
     mass = recording.meta["sample"]["mass_g"]
-    fit, segment, impact = fit_segment(track, mass_g=mass, model="inertial+friction")
-    # the propagated model: locate_impact on the same valid samples as the api, its noise model
-    valid = np.asarray(track["valid"], dtype=bool) & np.isfinite(np.asarray(track["z_cm"], float))
-    t_s = np.asarray(track["t_s"], float)[valid]
-    z_err = np.asarray(track["z_err_cm"], float)[valid]
-    located = fitting.locate_impact(t_s, np.asarray(track["z_cm"], float)[valid], z_err_cm=z_err,
-                                    scale_rel_err=segment["scale_rel_err"])
-    indices, window = _segment_indices(track, impact, segment["depth_cm"].size)
-    propagated = None
-    if indices is not None and located.position_noise is not None:
-        noise = fitting.segment_noise(located, t_s, indices, window=window, order=3, z_err_cm=z_err)
-        propagated = fitting.fit_trial(segment["depth_cm"], segment["speed_cm_s"], m=mass,
-                                       speed_err_cm_s=segment["speed_err_cm_s"], model="inertial+friction",
-                                       depth_err_cm=segment["depth_err_cm"],
-                                       scale_rel_err=segment["scale_rel_err"], segment_noise=noise)
+    propagated, segment, impact = fit_segment(track, mass_g=mass, model="inertial+friction")
+    if segment["noise"] is None:  # no position-noise model: the api fitted with the inflation
+        propagated = None
+    fit = fitting.fit_trial(segment["depth_cm"], segment["speed_cm_s"], m=mass,
+                            speed_err_cm_s=segment["speed_err_cm_s"], model="inertial+friction",
+                            depth_err_cm=segment["depth_err_cm"],
+                            scale_rel_err=segment["scale_rel_err"])
     # the old error model: white Jacobian covariance of the given speed errors, exact contact
     plain = fitting.fit_trial(segment["depth_cm"], segment["speed_cm_s"], m=mass,
                               speed_err_cm_s=segment["speed_err_cm_s"], model="inertial+friction")
@@ -297,7 +266,8 @@ def pipeline_drop(projectile, free_fall_cm, seed):
              for name in ("v0", "k", "d1")}
     pulls["z_contact"] = ((impact["z_contact_cm"] - true_contact) / impact["z_contact_err_cm"],
                           math.nan, math.nan)
-    trial = (segment["depth_cm"], segment["speed_cm_s"], segment["speed_err_cm_s"], segment["depth_err_cm"])
+    trial = (segment["depth_cm"], segment["speed_cm_s"], segment["speed_err_cm_s"], segment["depth_err_cm"],
+             segment["noise"])
     return pulls, trial, mass, segment["scale_rel_err"]
 
 
@@ -340,7 +310,7 @@ def pipeline_pull_table(n_seeds, seed_set_name="table"):
           f" std of n Gaussian pulls +/- {1 / math.sqrt(2 * n):.2f}")
     if failures:
         print(f"{len(failures)} drops failed and are left out:\n  " + "\n  ".join(failures))
-    print(f"{'':10s} {'propagated (segment_noise)':>27s}   {'inflation (api today)':>22s}"
+    print(f"{'':10s} {'propagated (api today)':>27s}   {'inflation (api before)':>22s}"
           f"   {'old model':>14s}")
     print(f"{'parameter':10s} {'mean':>8s} {'std':>6s} {'n':>4s}   {'mean':>8s} {'std':>6s} {'n':>4s}"
           f"   {'mean':>7s} {'std':>6s}")

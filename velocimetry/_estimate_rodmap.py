@@ -189,6 +189,15 @@ class _Rows:
         return self.profiles[self.index[key]]
 
 
+def _rows_of(profiles, index: np.ndarray):
+    """The rows ``index`` of ``profiles`` without copying them (a slice when contiguous)."""
+    if index.size and index[-1] - index[0] + 1 == index.size and isinstance(profiles, np.ndarray):
+        return profiles[index[0] : index[-1] + 1]
+    if isinstance(profiles, _Rows):
+        return _Rows(profiles.profiles, profiles.index[index])
+    return _Rows(profiles, index)
+
+
 class _Scaled:
     """A template times a constant."""
 
@@ -258,7 +267,7 @@ def map_pitch(rodmap: _register.RodMap, seen: np.ndarray, pitch_px: float):
 
 
 def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, settings, *,
-                    t_s=None, progress=None) -> Estimate:
+                    t_s=None, means=None, progress=None) -> Estimate:
     """Shifts of the frames ``index`` by registration to the learned rod map.
 
     Parameters
@@ -279,6 +288,8 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
         and iterated on up to this many frames, spread along the rod's travel; all frames
         are registered at the end), gn_steps, template_frames, cross_fit,
         map_knots_per_px, warp_bin_px, light_degree.
+    means : (m,) ndarray, optional
+        The measured frames' profile means (computed here if not given).
     progress : callable(fraction), optional
     """
     p = profiles if index.size == profiles.shape[0] else _Rows(profiles, index)
@@ -288,9 +299,12 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
     learn = along_the_rod(d, settings["map_frames"], pitch)
     light = _initial_light(np.asarray(p[evenly(learn, 256)], dtype=float), pitch, degree)
     offset = np.zeros(m)
-    gain = np.empty(m)
-    for first in range(0, m, 8192):
-        gain[first : first + 8192] = np.asarray(p[first : first + 8192], dtype=float).mean(axis=1)
+    if means is not None:
+        gain = np.array(means, dtype=float)
+    else:
+        gain = np.empty(m)
+        for first in range(0, m, 8192):
+            gain[first : first + 8192] = np.asarray(p[first : first + 8192], dtype=float).mean(axis=1)
     gain /= np.mean(light)
     locking = settings["peak_locking"] and t_s is not None
     coarse = settings["map_knots_per_px"]
@@ -353,21 +367,20 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
         stretch = np.zeros(m)
         stretch_var = np.zeros(m)
         for target, rodmap in zip(targets, rodmaps):
-            for first in range(0, target.size, 16384):
-                sel = target[first : first + 16384]
-                reg = _register.register(p[sel], d[sel], offset[sel], gain[sel], light, rodmap,
-                                         steps=steps, weights=weights)
-                d[sel], offset[sel], gain[sel] = reg.shift_px, reg.offset, reg.gain
-                err[sel], noise[sel], stretch[sel] = reg.shift_err_px, reg.noise, reg.frame_stretch
-                share[sel] = reg.map_share
-                stretch_var[sel] = reg.stretch_var
+            sel = target
+            reg = _register.register(_rows_of(p, sel), d[sel], offset[sel], gain[sel], light, rodmap,
+                                     steps=steps, weights=weights)
+            d[sel], offset[sel], gain[sel] = reg.shift_px, reg.offset, reg.gain
+            err[sel], noise[sel], stretch[sel] = reg.shift_err_px, reg.noise, reg.frame_stretch
+            share[sel] = reg.map_share
+            stretch_var[sel] = reg.stretch_var
         if len(rodmaps) == 2:
             # a frame whose view the other half's map never saw is registered to its own half's map
             for target, rodmap in zip(targets, rodmaps[::-1]):
                 sel = target[~np.isfinite(err[target])]
                 if sel.size:
-                    reg = _register.register(p[sel], d[sel], offset[sel], gain[sel], light, rodmap,
-                                             steps=steps, weights=weights)
+                    reg = _register.register(_rows_of(p, sel), d[sel], offset[sel], gain[sel], light,
+                                             rodmap, steps=steps, weights=weights)
                     d[sel], offset[sel], gain[sel] = reg.shift_px, reg.offset, reg.gain
                     err[sel], noise[sel], stretch[sel] = reg.shift_err_px, reg.noise, reg.frame_stretch
                     share[sel], stretch_var[sel] = reg.map_share, reg.stretch_var

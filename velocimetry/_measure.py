@@ -132,21 +132,29 @@ def _motion_checks(shift_px, err_px, t_s, valid, pitch, settings) -> dict:
 
 
 def _phasors(profiles: np.ndarray, pitch: float, flat: bool):
-    """The fundamental's phasor of every profile (chunked: no full-size temporaries)."""
+    """The fundamental's phasor of every profile, whether it was measurable, and each profile's
+    mean (chunked: no full-size temporaries; one product per chunk gives phasor and mean)."""
     n, length = profiles.shape
     phasors = np.empty(n, dtype=complex)
+    means = np.empty(n)
     ok = np.ones(n, dtype=bool)
     window = np.hanning(length)
     leak = _phase.fundamental(np.ones((1, length)), pitch, window)[0]  # a constant's phasor
+    x = np.arange(length) - (length - 1) / 2.0
+    theta = 2.0 * np.pi * x / pitch
+    basis = np.stack([window * np.cos(theta), window * np.sin(theta), np.full(length, 1.0 / length)], axis=1)
     for first in range(0, n, 4096):
         block = profiles[first : first + 4096]
+        sl = slice(first, first + block.shape[0])
         if flat:
-            data, ok[first : first + block.shape[0]] = flatten(np.asarray(block, dtype=float), pitch)
-            phasors[first : first + block.shape[0]] = _phase.fundamental(data, pitch, window)
+            data, ok[sl] = flatten(np.asarray(block, dtype=float), pitch)
+            phasors[sl] = _phase.fundamental(data, pitch, window)
+            means[sl] = np.asarray(block, dtype=float).mean(axis=1)
         else:  # the phasor of (profile - its mean), without the copy
-            phasors[first : first + block.shape[0]] = (_phase.fundamental(block, pitch, window)
-                                                       - block.mean(axis=1) * leak)
-    return phasors, ok
+            parts = block @ basis.astype(block.dtype, copy=False)
+            means[sl] = parts[:, 2]
+            phasors[sl] = (parts[:, 0] - 1j * parts[:, 1]) - parts[:, 2] * leak
+    return phasors, ok, means
 
 
 def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Measurement:
@@ -175,7 +183,7 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
         for first in range(0, n, 4096):
             block = profiles[first : first + 4096]
             saturated[first : first + block.shape[0]] = np.count_nonzero(block >= top, axis=1) > 0.5 * length
-    phasors, ok = _phasors(profiles, pitch, settings["flatten"])
+    phasors, ok, means = _phasors(profiles, pitch, settings["flatten"])
     data = None
     if settings["estimator"] == "phase":
         data = np.asarray(profiles, dtype=float) - np.asarray(profiles, dtype=float).mean(axis=1, keepdims=True)
@@ -209,7 +217,7 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
         again = stripe_pitch_px(np.asarray(profiles[picks], dtype=float))
         if abs(again / pitch - 1.0) > 1e-7:
             pitch = again
-            phasors, _ = _phasors(profiles, pitch, settings["flatten"])
+            phasors, _, _ = _phasors(profiles, pitch, settings["flatten"])
             shift = first_pass(phasors, pitch)
 
     harmonics = min(int(np.floor(settings["harmonic_cutoff"] * pitch)), resolvable_harmonics(length, pitch))
@@ -231,8 +239,8 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
     elif estimator == "template":
         result = estimate_template(*args)
     else:
-        result = estimate_rodmap(*args, t_s=t_s[index], progress=None if progress is None else
-                                 (lambda f: progress(0.35 + 0.6 * f)))
+        result = estimate_rodmap(*args, t_s=t_s[index], means=means[index],
+                                 progress=None if progress is None else (lambda f: progress(0.35 + 0.6 * f)))
     notes.extend(result.notes)
     pitch = result.pitch_px
     shift[index] = result.shift_px

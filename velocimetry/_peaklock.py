@@ -188,26 +188,25 @@ def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, har
     walk = np.diff(np.eye(count), axis=0)
     prior = np.kron(walk.T @ walk / step_px**2, np.eye(q)) + np.eye(size) / prior_px**2  # knot-major
     block = max(256, int(4 * span))
-    for _ in range(2):
+    fitted = []  # per block of rows: the rows, their regressors through the smoother, their columns
+    for first in range(0, n, block):
+        rows = np.arange(first, min(first + block, n))
+        lo, hi = int(start[rows[0]]), int(start[rows[-1]]) + window
+        used = np.arange(lo, hi)
+        k0, k1 = int(left[lo]), int(left[hi - 1]) + 1
+        local = _local_basis(phases, left, frac, used, k0, k1 - k0 + 1)
+        smooth = np.zeros((rows.size, local.shape[1]))
+        for k in range(window):
+            smooth += weights[rows, k][:, None] * local[start[rows] + k - lo]
+        fitted.append((rows, local[rows - lo] - smooth, slice(k0 * q, (k1 + 1) * q)))
+    bandwidth = 3 * q
+    for _ in range(2):  # the regressors do not depend on the weights: only the sums are redone
         normal = prior.copy()
         rhs = np.zeros(size)
-        fitted = []
-        for first in range(0, n, block):
-            rows = np.arange(first, min(first + block, n))
-            lo, hi = int(start[rows[0]]), int(start[rows[-1]]) + window
-            used = np.arange(lo, hi)
-            k0, k1 = int(left[lo]), int(left[hi - 1]) + 1
-            local = _local_basis(phases, left, frac, used, k0, k1 - k0 + 1)
-            smooth = np.zeros((rows.size, local.shape[1]))
-            for k in range(window):
-                smooth += weights[rows, k][:, None] * local[start[rows] + k - lo]
-            regress = local[rows - lo] - smooth
+        for rows, regress, cols in fitted:
             a = regress * w[rows, None]
-            cols = slice(k0 * q, (k1 + 1) * q)
             normal[cols, cols] += a.T @ a
             rhs[cols] += a.T @ (resid[rows] * w[rows])
-            fitted.append((rows, regress, cols))
-        bandwidth = 3 * q
         upper = np.zeros((bandwidth + 1, size))
         for off in range(bandwidth + 1):
             upper[bandwidth - off, off:] = np.diagonal(normal, off)
@@ -223,7 +222,14 @@ def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, har
     # share the motion left unexplained) times the locking's size where the motion identifies it
     b = np.concatenate([(1.0 - frac)[:, None] * phases, frac[:, None] * phases], axis=1)
     posterior = _quadratic(normal, b, left, q, count)
-    unexplained = posterior / np.maximum(_quadratic(prior, b, left, q, count), 1e-300)
+    # the prior is kron(T, I_q) (T: the knots' tridiagonal precision), so its covariance is
+    # kron(T^-1, I_q) and b^T C b needs only T^-1's diagonal and first off-diagonal
+    chain = walk.T @ walk / step_px**2 + np.eye(count) / prior_px**2
+    cov = np.linalg.inv(chain)
+    c_ll, c_lr, c_rr = cov[left, left], cov[left, left + 1], cov[left + 1, left + 1]
+    g = 1.0 - frac
+    prior_var = np.sum(phases * phases, axis=1) * (g * g * c_ll + 2.0 * g * frac * c_lr + frac * frac * c_rr)
+    unexplained = posterior / np.maximum(prior_var, 1e-300)
     seen = unexplained < 0.25
     # the locking's size: the mean square correction where the motion identifies it, less the
     # correction's own noise there (a noisy fit of no locking has a non-zero RMS)

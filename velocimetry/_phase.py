@@ -111,22 +111,59 @@ def unwrap_by_prediction(
     index = np.flatnonzero(valid)
     if index.size == 0:
         return out
-    w = wrapped_px[index].tolist()
-    t = t_s[index].tolist()
-    d = [0.0] * len(w)
+    w = wrapped_px[index]
+    t = t_s[index]
     p = float(pitch_px)
-    d[0] = w[0]
-    first = initial_step_px(w, t, p, direction=direction, margin=margin, steps=lag)
-    for k in range(1, len(w)):
-        if k == 1:
-            pred = d[0] + (first or 0.0)
-        else:
-            j = max(0, k - 1 - lag)
-            v = (d[k - 1] - d[j]) / (t[k - 1] - t[j])
-            pred = d[k - 1] + v * (t[k] - t[k - 1])
-        d[k] = w[k] + p * round((pred - w[k]) / p)
+    first = initial_step_px(w.tolist(), t.tolist(), p, direction=direction, margin=margin, steps=lag)
+    d = _guess(w, p, first)
+    bad = _mismatch(d, w, t, p, first, lag)
+    if bad < w.size:  # the guess fails from frame `bad` on: the frame-by-frame rule from there
+        d = d.tolist()
+        wl, tl = w.tolist(), t.tolist()
+        for k in range(bad, len(wl)):
+            if k == 1:
+                pred = d[0] + (first or 0.0)
+            else:
+                j = max(0, k - 1 - lag)
+                v = (d[k - 1] - d[j]) / (tl[k - 1] - tl[j])
+                pred = d[k - 1] + v * (tl[k] - tl[k - 1])
+            d[k] = wl[k] + p * round((pred - wl[k]) / p)
     out[index] = d
     return out
+
+
+def _guess(w: np.ndarray, p: float, first) -> np.ndarray:
+    """Vectorised guess of the unwrapped shifts: each step within half a pitch of the one before
+    (the first step from ``first``, or the nearest multiple), i.e. smooth steps."""
+    d = w.copy()
+    if w.size < 2:
+        return d
+    steps = np.diff(w)
+    start = 0.0 if first is None else float(first)
+    steps[0] = steps[0] + p * np.round((start - steps[0]) / p)
+    steps = np.unwrap(steps, period=p)
+    multiples = np.round((w[0] + np.concatenate([[0.0], np.cumsum(steps)]) - w) / p)
+    return w + p * multiples
+
+
+def _mismatch(d, w, t, p, first, lag) -> int:
+    """First frame where ``d`` breaks the frame-by-frame prediction rule of
+    unwrap_by_prediction (len(d) when it holds everywhere, so ``d`` is its result)."""
+    n = d.size
+    if n < 2:
+        return n
+    pred = np.empty(n)
+    pred[0] = d[0]
+    pred[1] = d[0] + (first or 0.0)
+    if n > 2:
+        k = np.arange(2, n)
+        j = np.maximum(0, k - 1 - lag)
+        v = (d[k - 1] - d[j]) / (t[k - 1] - t[j])
+        pred[2:] = d[k - 1] + v * (t[k] - t[k - 1])
+    ok = d == w + p * np.round((pred - w) / p)
+    ok[0] = d[0] == w[0]
+    bad = np.flatnonzero(~ok)
+    return int(bad[0]) if bad.size else n
 
 
 def debias(shift_px: np.ndarray, template, length: int, *, samples: int = 64) -> np.ndarray:

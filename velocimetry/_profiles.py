@@ -52,10 +52,10 @@ def column_profiles(frames: np.ndarray, roi: tuple[int, int, int, int]) -> np.nd
             else:
                 depth = cv2.CV_64F
             sums = cv2.reduce(flat, 1, cv2.REDUCE_SUM, dtype=depth).reshape(m, rows)
-            out[start : start + m] = sums[:, r0:r1]
+            np.divide(sums[:, r0:r1], ncols, out=out[start : start + m])  # one pass: cast and scale
         else:
             out[start : start + m] = chunk[:, r0:r1, c0:c1].sum(axis=2, dtype=float)
-        out[start : start + m] /= ncols
+            out[start : start + m] /= ncols
 
     parallel_map(one_block, range(0, n, block))
     return out

@@ -23,7 +23,8 @@ map it is measured against, so the residuals and the errors stay honest.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import threading
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.linalg import solveh_banded
@@ -32,6 +33,17 @@ from scipy.signal import fftconvolve
 from ._parallel import parallel_map
 
 _CHUNK = 512  # frames per block (blocks run on the thread pool)
+_LOCAL = threading.local()
+
+
+def _workspace(count: int, frames: int, length: int) -> np.ndarray:
+    """A (count, frames, length) float32 scratch array of this thread, reused from call to call
+    (a fresh one would cost a page fault per 4 kB on first touch)."""
+    space = getattr(_LOCAL, "space", None)
+    need = count * frames * length
+    if space is None or space.size < need:
+        space = _LOCAL.space = np.empty(max(need, count * _CHUNK * length), np.float32)
+    return space[:need].reshape(count, frames, length)
 
 
 def _weights(t: np.ndarray):
@@ -71,31 +83,60 @@ class RodMap:
     coef: np.ndarray
     seen: np.ndarray  # frames that saw each knot
     confidence: np.ndarray | None = None  # per knot: weight N / (N + 1) of a sample there
+    cache: dict = field(default_factory=dict, compare=False, repr=False)  # sampling tables per length
 
     def _base(self, shift_px: np.ndarray):
         v0 = -(np.asarray(shift_px, dtype=float) + self.origin_px) * self.knots_per_px
         base = np.floor(v0)
         return base.astype(np.int64), v0 - base
 
-    def sample(self, shift_px: np.ndarray, length: int):
-        """R(x - d_i) and dR/du at rows x = 0..length-1: two (n, length) arrays."""
+    def _tables(self, length: int):
+        """Per knot j, the segment's cubic in its phase t as float32 phase windows (see _phase_windows):
+        R = P0 + t (P1 + t (P2 + t P3)) and dR/dt = P1 + t (2 P2 + 3 t P3), with P from
+        coef[j .. j + 3] (the B-spline's four weights in the power basis); cached per length."""
+        key = ("tables", length)
+        if key not in self.cache:
+            c = np.asarray(self.coef, dtype=float)
+            c0, c1, c2, c3 = c[:-3], c[1:-2], c[2:-1], c[3:]
+            p0 = (c0 + 4.0 * c1 + c2) / 6.0
+            p1 = 0.5 * (c2 - c0)
+            p2 = 0.5 * (c0 - 2.0 * c1 + c2)
+            p3 = (3.0 * (c1 - c2) + c3 - c0) / 6.0
+            self.cache[key] = [_phase_windows(v.astype(np.float32), self.knots_per_px, length)
+                               for v in (p0, p1, p2, p3, 2.0 * p2, 3.0 * p3)]
+        return self.cache[key]
+
+    def _rows(self, shift_px: np.ndarray, length: int):
+        """Each frame's first knot index (clipped inside the map) and its phase t."""
         base, t = self._base(shift_px)
-        w, dw = _weights(t)
-        k = self.knots_per_px
-        reach = k * (length - 1)
-        # rows of a strided view: view[j, x] = coef[j + k x] (no index arrays)
+        reach = self.knots_per_px * (length - 1)
         rows = np.clip(base - 1, 0, self.coef.size - 4 - reach)
-        view = _phase_windows(self.coef.astype(np.float32), k, length)  # float32: half the traffic
-        w = w.astype(np.float32)
-        dw = (dw * k).astype(np.float32)
-        c = view[rows % k, rows // k]
-        value = w[0][:, None] * c
-        slope = dw[0][:, None] * c
-        for a in range(1, 4):
-            index = rows + a
-            c = view[index % k, index // k]
-            value += w[a][:, None] * c
-            slope += dw[a][:, None] * c
+        return rows, t
+
+    def sample(self, shift_px: np.ndarray, length: int, *, slope_scale=None):
+        """R(x - d_i) and dR/du at rows x = 0..length-1: two (n, length) float32 arrays.
+
+        ``slope_scale`` (length,), optional: dR/du is returned times it (one pass fewer).
+        """
+        rows, t = self._rows(shift_px, length)
+        k = self.knots_per_px
+        p0, p1, p2, p3, q2, q3 = self._tables(length)
+        phase, at = rows % k, rows // k
+        t = t.astype(np.float32)[:, None]
+        value = p3[phase, at]
+        value *= t
+        value += p2[phase, at]
+        value *= t
+        value += p1[phase, at]
+        value *= t
+        value += p0[phase, at]
+        slope = q3[phase, at]
+        slope *= t
+        slope += q2[phase, at]
+        slope *= t
+        slope += p1[phase, at]
+        scale = np.float32(k) if slope_scale is None else np.asarray(slope_scale, dtype=np.float32) * np.float32(k)
+        slope *= scale
         return value, slope
 
     def sample_confidence(self, shift_px: np.ndarray, length: int):
@@ -106,8 +147,10 @@ class RodMap:
         k = self.knots_per_px
         reach = k * (length - 1)
         rows = np.clip(base, 0, self.confidence.size - 1 - reach)
-        view = _phase_windows(self.confidence.astype(np.float32), k, length)
-        return view[rows % k, rows // k]
+        key = ("confidence", length)
+        if key not in self.cache:
+            self.cache[key] = _phase_windows(self.confidence.astype(np.float32), k, length)
+        return self.cache[key][rows % k, rows // k]
 
     def evaluate_u(self, u_px: np.ndarray) -> np.ndarray:
         """R at arbitrary rod coordinates (any shape; 0 outside the map's knots)."""
@@ -245,12 +288,17 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
 
     ``steps`` >= 1 evaluations of the map per frame; the errors come from
     the last step's normal matrix and its residual updated to first order.
+    Every sum the step, the errors, the map's share and the stretch need is
+    a row-wise dot product of a few (frames, rows) arrays (the model, its
+    slope and the residual, each times the row weights), so the residual
+    after the step is never formed: its sums follow from the step.
     """
     n, length = profiles.shape
     # float32 arithmetic on the (frames, rows) arrays (profiles are means of integers; the
     # noise is far above float32's resolution), float64 for the per-frame solutions
-    w_rows = np.ones(length, np.float32) if weights is None else np.asarray(weights, dtype=np.float32)
-    weighted = rodmap.confidence is not None or not np.all(w_rows == 1.0)
+    w_rows = None if weights is None else np.asarray(weights, dtype=np.float32)
+    if w_rows is not None and np.all(w_rows == 1.0):
+        w_rows = None
     x = (np.arange(length) - (length - 1) / 2.0).astype(np.float32)
     light = np.asarray(light, dtype=np.float32)
     d_out = np.array(shift_px, dtype=float)
@@ -261,65 +309,82 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
     frame_stretch = np.empty(n)
     stretch_var = np.empty(n)
     map_share = np.zeros(n)
+    rodmap._tables(length)  # built once, before the threads
+
+    ones = np.ones(length, np.float32)
+
+    def dot(u, v):
+        return np.einsum("ij,ij->i", u, v).astype(float)
 
     def one_chunk(first):
         sl = slice(first, min(first + _CHUNK, n))
-        p = np.asarray(profiles[sl], dtype=np.float32)
         d, a, g = d_out[sl].copy(), a_out[sl].copy(), g_out[sl].copy()
+        count = d.size
+        # one workspace per chunk: in-place products into it (fresh 1 MB arrays cost their page faults)
+        p, r, wv, ws, wr = _workspace(5, count, length)
+        p[...] = profiles[sl]
         for step in range(steps):
-            value, slope = rodmap.sample(d, length)
+            vl, sl_ = rodmap.sample(d, length, slope_scale=light)  # dR/du * light
+            vl *= light  # the model's shape: I(x) R(x - d)
             if step == 0:
                 conf = rodmap.sample_confidence(d, length)
-                w = w_rows[None, :] if conf is None else conf * w_rows[None, :]
-                sum_w = np.broadcast_to(w, p.shape).sum(axis=1)
-            m = value
-            m *= light
-            jd = slope
-            jd *= light
-            jd *= -g.astype(np.float32)[:, None]  # d model / d shift
-            r = p - a.astype(np.float32)[:, None]
-            r -= g.astype(np.float32)[:, None] * m
-            mw = m * w if weighted else m
-            jw = jd * w if weighted else jd
-            s_m, s_mm = mw.sum(1), np.einsum("ij,ij->i", mw, m)
-            s_j, s_mj, s_jj = jw.sum(1), np.einsum("ij,ij->i", mw, jd), np.einsum("ij,ij->i", jw, jd)
-            normal = np.empty((d.size, 3, 3))  # float64
+                if conf is None:
+                    w = np.broadcast_to(ones if w_rows is None else w_rows, p.shape)
+                else:
+                    w = conf if w_rows is None else conf * w_rows
+                sum_w = (w @ ones).astype(float)
+                eff = np.count_nonzero(w, axis=1)
+            np.multiply(vl, (-g).astype(np.float32)[:, None], out=r)
+            r += p
+            r -= a.astype(np.float32)[:, None]  # residual P - a - g I R
+            np.multiply(vl, w, out=wv)
+            np.multiply(sl_, w, out=ws)
+            np.multiply(r, w, out=wr)
+            s_v, s_vv, s_s, s_vs, s_ss = (wv @ ones).astype(float), dot(wv, vl), (ws @ ones).astype(float), \
+                dot(wv, sl_), dot(ws, sl_)
+            s_r, s_rv, s_rs, s_rr = (wr @ ones).astype(float), dot(wr, vl), dot(wr, sl_), dot(wr, r)
+            # the model's derivative wrt the shift is jd = -g I R'
+            normal = np.empty((count, 3, 3))  # float64
             normal[:, 0, 0] = sum_w
-            normal[:, 0, 1] = normal[:, 1, 0] = s_m
-            normal[:, 0, 2] = normal[:, 2, 0] = s_j
-            normal[:, 1, 1] = s_mm
-            normal[:, 1, 2] = normal[:, 2, 1] = s_mj
-            normal[:, 2, 2] = s_jj
+            normal[:, 0, 1] = normal[:, 1, 0] = s_v
+            normal[:, 0, 2] = normal[:, 2, 0] = -g * s_s
+            normal[:, 1, 1] = s_vv
+            normal[:, 1, 2] = normal[:, 2, 1] = -g * s_vs
+            normal[:, 2, 2] = g * g * s_ss
             # a frame whose rows the map never saw (zero weights) keeps its start: no singular solve
             ridge = 1e-12 * np.abs(normal[:, (0, 1, 2), (0, 1, 2)]).max(axis=1) + 1e-30
             normal[:, (0, 1, 2), (0, 1, 2)] += ridge[:, None]
-            rw = r * w if weighted else r
-            grad = np.stack([rw.sum(1), np.einsum("ij,ij->i", rw, m), np.einsum("ij,ij->i", rw, jd)], axis=1)
+            grad = np.stack([s_r, s_rv, -g * s_rs], axis=1)
             delta = np.linalg.solve(normal, grad[..., None])[..., 0]
             delta[:, 2] = np.clip(delta[:, 2], -max_step_px, max_step_px)
+            g_used = g.copy()
             a += delta[:, 0]
             g += delta[:, 1]
             d += delta[:, 2]
-        # the last step's residual, updated to first order (no further evaluation of the map)
-        step32 = delta.astype(np.float32)
-        r -= step32[:, 0:1] + step32[:, 1:2] * m + step32[:, 2:3] * jd
-        eff = np.broadcast_to(w > 0, p.shape).sum(axis=1)
-        sigma2 = np.einsum("ij,ij->i", r * w if weighted else r, r) / np.maximum(eff - 3.0, 1.0)
+        # the last step's residual, updated to first order: r' = r - B delta (B = [1, I R, jd])
+        quad = np.einsum("ni,nij,nj->n", delta, normal, delta)
+        wr2 = np.maximum(s_rr - 2.0 * np.einsum("ni,ni->n", delta, grad) + quad, 0.0)
+        sigma2 = wr2 / np.maximum(eff - 3.0, 1.0)
         inv = np.linalg.inv(normal)
         err[sl] = np.where(sum_w > 0, np.sqrt(np.maximum(inv[:, 2, 2] * sigma2, 0.0)), np.inf)  # unseen: no measurement
         noise[sl] = np.sqrt(sigma2)
         if conf is not None:
             # the map's own noise at row x has variance ~ sigma^2 / N_x (N_x frames taught it), and the
             # rows are weighted by w = N / (N + 1): its share of the shift variance is
-            # sum w (1 - w) jd^2 / sum w jd^2 (the noise's is ~1)
-            jd2w = jd * jd * w
-            map_share[sl] = np.einsum("ij,ij->i", jd2w, 1.0 - conf) / np.maximum(jd2w.sum(1), 1e-30)
-        # stretch: the residual's projection on x * jd, pooled (a map scale error)
-        xj = jd * x[None, :] * w
-        num_i, den_i = np.einsum("ij,ij->i", xj, r), np.einsum("ij,ij->i", xj * x[None, :], jd)
+            # sum w (1 - conf) jd^2 / sum w jd^2 (the noise's is ~1)
+            s_wc = dot(ws, ws) if w_rows is None else dot(ws, sl_ * conf)
+            map_share[sl] = np.where(s_ss > 0, 1.0 - s_wc / np.where(s_ss > 0, s_ss, 1.0), 0.0)
+        # stretch: the residual's projection on x * jd, pooled (a map scale error); with
+        # wsx = w x I R' (jd = -g I R'): sum w x jd r' = -g (wsx.r - da sum wsx - dg wsx.IR - dd wsx.jd)
+        wsx = np.multiply(ws, x, out=wv)
+        xs = np.multiply(sl_, x, out=wr)
+        s_xr, s_x, s_xv, s_xs, s_xx = dot(wsx, r), (ws @ x).astype(float), dot(wsx, vl), dot(wsx, sl_), \
+            dot(wsx, xs)
+        num_i = -g_used * (s_xr - delta[:, 0] * s_x - delta[:, 1] * s_xv + delta[:, 2] * g_used * s_xs)
+        den_i = g_used * g_used * s_xx
         frame_stretch[sl] = num_i / np.where(den_i > 0, den_i, np.inf)
         # var(num) = sigma^2 sum (w x jd)^2 for white residual noise
-        stretch_var[sl] = sigma2 * np.einsum("ij,ij->i", xj, xj) / np.where(den_i > 0, den_i, np.inf) ** 2
+        stretch_var[sl] = sigma2 * g_used * g_used * dot(wsx, wsx) / np.where(den_i > 0, den_i, np.inf) ** 2
         d_out[sl], a_out[sl], g_out[sl] = d, a, g
         return float(num_i.sum()), float(den_i.sum())
 

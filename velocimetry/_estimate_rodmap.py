@@ -223,8 +223,15 @@ def _template_on_knots(template, u_px: np.ndarray, length: int, *, per_period: i
     p = template.pitch_px
     centre = (length - 1) / 2.0
     grid = np.arange(per_period + 1) * (p / per_period)
-    model, _ = template.evaluate(-grid, np.zeros(1))  # T at phase grid: x - d = grid
-    return np.interp(np.mod(u_px - centre, p), grid, model[:, 0])
+    if isinstance(template, _template.Template) and template.harmonics < per_period:
+        # T(grid_j) = Re sum_h c_h exp(2 pi i h j / per_period): one inverse FFT
+        spectrum = np.zeros(per_period, dtype=complex)
+        spectrum[: template.harmonics + 1] = template.coefficients
+        values = np.fft.ifft(spectrum).real * per_period
+        model = np.append(values, values[0])
+    else:
+        model = template.evaluate(-grid, np.zeros(1))[0][:, 0]  # T at phase grid: x - d = grid
+    return np.interp(np.mod(u_px - centre, p), grid, model)
 
 
 def map_pitch(rodmap: _register.RodMap, seen: np.ndarray, pitch_px: float):

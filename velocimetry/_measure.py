@@ -49,15 +49,18 @@ def _pixel_noise(source, roi, picks) -> float:
     r0, r1, c0, c1 = roi
     if c1 - c0 < 2:
         return float("nan")
-    block = source.take(picks)[:, r0:r1, c0:c1].astype(float)
-    profile = block.mean(axis=2)
-    diff = np.diff(block, axis=2)  # (m, rows, ncols-1)
+    # (m, ncols, rows) float64, rows contiguous
+    block = np.ascontiguousarray(source.take(picks)[:, r0:r1, c0:c1].transpose(0, 2, 1), dtype=float)
+    profile = block.mean(axis=1)
+    d = np.diff(block, axis=1)  # (m, ncols-1, rows)
     p = profile - profile.mean(axis=1, keepdims=True)
-    d = diff - diff.mean(axis=1, keepdims=True)
-    slope = np.einsum("mr,mrc->mc", p, d) / np.maximum(np.einsum("mr,mr->m", p, p)[:, None], 1e-300)
-    resid = d - slope[:, None, :] * p[:, :, None]
-    dof = max(resid.shape[1] - 2, 1)
-    return float(np.sqrt(np.sum(resid**2) / (resid.shape[0] * resid.shape[2] * dof) / 2.0))
+    d -= d.mean(axis=2, keepdims=True)
+    pp = np.maximum(np.einsum("mr,mr->m", p, p), 1e-300)
+    slope = np.einsum("mr,mcr->mc", p, d) / pp[:, None]
+    # the residual of d after its projection on p: sum d^2 - slope^2 sum p^2
+    resid2 = float(np.einsum("mcr,mcr->", d, d) - np.sum(slope**2 * pp[:, None]))
+    dof = max(d.shape[2] - 2, 1)
+    return float(np.sqrt(max(resid2, 0.0) / (d.shape[0] * d.shape[1] * dof) / 2.0))
 
 
 def resolvable_harmonics(length: int, pitch_px: float) -> int:

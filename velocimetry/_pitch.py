@@ -52,8 +52,9 @@ def _detrended(profiles: np.ndarray, max_px: float) -> np.ndarray:
 
 def stripe_power(profiles: np.ndarray, freq: float, window: np.ndarray, x: np.ndarray) -> float:
     """Summed |windowed DFT|^2 of the profiles at ``freq`` cycles/px."""
-    basis = window * np.exp(-2j * np.pi * freq * x)
-    return float(np.sum(np.abs(profiles @ basis) ** 2))
+    theta = 2.0 * np.pi * freq * x
+    parts = profiles @ np.stack([window * np.cos(theta), window * np.sin(theta)], axis=1)  # real: no complex copy
+    return float(np.sum(parts**2))
 
 
 def stripe_pitch_px(profile_or_frames, *, roi=None, min_px: float = 2.5, max_px: float | None = None) -> float:

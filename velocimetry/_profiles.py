@@ -18,18 +18,21 @@ _CV2_DTYPES = (np.uint8, np.uint16, np.int16)
 _CHUNK = 4096
 
 
-def column_profiles(frames: np.ndarray, roi: tuple[int, int, int, int]) -> np.ndarray:
+def column_profiles(frames: np.ndarray, roi: tuple[int, int, int, int], *, out=None) -> np.ndarray:
     """Mean over the ROI's columns of every frame: (n, rows) float64 profiles.
 
     Parameters
     ----------
     frames : (n, rows, cols) ndarray, any integer or float dtype
     roi : (row_start, row_stop, col_start, col_stop)
+    out : (n, rows) ndarray of float, optional
+        Written in place and returned (any float dtype) instead of a new float64 array.
     """
     r0, r1, c0, c1 = roi
     n = frames.shape[0]
     ncols = c1 - c0
-    out = np.empty((n, r1 - r0), dtype=float)
+    if out is None:
+        out = np.empty((n, r1 - r0), dtype=float)
     use_cv2 = cv2 is not None and frames.dtype.type in _CV2_DTYPES
     rows, cols = frames.shape[1:]
     # blocks of frames on the thread pool (cv2 and numpy release the GIL)
@@ -65,9 +68,10 @@ def _column_contrast(frames: np.ndarray) -> np.ndarray:
     """Per column: variance of the row profile after removing its slow trend."""
     n = frames.shape[0]
     picks = np.unique(np.linspace(0, n - 1, min(n, 16)).round().astype(int))
-    sample = frames[picks].astype(float)
-    smooth = ndimage.uniform_filter1d(sample, size=41, axis=1, mode="reflect")
-    return (sample - smooth).var(axis=1).mean(axis=0)
+    # (frames, cols, rows) float32: the filter runs along contiguous rows (4x faster than float64 across)
+    sample = np.ascontiguousarray(frames[picks].transpose(0, 2, 1), dtype=np.float32)
+    sample -= ndimage.uniform_filter1d(sample, size=41, axis=2, mode="reflect")
+    return sample.var(axis=2).mean(axis=0, dtype=float)
 
 
 def find_rod(frames, *, threshold: float = 0.5) -> tuple[int, int, int, int]:

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.linalg import solveh_banded
-from scipy.signal import fftconvolve
+from scipy.fft import irfft, next_fast_len, rfft
 
 from ._parallel import parallel_map
 
@@ -113,10 +113,11 @@ class RodMap:
         rows = np.clip(base - 1, 0, self.coef.size - 4 - reach)
         return rows, t
 
-    def sample(self, shift_px: np.ndarray, length: int, *, slope_scale=None):
+    def sample(self, shift_px: np.ndarray, length: int, *, slope_scale=None, value_only=False):
         """R(x - d_i) and dR/du at rows x = 0..length-1: two (n, length) float32 arrays.
 
         ``slope_scale`` (length,), optional: dR/du is returned times it (one pass fewer).
+        ``value_only``: R alone.
         """
         rows, t = self._rows(shift_px, length)
         k = self.knots_per_px
@@ -130,6 +131,8 @@ class RodMap:
         value += p1[phase, at]
         value *= t
         value += p0[phase, at]
+        if value_only:
+            return value
         slope = q3[phase, at]
         slope *= t
         slope += q2[phase, at]
@@ -225,30 +228,41 @@ def learn_map(profiles, shift_px, offset, gain, light, origin_px, size, knots_pe
     gain2 = gain * gain
     hists = np.stack([np.bincount(hist_index, weights=w_all[a] * w_all[b] * gain2, minlength=span)
                       for a, b in pairs] + [np.bincount(hist_index, minlength=span).astype(float)])
-    kernels = np.stack([kernel] * len(pairs) + [(kernel > 0).astype(float)])
-    # one FFT convolution for all (row r of a result = knot index lo_knot + r - 1 + a)
-    full = fftconvolve(hists, kernels, axes=1)
+    # FFT convolutions, the two kernels transformed once (row r of a result = knot index lo_knot + r - 1 + a)
+    size_full = span + kernel.size - 1
+    nfft = next_fast_len(size_full, real=True)
+    spectra = rfft(np.stack([kernel, (kernel > 0).astype(float)]), nfft, axis=1)
+    full = irfft(rfft(hists, nfft, axis=1) * spectra[[0] * len(pairs) + [1]], nfft, axis=1)[:, :size_full]
     for (a, b), row in zip(pairs, full):
         _deposit(bands[3 - (b - a)], row, lo_knot - 1 + a)
     frames_seen = np.zeros(size)
     _deposit(frames_seen, np.rint(full[-1]), lo_knot)
+    inside = knot_all.min() - 1 >= 0 and knot_all.max() - 1 + k * (length - 1) <= size - 4
+    light32 = light.astype(np.float32)
     for first in range(0, n, _CHUNK):
         sl = slice(first, min(first + _CHUNK, n))
         knot = knot_all[sl]
         w = w_all[:, sl]
         index = (knot[:, None] - 1 + x_index[None, :]).ravel()
-        ok = (index >= 0) & (index <= size - 4)
-        index = np.where(ok, index, 0)
         g = gain[sl]
-        rows = profiles[sl] if frames is None else profiles[frames[sl]]
-        resid = rows - offset[sl][:, None]
+        resid = np.array(profiles[sl] if frames is None else profiles[frames[sl]], dtype=float)
+        resid -= offset[sl][:, None]
         if base is not None:
-            model, _ = base.sample(shift_px[sl], length)
-            resid = resid - g[:, None] * light[None, :] * model
-        resid = resid * light[None, :]  # I_x (P - a - g I T)
-        for a in range(4):
-            rhs_w = ((w[a] * g)[:, None] * resid).ravel() * ok
-            rhs += np.bincount(index + a, weights=rhs_w, minlength=size + 4)[:size]
+            model = base.sample(shift_px[sl], length, value_only=True)
+            model *= (-g).astype(np.float32)[:, None]
+            model *= light32
+            resid += model
+        resid *= light[None, :]  # I_x (P - a - g I T)
+        if inside:  # every sample on the map: one histogram per spline weight, shifted by a
+            for a in range(4):
+                rhs_w = (resid * (w[a] * g)[:, None]).ravel()
+                rhs[a:] += np.bincount(index, weights=rhs_w, minlength=size)[: size - a]
+        else:
+            ok = (index >= 0) & (index <= size - 4)
+            index = np.where(ok, index, 0)
+            for a in range(4):
+                rhs_w = ((w[a] * g)[:, None] * resid).ravel() * ok
+                rhs += np.bincount(index + a, weights=rhs_w, minlength=size + 4)[:size]
     lam = ridge * max(float(bands[3].max()), 1e-300)
     # second-difference penalty D^T D, stored by row i for columns i, i+1, i+2
     diag = np.full(size, 6.0)

@@ -5,9 +5,10 @@ chunk: the rod's columns are found from a few frames, each chunk is
 reduced to its column profiles, and a few frames are kept for the pixel
 noise. The rest of the pipeline works on the (n, rows) profiles, so a
 recording larger than memory is processed with one chunk of frames in
-memory at a time; the profiles are float32 when they would exceed
-`FLOAT32_ABOVE` values (64 M: ~128,000 frames of 512 rows), float64 below,
-whatever the source, so chunked and in-memory inputs give identical results.
+memory at a time; the profiles are float32 for integer frames of up to 16
+bits and when they would exceed `FLOAT32_ABOVE` values (64 M: ~128,000
+frames of 512 rows), float64 otherwise, whatever the source, so chunked and
+in-memory inputs give identical results.
 """
 
 from __future__ import annotations
@@ -97,14 +98,20 @@ class FrameSource:
         rows = roi[1] - roi[0]
         if self.streamed:
             return self._stream_profiles(roi, progress, share)
-        dtype = np.float32 if self.n * rows > FLOAT32_ABOVE else np.float64
-        out = np.empty((self.n, rows), dtype=dtype)
+        out = np.empty((self.n, rows), dtype=self.profile_dtype(self.n * rows))
         for start in range(0, self.n, self.chunk_frames):
             chunk = check_frames(np.asarray(self.frames[start : start + self.chunk_frames]), min_frames=1)
-            out[start : start + chunk.shape[0]] = column_profiles(chunk, roi)
+            column_profiles(chunk, roi, out=out[start : start + chunk.shape[0]])
             if progress is not None:
                 progress(share * min(1.0, (start + chunk.shape[0]) / self.n))
         return out
+
+    def profile_dtype(self, values: int):
+        """float32 for integer frames of up to 16 bits (a mean of integers: float32 holds it to
+        6e-8, far below their quantisation noise; half the memory traffic of every later pass)
+        and for more than `FLOAT32_ABOVE` values; float64 otherwise."""
+        small_int = self.dtype.kind in "ui" and self.dtype.itemsize <= 2
+        return np.float32 if small_int or values > FLOAT32_ABOVE else np.float64
 
     def _stream_profiles(self, roi, progress, share):
         parts = [column_profiles(self._stash, roi)]
@@ -123,7 +130,7 @@ class FrameSource:
         self.n = count
         if count < 2:
             raise ValueError(f"`frames` must hold at least 2 frames to measure motion, got {count}")
-        dtype = np.float32 if count * parts[0].shape[1] > FLOAT32_ABOVE else np.float64
+        dtype = self.profile_dtype(count * parts[0].shape[1])
         out = np.concatenate([p.astype(dtype, copy=False) for p in parts])
         if progress is not None:
             progress(share)

@@ -26,6 +26,7 @@ from ._results import DragFit, JointDragFit, json_safe
 from ._shallow import SHAPES as SHALLOW_SHAPES
 from ._shallow import ShallowImpact, immersed_fraction, shallow_impact, shallow_impact_trajectory
 from ._segment_noise import ContactNoise, SegmentNoise, segment_noise
+from ._track_noise import TrackNoise
 from ._scatter import D1_SCATTER, K_SCATTER, DragTruth, scattered_drag
 from ._scaling import ScalingFit, scaling_exponents, scaling_record
 from ._trajectory import impact_trajectory, stop_trajectory, time_to_stop
@@ -51,6 +52,7 @@ __all__ = [
     "segment_noise",
     "SegmentNoise",
     "ContactNoise",
+    "TrackNoise",
     "DragFit",
     "JointDragFit",
     "Impact",

@@ -269,6 +269,10 @@ class CorrelatedNoise:
         out[0] += self.white_var
         return out
 
+    def times(self, x: np.ndarray, start: int = 0) -> np.ndarray:
+        """``Gamma @ x`` for ``x.shape[0]`` consecutive samples (stationary: ``start`` is not used)."""
+        return _toeplitz_times(self.acov(x.shape[0]), x)
+
 
 _LENGTH_GRID = 20
 
@@ -328,17 +332,18 @@ def fit_correlated_noise(jac: np.ndarray, residual: np.ndarray, weights: np.ndar
                            tuple(float(lengths[k - 1]) for k in pick[1:]))
 
 
-def correlated_covariance(jac: np.ndarray, weights: np.ndarray, noise: CorrelatedNoise) -> np.ndarray:
+def correlated_covariance(jac: np.ndarray, weights: np.ndarray, noise, start: int = 0) -> np.ndarray:
     """Parameter covariance of weighted least squares under ``noise`` (a sandwich).
 
     ``B J' W Gamma W J B`` with ``B = (J'J)^-1`` (column-equilibrated), ``J``
-    the weighted Jacobian and ``Gamma`` the noise's Toeplitz covariance.
+    the weighted Jacobian and ``Gamma`` the noise's covariance (a
+    ``CorrelatedNoise`` or ``TrackNoise``: anything with ``times(x, start)``)
+    over the fitted samples, the first of which is track sample ``start``.
     """
-    n = jac.shape[0]
     norms = np.linalg.norm(jac, axis=0)
     norms[norms == 0] = 1.0
     scaled = jac / norms
     bread = np.linalg.pinv(scaled.T @ scaled)
     w = np.asarray(weights, dtype=float)
-    meat = scaled.T @ (w[:, None] * _toeplitz_times(noise.acov(n), w[:, None] * scaled))
+    meat = scaled.T @ (w[:, None] * noise.times(w[:, None] * scaled, start))
     return (bread @ meat @ bread) / np.outer(norms, norms)

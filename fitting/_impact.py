@@ -40,6 +40,7 @@ from ._checks import check_finite, check_positive
 from ._errors import ImpactNotFound
 from ._impact_refine import ContactGuess, MovingTrack, force_law_refinement
 from ._segment_noise import ContactNoise
+from ._track_noise import TrackNoise
 
 __all__ = ["Impact", "locate_impact"]
 
@@ -80,7 +81,8 @@ class Impact:
         1-sigma uncertainty of ``z_contact_cm`` (NaN when the force-law
         refinement failed); pass it to ``fit_trial(depth_err_cm=...)``.
     position_noise : ContactNoise or None
-        The track's position-noise model fitted around the contact and the
+        The track's position-noise model (``noise_model`` when given, else
+        fitted around the contact) and the
         contact position's linear response to the positions (None when the
         force-law refinement failed); :func:`fitting.segment_noise` turns it
         into ``fit_trial(segment_noise=...)``. Not part of :meth:`to_dict`.
@@ -134,7 +136,7 @@ def _run_length_from(z: np.ndarray, tol: np.ndarray, level: float, *, from_end: 
     return int(np.argmin(inside))
 
 
-def locate_impact(t_s, z_cm, *, z_err_cm=None, g=G_CM_S2, scale_rel_err=0.0) -> Impact:
+def locate_impact(t_s, z_cm, *, z_err_cm=None, g=G_CM_S2, scale_rel_err=0.0, noise_model=None) -> Impact:
     """Find contact, impact speed and stop in a measured position track.
 
     Parameters
@@ -157,6 +159,13 @@ def locate_impact(t_s, z_cm, *, z_err_cm=None, g=G_CM_S2, scale_rel_err=0.0) -> 
         0.93-1.00 for tracks that start in free fall (the camera's); ~1.2
         for a held rod, whose v0 = g x fall time with g fixed, so there the
         term is ~20% short. ``fit_trial``'s v0 error uses re-fits instead.
+    noise_model : TrackNoise, optional
+        The covariance of the track's position errors as the track's maker
+        states it (:class:`fitting.TrackNoise` over the ``n`` samples). Then
+        the contact's errors and ``position_noise`` (for
+        :func:`fitting.segment_noise`) use it; without it a correlated-noise
+        model (white plus two exponentials in time) is fitted to the contact
+        fit's residuals, allowing for what the fit absorbs.
 
     Returns
     -------
@@ -201,6 +210,11 @@ def locate_impact(t_s, z_cm, *, z_err_cm=None, g=G_CM_S2, scale_rel_err=0.0) -> 
         raise ValueError(f"`t_s` must have at least {_MIN_SAMPLES} samples, got {n}")
     if not np.all(np.diff(t) > 0):
         raise ValueError("`t_s` must be strictly increasing")
+    if noise_model is not None:
+        if not isinstance(noise_model, TrackNoise):
+            raise TypeError(f"`noise_model` must be a fitting.TrackNoise or None, got {type(noise_model).__name__}")
+        if noise_model.size != n:
+            raise ValueError(f"`noise_model` describes {noise_model.size} samples, the track has {n}")
     if z_err_cm is None:
         sigma = _estimate_noise(z)
         span = float(np.ptp(z))
@@ -266,7 +280,8 @@ def locate_impact(t_s, z_cm, *, z_err_cm=None, g=G_CM_S2, scale_rel_err=0.0) -> 
                   else math.inf)
     v0 = max(v0, 0.0)
     refined = force_law_refinement(
-        MovingTrack(t, z, w, g, first, i_rest, z_end, estimated_noise=z_err_cm is None),
+        MovingTrack(t, z, w, g, first, i_rest, z_end, estimated_noise=z_err_cm is None,
+                    noise_model=noise_model),
         ContactGuess(t_c, z_c, v0, t_r if held else math.nan),
     )
     z_c_err = math.nan

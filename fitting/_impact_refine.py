@@ -37,6 +37,9 @@ class MovingTrack:
         Rest level at the end.
     estimated_noise : bool
         Whether the position errors were estimated (not given).
+    noise_model : TrackNoise or None
+        The track's position-error covariance stated by its maker (None: a
+        correlated-noise model is fitted to the refinement's residuals).
     """
 
     t: np.ndarray
@@ -47,6 +50,7 @@ class MovingTrack:
     i_rest: int
     z_end: float
     estimated_noise: bool
+    noise_model: object | None = None
 
 
 @dataclass(frozen=True)
@@ -67,8 +71,9 @@ class RefinedContact:
     ----------
     t_contact, t_contact_err : float, s
     z_contact, z_contact_err : float, cm
-        Errors from the covariance under a correlated-noise model fitted to
-        the residuals (``fitting._fit_core.fit_correlated_noise``):
+        Errors from the covariance under the track's stated error model
+        (``MovingTrack.noise_model``) or else a correlated-noise model fitted
+        to the residuals (``fitting._fit_core.fit_correlated_noise``):
         velocimetry's position errors wander with print irregularities.
     v0, v0_err : float, cm/s
     t_release : float, s
@@ -78,7 +83,7 @@ class RefinedContact:
     n_window : int
         Samples in the fitted window.
     noise : ContactNoise
-        The fitted position-noise model and ``z_contact``'s linear response
+        The position-noise model used (stated or fitted) and ``z_contact``'s linear response
         to the track's positions (for errors propagated into a speed fit).
     """
 
@@ -187,8 +192,11 @@ def force_law_refinement(track: MovingTrack, guess: ContactGuess) -> RefinedCont
     # model (white + two exponentials) fitted to the residuals' lag sums *as
     # the fit leaves them*, and the parameters' covariance under it
     plain = cov
-    noise_model = fit_correlated_noise(best.jac, best.fun, ww)
-    cov = correlated_covariance(best.jac, ww, noise_model)
+    # the track's own error model when its maker stated one (fitting._track_noise.TrackNoise)
+    noise_model = track.noise_model
+    if noise_model is None:
+        noise_model = fit_correlated_noise(best.jac, best.fun, ww)
+    cov = correlated_covariance(best.jac, ww, noise_model, start=lo)
     first_time, first_z, third = (float(x) for x in best.x[:3])
     if held:
         tr, tc = first_time, first_time + third

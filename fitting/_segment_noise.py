@@ -26,7 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._checks import check_finite, check_positive
-from ._fit_core import CorrelatedNoise, _toeplitz_times, _w_and_grad
+from ._fit_core import CorrelatedNoise, _w_and_grad
+from ._track_noise import TrackNoise
 
 __all__ = ["ContactNoise", "SegmentNoise", "segment_noise", "propagated_meat"]
 
@@ -37,9 +38,11 @@ class ContactNoise:
 
     Attributes
     ----------
-    model : CorrelatedNoise
-        Stationary position-error model (cm^2; lags in samples) fitted to
-        the force-law contact fit's residuals.
+    model : CorrelatedNoise or TrackNoise
+        Position-error model (cm^2): the track's stated ``TrackNoise`` (over
+        the whole track) or a stationary ``CorrelatedNoise`` (lags in
+        samples) fitted to the force-law contact fit's residuals; either
+        applies its covariance with ``times(x, start)``.
     start : int
         Track sample of ``weights[0]``.
     weights : (n,) ndarray of float
@@ -48,7 +51,7 @@ class ContactNoise:
         track shifts the contact with it).
     """
 
-    model: CorrelatedNoise
+    model: CorrelatedNoise | TrackNoise
     start: int
     weights: np.ndarray
 
@@ -226,8 +229,7 @@ def propagated_meat(noise: SegmentNoise, mask: np.ndarray, jac_speed: np.ndarray
         y[a_cols] -= np.outer(contact.weights, jac_prior[0]) / prior_err
     else:
         y[a_cols] += np.outer(contact.weights, slope @ c)
-    acov = contact.model.acov(hi - lo)
-    return y.T @ _toeplitz_times(acov, y)
+    return y.T @ contact.model.times(y, lo)
 
 
 def model_slope(s: np.ndarray, p: float, kappa: float, c: float, grav: float, m: float) -> np.ndarray:

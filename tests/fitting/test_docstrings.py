@@ -12,7 +12,7 @@ import fitting
 
 MODULES = sorted(info.name for info in pkgutil.iter_modules(fitting.__path__))
 WITH_EXAMPLES = {"_depth", "_trajectory", "_materials", "_impact", "_fit", "_scaling", "_shallow",
-                 "_scatter"}
+                 "_scatter", "_track_noise"}
 
 
 @pytest.mark.parametrize("name", MODULES)

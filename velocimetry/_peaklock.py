@@ -122,6 +122,23 @@ def _quadratic(precision, b, left, q, count, *, window=32, margin=16):
     return out
 
 
+def _banded_quadratic(upper, b, left, q, count):
+    """``b_i^T C b_i`` with ``C`` the inverse of the banded matrix ``upper`` (solveh_banded's
+    upper form), ``b_i`` on the knots left_i, left_i + 1: the whole inverse by one banded
+    solve (O(size^2 x band), exact), then each knot pair's (2q, 2q) block."""
+    size = upper.shape[1]
+    cov = solveh_banded(upper, np.eye(size), check_finite=False)
+    idx = (np.arange(count - 1)[:, None] * q + np.arange(2 * q)[None, :])  # (count - 1, 2q)
+    blocks = cov[idx[:, :, None], idx[:, None, :]]
+    out = np.empty(b.shape[0])
+    # ``left`` is non-decreasing: the samples of each knot pair are one run
+    edges = np.searchsorted(left, np.arange(count))
+    for knot in np.flatnonzero(np.diff(edges) > 0):
+        lo, hi = edges[knot], edges[knot + 1]
+        out[lo:hi] = np.einsum("ni,ni->n", b[lo:hi] @ blocks[knot], b[lo:hi])
+    return out
+
+
 def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, harmonics: int = 2,
                  span: float = 128.0, prior_px: float = 0.003, step_px: float = 0.0005,
                  huber: float = 4.0, with_error: bool = False):
@@ -195,9 +212,9 @@ def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, har
         used = np.arange(lo, hi)
         k0, k1 = int(left[lo]), int(left[hi - 1]) + 1
         local = _local_basis(phases, left, frac, used, k0, k1 - k0 + 1)
-        smooth = np.zeros((rows.size, local.shape[1]))
-        for k in range(window):
-            smooth += weights[rows, k][:, None] * local[start[rows] + k - lo]
+        # the smoother on every column at once: each row's window of the local basis, weighted
+        windows = np.lib.stride_tricks.sliding_window_view(local, window, axis=0)  # (used - w + 1, c, w)
+        smooth = np.einsum("rk,rck->rc", weights[rows], windows[start[rows] - lo])
         fitted.append((rows, local[rows - lo] - smooth, slice(k0 * q, (k1 + 1) * q)))
     bandwidth = 3 * q
     for _ in range(2):  # the regressors do not depend on the weights: only the sums are redone
@@ -221,7 +238,7 @@ def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, har
     # the error: the posterior variance of the correction relative to its prior variance (the
     # share the motion left unexplained) times the locking's size where the motion identifies it
     b = np.concatenate([(1.0 - frac)[:, None] * phases, frac[:, None] * phases], axis=1)
-    posterior = _quadratic(normal, b, left, q, count)
+    posterior = _banded_quadratic(upper, b, left, q, count)
     # the prior is kron(T, I_q) (T: the knots' tridiagonal precision), so its covariance is
     # kron(T^-1, I_q) and b^T C b needs only T^-1's diagonal and first off-diagonal
     chain = walk.T @ walk / step_px**2 + np.eye(count) / prior_px**2

@@ -21,7 +21,9 @@ Prints three tables side by side with their baselines:
    the contact taken as exact; with the contact position's pull and the
    consistency test's false alarms on constant groups (``fit_trials`` with
    each segment's noise, as the api calls it). Two seed sets: 5a the
-   table's own (7000+), 5b a check set (9000+) that no choice was made on.
+   table's own (7000+), 5b a check set (9000+) that no choice was made on;
+   5c the tracks' actual errors against the truth (by distance moved and by
+   time) beside the stated z_err, and the pulls under one fixed error model.
 """
 
 from __future__ import annotations
@@ -335,6 +337,154 @@ def pipeline_pull_table(n_seeds, seed_set_name="table"):
           f"{int((p < 0.01).sum())} with p < 0.01 (nominal {0.01 * p.size:.1f})")
 
 
+TRACK_ERROR_DISTANCES_PX = (1, 3, 10, 30, 100, 300)
+TRACK_ERROR_LAGS = (1, 3, 10, 30, 100, 300)
+
+
+def _track_error_drop(projectile, free_fall_cm, seed):
+    """One table-5 drop's track, its actual position error against the truth and what it states."""
+    import acquisition
+    import fitting
+    import velocimetry
+    from api.pipeline import track_as_dict
+
+    k, d1 = fitting.predict_drag(projectile, "glass_beads")
+    recording = acquisition.synthetic_recording(projectile, "glass_beads", free_fall_cm=free_fall_cm,
+                                                seed=seed, k=float(k), d1=float(d1), **PIPELINE_OPTIONS)
+    result = velocimetry.track(recording.frames, timestamps_s=np.asarray(recording.timestamps_s),
+                               cm_per_px=recording.meta["cm_per_px"])
+    truth = recording.meta["truth"]
+    z_true = np.asarray(truth["z_cm"], dtype=float)
+    valid = np.asarray(result.valid, dtype=bool)
+    cm_per_px = float(result.cm_per_px)
+    error_px = (result.z_cm - (z_true - z_true[0]))[valid] / cm_per_px
+    position_px = -(z_true - z_true[0])[valid] / cm_per_px
+    third = np.diff(result.z_cm[valid], 3)
+    white_cm = float(1.4826 * np.median(np.abs(third - np.median(third))) / math.sqrt(20.0))
+    return {"track": {**track_as_dict(result), "settings": result.settings}, "truth": truth,
+            "mass_g": recording.meta["sample"]["mass_g"], "error_px": error_px, "position_px": position_px,
+            "z_err_px": result.z_err_cm[valid] / cm_per_px, "white_cm": white_cm, "cm_per_px": cm_per_px}
+
+
+def _pairs_at_distance(position_px, mask, distance):
+    """Sample pairs (i, j) both in ``mask`` whose true positions differ by ``distance`` (+-20 %, >= 0.3 px)."""
+    i = np.flatnonzero(mask)
+    j = np.searchsorted(position_px, position_px[i] + distance)  # monotone while moving
+    keep = j < position_px.size
+    i, j = i[keep], j[keep]
+    keep = mask[j] & (np.abs(position_px[j] - position_px[i] - distance) <= max(0.2 * distance, 0.3))
+    return i[keep], j[keep]
+
+
+def _speed_classes(position_px):
+    speed = np.abs(np.gradient(position_px))
+    return {"fast (>1.5 px/frame)": speed > 1.5, "slow (0.2-1.5)": (speed > 0.2) & (speed <= 1.5)}
+
+
+def _position_parts(drops):
+    """White-free position structure of the drops' errors: a (1 - exp(-D/l1)) + b (1 - exp(-D/l2)) [px^2]."""
+    from scipy.optimize import nnls
+
+    distances = np.geomspace(1.0, 300.0, 12)
+    sums, counts = np.zeros(distances.size), np.zeros(distances.size)
+    for drop in drops:
+        pos, err = drop["position_px"], drop["error_px"]
+        white_px = drop["white_cm"] / drop["cm_per_px"]
+        moving = np.abs(np.gradient(pos)) > 0.2
+        for k, distance in enumerate(distances):
+            i, j = _pairs_at_distance(pos, moving, distance)
+            sums[k] += np.sum(0.5 * (err[j] - err[i]) ** 2 - white_px**2)
+            counts[k] += i.size
+    half = sums / np.maximum(counts, 1)
+    use = (counts > 0) & (half > 0)
+    distances, half = distances[use], half[use]
+    best = None
+    for l1 in np.geomspace(3.0, 100.0, 12):
+        for l2 in np.geomspace(100.0, 3000.0, 10):
+            design = np.column_stack([1 - np.exp(-distances / l1), 1 - np.exp(-distances / l2)])
+            coef, rnorm = nnls(design / half[:, None], np.ones(distances.size))  # relative misfit
+            if best is None or rnorm < best[0]:
+                best = (rnorm, coef, l1, l2)
+    _, (a, b), l1, l2 = best
+    return float(a), float(l1), float(b), float(l2)
+
+
+def _fixed_model(drop, parts):
+    """A fitting.TrackNoise over the drop's valid samples: its white level and the fixed position parts."""
+    import fitting
+
+    a, l1, b, l2 = parts
+    c = drop["cm_per_px"]
+    z = np.asarray(drop["track"]["z_cm"], dtype=float)[np.asarray(drop["track"]["valid"], dtype=bool)]
+    return fitting.TrackNoise(1.0, np.full(z.size, drop["white_cm"]), z, (a * c * c, b * c * c),
+                              (l1 * c, l2 * c), ("position", "position"))
+
+
+def track_error_table(n_seeds):
+    """Table 5c: the tracks' actual position errors against the truth, and the fits under a fixed model.
+
+    For the table-5 drops of both seed sets: the RMS difference of two
+    frames' errors by the distance the rod moved between them and by the
+    time between them, for moving frames in two speed classes, beside the
+    stated ``z_err`` (independent per frame: sqrt(z_err_i^2 + z_err_j^2)).
+    Then the pulls with one fixed error model per seed set (each track's
+    white level from its third differences, plus position-correlated parts
+    fitted to the *other* seed set's actual errors): what the api's fit gives
+    when the slow error's size is stated rather than estimated from each
+    track's own residuals (an oracle for velocimetry's error model).
+    """
+    from api.pipeline import fit_segment
+
+    wall, cpu = time.perf_counter(), time.process_time()
+    sets = {}
+    for name, base in PIPELINE_SEED_SETS.items():
+        sets[name] = [_track_error_drop(projectile, height, base + 100 * seed_set + 10 * j + i)
+                      for seed_set in range(n_seeds)
+                      for j, projectile in enumerate(PIPELINE_PROJECTILES)
+                      for i, height in enumerate(PIPELINE_HEIGHTS_CM)]
+    drops = [d for group in sets.values() for d in group]
+    print(f"\n5c. Track position errors against the truth ({len(drops)} drops of 5a and 5b): RMS of "
+          "e_j - e_i [mpx] for moving frames, by the distance moved between them (px) and by the time "
+          "between them (frames), beside the stated z_err (independent per frame)")
+    for axis, steps in (("distance px", TRACK_ERROR_DISTANCES_PX), ("lag frames", TRACK_ERROR_LAGS)):
+        print(f"{axis:22s}" + "".join(f"{step:>8d}" for step in steps))
+        for label in _speed_classes(np.arange(3.0)):
+            actual, stated = [], []
+            for step in steps:
+                num = den = num_stated = 0.0
+                for drop in drops:
+                    mask = _speed_classes(drop["position_px"])[label]
+                    if axis == "distance px":
+                        i, j = _pairs_at_distance(drop["position_px"], mask, step)
+                    else:
+                        i = np.flatnonzero(mask[:-step] & mask[step:])
+                        j = i + step
+                    e, z_err = drop["error_px"], drop["z_err_px"]
+                    num += np.sum((e[j] - e[i]) ** 2)
+                    num_stated += np.sum(z_err[i] ** 2 + z_err[j] ** 2)
+                    den += i.size
+                actual.append(1e3 * math.sqrt(num / den) if den else math.nan)
+                stated.append(1e3 * math.sqrt(num_stated / den) if den else math.nan)
+            print(f"  {label:20s}" + "".join(f"{v:8.1f}" if math.isfinite(v) else f"{'-':>8s}" for v in actual))
+            print(f"  {'  stated z_err':20s}" + "".join(f"{v:8.1f}" if math.isfinite(v) else f"{'-':>8s}"
+                                                      for v in stated))
+    print("pulls with one fixed error model (white from each track; position parts from the other set):")
+    names = list(sets)
+    for name, other in zip(names, names[::-1]):
+        parts = _position_parts(sets[other])
+        pulls = {"v0": [], "k": [], "d1": []}
+        for drop in sets[name]:
+            fit, _, _ = fit_segment(drop["track"], mass_g=drop["mass_g"], model="inertial+friction",
+                                    noise_model=_fixed_model(drop, parts))
+            for key, truth_key in (("v0", "v0_cm_s"), ("k", "k"), ("d1", "d1")):
+                pulls[key].append((getattr(fit, key) - drop["truth"][truth_key]) / fit.stderr[key])
+        print(f"  {name} seeds, parts from {other}: {parts[0] * 1e6:.0f} mpx^2 over {parts[1]:.0f} px + "
+              f"{parts[2] * 1e6:.0f} mpx^2 over {parts[3]:.0f} px; "
+              + ", ".join(f"{key} mean {np.mean(v):+.2f} std {np.std(v):.2f}" for key, v in pulls.items()))
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    print(f"({wall:.0f} s wall, {cpu:.0f} CPU-s)")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smaller sizes (smoke run)")
@@ -346,6 +496,7 @@ def main(argv=None):
     stop_time_table(50 if args.quick else 300)
     for name in PIPELINE_SEED_SETS:
         pipeline_pull_table(1 if args.quick else 4, name)
+    track_error_table(1 if args.quick else 4)
 
 
 if __name__ == "__main__":

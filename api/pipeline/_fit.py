@@ -33,12 +33,17 @@ def recording_mass_g(recording) -> float | None:
     return None if mass is None else float(mass)
 
 
-def fit_segment(track, *, mass_g: float, model: str = "auto", g: float | None = None):
-    """Locate the impact in a track and fit the force law; returns (DragFit, segment, impact)."""
+def fit_segment(track, *, mass_g: float, model: str = "auto", g: float | None = None,
+                noise_model: fitting.TrackNoise | None = None):
+    """Locate the impact in a track and fit the force law; returns (DragFit, segment, impact).
+
+    ``noise_model``: the track's stated position-error covariance over its
+    valid samples, as for :func:`impact_segment`.
+    """
 
     g = fitting.G_CM_S2 if g is None else float(g)
     segment, impact = impact_segment(track if isinstance(track, Mapping) else track_as_dict(track),
-                                     g=g)
+                                     g=g, noise_model=noise_model)
     fit = fitting.fit_trial(segment["depth_cm"], segment["speed_cm_s"], m=float(mass_g),
                             speed_err_cm_s=segment["speed_err_cm_s"], model=model, g=g,
                             depth_err_cm=segment.get("depth_err_cm"),

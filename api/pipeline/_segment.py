@@ -69,7 +69,8 @@ def track_scale_error(track: Mapping) -> float:
     return value if math.isfinite(value) and value > 0 else 0.0
 
 
-def impact_segment(track: Mapping, *, g: float = fitting.G_CM_S2) -> tuple[dict, dict]:
+def impact_segment(track: Mapping, *, g: float = fitting.G_CM_S2,
+                   noise_model: fitting.TrackNoise | None = None) -> tuple[dict, dict]:
     """Depth and speed after contact and before stop from a stored track.
 
     Returns ``(segment, impact)``: ``segment`` has depth_cm, speed_cm_s and
@@ -90,6 +91,12 @@ def impact_segment(track: Mapping, *, g: float = fitting.G_CM_S2) -> tuple[dict,
     out, half a window on each side. On 48 synthetic-camera drops this took
     the k and 1/d1 pulls from mean +0.9 and -1.1 (1-sigma coverage 0.46 and
     0.21) to mean ~0 and std ~1.
+
+    ``noise_model`` is the covariance of the track's position errors as its
+    maker states it (a ``fitting.TrackNoise`` over the track's *valid*
+    samples): the contact's error and the segment's ``noise`` then use it
+    instead of a model fitted to the contact fit's residuals
+    (``fitting.locate_impact(noise_model=...)``).
     """
     valid = np.asarray(track["valid"], dtype=bool) & np.isfinite(np.asarray(track["z_cm"], float))
     if valid.sum() < 5:
@@ -99,8 +106,11 @@ def impact_segment(track: Mapping, *, g: float = fitting.G_CM_S2) -> tuple[dict,
     z_err = np.asarray(track["z_err_cm"], dtype=float)[valid]
     z_err_arg = z_err if np.all(np.isfinite(z_err)) and np.all(z_err > 0) else None
     scale_rel_err = track_scale_error(track)
+    if noise_model is not None and noise_model.size != t_s.size:
+        raise InvalidInput(f"the noise model describes {noise_model.size} samples, the track has "
+                           f"{t_s.size} valid samples")
     located = fitting.locate_impact(t_s, z_cm, z_err_cm=z_err_arg, g=g,
-                                    scale_rel_err=scale_rel_err)
+                                    scale_rel_err=scale_rel_err, noise_model=noise_model)
     impact = json_safe(located)
     segment = {**cut_segment(track, impact), "scale_rel_err": scale_rel_err, "noise": None}
     if getattr(located, "position_noise", None) is not None:

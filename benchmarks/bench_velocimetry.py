@@ -35,7 +35,21 @@ generated recording of that size read in chunks (nothing else runs).
 
     python benchmarks/bench_velocimetry.py [--quick] [--out DIR] [--frames 2000] [--markdown]
     python benchmarks/bench_velocimetry.py --memory-gb 4 [--memory-preset accurate]
-    python benchmarks/bench_velocimetry.py --honesty-seeds 1 2 3 [--scenes ...] [--frames 2000]
+    python benchmarks/bench_velocimetry.py --honesty-seeds 1 2 3 [--scenes ...] [--frames 2000] [--markdown]
+    python benchmarks/bench_velocimetry.py --baseline DIR [--repeat 3] ...
+
+``--baseline DIR`` (a directory with another ``velocimetry/`` package, e.g.
+``git archive HEAD velocimetry | tar -x -C DIR``) times and measures that
+tree's presets in the same run, on the same frames (rows ``preset@base``):
+on a shared machine only a comparison within one run means anything.
+``--repeat N`` reports the fastest of N runs of each.
+
+Honesty: a scene is one draw of the errors common to many frames (origin,
+the warp correction's walk, the locking at a rest, the map's noise), so a
+single scene's RMS ratio and fraction within +-1 z_err scatter around 1 and
+68 % even when the stated errors are right; ``--honesty-seeds`` prints them
+per scene and pooled per preset and family over the seeds (independent
+draws), the figure the 0.8-1.25 and 68 +- 5 % targets apply to.
 """
 
 from __future__ import annotations
@@ -315,6 +329,21 @@ def openpiv_positions(frames, roi):  # pragma: no cover - optional
     return np.concatenate([[0.0], np.cumsum(steps)])
 
 
+def load_baseline(directory):
+    """``track`` of another velocimetry tree (a directory holding a ``velocimetry/`` package,
+    e.g. ``git archive HEAD velocimetry | tar -x -C DIR``), imported under its own name so that
+    both run in this process on the same frames."""
+    import importlib.util
+
+    root = Path(directory) / "velocimetry"
+    spec = importlib.util.spec_from_file_location("velocimetry_baseline", root / "__init__.py",
+                                                  submodule_search_locations=[str(root)])
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["velocimetry_baseline"] = module
+    spec.loader.exec_module(module)
+    return module.track
+
+
 def _timed(fn, *args, **kwargs):
     start, cpu = time.perf_counter(), time.process_time()
     result = fn(*args, **kwargs)
@@ -368,6 +397,7 @@ def realistic_tables(args) -> list:
     runs = [(name, args.frames, name) for name in names]
     if args.long_frames:
         runs.append((LONG_SCENE, args.long_frames, f"{LONG_SCENE} x{args.long_frames}"))
+    baseline = load_baseline(args.baseline) if args.baseline else None
     have_openpiv = True
     try:
         import openpiv  # noqa: F401
@@ -384,16 +414,22 @@ def realistic_tables(args) -> list:
         family = scene.family if n_frames == args.frames else f"{n_frames:,} frames"
         floor = drift_floor_mpx(scene.crlb_px)
         print(f"  {name}: rendered {len(frames)} frames in {time.perf_counter() - start:.1f} s", file=sys.stderr)
+        trackers = [("", track)] + ([("@base", baseline)] if baseline is not None else [])
         for preset in PRESETS:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                track(frames[:200], timestamps_s=t_s[:200], cm_per_px=scene.cm_per_px, preset=preset)  # warm
-                tr, wall, cpu = _timed(track, frames, timestamps_s=t_s, cm_per_px=scene.cm_per_px,
-                                       preset=preset)
-            estimate = -tr.z_cm / scene.cm_per_px
-            metrics = scene_metrics(estimate, truth, scene.crlb_px, tr.z_err_cm / scene.cm_per_px)
-            rows.append(dict(scene=name, family=family, method=preset, n=len(frames), floor=floor,
-                             fps=len(frames) / wall, cpu_fps=len(frames) / max(cpu, 1e-9), **metrics))
+            for suffix, tracker in trackers:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    tracker(frames[:200], timestamps_s=t_s[:200], cm_per_px=scene.cm_per_px, preset=preset)  # warm
+                    best = None
+                    for _ in range(max(1, args.repeat)):  # the machine is shared: the best of the repeats
+                        tr, wall, cpu = _timed(tracker, frames, timestamps_s=t_s, cm_per_px=scene.cm_per_px,
+                                               preset=preset)
+                        best = (wall, cpu) if best is None or wall < best[0] else best
+                    wall, cpu = best
+                estimate = -tr.z_cm / scene.cm_per_px
+                metrics = scene_metrics(estimate, truth, scene.crlb_px, tr.z_err_cm / scene.cm_per_px)
+                rows.append(dict(scene=name, family=family, method=preset + suffix, n=len(frames), floor=floor,
+                                 fps=len(frames) / wall, cpu_fps=len(frames) / max(cpu, 1e-9), **metrics))
         roi = find_rod(frames[:: max(1, len(frames) // 16)])
         pitch = stripe_pitch_px(frames[:64], roi=roi)
         positions, wall, cpu = _timed(fft_positions, frames, roi, pitch)
@@ -407,7 +443,7 @@ def realistic_tables(args) -> list:
                              cpu_fps=count / max(cpu, 1e-9),
                              **scene_metrics(positions, truth[:count], scene.crlb_px[:count])))
         print(f"  {name}: done in {time.perf_counter() - start:.1f} s", file=sys.stderr)
-    header = (f"{'scene':28s} {'method':10s} {'RMS/CRLB':>9s} {'max mpx':>8s} {'drift mpx':>9s} {'floor':>6s} "
+    header = (f"{'scene':28s} {'method':14s} {'RMS/CRLB':>9s} {'max mpx':>8s} {'drift mpx':>9s} {'floor':>6s} "
               f"{'honesty':>8s} {'within':>7s} {'frames/s':>9s} {'per CPU s':>9s}")
     print(f"realistic printed rods, 512x48, {args.frames} frames per scene (OpenPIV: first "
           f"{args.openpiv_pairs + 1}), seed {args.seed}; track end to end")
@@ -415,7 +451,7 @@ def realistic_tables(args) -> list:
     print("-" * len(header))
     for r in rows:
         hon = "" if not np.isfinite(r["honesty"]) else f"{r['honesty']:8.2f} {r['within']:7.2f}"
-        print(f"{r['scene']:28s} {r['method']:10s} {r['rms_crlb']:9.2f} {r['max_mpx']:8.1f} {r['drift_mpx']:9.2f} "
+        print(f"{r['scene']:28s} {r['method']:14s} {r['rms_crlb']:9.2f} {r['max_mpx']:8.1f} {r['drift_mpx']:9.2f} "
               f"{r['floor']:6.2f} {hon:>16s} {r['fps']:9.0f} {r['cpu_fps']:9.0f}")
     print("RMS/CRLB, max, drift: position error with the common offset removed (drift: largest |running mean "
           "over 101 frames|; floor: the median drift of white noise at the scene's CRLB). honesty: RMS(actual)/RMS(z_err), within: fraction of frames with |error| <= z_err "
@@ -424,19 +460,23 @@ def realistic_tables(args) -> list:
 
 
 def honesty_over_seeds(args) -> None:
-    """Each preset's honesty on every scene rendered again at other seeds (same scene family).
+    """Each preset's honesty on every scene rendered again at other seeds, per scene and pooled.
 
     One scene is one draw of the errors common to many frames (the origin,
-    the warp correction's random walk, the peak locking at a rest): with
-    honest per-frame errors the fraction within +-1 z_err still scatters from
-    scene to scene, and averages 68 % only over many draws. This table shows
-    that scatter and the averages over the seeds.
+    the warp correction's random walk, the peak locking at a rest, the map's
+    noise): with honest errors a single scene's fraction within +-1 z_err
+    and its RMS ratio still scatter from scene to scene (a rest that happens
+    to sit where the locking is small shows less error than its stated sd),
+    and reach 68 % and 1.0 only over many draws. So this prints, per preset
+    and scene family, the single-scene ranges beside the figures pooled over
+    every frame of every seed and scene of the family (each seed an
+    independent draw of the slow errors).
     """
     from acquisition import SCENES, realistic_scene
     from velocimetry import track
 
     names = list(args.scenes or SCENES)
-    per = {preset: [] for preset in PRESETS}
+    per = {}  # (preset, family) -> list of (name, seed, error px, z_err px)
     for seed in args.honesty_seeds:
         for name in names:
             scene = realistic_scene(name, seed=seed, n_frames=args.frames)
@@ -445,24 +485,37 @@ def honesty_over_seeds(args) -> None:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
                     tr = track(rec.frames, timestamps_s=rec.timestamps_s, cm_per_px=scene.cm_per_px, preset=preset)
-                m = scene_metrics(-tr.z_cm / scene.cm_per_px, scene.shift_px, scene.crlb_px,
-                                  tr.z_err_cm / scene.cm_per_px)
-                per[preset].append(m)
+                e = -tr.z_cm / scene.cm_per_px - scene.shift_px
+                z = tr.z_err_cm / scene.cm_per_px
+                ok = np.isfinite(e) & np.isfinite(z)
+                e, z = e[ok], z[ok]
+                per.setdefault((preset, scene.family), []).append((name, seed, e, z))
             print(f"  honesty seeds: {name} seed {seed} done", file=sys.stderr)
     print(f"\nhonesty over seeds {list(args.honesty_seeds)} ({len(names)} scenes each, {args.frames} frames): "
-          "pairs with RMS ratio in 0.8-1.25 and within in 0.63-0.73")
-    header = (f"{'preset':10s} {'pairs':>5s} {'both ok':>7s} {'ratio ok':>8s} {'ratio range':>12s} "
-              f"{'within range':>12s} {'mean within':>11s} {'worst RMS/CRLB':>14s}")
+          "RMS(actual)/RMS(z_err) and the fraction of frames within +-1 z_err, single scenes (range) and "
+          "pooled over every frame of the family's scenes and seeds")
+    header = (f"{'preset':10s} {'family':14s} {'scenes':>6s} {'ratio range':>12s} {'pooled':>7s} "
+              f"{'within range':>12s} {'pooled':>7s}")
     print(header)
     print("-" * len(header))
-    for preset, ms in per.items():
-        ratio = np.array([m["honesty"] for m in ms])
-        within = np.array([m["within"] for m in ms])
-        ok_ratio = (ratio > 0.8) & (ratio < 1.25)
-        ok = ok_ratio & (within > 0.63) & (within < 0.73)
-        print(f"{preset:10s} {len(ms):5d} {int(ok.sum()):7d} {int(ok_ratio.sum()):8d} "
-              f"{ratio.min():5.2f}-{ratio.max():<6.2f} {within.min():5.2f}-{within.max():<6.2f} {within.mean():11.3f} "
-              f"{max(m['rms_crlb'] for m in ms):14.2f}")
+    lines = ["| preset | family | scenes | RMS ratio, single scenes | RMS ratio, pooled | within +-1 z_err, "
+             "single scenes | within, pooled |",
+             "|---|---|---|---|---|---|---|"]
+    for (preset, family), items in sorted(per.items(), key=lambda kv: (list(PRESETS).index(kv[0][0]), kv[0][1])):
+        ratios = [np.sqrt(np.mean(e**2) / np.mean(z**2)) for _, _, e, z in items]
+        withins = [np.mean(np.abs(e) <= z) for _, _, e, z in items]
+        e_all = np.concatenate([e for _, _, e, _ in items])
+        z_all = np.concatenate([z for _, _, _, z in items])
+        pooled_ratio = float(np.sqrt(np.mean(e_all**2) / np.mean(z_all**2)))
+        pooled_within = float(np.mean(np.abs(e_all) <= z_all))
+        print(f"{preset:10s} {family:14s} {len(items):6d} {min(ratios):5.2f}-{max(ratios):<6.2f} {pooled_ratio:7.2f} "
+              f"{min(withins):5.2f}-{max(withins):<6.2f} {pooled_within:7.3f}")
+        lines.append(f"| {preset} | {family} | {len(items)} | {min(ratios):.2f}-{max(ratios):.2f} | {pooled_ratio:.2f} | "
+                     f"{min(withins):.2f}-{max(withins):.2f} | {pooled_within:.2f} |")
+    print("targets: ratio 0.8-1.25, within 0.63-0.73 (pooled: each seed an independent draw of the slow errors)")
+    if args.markdown:
+        print()
+        print("\n".join(lines))
 
 
 def frontier_png(rows, out: Path) -> Path:
@@ -474,7 +527,7 @@ def frontier_png(rows, out: Path) -> Path:
 
     families = list(dict.fromkeys(r["family"] for r in rows))
     methods = list(dict.fromkeys(r["method"] for r in rows))
-    markers = dict(zip(methods, "osD^vP*"))
+    markers = dict(zip(methods, "osD^vP*Xh<>8"))
     fig, axes = plt.subplots(1, len(families), figsize=(4.2 * len(families), 4.0), squeeze=False)
     for ax, family in zip(axes[0], families):
         for method in methods:
@@ -594,7 +647,13 @@ def main(argv=None) -> int:
                         help="only measure the peak memory of track on a generated recording this large (GiB)")
     parser.add_argument("--memory-preset", default="fast", help="(--memory-gb) preset")
     parser.add_argument("--honesty-seeds", nargs="*", type=int, default=None,
-                        help="only the honesty of every preset on the scenes rendered at these seeds")
+                        help="only the honesty of every preset on the scenes rendered at these seeds "
+                             "(per scene and pooled per family)")
+    parser.add_argument("--baseline", default=None,
+                        help="a directory holding another velocimetry/ package (e.g. git archive HEAD velocimetry "
+                             "| tar -x -C DIR): its presets are timed and measured beside these (rows '@base')")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="runs of track per preset and scene, the fastest reported (the machine is shared)")
     args = parser.parse_args(argv)
     if args.memory_gb:
         memory_run(args.memory_gb, args.memory_preset)

@@ -20,8 +20,10 @@ following of slow oscillations is accounted for. Where the rod moves too
 slowly for the oscillation to stand out (at rest the error is a constant,
 not identified by the motion; in slow motion it drifts with the phase)
 a Gaussian prior of ``prior_px`` on the coefficients keeps the correction
-near 0, and a random-walk prior between knots (``step_px``) lets a weakly
-seen stretch take its neighbours' values. (A weaker prior, 30 mpx, would
+near 0, and a random-walk prior between knots (``step_px``, scaled down
+with the travel between them: at a rest the part of the print in view, and
+so the locking, stays the same) lets a weakly seen stretch take its
+neighbours' values. (A weaker prior, 30 mpx, would
 correct a rest as the motion next to it, but it amplifies the noise of a
 slow track: 13 mpx error for a rod creeping 3 px in 400 frames.) Frames far from the
 smooth track (an impact inside the window) are down-weighted (Huber, one
@@ -122,6 +124,16 @@ def _quadratic(precision, b, left, q, count, *, window=32, margin=16):
     return out
 
 
+def _walk_share(smooth_px, count, n, step_travel_px, *, floor=1e-4):
+    """Per interval between knots: the random walk's variance in units of step_px^2 (see
+    peak_locking's ``step_travel_px``), from the smoothed track's travel between the knots."""
+    if step_travel_px is None:
+        return np.ones(count - 1)
+    knots = np.linspace(0.0, n - 1.0, count)
+    travel = np.abs(np.diff(np.interp(knots, np.arange(n), smooth_px)))
+    return np.clip(travel / float(step_travel_px), floor, 1.0)
+
+
 def _banded_quadratic(upper, b, left, q, count):
     """``b_i^T C b_i`` with ``C`` the inverse of the banded matrix ``upper`` (solveh_banded's
     upper form), ``b_i`` on the knots left_i, left_i + 1: the whole inverse by one banded
@@ -141,7 +153,7 @@ def _banded_quadratic(upper, b, left, q, count):
 
 def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, harmonics: int = 2,
                  span: float = 128.0, prior_px: float = 0.003, step_px: float = 0.0005,
-                 huber: float = 4.0, with_error: bool = False):
+                 step_travel_px: float | None = 64.0, huber: float = 4.0, with_error: bool = False):
     """The sub-pixel-phase error of the shifts (px, (n,)), to be subtracted.
 
     Parameters
@@ -161,6 +173,14 @@ def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, har
         Gaussian prior (1 sigma) of each coefficient, and of the difference
         between neighbouring knots' coefficients (a weakly seen stretch of
         the track takes its neighbours' error).
+    step_travel_px : float or None
+        The locking belongs to the part of the print in view, which changes
+        only as the rod moves: between knots that the (smoothed) track
+        travels less than this between, the coefficients' difference has
+        variance ``step_px^2 * travel / step_travel_px`` (a rest's knots
+        keep the coefficients of the motion next to it, evaluated at the
+        rest's own sub-pixel phase, and so does their error); ``step_px``
+        beyond. None: ``step_px`` between every pair of knots.
     huber : float
         Residuals beyond this many sigma are down-weighted.
     with_error : bool
@@ -176,9 +196,12 @@ def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, har
         each sample: the locking's size (the RMS correction net of the
         fit's own noise) where the motion identifies it (the posterior
         variance under a quarter of the prior's), times the square root of the share of the prior variance
-        the motion left unexplained: ~0 where the rod moves, the locking's
-        full size at rest (a constant there, of unknown phase). Common to
-        neighbouring samples: a slow error.
+        the motion left unexplained: ~0 where the rod moves and at a rest
+        next to the motion (its coefficients carry over, see
+        ``step_travel_px``), up to the locking's full size where the motion
+        says nothing (a rod that never moves, or a rest far from any motion
+        with ``step_travel_px=None``). Common to neighbouring samples: a slow
+        error.
 
     Notes
     -----
@@ -203,7 +226,9 @@ def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, har
     own = weights[np.arange(n), np.arange(n) - start]
     w = 1.0 / np.maximum(err, 1e-9) / np.sqrt(np.maximum(1.0 - own, 0.05))
     walk = np.diff(np.eye(count), axis=0)
-    prior = np.kron(walk.T @ walk / step_px**2, np.eye(q)) + np.eye(size) / prior_px**2  # knot-major
+    precision = 1.0 / (step_px**2 * _walk_share(d - resid, count, n, step_travel_px))  # per interval
+    chain = walk.T @ (walk * precision[:, None]) + np.eye(count) / prior_px**2  # tridiagonal
+    prior = np.kron(chain, np.eye(q))  # knot-major
     block = max(256, int(4 * span))
     fitted = []  # per block of rows: the rows, their regressors through the smoother, their columns
     for first in range(0, n, block):
@@ -241,7 +266,6 @@ def peak_locking(t_s, shift_px, err_px, *, window: int = 15, order: int = 2, har
     posterior = _banded_quadratic(upper, b, left, q, count)
     # the prior is kron(T, I_q) (T: the knots' tridiagonal precision), so its covariance is
     # kron(T^-1, I_q) and b^T C b needs only T^-1's diagonal and first off-diagonal
-    chain = walk.T @ walk / step_px**2 + np.eye(count) / prior_px**2
     cov = np.linalg.inv(chain)
     c_ll, c_lr, c_rr = cov[left, left], cov[left, left + 1], cov[left + 1, left + 1]
     g = 1.0 - frac

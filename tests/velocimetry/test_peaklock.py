@@ -78,14 +78,23 @@ def test_warp_correction_integrates_the_stretch_with_an_honest_error(rng):
     assert 0.8 < np.sqrt(np.mean(errors) / np.mean(predicted)) < 1.25  # the random walk's size
 
 
-def test_the_correction_error_is_small_where_the_rod_moves_and_the_locking_size_at_rest(rng):
+def test_a_rest_next_to_the_motion_keeps_the_motions_locking_with_a_small_error(rng):
     n_move, n_rest = 1500, 1500
     t = np.arange(n_move + n_rest) * 5e-5
     moving = 0.2 + 1.3 * np.arange(n_move)
-    truth = np.concatenate([moving, np.full(n_rest, moving[-1] + 0.61)])
-    locking = 0.003 * np.sin(2 * np.pi * truth)
+    truth = np.concatenate([moving, np.full(n_rest, moving[-1] + 0.35)])  # rests at sub-pixel phase 0.25
+    locking = 0.003 * np.sin(2 * np.pi * truth)  # 3 mpx at the rest
     measured = truth + locking + rng.normal(0.0, 0.001, t.size)
     correction, err = peak_locking(t, measured, np.full(t.size, 0.001), with_error=True)
     assert np.median(err[100 : n_move - 200]) < 0.0005  # identified by the motion
+    rest = slice(n_move + 500, None)
+    left = np.mean((measured - correction - truth)[rest])  # the rest's common error after the correction
+    # the motion's locking at the rest's own phase: 3 mpx -> ~1 mpx (the rest's tied knots still carry
+    # their priors toward 0), and the stated error says so (6 seeds: left 0.9-1.5, stated 0.87-1.07 mpx, 0.4-0.5 of the size)
+    assert abs(left) < 0.5 * 0.003
     size = np.sqrt(np.mean(locking[:n_move] ** 2))  # 2.1 mpx
-    assert 0.7 * size < np.median(err[n_move + 500 :]) < 1.3 * size  # at rest: its unknown phase
+    assert np.median(err[rest]) < 0.6 * size
+    assert abs(left) < 2.5 * np.median(err[rest])
+    # without the travel-scaled walk the rest's coefficients drift in time: the error is the locking's size
+    _, err_time = peak_locking(t, measured, np.full(t.size, 0.001), with_error=True, step_travel_px=None)
+    assert 0.7 * size < np.median(err_time[rest]) < 1.3 * size

@@ -98,3 +98,24 @@ def test_a_rest_next_to_the_motion_keeps_the_motions_locking_with_a_small_error(
     # without the travel-scaled walk the rest's coefficients drift in time: the error is the locking's size
     _, err_time = peak_locking(t, measured, np.full(t.size, 0.001), with_error=True, step_travel_px=None)
     assert 0.7 * size < np.median(err_time[rest]) < 1.3 * size
+
+
+def test_the_posterior_variances_are_those_of_the_whole_inverse(rng):
+    from velocimetry._peaklock import _banded_quadratic, _hats
+
+    n, q = 3000, 4
+    count, left, frac = _hats(n, 128.0)
+    size, band = count * q, 3 * q
+    dense = np.zeros((size, size))
+    for off in range(band + 1):
+        values = rng.normal(0.0, 1.0, size - off) * (0.1 if off else 0.0) + (30.0 if off == 0 else 0.0)
+        dense += np.diag(values, off) + (np.diag(values, -off) if off else 0.0)
+    upper = np.zeros((band + 1, size))
+    for off in range(band + 1):
+        upper[band - off, off:] = np.diagonal(dense, off)
+    phases = rng.normal(size=(n, q))
+    b = np.concatenate([(1.0 - frac)[:, None] * phases, frac[:, None] * phases], axis=1)
+    cov = np.linalg.inv(dense)
+    cols = (left[:, None] * q + np.arange(2 * q)[None, :])
+    want = np.einsum("ni,nij,nj->n", b, cov[cols[:, :, None], cols[:, None, :]], b)
+    assert np.allclose(_banded_quadratic(upper, b, left, q, count), want, rtol=1e-10)

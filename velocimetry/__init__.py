@@ -34,9 +34,10 @@ from ._errors import NoStripes
 from ._pitch import stripe_pitch_px
 from ._presets import PRESETS
 from ._profiles import column_profiles, find_rod
-from ._track import Track, displacements_px, track
+from ._track import ErrorModel, Track, displacements_px, track
 
 __all__ = [
+    "ErrorModel",
     "NoStripes",
     "PRESETS",
     "Track",

@@ -14,6 +14,57 @@ from ._presets import resolve_settings
 from ._source import CHUNK_FRAMES, FrameSource
 
 
+@dataclass(frozen=True, eq=False)
+class ErrorModel:
+    """The covariance of a track's position errors as the estimator states it (cm).
+
+    ``Sigma_ij = white_err_cm_i^2 [i == j] + sum_k corr_var_cm2[k] exp(-|z_i - z_j| / corr_length_cm[k])``
+
+    over the track's samples, with ``z`` the track's positions: a white part
+    per frame plus parts that follow the rod's position (a frame's slow error
+    is set by the part of the printed rod in view, so frames that see the same
+    part share it, at rest for every frame). ``fitting`` uses it for the
+    contact's error and the fits' covariances (``api.pipeline`` turns it into
+    a ``fitting.TrackNoise``).
+
+    Attributes
+    ----------
+    white_err_cm : (n,) ndarray of float, cm
+        Independent per-frame 1-sigma error (NaN where the frame is not valid).
+    corr_var_cm2 : tuple of float, cm^2
+    corr_length_cm : tuple of float, cm
+        Variance and correlation length along the rod of each slow part.
+    """
+
+    white_err_cm: np.ndarray
+    corr_var_cm2: tuple = ()
+    corr_length_cm: tuple = ()
+
+    def __post_init__(self):
+        white = np.asarray(self.white_err_cm, dtype=float)
+        if white.ndim != 1:
+            raise ValueError(f"`white_err_cm` must be 1-d, got shape {white.shape}")
+        if np.any(white[np.isfinite(white)] < 0) or np.any(np.isinf(white)):
+            raise ValueError("`white_err_cm` must be >= 0 and finite (NaN where not valid)")
+        variances = tuple(float(v) for v in self.corr_var_cm2)
+        lengths = tuple(float(v) for v in self.corr_length_cm)
+        if len(variances) != len(lengths):
+            raise ValueError(f"`corr_var_cm2` and `corr_length_cm` must have equal lengths, got "
+                             f"{len(variances)} and {len(lengths)}")
+        if not all(math.isfinite(v) and v >= 0 for v in variances):
+            raise ValueError(f"`corr_var_cm2` must be finite and >= 0, got {variances}")
+        if not all(math.isfinite(v) and v > 0 for v in lengths):
+            raise ValueError(f"`corr_length_cm` must be finite and > 0, got {lengths}")
+        object.__setattr__(self, "white_err_cm", white)
+        object.__setattr__(self, "corr_var_cm2", variances)
+        object.__setattr__(self, "corr_length_cm", lengths)
+
+    def to_dict(self) -> dict:
+        """JSON-safe dict (NaN as None)."""
+        return {"white_err_cm": [None if not math.isfinite(v) else v for v in self.white_err_cm.tolist()],
+                "corr_var_cm2": list(self.corr_var_cm2), "corr_length_cm": list(self.corr_length_cm)}
+
+
 @dataclass(frozen=True)
 class Track:
     """The rod's track, one sample per input frame (CGS units).
@@ -59,6 +110,14 @@ class Track:
         owns that scale's error); NaN when it could not be estimated
         (estimators other than the rod map). The printed pitch itself
         (``stripe_pitch_cm``) is taken as exact.
+    error_model : ErrorModel or None
+        The covariance of the position errors with their correlation along
+        the rod, when the estimator states it; None when it does not (then
+        ``fitting`` fits a noise model to its own residuals). ``track`` sets
+        None for now: the estimator's slow errors (``walk``, ``map``,
+        peak locking) are not yet stated with their correlation, and their
+        sizes measured 3-6x short in variance at 10-300 frames
+        (``benchmarks/bench_fitting.py`` table 5c).
     """
 
     t_s: np.ndarray
@@ -73,6 +132,7 @@ class Track:
     settings: dict
     cm_per_px: float
     scale_rel_err: float = float("nan")
+    error_model: ErrorModel | None = None
 
     def to_dict(self) -> dict:
         """JSON-safe dict: arrays as lists, NaN and inf as None."""
@@ -89,6 +149,7 @@ class Track:
         out["settings"] = _json_safe(self.settings)
         out["cm_per_px"] = float(self.cm_per_px)
         out["scale_rel_err"] = None if not math.isfinite(self.scale_rel_err) else float(self.scale_rel_err)
+        out["error_model"] = None if self.error_model is None else self.error_model.to_dict()
         return out
 
 

@@ -22,8 +22,9 @@ _TRACK_FIELDS = ("t_s", "z_cm", "v_cm_s", "a_cm_s2", "z_err_cm", "v_err_cm_s", "
 
 
 def track_as_dict(track) -> dict:
-    """The arrays of a ``velocimetry.Track`` in the store's ``read_track`` layout."""
-    return {name: np.asarray(getattr(track, name, np.nan)) for name in _TRACK_FIELDS}
+    """The arrays of a ``velocimetry.Track`` in the store's ``read_track`` layout (and its error model)."""
+    return {**{name: np.asarray(getattr(track, name, np.nan)) for name in _TRACK_FIELDS},
+            "error_model": getattr(track, "error_model", None)}
 
 
 def recording_mass_g(recording) -> float | None:

@@ -69,6 +69,33 @@ def track_scale_error(track: Mapping) -> float:
     return value if math.isfinite(value) and value > 0 else 0.0
 
 
+def track_noise_model(track: Mapping) -> fitting.TrackNoise | None:
+    """The track's stated position-error model (``Track.error_model``) as a ``fitting.TrackNoise``.
+
+    Over the track's valid samples, the parts correlated along the rod on
+    its positions ``z_cm``; None when the track states none (older track
+    files, user-supplied tracks, velocimetry today).
+    """
+    model = track.get("error_model") if isinstance(track, Mapping) else None
+    if model is None:
+        return None
+    get = model.get if isinstance(model, Mapping) else (lambda name: getattr(model, name))
+    valid = np.asarray(track["valid"], dtype=bool) & np.isfinite(np.asarray(track["z_cm"], float))
+    white = np.asarray([math.nan if v is None else v for v in get("white_err_cm")], dtype=float)
+    if white.shape != valid.shape:
+        raise InvalidInput(f"the track's error model has {white.size} samples, the track {valid.size}")
+    white = white[valid]
+    if not np.all(np.isfinite(white)):
+        raise InvalidInput("the track's error model has no white error for some valid samples")
+    variances = tuple(float(v) for v in get("corr_var_cm2") or ())
+    lengths = tuple(float(v) for v in get("corr_length_cm") or ())
+    try:
+        return fitting.TrackNoise(1.0, white, np.asarray(track["z_cm"], dtype=float)[valid], variances,
+                                  lengths, ("position",) * len(variances))
+    except ValueError as error:
+        raise InvalidInput(f"the track's error model is not usable: {error}") from None
+
+
 def impact_segment(track: Mapping, *, g: float = fitting.G_CM_S2,
                    noise_model: fitting.TrackNoise | None = None) -> tuple[dict, dict]:
     """Depth and speed after contact and before stop from a stored track.
@@ -94,9 +121,11 @@ def impact_segment(track: Mapping, *, g: float = fitting.G_CM_S2,
 
     ``noise_model`` is the covariance of the track's position errors as its
     maker states it (a ``fitting.TrackNoise`` over the track's *valid*
-    samples): the contact's error and the segment's ``noise`` then use it
-    instead of a model fitted to the contact fit's residuals
-    (``fitting.locate_impact(noise_model=...)``).
+    samples; default :func:`track_noise_model`, the track's own
+    ``error_model``): the contact's error and the segment's ``noise`` then
+    use it instead of a model fitted to the contact fit's residuals
+    (``fitting.locate_impact(noise_model=...)``), which remains the fallback
+    for tracks that state none.
     """
     valid = np.asarray(track["valid"], dtype=bool) & np.isfinite(np.asarray(track["z_cm"], float))
     if valid.sum() < 5:
@@ -106,6 +135,8 @@ def impact_segment(track: Mapping, *, g: float = fitting.G_CM_S2,
     z_err = np.asarray(track["z_err_cm"], dtype=float)[valid]
     z_err_arg = z_err if np.all(np.isfinite(z_err)) and np.all(z_err > 0) else None
     scale_rel_err = track_scale_error(track)
+    if noise_model is None:
+        noise_model = track_noise_model(track)
     if noise_model is not None and noise_model.size != t_s.size:
         raise InvalidInput(f"the noise model describes {noise_model.size} samples, the track has "
                            f"{t_s.size} valid samples")

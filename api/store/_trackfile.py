@@ -6,6 +6,10 @@
                          scale_rel_err (the 1-sigma relative error of the length scale,
                          common to every sample)
     /entry/process/errors  NXcollection: z (cm), v (cm/s), a (cm/s^2)
+    /entry/process/error_model  NXcollection, only when velocimetry stated one
+                         (``Track.error_model``): white (cm, per sample), attrs
+                         corr_var (cm^2) and corr_length (cm) of the parts
+                         correlated along the rod
 """
 
 from __future__ import annotations
@@ -59,6 +63,18 @@ def track_arrays(track: object) -> dict[str, np.ndarray]:
     return arrays
 
 
+def _error_model(track: object) -> dict | None:
+    """``Track.error_model`` (an ErrorModel or its dict) as arrays, or None."""
+    model = _field(track, "error_model")
+    if model is None:
+        return None
+    white, variances, lengths = (_field(model, name) for name in
+                                 ("white_err_cm", "corr_var_cm2", "corr_length_cm"))
+    white = np.asarray([np.nan if v is None else v for v in white], dtype=float)
+    return {"white_err_cm": white, "corr_var_cm2": tuple(float(v) for v in variances or ()),
+            "corr_length_cm": tuple(float(v) for v in lengths or ())}
+
+
 def write_track_file(path: Path, track: object, *, header: dict, provenance: dict,
                      verdict: dict | None = None) -> dict:
     """Write ``track`` to ``path`` (a new file); return its summary for the index.
@@ -71,6 +87,10 @@ def write_track_file(path: Path, track: object, *, header: dict, provenance: dic
     quality = json_safe(_field(track, "quality", {}) or {})
     cm_per_px = _field(track, "cm_per_px")
     scale_rel_err = _field(track, "scale_rel_err")
+    error_model = _error_model(track)
+    if error_model is not None and error_model["white_err_cm"].shape != arrays["t_s"].shape:
+        raise ValueError(f"`track.error_model.white_err_cm` must have shape {arrays['t_s'].shape}, "
+                         f"got {error_model['white_err_cm'].shape}")
     with h5py.File(path, "w") as handle:
         entry = handle.create_group("entry")
         entry.attrs["NX_class"] = "NXentry"
@@ -96,6 +116,14 @@ def write_track_file(path: Path, track: object, *, header: dict, provenance: dic
         errors.attrs["NX_class"] = "NXcollection"
         for key, name, units in _ERRORS:
             errors.create_dataset(name, data=arrays[key]).attrs["units"] = units
+        if error_model is not None:
+            group = process.create_group("error_model")
+            group.attrs["NX_class"] = "NXcollection"
+            group.create_dataset("white", data=error_model["white_err_cm"]).attrs["units"] = "cm"
+            group.attrs["corr_var"] = np.asarray(error_model["corr_var_cm2"], dtype=float)
+            group.attrs["corr_var_units"] = "cm^2"
+            group.attrs["corr_length"] = np.asarray(error_model["corr_length_cm"], dtype=float)
+            group.attrs["corr_length_units"] = "cm"
         handle.flush()
     valid = arrays["valid"]
     return {
@@ -128,6 +156,14 @@ def read_track_file(path: Path) -> dict:
         out["cm_per_px"] = float(process.attrs["cm_per_px"]) if "cm_per_px" in process.attrs else None
         # tracks written before velocimetry reported it: unknown (NaN), not zero
         out["scale_rel_err"] = float(process.attrs.get("scale_rel_err", np.nan))
+        out["error_model"] = None  # files without one (and all written before it): fitting fits its own
+        if "error_model" in process:
+            group = process["error_model"]
+            out["error_model"] = {
+                "white_err_cm": group["white"][()],
+                "corr_var_cm2": tuple(float(v) for v in np.atleast_1d(group.attrs["corr_var"])),
+                "corr_length_cm": tuple(float(v) for v in np.atleast_1d(group.attrs["corr_length"])),
+            }
         out["version"] = int(entry.attrs["track_version"])
         out["created"] = str(entry.attrs["created"])
         out["trial_id"] = str(entry.attrs["trial_id"])

@@ -18,10 +18,12 @@ with ``x_k`` the sample index or the position and ``err`` the per-sample
 errors the track states. ``fitting.locate_impact(noise_model=...)`` uses it
 for the contact's error and its propagation into the speed fit instead of a
 model fitted to the contact fit's own residuals. Such a model must come from
-the track's maker (a per-track fit of its slow variance has the few degrees
-of freedom of one realisation of a slow process: on those 96 drops the
-position form fitted to each track's own residuals gave k pulls 1.45/1.11
-wide, the same form with one fixed set of parameters 1.01/0.89).
+the track's maker: a per-track fit of its slow variance has the few degrees
+of freedom of one realisation of a slow process (on those drops, table and
+check seeds, this position form fitted to each track's own residuals gave k
+pulls 1.45/1.11 wide; one fixed set of its parameters, fitted to the other
+seed set's actual errors, 0.98/0.83 and d1 1.04/0.86, bench_fitting table
+5c; v0 stays conservative there, 0.60/0.54).
 ``TrackNoise.times`` applies it in O(n log n) per column (an exponential
 kernel on sorted coordinates is a two-sided first-order recursion, done with
 blocked cumulative sums).

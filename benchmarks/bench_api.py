@@ -32,7 +32,11 @@ clients are threads of this process, so on a busy machine the rates are
 bounded by them as much as by the server (the ceiling shows that bound).
 
 Job submissions (POST .../fits) queue real jobs: the server runs with a
-large queue limit and one worker, so the cell measures the submission path.
+large queue limit and its default one job worker, which claims and runs them meanwhile
+(the bench trial's fits end at once: "no projectile", the case with the most
+job-table writes per second). "jobs CPU ms/req" is the job worker processes'
+CPU per request (the server's live children, from /proc): on 2 cores it is
+taken from the same CPUs as the server's and the clients'.
 """
 
 from __future__ import annotations
@@ -101,6 +105,19 @@ def cpu_seconds(pid: int) -> float:
     return ticks / os.sysconf("SC_CLK_TCK")
 
 
+def children_cpu_seconds(pid: int) -> float:
+    """User + system CPU time of the live child processes of ``pid`` (the job workers) [s]."""
+    total = 0
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # gone meanwhile
+            continue
+        if int(fields[1]) == pid:  # ppid
+            total += sum(int(value) for value in fields[11:13])
+    return total / os.sysconf("SC_CLK_TCK")
+
+
 def run_cell(base: str, request, clients: int, n_requests: int, seconds: float, pid: int):
     """Drive ``request`` from ``clients`` threads; return the cell's measurements."""
     latencies: list[float] = []
@@ -130,17 +147,20 @@ def run_cell(base: str, request, clients: int, n_requests: int, seconds: float, 
     for thread in threads:
         thread.start()
     cpu0, client0, wall = cpu_seconds(pid), time.process_time(), time.perf_counter()
+    workers0 = children_cpu_seconds(pid)
     deadline[0] = time.monotonic() + seconds
     start.wait()
     for thread in threads:
         thread.join()
     wall = time.perf_counter() - wall
     server_cpu, client_cpu = cpu_seconds(pid) - cpu0, time.process_time() - client0
+    workers_cpu = children_cpu_seconds(pid) - workers0
     lat_ms = np.asarray(latencies) * 1e3
     n = len(latencies)
     return {"n": n, "rate": n / wall, "p50": np.percentile(lat_ms, 50),
             "p99": np.percentile(lat_ms, 99), "cpu_ms": 1e3 * server_cpu / max(n, 1),
             "client_cpu_ms": 1e3 * client_cpu / max(n, 1),
+            "workers_cpu_ms": 1e3 * workers_cpu / max(n, 1),
             "errors": sum(c for s, c in statuses.items() if s >= 400),
             "statuses": statuses}
 
@@ -291,12 +311,13 @@ def main() -> int:
               f"the better async ceiling ({ceiling_rate:.1f} req/s)")
         print(f"{'endpoint':38s} {'requests':>8s} {'req/s':>8s} {'p50 ms':>8s} {'p99 ms':>8s} "
               f"{'srv CPU ms/req':>14s} {'req/srv-CPU-s':>13s} {'cli CPU ms/req':>14s} "
-              f"{'vs async':>8s} {'errors':>6s}")
+              f"{'jobs CPU ms/req':>15s} {'vs async':>8s} {'errors':>6s}")
         for name, cell in measured:
             per_cpu = 1e3 / cell["cpu_ms"] if cell["cpu_ms"] > 0 else float("inf")
             print(f"{name:38s} {cell['n']:8d} {cell['rate']:8.1f} {cell['p50']:8.2f} "
                   f"{cell['p99']:8.2f} {cell['cpu_ms']:14.3f} {per_cpu:13.0f} "
-                  f"{cell['client_cpu_ms']:14.3f} {cell['rate'] / ceiling_rate:8.2f} "
+                  f"{cell['client_cpu_ms']:14.3f} {cell['workers_cpu_ms']:15.3f} "
+                  f"{cell['rate'] / ceiling_rate:8.2f} "
                   f"{cell['errors']:6d}")
             if cell["errors"]:
                 print(f"{'':38s} statuses {cell['statuses']}")

@@ -1,16 +1,20 @@
-"""Jobs: a table in the SQLite index and a process pool that works it off.
+"""Jobs: a table in the SQLite index and worker processes that work it off.
 
-A job is inserted as ``queued``; a worker process opens the store itself,
-claims it (``queued`` -> ``running``, atomically), writes its progress (0-1)
-to the table and ends it ``succeeded`` (with the result's URL) or ``failed``
-(with the error). Every end is written once: only a ``running`` job can
+A job is inserted as ``queued``; ``job_workers`` worker processes (spawned
+once, each opening the store itself) claim queued jobs from the table
+(``queued`` -> ``running``, atomically, in queue order: :func:`_claim`),
+write their progress (0-1) to the table and end them ``succeeded`` (with
+the result's URL) or ``failed`` (with the error). The server's part of a
+submission is its row in a shared commit and one wake-up event per batch:
+no per-job message, future or pickling (bench_api.py's submission cell). Every end is written once: only a ``running`` job can
 succeed and only an active one can fail, so a late worker never rewrites a
 job that was cancelled, timed out or declared interrupted.
 
 Bounds: at most ``max_queued_jobs`` queued (``max_queued_jobs_per_key`` per
 caller), else :class:`TooManyJobs` (429 with Retry-After); each job runs at
 most ``job_timeout_s``; ``DELETE /jobs/{id}`` cancels (:meth:`JobRunner.cancel`).
-A worker process stops a cancelled or timed-out job within a second
+A worker that dies fails only the job it had claimed and is replaced. A
+worker process stops a cancelled or timed-out job within a second
 (SIGALRM ticks in its main thread) and exits when the server process is
 gone (a parent-pid watchdog thread), so no orphan outlives a killed server.
 On start (:meth:`JobRunner.resume`) jobs a previous server left ``queued``
@@ -21,16 +25,15 @@ restart".
 from __future__ import annotations
 
 import asyncio
-import collections
 import json
 import logging
+import multiprocessing
+import multiprocessing.connection
 import os
 import secrets
 import signal
 import threading
 import time
-from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
-from concurrent.futures.process import BrokenProcessPool as BrokenExecutor
 
 import anyio.to_thread
 
@@ -39,7 +42,6 @@ from api.core import Conflict, TooManyJobs, public_message
 from api.store import ACTIVE_JOB_STATES, TrialStore
 
 from ._kinds import KINDS
-from ._pool import spawn_pool
 
 log = logging.getLogger("impactlab.jobs")
 
@@ -86,19 +88,20 @@ class JobStopped(Exception):
     """A running job that was cancelled or timed out: stop working on it."""
 
 
-def _update(store: TrialStore, job_id: str, only_if: str, **fields) -> bool:
+def _update(store: TrialStore, job_id: str, only_if: str, *, durable: bool = True,
+            **fields) -> bool:
     """Set ``fields`` of a job whose status is ``only_if``; whether it was."""
     names = ", ".join(f"{name} = ?" for name in fields)
-    with store.transaction() as conn:
+    with store.transaction(durable=durable) as conn:
         cursor = conn.execute(f"UPDATE jobs SET {names} WHERE job_id = ? AND status = ?",
                               (*fields.values(), job_id, only_if))
         return cursor.rowcount == 1
 
 
-def _fail(store: TrialStore, job_id: str, error: str) -> bool:
+def _fail(store: TrialStore, job_id: str, error: str, *, durable: bool = True) -> bool:
     """End an active job as failed (once: a job already ended keeps its state)."""
     error = public_message(error, str(store.data_dir))
-    with store.transaction() as conn:
+    with store.transaction(durable=durable) as conn:
         cursor = conn.execute(
             "UPDATE jobs SET status = 'failed', error = ?, finished = ? "
             "WHERE job_id = ? AND status IN (?, ?)",
@@ -118,15 +121,18 @@ class _Progress:
     that is no longer running (cancelled) or over its time budget."""
 
     def __init__(self, store: TrialStore, job_id: str, deadline: float) -> None:
-        self.store, self.job_id, self.deadline, self.last = store, job_id, deadline, 0.0
+        # the claim wrote progress 0: the first report waits 0.2 s like every other one,
+        # so a job that ends sooner writes only its claim and its end
+        self.store, self.job_id, self.deadline = store, job_id, deadline
+        self.last = time.monotonic()
 
     def __call__(self, fraction: float) -> None:
         now = time.monotonic()
         if now > self.deadline:
             raise JobStopped("timed out")
-        if fraction >= 1.0 or now - self.last >= 0.2:
+        if now - self.last >= 0.2:
             self.last = now
-            if not _update(self.store, self.job_id, "running",
+            if not _update(self.store, self.job_id, "running", durable=False,
                            progress=min(max(float(fraction), 0.0), 1.0)):
                 raise JobStopped("cancelled")
 
@@ -181,27 +187,74 @@ class _Ticks:
             signal.signal(signal.SIGALRM, self.previous)
 
 
-def run_job(data_dir: str, job_id: str, parent_pid: int | None = None,
-            timeout_s: float = 3600.0) -> None:
-    """Work off one job (in a worker process, or a thread in tests; opens the store itself).
+_CLAIM_TRIES = 8
 
-    Parameters
-    ----------
-    data_dir, job_id : str
-        The store and the job (claimed only if still ``queued``).
-    parent_pid : int, optional
-        The server's pid: a worker process exits when it is gone.
-    timeout_s : float
-        Time budget of the job [s]; past it the job fails "timed out".
+
+def _next_queued(conn) -> str | None:
+    """The job a free worker should take next (a read: no lock held while choosing).
+
+    The oldest job of a caller with nothing running, else the oldest job:
+    one caller's burst never keeps another's job waiting behind all of it
+    while a worker is free. Each step is an index seek (``jobs_queue``), so
+    the choice costs the same behind 10 or 100,000 queued jobs.
     """
-    if parent_pid is not None:
-        _start_watchdog(parent_pid)
-    store = TrialStore(data_dir)
-    with store.connect() as conn:
-        row = conn.execute("SELECT * FROM jobs WHERE job_id = ?", (job_id,)).fetchone()
-    if row is None or not _update(store, job_id, "queued", status="running",
-                                  started=utc_now(), progress=0.0):
-        return  # cancelled while queued, or taken by another worker
+    running = {r[0] for r in conn.execute(
+        "SELECT DISTINCT owner FROM jobs WHERE status = 'running'")}
+    idle = [r[0] for r in conn.execute("SELECT DISTINCT owner FROM jobs WHERE status = 'queued'")
+            if r[0] not in running]
+    heads = [conn.execute("SELECT created, rowid, job_id FROM jobs WHERE status = 'queued' AND "
+                          "owner IS ? ORDER BY created, rowid LIMIT 1", (owner,)).fetchone()
+             for owner in idle]
+    heads = [tuple(head) for head in heads if head is not None]
+    if heads:
+        return min(heads)[2]
+    head = conn.execute("SELECT job_id FROM jobs WHERE status = 'queued' "
+                        "ORDER BY created, rowid LIMIT 1").fetchone()
+    return None if head is None else head[0]
+
+
+def _claim(store: TrialStore, worker: str, job_id: str | None = None):
+    """Take one queued job (``job_id``, or :func:`_next_queued`) as ``worker``; its row, or None.
+
+    The claim itself is a short write transaction by primary key (the choice
+    is made before it, so the write lock is never held while a low-priority
+    worker searches the queue): two workers never take the same job, and a
+    worker that loses a race chooses again (at most :data:`_CLAIM_TRIES` times).
+    """
+    for _ in range(1 if job_id is not None else _CLAIM_TRIES):
+        if job_id is None:
+            with store.connect() as conn:
+                chosen = _next_queued(conn)
+            if chosen is None:
+                return None
+        else:
+            chosen = job_id
+        with store.transaction(durable=False) as conn:  # lost in a power cut: queued again
+            taken = conn.execute("UPDATE jobs SET status = 'running', started = ?, progress = 0, "
+                                 "worker = ? WHERE job_id = ? AND status = 'queued'",
+                                 (utc_now(), worker, chosen)).rowcount == 1
+            row = conn.execute("SELECT * FROM jobs WHERE job_id = ?",
+                               (chosen,)).fetchone() if taken else None
+        if row is not None:
+            return row
+    return None
+
+
+def _work(store: TrialStore, row, timeout_s: float) -> None:
+    """Run one claimed job to its end state (written once).
+
+    A worker's writes to the job table (claim, progress, end) do not wait
+    for the disk (``transaction(durable=False)``): they survive a crash of
+    any process, and a power cut can only undo the last of them, after
+    which the restarted server reports the job interrupted (or runs it
+    again if its claim was undone). A job's results are stored durably by
+    the job itself, and a submission is answered only once its row is
+    durable. Each worker write so holds the index's write lock for
+    microseconds instead of an fsync, which the server's commits of new
+    submissions would otherwise queue behind (bench_api.py: 250 -> N req/s
+    with jobs that end at once).
+    """
+    job_id = row["job_id"]
     deadline = time.monotonic() + timeout_s
     try:
         with _Ticks(store, job_id, deadline):
@@ -210,15 +263,82 @@ def run_job(data_dir: str, job_id: str, parent_pid: int | None = None,
                                             _Progress(store, job_id, deadline))
     except JobStopped as stop:
         if str(stop) == "timed out":
-            _fail(store, job_id, f"timed out after {timeout_s:g} s (job_timeout_s)")
+            _fail(store, job_id, f"timed out after {timeout_s:g} s (job_timeout_s)",
+                  durable=False)
         log.info("job %s stopped: %s", job_id, stop)
         return
     except Exception as error:  # a worker reports every failure in the job table
         log.info("job %s failed: %r", job_id, error)
-        _fail(store, job_id, f"{type(error).__name__}: {error}")
+        _fail(store, job_id, f"{type(error).__name__}: {error}", durable=False)
         return
-    _update(store, job_id, "running", status="succeeded", progress=1.0, finished=utc_now(),
-            result_url=result_url)
+    _update(store, job_id, "running", durable=False, status="succeeded", progress=1.0,
+            finished=utc_now(), result_url=result_url)
+
+
+def run_job(data_dir: str, job_id: str, timeout_s: float = 3600.0) -> None:
+    """Work off one job in this thread (tests, tools; opens the store itself).
+
+    Parameters
+    ----------
+    data_dir, job_id : str
+        The store and the job (claimed only if still ``queued``).
+    timeout_s : float
+        Time budget of the job [s]; past it the job fails "timed out".
+    """
+    store = TrialStore(data_dir)
+    row = _claim(store, f"{os.getpid()}-run_job", job_id)
+    if row is not None:  # else cancelled while queued, or taken by another worker
+        _work(store, row, timeout_s)
+
+
+IDLE_WAIT_S = 1.0  # an idle worker looks at the queue this often even unwoken
+
+
+def _pass_on(wake) -> None:
+    """Release the one wake-up token, unless it is out already (a bounded semaphore)."""
+    try:
+        wake.release()
+    except ValueError:
+        pass
+
+
+def work_queue(data_dir: str, worker: str, wake, stop, timeout_s: float,
+               parent_pid: int | None = None, niceness: int = 0) -> None:
+    """A worker's life: claim queued jobs and run them until ``stop.value`` is set.
+
+    Runs in a worker process (its main target) or a thread. ``wake`` is a
+    bounded semaphore of one token (``multiprocessing``'s across processes)
+    and ``stop`` a shared flag (``.value``). The server releases the token
+    once per committed batch of jobs; an idle worker waits for it (at most
+    :data:`IDLE_WAIT_S`, then looks anyway), and one that claims a job
+    passes the token on, so as many idle workers wake as there are jobs.
+    A submission thus costs the server its row and no per-job message.
+    Neither needs a lock that a killed worker could leave held (a
+    ``multiprocessing.Event`` can: its ``set`` then blocks forever). A
+    worker process exits when the server (``parent_pid``) is gone and runs
+    ``niceness`` below it.
+    """
+    if niceness and hasattr(os, "nice"):
+        os.nice(niceness)
+    if parent_pid is not None:
+        _start_watchdog(parent_pid)
+    store = TrialStore(data_dir)
+    try:
+        while not stop.value:
+            row = _claim(store, worker)
+            if row is None:
+                wake.acquire(timeout=IDLE_WAIT_S)
+                continue
+            _pass_on(wake)  # another idle worker looks for the next job
+            _work(store, row, timeout_s)
+    finally:
+        _pass_on(wake)  # stopping: the next idle worker wakes and sees it too
+
+
+class _Flag:
+    """A thread-mode ``stop`` (multiprocessing's ``RawValue`` has the same ``.value``)."""
+
+    value = 0
 
 
 # -- server side -------------------------------------------------------------------
@@ -235,17 +355,121 @@ class _Submission:
         self.check = check  # called before the insert (submit_async); may raise to refuse
 
 
+class _Workers:
+    """A runner's worker processes (or threads), their two events and a watcher.
+
+    Each worker runs :func:`work_queue` under a name of its own (the jobs
+    table's ``worker`` column). In process mode a watcher thread notices a
+    worker that died (its sentinel), fails the job it had claimed, "worker
+    died", and starts a replacement: the queued jobs are untouched, and a
+    worker that keeps dying young is replaced ever more slowly (at most
+    every :data:`_MAX_RESPAWN_S`).
+    """
+
+    def __init__(self, store: TrialStore, settings) -> None:
+        self.store, self.settings = store, settings
+        self.processes = settings.job_executor != "thread"
+        self.context = multiprocessing.get_context("spawn") if self.processes else None
+        self.wake = (self.context if self.processes else threading).BoundedSemaphore(1)
+        self.wake.acquire()  # no token out until jobs are queued
+        self.stop = self.context.RawValue("b", 0) if self.processes else _Flag()
+        self.prefix = f"{os.getpid()}-{secrets.token_hex(3)}"
+        self.count = 0
+        self.lock = threading.Lock()
+        self.live: dict[str, object] = {}  # worker name -> Process or Thread
+        self.born: dict[str, float] = {}
+        self.respawn_s = 0.0
+        for _ in range(settings.job_workers):
+            self._start()
+        self.watcher = None
+        if self.processes:
+            self.watcher = threading.Thread(target=self._watch, name="impactlab-job-watch",
+                                            daemon=True)
+            self.watcher.start()
+
+    def _start(self) -> None:
+        self.count += 1
+        name = f"{self.prefix}-{self.count}"
+        args = (str(self.store.data_dir), name, self.wake, self.stop,
+                float(self.settings.job_timeout_s))
+        if self.processes:
+            worker = self.context.Process(target=work_queue, name=f"impactlab-job-{self.count}",
+                                          args=(*args, os.getpid(), self.settings.job_nice),
+                                          daemon=True)
+        else:
+            worker = threading.Thread(target=work_queue, args=args, daemon=True,
+                                      name=f"impactlab-job-{self.count}")
+        worker.start()
+        with self.lock:
+            self.live[name], self.born[name] = worker, time.monotonic()
+
+    def _watch(self) -> None:
+        """Replace dead worker processes (failing their claimed jobs) until stopped."""
+        while not self.stop.value:
+            with self.lock:
+                by_sentinel = {worker.sentinel: name for name, worker in self.live.items()}
+            ready = multiprocessing.connection.wait(list(by_sentinel), timeout=0.5)
+            for sentinel in ready:
+                if self.stop.value:
+                    return
+                name = by_sentinel[sentinel]
+                with self.lock:
+                    worker = self.live.pop(name)
+                    lived = time.monotonic() - self.born.pop(name)
+                worker.join()
+                error = f"worker died (exit code {worker.exitcode})"
+                with self.store.transaction() as conn:
+                    ids = [r[0] for r in conn.execute(
+                        "SELECT job_id FROM jobs WHERE status = 'running' AND worker = ?", (name,))]
+                for job_id in ids:
+                    _fail(self.store, job_id, error)
+                log.warning("job worker %s died (exit code %s)%s; starting another", name,
+                            worker.exitcode, f", failing job {ids[0]}" if ids else "")
+                self.respawn_s = 0.0 if lived > 10.0 else min(_MAX_RESPAWN_S,
+                                                              max(0.25, 2 * self.respawn_s))
+                pause = time.monotonic() + (self.respawn_s if lived <= 10.0 else 0.0)
+                while time.monotonic() < pause and not self.stop.value:
+                    time.sleep(0.05)
+                if self.stop.value:
+                    return
+                self._start()
+
+    def names(self) -> list[str]:
+        with self.lock:
+            return list(self.live)
+
+    def pids(self) -> list[int]:
+        with self.lock:
+            return [worker.pid for worker in self.live.values() if self.processes]
+
+    def close(self, wait: bool) -> None:
+        """Stop the workers: after their jobs (``wait``), or at once (processes terminated)."""
+        self.stop.value = 1
+        _pass_on(self.wake)
+        with self.lock:
+            workers = list(self.live.values())
+        if self.processes and not wait:
+            for worker in workers:
+                worker.terminate()
+        limit = time.monotonic() + (float(self.settings.job_timeout_s) + 5.0 if wait else 5.0)
+        for worker in workers:
+            worker.join(max(0.0, limit - time.monotonic()))
+        if self.watcher is not None:
+            self.watcher.join(2.0)
+
+
+_MAX_RESPAWN_S = 30.0
+
+
 class JobRunner:
-    """Submits jobs of one store to a process (or thread) pool, within the queue limits."""
+    """Queues jobs of one store, within the queue limits, for workers that claim them."""
 
     def __init__(self, store: TrialStore, settings) -> None:
         self.store = store
         self.settings = settings
-        self._executor: Executor | None = None
+        self._workers: _Workers | None = None
         self._lock = threading.Lock()
         self._closing = False
-        self._owners: dict[str, str] = {}  # active job id -> who submitted it
-        self._owned: collections.Counter[str] = collections.Counter()  # who -> active jobs
         self._batch_lock = threading.Lock()  # the submissions waiting for a commit
         self._pending: list[_Submission] = []
         self._leading = False
@@ -253,31 +477,23 @@ class JobRunner:
         self._loop_pending: list[tuple[_Submission, asyncio.Future]] = []
         self._loop_flush: asyncio.Task | None = None
 
-    def _pool(self) -> Executor:
+    def _start_workers(self) -> _Workers | None:
+        """The workers, started on first use (None once closing)."""
         with self._lock:
-            if self._executor is None:
-                if self.settings.job_executor == "thread":
-                    self._executor = ThreadPoolExecutor(self.settings.job_workers,
-                                                        thread_name_prefix="impactlab-job")
-                else:
-                    self._executor = spawn_pool(self.settings.job_workers, self.settings.job_nice)
-            return self._executor
+            if self._workers is None and not self._closing:
+                self._workers = _Workers(self.store, self.settings)
+            return self._workers
 
-    def _own(self, job_id: str, owner: str) -> None:
-        """Count an active job for its owner (once; under ``self._lock``)."""
-        if job_id not in self._owners:
-            self._owners[job_id] = owner
-            self._owned[owner] += 1
+    def _wake(self) -> None:
+        """Tell the workers that jobs were queued (one event per committed batch)."""
+        workers = self._start_workers()
+        if workers is not None:
+            _pass_on(workers.wake)
 
-    def _disown(self, job_id: str) -> str:
-        """Forget an ended job; its owner (under ``self._lock``)."""
-        owner = self._owners.pop(job_id, None)
-        if owner is None:
-            return "anonymous"
-        self._owned[owner] -= 1
-        if self._owned[owner] <= 0:
-            del self._owned[owner]
-        return owner
+    def worker_pids(self) -> list[int]:
+        """The process ids of the live worker processes (none in thread mode, or before use)."""
+        workers = self._workers
+        return [] if workers is None else workers.pids()
 
     def _refusal(self, queued: int, mine: int) -> TooManyJobs | None:
         """Why a job cannot be queued now (``queued`` in the table, ``mine`` of its caller's
@@ -292,6 +508,17 @@ class JobRunner:
                                retry)
         return None
 
+    @staticmethod
+    def _row(kind: str, trial_id: str | None, params: dict, owner: str) -> tuple:
+        return (secrets.token_hex(8), kind, trial_id,
+                json.dumps(json_safe(params), allow_nan=False), utc_now(), owner)
+
+    @staticmethod
+    def _queued(row: tuple) -> dict:
+        return {"job_id": row[0], "kind": row[1], "trial_id": row[2], "status": "queued",
+                "progress": 0.0, "created": row[4], "started": None, "finished": None,
+                "result_url": None, "error": None}
+
     def submit(self, kind: str, trial_id: str | None, params: dict, *,
                owner: str = "anonymous") -> dict:
         """Queue a job; return its public fields (status ``queued``).
@@ -301,15 +528,10 @@ class JobRunner:
         submissions of concurrent callers share it (group commit: one fsync
         for all of them, each answered once its row is durable).
         """
-        job_id = secrets.token_hex(8)
-        created = utc_now()
-        row = (job_id, kind, trial_id, json.dumps(json_safe(params), allow_nan=False), created)
+        row = self._row(kind, trial_id, params, owner)
         self._insert(_Submission(row, owner))
-        job = {"job_id": job_id, "kind": kind, "trial_id": trial_id, "status": "queued",
-               "progress": 0.0, "created": created, "started": None, "finished": None,
-               "result_url": None, "error": None}
-        self._dispatch(job_id, owner)
-        return job
+        self._wake()
+        return self._queued(row)
 
     async def submit_async(self, kind: str, trial_id: str | None, params: dict, *,
                            owner: str = "anonymous", check=None) -> dict:
@@ -320,12 +542,10 @@ class JobRunner:
         a thread and a wake-up per request), each answered once its row is
         durable. ``check`` (no arguments) runs in that thread before the
         insert and may raise to refuse the submission (NotFound, Conflict).
-        A committed job is dispatched by the batch, so a request cancelled
-        meanwhile (its client gone) leaves no queued job behind unrun.
+        The same thread wakes the workers once per batch, so a request
+        cancelled meanwhile (its client gone) leaves no job unannounced.
         """
-        job_id = secrets.token_hex(8)
-        created = utc_now()
-        row = (job_id, kind, trial_id, json.dumps(json_safe(params), allow_nan=False), created)
+        row = self._row(kind, trial_id, params, owner)
         loop = asyncio.get_running_loop()
         if self._loop_flush is not None and self._loop_flush.get_loop() is not loop:
             # another event loop's batch is open (tests run several): the thread path
@@ -336,9 +556,7 @@ class JobRunner:
         if self._loop_flush is None:
             self._loop_flush = loop.create_task(self._flush_loop_batches())
         await answered
-        return {"job_id": job_id, "kind": kind, "trial_id": trial_id, "status": "queued",
-                "progress": 0.0, "created": created, "started": None, "finished": None,
-                "result_url": None, "error": None}
+        return self._queued(row)
 
     async def _flush_loop_batches(self) -> None:
         """Commit the waiting loop submissions, batch after batch, until none wait."""
@@ -357,12 +575,6 @@ class JobRunner:
                     self._loop_pending = []
                     raise
                 for submission, answered in batch:
-                    if submission.error is None:
-                        try:
-                            self._dispatch(submission.row[0], submission.owner)
-                        except Exception as error:  # noqa: BLE001 (queued; a restart runs it)
-                            log.exception("job %s queued but not dispatched", submission.row[0])
-                            submission.error = error
                     if answered.done():
                         continue  # the request was cancelled; its job (if any) still runs
                     if submission.error is None:
@@ -378,7 +590,9 @@ class JobRunner:
         return self.submit(kind, trial_id, params, owner=owner)
 
     def _checked_commit(self, submissions: list["_Submission"]) -> None:
-        """Each submission's check, then one commit of those that passed (a worker thread)."""
+        """Each submission's check, then one commit of those that passed and one wake-up
+        (a worker thread). A wake-up that fails answers the batch's committed requests
+        with its error (their jobs stay queued: the next server runs them)."""
         for submission in submissions:
             if submission.check is not None:
                 try:
@@ -386,11 +600,20 @@ class JobRunner:
                 except Exception as refusal:  # noqa: BLE001 (it answers that request)
                     submission.error = refusal
         passed = [submission for submission in submissions if submission.error is None]
-        if passed:
+        if not passed:
+            return
+        try:
+            self._commit_batch(passed)
+        except Exception:  # noqa: BLE001 (recorded on each submission by _commit_batch)
+            return
+        committed = [submission for submission in passed if submission.error is None]
+        if committed:
             try:
-                self._commit_batch(passed)
-            except Exception:  # noqa: BLE001 (recorded on each submission by _commit_batch)
-                pass
+                self._wake()
+            except Exception as error:  # noqa: BLE001 (queued; a restart runs them)
+                log.exception("%d jobs queued but no worker could be started", len(committed))
+                for submission in committed:
+                    submission.error = error
 
     def _insert(self, submission: "_Submission") -> None:
         """Insert a job row with the others waiting (one leader commits them all)."""
@@ -419,68 +642,34 @@ class JobRunner:
             raise submission.error
 
     def _commit_batch(self, batch: list["_Submission"]) -> None:
-        """One transaction: each submission checked against the limits in order, then inserted
-        (its owner counted at once); a failed transaction fails them all."""
-        inserted: list[str] = []
+        """One transaction: each submission checked against the limits in order (the queue's
+        length and its caller's active jobs, both counted in the table), then inserted; a
+        failed transaction fails them all."""
         try:
             with self.store.transaction() as conn:
                 queued = int(conn.execute("SELECT COUNT(*) FROM jobs WHERE status = 'queued'")
                              .fetchone()[0])
+                active: dict[str, int] = {}
                 for submission in batch:
-                    with self._lock:
-                        mine = self._owned[submission.owner]
-                    refusal = self._refusal(queued, mine)
+                    owner = submission.owner
+                    if owner not in active:
+                        active[owner] = int(conn.execute(
+                            "SELECT COUNT(*) FROM jobs WHERE owner = ? AND status IN (?, ?)",
+                            (owner, *ACTIVE_JOB_STATES)).fetchone()[0])
+                    refusal = self._refusal(queued, active[owner])
                     if refusal is not None:
                         submission.error = refusal
                         continue
                     conn.execute(
                         "INSERT INTO jobs (job_id, kind, trial_id, status, progress, params,"
-                        " created) VALUES (?, ?, ?, 'queued', 0, ?, ?)", submission.row)
+                        " created, owner) VALUES (?, ?, ?, 'queued', 0, ?, ?, ?)", submission.row)
                     queued += 1
-                    with self._lock:
-                        self._own(submission.row[0], submission.owner)
-                    inserted.append(submission.row[0])
+                    active[owner] += 1
         except BaseException as error:
-            with self._lock:
-                for job_id in inserted:
-                    self._disown(job_id)
             for submission in batch:
                 if submission.error is None:
                     submission.error = error
             raise
-
-    def _dispatch(self, job_id: str, owner: str) -> None:
-        with self._lock:
-            self._own(job_id, owner)
-        args = (run_job, str(self.store.data_dir), job_id, os.getpid(),
-                float(self.settings.job_timeout_s))
-        try:
-            future = self._pool().submit(*args)
-        except BrokenExecutor:  # a worker died earlier: start a fresh pool, once
-            log.warning("job pool broken (a worker died); starting a new one")
-            with self._lock:
-                self._executor = None
-            future = self._pool().submit(*args)
-        future.add_done_callback(lambda done, job_id=job_id: self._finished(done, job_id))
-
-    def _finished(self, future: Future, job_id: str) -> None:
-        with self._lock:
-            owner = self._disown(job_id)
-        if future.cancelled():
-            if not self._closing:
-                _fail(self.store, job_id, "cancelled")
-            return  # a clean shutdown leaves it queued: the next server runs it
-        error = future.exception()
-        if error is None:
-            return
-        if isinstance(error, BrokenExecutor) and not self._closing and \
-                _status(self.store, job_id) == "queued":
-            # a worker died under another job: this one never started, so it runs
-            # anew (_dispatch replaces the broken pool)
-            log.warning("job %s requeued after a worker died", job_id)
-            self._dispatch(job_id, owner)
-            return
-        _fail(self.store, job_id, f"worker died: {error!r}")
 
     def cancel(self, job_id: str) -> dict:
         """Cancel a queued or running job (a running one stops within about a second).
@@ -495,9 +684,9 @@ class JobRunner:
         return read_job(self.store, job_id)
 
     def resume(self) -> tuple[list[str], list[str]]:
-        """After a restart: fail jobs left running, queue again those left queued.
+        """After a restart: fail jobs left running, start the workers for those left queued.
 
-        Returns ``(failed ids, re-queued ids)``.
+        Returns ``(failed ids, queued ids)``.
         """
         with self.store.transaction() as conn:
             running = [r[0] for r in conn.execute(
@@ -507,8 +696,8 @@ class JobRunner:
                 "WHERE status = 'running'", (INTERRUPTED, utc_now()))
             queued = [r[0] for r in conn.execute(
                 "SELECT job_id FROM jobs WHERE status = 'queued' ORDER BY created")]
-        for job_id in queued:
-            self._dispatch(job_id, "resumed")
+        if queued:
+            self._wake()
         return running, queued
 
     def fail_interrupted(self) -> list[str]:
@@ -531,27 +720,25 @@ class JobRunner:
             time.sleep(0.02)
 
     def shutdown(self, wait: bool = True) -> None:
-        """Stop the pool; queued jobs stay queued (the next server runs them).
+        """Stop the workers; queued jobs stay queued (the next server runs them).
 
         With ``wait`` running jobs finish first. Without it (a server going
-        down) the jobs this runner has running go back to ``queued`` and a
-        process pool's workers are terminated at once, so the server exits
-        promptly and the next one runs those jobs again (their partial
-        files are temporaries that recovery removes).
+        down) the jobs this runner's workers have running go back to
+        ``queued`` and worker processes are terminated at once, so the
+        server exits promptly and the next one runs those jobs again (their
+        partial files are temporaries that recovery removes).
         """
         with self._lock:
             self._closing = True
-            executor, self._executor = self._executor, None
-            owned = list(self._owners)
-        if executor is None:
+            workers, self._workers = self._workers, None
+        if workers is None:
             return
-        if not wait and owned:
+        workers.stop.value = 1  # no worker claims another job from here on
+        if not wait:
+            names = workers.names()
             with self.store.transaction() as conn:
                 conn.executemany(
-                    "UPDATE jobs SET status = 'queued', started = NULL, progress = 0 "
-                    "WHERE job_id = ? AND status = 'running'", [(job_id,) for job_id in owned])
-        executor.shutdown(wait=wait, cancel_futures=True)
-        if not wait and isinstance(executor, ProcessPoolExecutor):
-            # no public way before Python 3.14 (terminate_workers)
-            for process in list((executor._processes or {}).values()):
-                process.terminate()
+                    "UPDATE jobs SET status = 'queued', started = NULL, progress = 0, "
+                    "worker = NULL WHERE worker = ? AND status = 'running'",
+                    [(name,) for name in names])
+        workers.close(wait)

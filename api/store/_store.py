@@ -95,7 +95,9 @@ CREATE TABLE IF NOT EXISTS jobs (
     started TEXT,
     finished TEXT,
     result_url TEXT,
-    error TEXT
+    error TEXT,
+    owner TEXT,
+    worker TEXT
 );
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs (status);
 CREATE TABLE IF NOT EXISTS api_keys (
@@ -213,6 +215,12 @@ class TrialStore(VersionedResults):
             if "meta_version" not in columns:  # an index made before metadata versions
                 conn.execute("ALTER TABLE trials ADD COLUMN meta_version INTEGER NOT NULL"
                              " DEFAULT 1")
+            columns = {row[1] for row in conn.execute("PRAGMA table_info(jobs)")}
+            for column in ("owner", "worker"):  # an index made before workers claimed jobs
+                if column not in columns:
+                    conn.execute(f"ALTER TABLE jobs ADD COLUMN {column} TEXT")
+            # the queue by caller in claim order, and each caller's active jobs (api.jobs)
+            conn.execute("CREATE INDEX IF NOT EXISTS jobs_queue ON jobs (status, owner, created)")
 
     # -- index plumbing -------------------------------------------------------
     def _open_connection(self) -> sqlite3.Connection:
@@ -263,22 +271,34 @@ class TrialStore(VersionedResults):
                     conn.close()
 
     @contextmanager
-    def transaction(self) -> Iterator[sqlite3.Connection]:
+    def transaction(self, *, durable: bool = True) -> Iterator[sqlite3.Connection]:
         """A write transaction (BEGIN IMMEDIATE), committed on success.
 
         The write lock is polled every 0.2-5 ms (up to 30 s, then "database
         is locked"): SQLite's own busy handler sleeps up to 100 ms between
         tries, so a writer waiting behind a short transaction of another
         process (a job worker's) would idle long after the lock is free.
+
+        ``durable=False`` commits without waiting for the disk (WAL with
+        ``synchronous=NORMAL``: atomic and consistent, but a power cut may
+        undo it; the next durable commit makes it durable too). It is for
+        writes whose loss is harmless, a job's claim and progress, so that
+        a worker holds the write lock for microseconds, not an fsync.
         """
         with self.connect() as conn:
-            _begin_immediate(conn)
+            if not durable:
+                conn.execute("PRAGMA synchronous=NORMAL")
             try:
-                yield conn
-            except BaseException:
-                conn.execute("ROLLBACK")
-                raise
-            conn.execute("COMMIT")
+                _begin_immediate(conn)
+                try:
+                    yield conn
+                except BaseException:
+                    conn.execute("ROLLBACK")
+                    raise
+                conn.execute("COMMIT")
+            finally:
+                if not durable:
+                    conn.execute("PRAGMA synchronous=FULL")
 
     def trial_dir(self, trial_id: str) -> Path:
         """The directory of a trial (the id is validated first)."""

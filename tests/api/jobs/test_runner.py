@@ -176,16 +176,20 @@ def test_process_pool_runs_jobs_in_worker_processes(settings, store, caplog):
         done = runner.wait(job["job_id"], timeout_s=120)
         assert done["status"] == "failed" and done["started"] is not None
         assert "preset" in done["error"]
-        # a worker that dies breaks the pool; the next job gets a fresh one
-        for pid in list(runner._executor._processes):
+        # a worker that dies is replaced; the next job runs in the new one
+        pids = runner.worker_pids()
+        assert len(pids) == 1
+        for pid in pids:
             os.kill(pid, signal.SIGKILL)
         time.sleep(0.5)
         job = runner.submit("process", trial_id, {"settings": {"preset": "nonexistent"}})
         again = runner.wait(job["job_id"], timeout_s=120)
+        replaced = runner.worker_pids()
     finally:
         runner.shutdown()
     assert again["status"] == "failed" and "preset" in again["error"]
-    assert any("job pool broken" in record.getMessage() for record in caplog.records)
+    assert len(replaced) == 1 and replaced != pids
+    assert any("died (exit code -9)" in record.getMessage() for record in caplog.records)
 
 
 def test_joint_fit_over_two_trials(client, auth, store):
@@ -272,16 +276,8 @@ def test_presets_lie_within_the_bounds():
 
 @pytest.fixture
 def paused_runner(monkeypatch):
-    """Jobs queue but no worker starts them (the pool never runs submissions)."""
-    class Paused:
-        def submit(self, *args):
-            from concurrent.futures import Future
-            return Future()
-
-        def shutdown(self, wait=True, cancel_futures=False):
-            pass
-
-    monkeypatch.setattr(JobRunner, "_pool", lambda self: Paused())
+    """Jobs queue but no worker starts (so none is ever claimed)."""
+    monkeypatch.setattr(JobRunner, "_start_workers", lambda self: None)
 
 
 def test_cancel_a_queued_job(client, auth, store, paused_runner):
@@ -430,29 +426,88 @@ def test_a_server_going_down_requeues_its_running_jobs(store, settings, monkeypa
 
 @pytest.mark.slow  # spawns worker processes and kills one (like the killed-server tests)
 def test_a_dying_worker_fails_only_its_own_job(settings, store, auth):
-    """Killing the worker fails the job it was running; the queued job behind it runs."""
+    """Killing one of two workers fails the job it was running; the other worker's job
+    runs to its end, and the queued job behind them runs too."""
     with make_client(settings) as client:
-        trial_id = client.post(f"{PREFIX}/trials", json=TRIAL_BODY, headers=auth).json()["trial_id"]
+        trial_a, trial_b = (client.post(f"{PREFIX}/trials", json=TRIAL_BODY, headers=auth)
+                            .json()["trial_id"] for _ in range(2))
     other = store.create_trial({"projectile": {}, "medium": {}, "camera": {}})
     store.put_recording(other, tiny_recording())
     runner = JobRunner(store, settings.model_copy(update={"job_executor": "process",
-                                                          "job_workers": 1}))
+                                                          "job_workers": 2}))
     try:
-        long = runner.submit("acquire", trial_id, {"source": "synthetic", "n_frames": 20000,
-                                                   "rows": 256, "cols": 32})
+        long = runner.submit("acquire", trial_a, {"source": "synthetic", "n_frames": 20000,
+                                                  "rows": 256, "cols": 32})
+        steady = runner.submit("acquire", trial_b, {"source": "synthetic", "n_frames": 3000,
+                                                    "rows": 256, "cols": 32})
         queued = runner.submit("process", other, {"settings": {"preset": "nonexistent"}})
         deadline = time.monotonic() + 120
-        while runner.wait(long["job_id"], timeout_s=0)["status"] == "queued":
+        while {runner.wait(job["job_id"], timeout_s=0)["status"]
+               for job in (long, steady)} != {"running"}:
             assert time.monotonic() < deadline
             time.sleep(0.05)
-        for pid in list(runner._executor._processes):
-            os.kill(pid, signal.SIGKILL)
+        with store.connect() as conn:
+            name = conn.execute("SELECT worker FROM jobs WHERE job_id = ?",
+                                (long["job_id"],)).fetchone()[0]
+        os.kill(runner._workers.live[name].pid, signal.SIGKILL)
         died = runner.wait(long["job_id"], timeout_s=120)
+        lived = runner.wait(steady["job_id"], timeout_s=120)
         behind = runner.wait(queued["job_id"], timeout_s=120)
+        workers = runner.worker_pids()
     finally:
         runner.shutdown()
-    assert died["status"] == "failed" and died["error"].startswith("worker died")
+    assert died["status"] == "failed" and died["error"] == "worker died (exit code -9)"
+    assert lived["status"] == "succeeded", lived
     assert behind["status"] == "failed" and "preset" in behind["error"], behind
+    assert len(workers) == 2  # the dead one was replaced
+
+
+def test_the_queue_serves_an_idle_caller_first(store):
+    """A worker takes the oldest job of a caller with nothing running before another's burst;
+    with every caller running, the oldest job; a cancelled job is never taken."""
+    from api.jobs._runner import _claim
+
+    def queue(job_id, owner, created, status="queued"):
+        with store.transaction() as conn:
+            conn.execute("INSERT INTO jobs (job_id, kind, trial_id, status, progress, params,"
+                         " created, owner) VALUES (?, 'fit', NULL, ?, 0, '{}', ?, ?)",
+                         (job_id, status, created, owner))
+
+    for i in range(4):
+        queue(f"a{i}", "a", f"2026-01-01T00:00:0{i}")
+    queue("b0", "b", "2026-01-01T00:00:05")
+    queue("c0", "c", "2026-01-01T00:00:04", status="failed")
+    queue("z0", None, "2026-01-01T00:00:06")  # a job queued before owners were recorded
+    taken = [_claim(store, f"w{i}")["job_id"] for i in range(3)]
+    assert taken == ["a0", "b0", "z0"]  # a is running, so b's and the unowned job go first
+    assert _claim(store, "w3")["job_id"] == "a1"  # every caller runs one: the oldest
+    with store.connect() as conn:
+        rows = dict(conn.execute("SELECT job_id, worker FROM jobs WHERE status = 'running'"))
+    assert rows == {"a0": "w0", "b0": "w1", "z0": "w2", "a1": "w3"}
+    assert _claim(store, "w4", "c0") is None and _claim(store, "w4", "a0") is None
+
+
+def test_an_index_made_before_owners_and_workers_gains_them(tmp_path):
+    """Opening an index whose jobs table lacks the owner and worker columns adds them; its
+    jobs keep their rows and are claimable."""
+    import sqlite3
+
+    from api.jobs._runner import _claim
+    from api.store import TrialStore
+
+    (tmp_path / "trials").mkdir()
+    with sqlite3.connect(tmp_path / "index.sqlite") as conn:
+        conn.execute("CREATE TABLE jobs (job_id TEXT PRIMARY KEY, kind TEXT NOT NULL, trial_id"
+                     " TEXT, status TEXT NOT NULL, progress REAL NOT NULL DEFAULT 0, params TEXT"
+                     " NOT NULL, created TEXT NOT NULL, started TEXT, finished TEXT,"
+                     " result_url TEXT, error TEXT)")
+        conn.execute("INSERT INTO jobs (job_id, kind, status, params, created) VALUES"
+                     " ('00000000000000aa', 'fit', 'queued', '{}', '2026-01-01T00:00:00')")
+    store = TrialStore(tmp_path)
+    with store.connect() as conn:
+        columns = {row[1] for row in conn.execute("PRAGMA table_info(jobs)")}
+    assert {"owner", "worker"} <= columns
+    assert _claim(store, "w")["job_id"] == "00000000000000aa"
 
 
 def test_concurrent_submissions_share_commits_and_keep_the_limits(store, paused_runner):
@@ -503,11 +558,12 @@ def test_concurrent_submissions_share_commits_and_keep_the_limits(store, paused_
     assert len(refusals) == 28 and all(r.retry_after_s >= 1 for r in refusals)
 
 
-def test_loop_submissions_share_commits_refuse_one_by_one_and_dispatch_what_they_commit(
+def test_loop_submissions_share_commits_refuse_one_by_one_and_wake_the_workers_once_per_batch(
         store, paused_runner, monkeypatch):
     """submit_async (the fit route): 24 requests of the event loop at once are committed in a
     few shared transactions; a refused check answers its own request only; the limits hold;
-    a request cancelled while it waits still has its committed job dispatched."""
+    each committed batch wakes the workers once, after its commit, even the batch of a request
+    cancelled while it waits."""
     import asyncio
 
     from api.core import NotFound, Settings, TooManyJobs
@@ -515,12 +571,16 @@ def test_loop_submissions_share_commits_refuse_one_by_one_and_dispatch_what_they
     settings = Settings(data_dir=store.data_dir, job_executor="thread", max_queued_jobs=20,
                         max_queued_jobs_per_key=100)
     runner = JobRunner(store, settings)
-    commits, dispatched = [], []
+    commits, wakes = [], []
     real_commit = JobRunner._commit_batch
+
+    def queued_now():
+        with store.connect() as conn:
+            return {r[0] for r in conn.execute("SELECT job_id FROM jobs WHERE status = 'queued'")}
+
     monkeypatch.setattr(JobRunner, "_commit_batch",
                         lambda self, batch: (commits.append(len(batch)), real_commit(self, batch)))
-    monkeypatch.setattr(JobRunner, "_dispatch",
-                        lambda self, job_id, owner: dispatched.append(job_id))
+    monkeypatch.setattr(JobRunner, "_wake", lambda self: wakes.append(queued_now()))
 
     def refuse():
         raise NotFound("unknown trial 'x'")
@@ -542,34 +602,40 @@ def test_loop_submissions_share_commits_refuse_one_by_one_and_dispatch_what_they
     assert len(accepted) == 18  # 24 - 6 refused, all within the queue of 20
     assert not [o for o in outcomes if isinstance(o, TooManyJobs)]
     assert len(commits) < 18 and sum(commits) == 18 + 1  # shared transactions; the late one too
-    assert set(accepted) < set(dispatched) and len(dispatched) == 19
+    assert len(wakes) == len(commits)  # one wake-up per committed batch
+    assert all(a < b for a, b in zip(wakes, wakes[1:]))  # each after its batch's commit
+    assert set(accepted) < wakes[-1] and len(wakes[-1]) == 19 and wakes[-1] == queued_now()
     with store.connect() as conn:
-        queued = {r[0] for r in conn.execute("SELECT job_id FROM jobs WHERE status = 'queued'")}
-    assert queued == set(dispatched)
+        owners = dict(conn.execute("SELECT job_id, owner FROM jobs").fetchall())
+    assert {owners[job_id] for job_id in accepted} == {"a"} and set(owners.values()) == {"a", "b"}
 
 
-def test_a_loop_submission_whose_dispatch_fails_is_answered_so_and_the_others_go_on(
+def test_a_loop_batch_whose_workers_cannot_start_is_answered_so_and_the_next_goes_on(
         store, paused_runner, monkeypatch):
-    """One job the pool refuses (after its commit) fails its own request only; none hangs."""
+    """A wake-up that fails (no worker can start) answers its batch's requests with the error
+    (their rows stay queued for the next server); none hangs and the next batch is accepted."""
     import asyncio
 
     from api.core import Settings
 
     runner = JobRunner(store, Settings(data_dir=store.data_dir, job_executor="thread"))
-    dispatched = []
+    failures = [RuntimeError("cannot start a worker process")]
 
-    def dispatch(self, job_id, owner):
-        if owner == "unlucky":
-            raise RuntimeError("cannot schedule new futures after shutdown")
-        dispatched.append(job_id)
+    def wake(self):
+        if failures:
+            raise failures.pop()
 
-    monkeypatch.setattr(JobRunner, "_dispatch", dispatch)
+    monkeypatch.setattr(JobRunner, "_wake", wake)
 
     async def scenario():
-        return await asyncio.wait_for(asyncio.gather(
-            *(runner.submit_async("fit", None, {}, owner=owner)
-              for owner in ("a", "unlucky", "b")), return_exceptions=True), timeout=60)
+        first = await asyncio.wait_for(asyncio.gather(
+            *(runner.submit_async("fit", None, {}, owner=owner) for owner in ("a", "b")),
+            return_exceptions=True), timeout=60)
+        return first, await asyncio.wait_for(runner.submit_async("fit", None, {}), timeout=60)
 
-    first, refused, last = asyncio.run(scenario())
-    assert isinstance(refused, RuntimeError) and "after shutdown" in str(refused)
-    assert dispatched == [first["job_id"], last["job_id"]]
+    (one, two), later = asyncio.run(scenario())
+    assert all(isinstance(o, RuntimeError) and "cannot start" in str(o) for o in (one, two))
+    with store.connect() as conn:
+        statuses = conn.execute("SELECT status, COUNT(*) FROM jobs GROUP BY status").fetchall()
+    assert [tuple(r) for r in statuses] == [("queued", 3)]
+    assert later["status"] == "queued"

@@ -312,6 +312,22 @@ def test_a_writer_waits_for_the_write_lock_and_gives_up_by_name(store, monkeypat
         assert conn.execute("PRAGMA busy_timeout").fetchone()[0] == 30000
 
 
+def test_a_non_durable_transaction_commits_and_leaves_the_connection_durable(store):
+    """transaction(durable=False) (a job's claim, its progress) commits like any other, rolls
+    back on error, and the connection is back to synchronous=FULL after either."""
+    with store.transaction(durable=False) as conn:
+        assert conn.execute("PRAGMA synchronous").fetchone()[0] == 1  # NORMAL
+        conn.execute("INSERT INTO jobs (job_id, kind, status, params, created) VALUES"
+                     " ('00000000000000ab', 'fit', 'queued', '{}', '2026-01-01')")
+    with pytest.raises(RuntimeError, match="refused"):
+        with store.transaction(durable=False) as conn:
+            conn.execute("DELETE FROM jobs")
+            raise RuntimeError("refused")
+    with store.connect() as conn:
+        assert [tuple(r) for r in conn.execute("SELECT job_id FROM jobs")] == [("00000000000000ab",)]
+        assert conn.execute("PRAGMA synchronous").fetchone()[0] == 2  # FULL
+
+
 def test_a_frame_spool_left_by_a_dead_process_is_removed_by_recovery(store):
     """An acquisition killed mid-recording leaves its spool; recovery removes it (not a live one)."""
     from api.store import FrameSpool

@@ -44,7 +44,7 @@ class Settings(BaseModel):
     )
     job_executor: Literal["process", "thread"] = Field(
         default="process",
-        description="Run jobs in a process pool (default) or a thread pool (tests).",
+        description="Run jobs in worker processes (default) or threads (tests).",
     )
     require_camera: bool = Field(
         default=False,

@@ -1,4 +1,4 @@
-"""Work that runs in the background: the job table's runner (one process pool),
+"""Work that runs in the background: the job table and the workers that claim its jobs,
 what each kind of job does, and reprocessing many trials (local processes or
 a Dask cluster), resumable through a journal.
 

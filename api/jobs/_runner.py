@@ -251,8 +251,8 @@ def _work(store: TrialStore, row, timeout_s: float) -> None:
     the job itself, and a submission is answered only once its row is
     durable. Each worker write so holds the index's write lock for
     microseconds instead of an fsync, which the server's commits of new
-    submissions would otherwise queue behind (bench_api.py: 250 -> N req/s
-    with jobs that end at once).
+    submissions would otherwise queue behind (bench_api.py's submission
+    cell, whose jobs end at once: 160 -> 560-660 req/s).
     """
     job_id = row["job_id"]
     deadline = time.monotonic() + timeout_s

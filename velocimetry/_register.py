@@ -13,8 +13,10 @@ flicker) and ``d_i`` the shift toward larger rows. The print moves through
 the light, so the two separate once the rod has moved; then every frame is
 registered to its slice of the map by Gauss-Newton on (a_i, g_i, d_i),
 vectorised over frames. Because every row of a frame sees the map at the
-same sub-knot phase, the spline's four weights are per frame and the model
-is four strided gathers of the coefficients.
+same sub-knot phase t, the model is the segments' cubics in t (the spline's
+coefficients in the power basis, tabulated once per map): six contiguous
+gathers per frame (value and slope) and Horner's rule, and every sum the Gauss-Newton step and
+the errors need is a row-wise dot product.
 
 Frames are split in two interleaved halves, each registered to the map
 learned from the other (cross-fitting): a frame's own noise is never in the

@@ -81,8 +81,9 @@ def _flags(value):
 
 
 def _flagged(value):
+    """``json_safe(value)`` with the flags, in one pass (the flag maps are JSON already)."""
     if isinstance(value, Mapping):
-        out, flags = {}, {}
+        out, flags, merged = {}, {}, False
         earlier = value.get(NONFINITE_KEY)
         earlier = earlier if isinstance(earlier, Mapping) else {}
         for key, item in value.items():
@@ -92,29 +93,30 @@ def _flagged(value):
             before = earlier.get(str(key))
             if before is not None and (item is None or isinstance(item, list)):
                 # ... for the members still null (a document read back from JSON)
+                merged = True
                 if isinstance(flag, dict) and isinstance(before, Mapping):
                     flag = {**before, **flag}
                 elif flag is None:
                     flag = before
             if flag is not None:
                 flags[str(key)] = flag
-            out[key] = _flagged(item)
+            out[str(key)] = _flagged(item)
         if flags:
-            out[NONFINITE_KEY] = flags
+            out[NONFINITE_KEY] = json_safe(flags) if merged else flags
         return out
     if isinstance(value, np.ndarray):
         if value.dtype.kind in "biufc":
-            return value  # numbers only: json_safe converts the array in one step
+            return json_safe(value)  # numbers only: converted in one step
         return [_flagged(item) for item in value.tolist()]
     if isinstance(value, (list, tuple)):
         if all(isinstance(item, _SCALARS) for item in value):
-            return value  # nothing inside to flag or rename: json_safe takes it as it is
+            return json_safe(value)  # nothing inside to flag or rename
         return [_flagged(item) for item in value]
     if not isinstance(value, type) and hasattr(value, "to_dict"):
         return _flagged(value.to_dict())
     if not isinstance(value, type) and hasattr(value, "__dataclass_fields__"):
         return _flagged({name: getattr(value, name) for name in value.__dataclass_fields__})
-    return value
+    return json_safe(value)
 
 
 def json_flagged(value):
@@ -143,7 +145,7 @@ def json_flagged(value):
     >>> json_flagged({"d1_cm": float("inf"), "v0_cm_s": [1.0, float("nan")], "k_g_s2": 2.0})
     {'d1_cm': None, 'v0_cm_s': [1.0, None], 'k_g_s2': 2.0, 'nonfinite': {'d1_cm': 'inf', 'v0_cm_s': {'1': 'nan'}}}
     """
-    return json_safe(_flagged(value))
+    return _flagged(value)
 
 
 def restore_nonfinite(document):

@@ -7,8 +7,14 @@ publishing its file), so no version is ever written twice.
 
 from __future__ import annotations
 
+import collections
+import copy
 import json
+import os
 import sqlite3
+import threading
+
+import numpy as np
 
 from api.core import (
     InvalidInput,
@@ -26,6 +32,49 @@ from api.core import (
 
 from ._recovery import VERSIONED_RE
 from ._trackfile import read_track_file, write_track_file
+
+
+class _TrackFiles:
+    """The last parsed track files, by path and file identity (inode, mtime, size).
+
+    A track file is written once (atomically, under a new version) and never
+    changed, so a new read of one that was parsed recently (a new decimation
+    or format of the same track) costs a ``stat`` instead of an HDF5 read; a
+    replaced or re-created file has another identity and is read anew.
+    Bounded by entries and bytes; each caller gets its own copy.
+    """
+
+    def __init__(self, max_entries: int = 16, max_bytes: int = 64 * 2**20) -> None:
+        self.max_entries, self.max_bytes = max_entries, max_bytes
+        self._entries: collections.OrderedDict = collections.OrderedDict()
+        self._bytes = 0
+        self._lock = threading.Lock()
+
+    @staticmethod
+    def _size(track: dict) -> int:
+        return sum(v.nbytes for v in track.values() if isinstance(v, np.ndarray)) + 4096
+
+    def read(self, path) -> dict:
+        info = os.stat(path)  # FileNotFoundError as before for a missing file
+        key = (str(path), info.st_ino, info.st_mtime_ns, info.st_size)
+        with self._lock:
+            track = self._entries.get(key)
+            if track is not None:
+                self._entries.move_to_end(key)
+        if track is None:
+            track = read_track_file(path)
+            size = self._size(track)
+            with self._lock:
+                if size <= self.max_bytes and key not in self._entries:
+                    self._entries[key] = track
+                    self._bytes += size
+                    while len(self._entries) > self.max_entries or self._bytes > self.max_bytes:
+                        _, old = self._entries.popitem(last=False)
+                        self._bytes -= self._size(old)
+        return copy.deepcopy(track)
+
+
+TRACK_FILES = _TrackFiles()
 
 
 class VersionedResults:
@@ -123,7 +172,7 @@ class VersionedResults:
         quality, provenance, verdict, cm_per_px, version, created, trial_id,
         meta_version (of the trial metadata it used) and stale (they changed since)."""
         version = self._resolve_version("tracks", trial_id, version)
-        track = read_track_file(self.trial_dir(trial_id) / f"track-{version}.h5")
+        track = TRACK_FILES.read(self.trial_dir(trial_id) / f"track-{version}.h5")
         track["meta_version"] = (track.get("provenance") or {}).get("meta_version", 1)
         track["stale"] = track["meta_version"] != self._current_meta_version(trial_id)
         return track

@@ -91,6 +91,39 @@ def test_metadata_edits_are_versioned_and_make_results_stale(store):
     assert store.check() == []
 
 
+def test_a_track_read_again_is_the_file_s_own_copy_until_the_file_changes(store, monkeypatch):
+    """Track reads are served from the parsed-file cache: each caller gets its own copy (a
+    caller's change never reaches the next), a file replaced on disk is read anew, and the
+    cache keeps at most its bound."""
+    import shutil
+
+    from api.store import _versions
+
+    monkeypatch.setattr(_versions, "TRACK_FILES", _versions._TrackFiles(max_entries=2))
+    reads = []
+    real = _versions.read_track_file
+    monkeypatch.setattr(_versions, "read_track_file", lambda path: (reads.append(path), real(path))[1])
+    trial_id = store.create_trial(META)
+    store.add_track(trial_id, a_track(), {"run": 1})
+    store.add_track(trial_id, a_track(shift=1.0), {"run": 2})
+    first = store.read_track(trial_id, 1)
+    first["z_cm"][:] = 99.0
+    first["settings"]["preset"] = "changed"
+    again = store.read_track(trial_id, 1)
+    assert len(reads) == 1  # the second read parsed nothing
+    np.testing.assert_array_equal(again["z_cm"], a_track()["z_cm"])
+    assert again["settings"] == store.read_track(trial_id, 1)["settings"] != first["settings"]
+    path = store.trial_dir(trial_id) / "track-1.h5"
+    replaced = path.with_suffix(".tmp")
+    shutil.copyfile(store.trial_dir(trial_id) / "track-2.h5", replaced)
+    os.replace(replaced, path)  # another file (inode) under the same name
+    np.testing.assert_array_equal(store.read_track(trial_id, 1)["z_cm"],
+                                  a_track(shift=1.0)["z_cm"])
+    assert len(reads) == 2
+    store.read_track(trial_id, 2)
+    assert len(_versions.TRACK_FILES._entries) == 2  # the bound
+
+
 def test_track_file_is_nexus_with_units(store):
     import h5py
 

@@ -71,7 +71,9 @@ class _TrackFiles:
                     while len(self._entries) > self.max_entries or self._bytes > self.max_bytes:
                         _, old = self._entries.popitem(last=False)
                         self._bytes -= self._size(old)
-        return copy.deepcopy(track)
+        return {key: value.copy() if isinstance(value, np.ndarray) else
+                copy.deepcopy(value) if isinstance(value, (dict, list)) else value
+                for key, value in track.items()}
 
 
 TRACK_FILES = _TrackFiles()

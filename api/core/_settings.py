@@ -12,7 +12,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 ENV_PREFIX = "IMPACTLAB_"
 
@@ -42,9 +42,16 @@ class Settings(BaseModel):
     job_workers: int = Field(
         default=1, ge=1, le=64, description="Worker processes for jobs (IMPACTLAB_JOB_WORKERS)."
     )
-    job_executor: Literal["process", "thread"] = Field(
+    job_executor: Literal["process", "thread", "dask"] = Field(
         default="process",
-        description="Run jobs in worker processes (default) or threads (tests).",
+        description=("Run jobs in worker processes (default), threads (tests) or as tasks on "
+                     "the Dask cluster at `job_scheduler` (IMPACTLAB_JOB_EXECUTOR)."),
+    )
+    job_scheduler: str | None = Field(
+        default=None, min_length=1, max_length=256,
+        description=("Address of a running Dask distributed scheduler (tcp://host:8786) for "
+                     "job_executor 'dask' (IMPACTLAB_JOB_SCHEDULER); its workers must see "
+                     "data_dir at the same path. Needs the dask extra."),
     )
     require_camera: bool = Field(
         default=False,
@@ -94,6 +101,13 @@ class Settings(BaseModel):
         default=10.0, gt=0, le=3600.0, description=(
             "Longest computation of one request (a prediction's ODE) before it answers 422, and "
             "longest wait for a free prediction thread before it answers 429 [s]."))
+
+    @model_validator(mode="after")
+    def _scheduler_for_dask(self) -> "Settings":
+        if self.job_executor == "dask" and self.job_scheduler is None:
+            raise ValueError("job_executor 'dask' needs job_scheduler (the scheduler's address, "
+                             "tcp://host:8786)")
+        return self
 
     @classmethod
     def from_env(cls, environ: dict[str, str] | None = None) -> "Settings":

@@ -198,12 +198,12 @@ class _SerialExecutor:
         pass
 
 
-def _dask_client(address: str):
+def _dask_client(address: str, needed_by: str = "`--scheduler`"):
     try:
         from distributed import Client
     except ImportError as error:
         raise RuntimeError(
-            "`--scheduler` needs the optional dask extra: pip install 'impactlab[dask]'"
+            f"{needed_by} needs the optional dask extra: pip install 'impactlab[dask]'"
         ) from error
     try:
         return Client(address, set_as_default=False, timeout="10s")

@@ -6,7 +6,9 @@ once, each opening the store itself) claim queued jobs from the table
 write their progress (0-1) to the table and end them ``succeeded`` (with
 the result's URL) or ``failed`` (with the error). The server's part of a
 submission is its row in a shared commit and one wake-up event per batch:
-no per-job message, future or pickling (bench_api.py's submission cell). Every end is written once: only a ``running`` job can
+no per-job message, future or pickling (bench_api.py's submission cell).
+With ``job_executor = "dask"`` tasks on a Dask cluster claim from the same
+table instead (api/jobs/_dask.py). Every end is written once: only a ``running`` job can
 succeed and only an active one can fail, so a late worker never rewrites a
 job that was cancelled, timed out or declared interrupted.
 
@@ -434,6 +436,10 @@ class _Workers:
                     return
                 self._start()
 
+    def notify(self) -> None:
+        """Jobs were queued: release the wake-up token (once per committed batch)."""
+        _pass_on(self.wake)
+
     def names(self) -> list[str]:
         with self.lock:
             return list(self.live)
@@ -441,6 +447,9 @@ class _Workers:
     def pids(self) -> list[int]:
         with self.lock:
             return [worker.pid for worker in self.live.values() if self.processes]
+
+    def stop_claiming(self) -> None:
+        self.stop.value = 1
 
     def close(self, wait: bool) -> None:
         """Stop the workers: after their jobs (``wait``), or at once (processes terminated)."""
@@ -467,7 +476,7 @@ class JobRunner:
     def __init__(self, store: TrialStore, settings) -> None:
         self.store = store
         self.settings = settings
-        self._workers: _Workers | None = None
+        self._workers = None  # _Workers, or DaskWorkers (api/jobs/_dask.py)
         self._lock = threading.Lock()
         self._closing = False
         self._batch_lock = threading.Lock()  # the submissions waiting for a commit
@@ -477,18 +486,24 @@ class JobRunner:
         self._loop_pending: list[tuple[_Submission, asyncio.Future]] = []
         self._loop_flush: asyncio.Task | None = None
 
-    def _start_workers(self) -> _Workers | None:
-        """The workers, started on first use (None once closing)."""
+    def _start_workers(self):
+        """The workers (:class:`_Workers`, or ``DaskWorkers``), started on first use (None
+        once closing)."""
         with self._lock:
             if self._workers is None and not self._closing:
-                self._workers = _Workers(self.store, self.settings)
+                if self.settings.job_executor == "dask":
+                    from ._dask import DaskWorkers
+
+                    self._workers = DaskWorkers(self.store, self.settings)
+                else:
+                    self._workers = _Workers(self.store, self.settings)
             return self._workers
 
     def _wake(self) -> None:
-        """Tell the workers that jobs were queued (one event per committed batch)."""
+        """Tell the workers that jobs were queued (once per committed batch)."""
         workers = self._start_workers()
         if workers is not None:
-            _pass_on(workers.wake)
+            workers.notify()
 
     def worker_pids(self) -> list[int]:
         """The process ids of the live worker processes (none in thread mode, or before use)."""
@@ -733,7 +748,7 @@ class JobRunner:
             workers, self._workers = self._workers, None
         if workers is None:
             return
-        workers.stop.value = 1  # no worker claims another job from here on
+        workers.stop_claiming()  # no worker claims another job from here on
         if not wait:
             names = workers.names()
             with self.store.transaction() as conn:

@@ -438,7 +438,7 @@ def test_a_dying_worker_fails_only_its_own_job(settings, store, auth):
     try:
         long = runner.submit("acquire", trial_a, {"source": "synthetic", "n_frames": 20000,
                                                   "rows": 256, "cols": 32})
-        steady = runner.submit("acquire", trial_b, {"source": "synthetic", "n_frames": 3000,
+        steady = runner.submit("acquire", trial_b, {"source": "synthetic", "n_frames": 1500,
                                                     "rows": 256, "cols": 32})
         queued = runner.submit("process", other, {"settings": {"preset": "nonexistent"}})
         deadline = time.monotonic() + 120

@@ -60,7 +60,8 @@ from ._peaklock import peak_locking
 from ._profiles import envelope
 
 FINE_KNOTS = 8
-FINE_MAP_TRAVEL_PX = 64.0  # travel from which the irregularity map has 2 knots per px
+FINE_MAP_TRAVEL_PX = 64.0  # travel from which the irregularity map has 2 knots per px ...
+FINE_MAP_VIEW_PX = 512  # ... in a view of at least this many rows when the errors are stated (estimate_rodmap)
 MODEL_STRETCH = True
 
 
@@ -274,7 +275,7 @@ def map_pitch(rodmap: _register.RodMap, seen: np.ndarray, pitch_px: float):
 
 
 def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, settings, *,
-                    t_s=None, means=None, progress=None) -> Estimate:
+                    t_s=None, means=None, progress=None, fine_map_view_px=0) -> Estimate:
     """Shifts of the frames ``index`` by registration to the learned rod map.
 
     Parameters
@@ -298,6 +299,10 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
     means : (m,) ndarray, optional
         The measured frames' profile means (computed here if not given).
     progress : callable(fraction), optional
+    fine_map_view_px : int
+        With ``map_knots_per_px`` None, the irregularity map has 2 knots/px
+        only in views of at least this many rows (``FINE_MAP_VIEW_PX`` when
+        the track states its error model; 0, no limit, otherwise).
     """
     p = profiles if index.size == profiles.shape[0] else _Rows(profiles, index)
     m, length = p.shape
@@ -315,9 +320,20 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
     gain /= np.mean(light)
     locking = settings["peak_locking"] and t_s is not None
     coarse = settings["map_knots_per_px"]
-    if coarse is None:  # see PRESETS: finer only where the motion can tell peak locking apart
+    if coarse is None:
+        # see PRESETS: finer only where the motion can tell peak locking apart, and (when the errors
+        # are stated, fine_map_view_px) in a long view: a map fine enough to follow sharp edges can also hold a warp of the first pass (its
+        # print-induced phase error, larger the fewer stripes a view averages), and the warp
+        # correction measures a warp only through the frames' stretch across their view. On the
+        # demo's 64x16 px drops (bench_fitting table 5: 48 drops) 2 knots/px left a slow error
+        # along the rod of ~250 mpx^2 at 1000 px travelled, there even without pixel noise, that
+        # no residual shows (RMS error 26 mpx, 1 knot/px: 6.5); in views of 64/128/256 rows of
+        # the synthetic camera 2 knots/px gave RMS 9.3/2.6/0.8 mpx, 1 knot/px 4.5/1.4/0.7; on
+        # the realistic scenes (512 rows) 2 knots/px is the better (worst RMS/CRLB 1.27 -> 1.15).
+        # Not yet the default: without a stated error model the api's residual-fitted noise then
+        # misjudges the demo's hollow PP ball group as constant (p 0.19)
         travel = float(np.max(d) - np.min(d)) if m else 0.0
-        coarse = 2 if (locking and travel >= FINE_MAP_TRAVEL_PX) else 1
+        coarse = 2 if (locking and travel >= FINE_MAP_TRAVEL_PX and length >= fine_map_view_px) else 1
     fine = 32 if square else FINE_KNOTS  # knots/px of the sampled map (kinks of sharp square waves: finer)
     steps = settings["gn_steps"]
     iterations = settings["map_iterations"]

@@ -36,9 +36,11 @@ class Measurement:
     scale_rel_err: float = float("nan")  # 1-sigma relative error of pitch_px
     origin_err_px: float = 0.0  # 1-sigma error of the common origin (shift 0)
     t_s: np.ndarray | None = None  # the frames' times (a stream's are known only once read)
+    white_err_px: np.ndarray | None = None  # the part of shift_err_px independent from frame to frame
+    slow_parts: tuple = ()  # ((variance px^2, correlation length along the rod px), ...): see _slow_parts
 
 
-def _pixel_noise(source, roi, picks) -> float:
+def _pixel_noise(source, roi, picks=None) -> float:
     """Per-pixel noise sigma from differences of neighbouring rod columns.
 
     Stripes run across the rod, so neighbouring columns see the same profile
@@ -50,7 +52,8 @@ def _pixel_noise(source, roi, picks) -> float:
     if c1 - c0 < 2:
         return float("nan")
     # (m, ncols, rows) float64, rows contiguous
-    block = np.ascontiguousarray(source.take(picks)[:, r0:r1, c0:c1].transpose(0, 2, 1), dtype=float)
+    frames = source.head() if picks is None else source.take(picks)
+    block = np.ascontiguousarray(frames[:, r0:r1, c0:c1].transpose(0, 2, 1), dtype=float)
     profile = block.mean(axis=1)
     d = np.diff(block, axis=1)  # (m, ncols-1, rows)
     p = profile - profile.mean(axis=1, keepdims=True)
@@ -160,12 +163,13 @@ def _phasors(profiles: np.ndarray, pitch: float, flat: bool):
     return phasors, ok, means
 
 
-def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Measurement:
+def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fine_map_view_px=0) -> Measurement:
     """Run the displacement pipeline with resolved ``settings`` (see PRESETS).
 
     ``t_s`` is the times array, or a callable giving it from the frame count
     (a stream's length is known only once read). ``progress`` (callable of
-    a fraction 0-1) is called as the work advances.
+    a fraction 0-1) is called as the work advances. ``fine_map_view_px``: see
+    ``estimate_rodmap``.
     """
     notes: list[str] = []
     roi = source.find_roi(roi, settings["rod_threshold"])
@@ -243,7 +247,8 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
         result = estimate_template(*args)
     else:
         result = estimate_rodmap(*args, t_s=t_s[index], means=means[index],
-                                 progress=None if progress is None else (lambda f: progress(0.35 + 0.6 * f)))
+                                 progress=None if progress is None else (lambda f: progress(0.35 + 0.6 * f)),
+                                 fine_map_view_px=fine_map_view_px)
     notes.extend(result.notes)
     pitch = result.pitch_px
     shift[index] = result.shift_px
@@ -254,22 +259,33 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
         valid[unmeasured] = False
         notes.append(f"{unmeasured.size} frame(s) whose view no learned map saw marked invalid")
     estimator = result.estimator
+    raw_err = err.copy()  # the registration's error, its residual taken as white noise
     calibration = 1.0
     if estimator == "rodmap" and settings["calibrate_errors"]:
         calibration = float(np.clip(calibrate_errors(shift[index], err[index], t_s[index]), 0.5, 4.0))
         err[index] *= calibration
+    white_err = err.copy()
     map_err = np.zeros(n)
     if result.map_err_px is not None:
         map_err[index] = calibration * result.map_err_px
+    walk_err = np.zeros(n)
     if result.walk_err_px is not None:
-        err[index] = np.hypot(err[index], CALIBRATE_WALK * calibration * result.walk_err_px)
+        walk_err[index] = CALIBRATE_WALK * calibration * result.walk_err_px
+    lock_err = np.zeros(n)
     if result.slow_err_px is not None:
-        err[index] = np.hypot(err[index], result.slow_err_px)
-    err[index] = np.hypot(err[index], map_err[index])
+        lock_err[index] = result.slow_err_px
     frames_used = index[result.frames_used]
     sigma_pixel = _pixel_noise(source, roi, evenly(frames_used, 16))
+    print_var = 0.0
+    if estimator.startswith("rodmap"):
+        # the pixel noise of the first frames: the same frames whatever the source's chunking
+        # (the learning frames of a stream are not all at hand), so the errors are identical
+        head_noise = _pixel_noise(source, roi)
+        if np.isfinite(head_noise) and head_noise > 0:
+            print_var = print_error_var(raw_err[index], result.noise, head_noise**2 / ncols)
     if not np.isfinite(sigma_pixel) or sigma_pixel <= 0:
         sigma_pixel = float(np.median(result.noise)) * np.sqrt(ncols)
+    err[index] = np.hypot(np.hypot(np.hypot(err[index], walk_err[index]), lock_err[index]), map_err[index])
     snr_frames = result.contrast / sigma_pixel
 
     # isolated spikes (glitches, gross errors) become invalid
@@ -281,12 +297,14 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
         notes.append(f"{outliers.size} outlier frame(s) marked invalid")
     shift[~valid] = np.nan
     err[~valid] = np.nan
+    white_err[~valid] = np.nan
     reference = int(np.flatnonzero(valid)[0])
     origin, origin_err = _origin(shift, err, t_s, valid, settings)
     # the first frames see the same part of the map: its noise is common to them, not averaged
     first = np.flatnonzero(valid)[: settings["sg_window"]]
     origin_err = float(np.hypot(origin_err, np.mean(map_err[first])))
     shift = shift - origin
+    slow_parts = _slow_parts(shift, valid, length, print_var, map_err, walk_err, lock_err, origin_err)
 
     motion = _motion_checks(shift, err, t_s, valid, pitch, settings)
     if motion["aliasing_risk"]:
@@ -333,7 +351,8 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None) -> Mea
     if progress is not None:
         progress(0.95)
     return Measurement(shift, err, valid, pitch, tuple(int(v) for v in roi), harmonics, reference, quality,
-                       scale_rel_err=float(result.scale_rel_err), origin_err_px=origin_err, t_s=t_s)
+                       scale_rel_err=float(result.scale_rel_err), origin_err_px=origin_err, t_s=t_s,
+                       white_err_px=white_err, slow_parts=slow_parts)
 
 
 def _origin(shift_px, err_px, t_s, valid, settings, *, longest=401, extra_orders=2):
@@ -416,3 +435,85 @@ def calibrate_errors(shift_px, err_px, t_s):
     if z.size < 12:
         return 1.0
     return float(1.4826 * np.median(np.abs(z - np.median(z))))
+
+
+def print_error_var(raw_err_px, noise, floor):
+    """Variance (px^2) of the frames' error from the part of the print the map does not hold.
+
+    A frame is registered to the learned map; what the map misses of the
+    printed profile (edge errors finer than its knots) is fixed on the rod,
+    so the frames that see a part of the rod share its effect on their
+    shifts, and the track's third differences (``calibrate_errors``) do not
+    see it. It is in the registration's residual, beside the pixel noise:
+    the residual variance of each frame ``noise**2`` less the pixel noise of
+    a column-averaged profile (``floor``: the per-pixel variance from
+    neighbouring columns, which share the print, over the columns
+    averaged) is the print's share, and the registration's error with the
+    residual taken as white (``raw_err_px``) scaled by that share is its
+    error. Returns the mean over the frames (the print's irregularity is
+    the same along the rod). On the demo's 64x16 px drops (view 64 px) its
+    square root is 1.8-3.4 mpx, the size of the independent error (actual
+    errors there, bench_fitting table 5c: without it the differences of
+    frames 30-300 px apart were 2.5-3.5x the stated variance); on the
+    realistic scenes (512 rows) 0.2-1.3 mpx, below a tenth of it in variance.
+    """
+    raw = np.asarray(raw_err_px, dtype=float)
+    noise2 = np.asarray(noise, dtype=float) ** 2
+    ok = np.isfinite(raw) & np.isfinite(noise2) & (noise2 > 0)
+    if not ok.any():
+        return 0.0
+    share = np.clip(1.0 - floor / noise2[ok], 0.0, 1.0)
+    return float(np.mean(raw[ok] ** 2 * share))
+
+
+def view_length(length) -> float:
+    """Correlation length (px along the rod) of an error a frame sees through its view of ``length``
+    rows: two frames share the overlap of their views, a triangle of half-width ``length`` in the
+    distance between them, whose integral an exponential of length ``length / 2`` matches."""
+    return max(float(length) / 2.0, 1.0)
+
+
+LOCK_TRAVEL_PX = 64.0  # peak_locking's step_travel_px: the locking changes as the rod travels this far
+
+
+def _slow_parts(shift_px, valid, length, print_var, map_err, walk_err, lock_err, origin_err):
+    """The slow errors as ((variance px^2, correlation length along the rod px), ...).
+
+    Each is stated as a stationary exponential in the rod's position (the
+    form of ``ErrorModel``): ``var * exp(-|d_i - d_j| / length)``.
+
+    - the print the map misses (``print_error_var``) and the map's own
+      noise: each frame sees them through its view of ``length`` rows, so
+      two frames share the part of their views that overlaps (a triangle
+      of half-width ``length`` in the distance moved; the exponential of
+      equal integral has length ``length / 2``);
+    - the warp correction's uncertainty, a random walk along the rod from
+      the first frame (variance ``rate * distance``): an exponential whose
+      variance of differences grows at that rate for distances below the
+      travel (``var = rate * travel``, ``length = 2 * travel``);
+    - the peak locking the motion did not identify (its coefficients walk
+      with the travel over ``LOCK_TRAVEL_PX``);
+    - the origin's error, common to every frame.
+    """
+    index = np.flatnonzero(valid)
+    if index.size == 0:
+        return ()
+    d = shift_px[index]
+    travel = float(np.max(d) - np.min(d))
+    parts = []
+    view = view_length(length)
+    local = float(print_var + np.mean(map_err[index] ** 2))
+    if local > 0:
+        parts.append((local, view))
+    walk2 = walk_err[index] ** 2
+    distance = np.abs(d - d[0])
+    if travel > 0 and np.max(walk2) > 0:
+        far = distance > 0.5 * np.max(distance)
+        rate = float(np.mean(walk2[far] / distance[far]))
+        parts.append((rate * travel, 2.0 * travel))
+    lock2 = float(np.mean(lock_err[index] ** 2))
+    if lock2 > 0:
+        parts.append((lock2, LOCK_TRAVEL_PX))
+    if origin_err > 0:
+        parts.append((float(origin_err) ** 2, 1e3 * max(travel, float(length))))
+    return tuple(parts)

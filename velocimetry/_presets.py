@@ -19,7 +19,7 @@ _COMMON = {
     "rod_map_passes": 0,  # ("template") passes learning this rod's own print irregularities
     "refine_pitch": True,  # correct the pitch from all frames' stretch
     "illumination_order": 2,  # ("template") Legendre degree of the fitted offset and gain along the rod
-    "map_knots_per_px": None,  # ("rodmap") knots per px of the rod's irregularity map; None = by travel
+    "map_knots_per_px": None,  # ("rodmap") knots per px of the rod's irregularity map; None = by travel (and view)
     "warp_bin_px": 64.0,  # ("rodmap") shift bins of the warp (slow-error) correction
     "light_degree": 8,  # ("rodmap") Legendre degree of the camera-fixed light along the rows
     "calibrate_errors": True,  # ("rodmap") scale the errors to the track's own white noise
@@ -95,12 +95,16 @@ cross_fit : ("rodmap") register two interleaved halves of the frames each to
     the map learned from the other (no frame measured against its own noise).
 map_knots_per_px, warp_bin_px, light_degree : ("rodmap") resolution of the
     irregularity map (knots per px; None: 2 when the rod travels at least
-    ``FINE_MAP_TRAVEL_PX`` (64 px) and ``peak_locking`` is on, else 1. Two
+    ``FINE_MAP_TRAVEL_PX`` (64 px), ``peak_locking`` is on and, with
+    ``track(state_error_model=True)``, the view has at least
+    ``FINE_MAP_VIEW_PX`` (512) rows; else 1. Two
     knots per px follow printed edges of 0.3 px blur (30 seeded realistic
     scenes: worst RMS/CRLB 1.27 -> 1.15) but can carry a one-pixel-periodic
     warp together with a matching shift error, peak locking, which only a
     long travel lets ``peak_locking`` remove: a rod creeping 2 px went from
-    0.6 to 3-4 mpx at 2 knots/px), shift bins of the slow-error (warp) correction,
+    0.6 to 3-4 mpx at 2 knots/px; in a short view it also carries a warp
+    that the stretch across the view cannot measure: the demo's 64-row drops,
+    RMS error 26 mpx at 2 knots/px, 6.5 at 1), shift bins of the slow-error (warp) correction,
     and the Legendre degree of the camera-fixed light.
 peak_locking : ("rodmap") remove the shifts' error periodic in their sub-pixel
     phase (two harmonics, coefficients varying along the track), fitted to

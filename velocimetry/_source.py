@@ -23,6 +23,7 @@ from ._profiles import column_profiles, find_rod
 CHUNK_FRAMES = 2048
 FLOAT32_ABOVE = 2**26
 _SAMPLE_FRAMES = 16
+HEAD_FRAMES = 16  # the first frames, kept whatever the chunking (see `head`)
 
 
 class FrameSource:
@@ -49,6 +50,7 @@ class FrameSource:
             if not first:
                 raise ValueError("`frames` must hold at least 2 frames to measure motion, got 0")
             self._stash = check_frames(np.stack(first), min_frames=1)
+            self._head = self._stash[:HEAD_FRAMES].copy()
             self.frames = None
             self.n = None
             self.dtype = self._stash.dtype
@@ -83,6 +85,14 @@ class FrameSource:
         if isinstance(self.frames, np.ndarray):
             return self.frames[indices]
         return np.stack([np.asarray(self.frames[int(i)]) for i in indices])
+
+    def head(self) -> np.ndarray:
+        """The first ``HEAD_FRAMES`` frames (fewer if the recording is shorter): the same frames
+        whatever the source and its chunking, so what is measured on them (the pixel noise that
+        enters the errors) is identical between the in-memory and the chunked paths."""
+        if self.streamed:
+            return self._head
+        return self.take(np.arange(min(self.n, HEAD_FRAMES)))
 
     def find_roi(self, roi, threshold: float):
         """The checked ``roi``, or the rod found on 16 frames spread over the recording."""
@@ -123,6 +133,8 @@ class FrameSource:
             chunk = check_frames(np.stack(block), min_frames=1)
             if chunk.shape[1:] != (self.rows, self.cols) or chunk.dtype != self.dtype:
                 raise ValueError("`frames`: every frame must have the first frame's shape and dtype")
+            if self._head.shape[0] < HEAD_FRAMES:
+                self._head = np.concatenate([self._head, chunk[: HEAD_FRAMES - self._head.shape[0]]])
             parts.append(column_profiles(chunk, roi))
             count += chunk.shape[0]
             if progress is not None:  # the length is unknown: approach the share slowly

@@ -9,6 +9,7 @@ import numpy as np
 
 from ._checks import check_calibration, check_roi, check_times
 from ._derivatives import local_polynomial
+from ._estimate_rodmap import FINE_MAP_VIEW_PX
 from ._measure import measure
 from ._presets import resolve_settings
 from ._source import CHUNK_FRAMES, FrameSource
@@ -86,7 +87,10 @@ class Track:
         learned map's own noise, the uncertainty of its warp correction)
         and the origin's error (the local polynomial's at the first valid
         frame). They do not include the scale error (see
-        ``scale_rel_err``).
+        ``scale_rel_err``), nor the part of the print the map does not hold
+        (in ``error_model`` only: correlated over half the view, it is no
+        white error; on the demo's 64-row drops RMS(actual) / RMS(z_err)
+        is 1.09 without it, 0.94 with it).
     valid : (n,) ndarray of bool
         Frames that were measured (not blank, saturated or outliers).
     quality : dict
@@ -113,11 +117,16 @@ class Track:
     error_model : ErrorModel or None
         The covariance of the position errors with their correlation along
         the rod, when the estimator states it; None when it does not (then
-        ``fitting`` fits a noise model to its own residuals). ``track`` sets
-        None for now: the estimator's slow errors (``walk``, ``map``,
-        peak locking) are not yet stated with their correlation, and their
-        sizes measured 3-6x short in variance at 10-300 frames
-        (``benchmarks/bench_fitting.py`` table 5c).
+        ``fitting`` fits a noise model to its own residuals). With
+        ``track(state_error_model=True)`` the rod-map estimator states it
+        (default None for now: the api's pipeline tests expect None): the
+        white part is the registration's error
+        calibrated on the track's third differences; the slow parts (see
+        ``velocimetry._measure._slow_parts``) are the print the map does
+        not hold and the map's own noise (shared by frames whose views
+        overlap: length half the view), the warp correction's random walk,
+        the unidentified peak locking and the origin's error
+        (``z_err_cm`` holds the same parts but the print's).
     """
 
     t_s: np.ndarray
@@ -265,6 +274,7 @@ def track(
     roi=None,
     progress=None,
     chunk_frames=CHUNK_FRAMES,
+    state_error_model=False,
     **overrides,
 ) -> Track:
     """Track the striped rod: z(t), v(t), a(t) with per-sample errors.
@@ -313,6 +323,17 @@ def track(
     chunk_frames : int
         Frames read and reduced at a time (memory: one chunk of frames plus
         the float profiles, 4 or 8 bytes per row per frame).
+    state_error_model : bool
+        Fill ``Track.error_model`` (the rod-map estimator's covariance of
+        the position errors, white plus parts correlated along the rod).
+        The estimate is then one whose errors it can state: in a view of
+        fewer than ``FINE_MAP_VIEW_PX`` (512) rows the irregularity map
+        keeps 1 knot/px (2 knots/px there hold a warp of the first pass
+        that no residual shows: on the demo's 64-row drops RMS error 26 ->
+        6.5 mpx). Default False: None, and ``fitting`` fits its own noise
+        model to the residuals (the api's pipeline and its tests still
+        expect that; ``benchmarks/bench_fitting.py --stated-error-model``
+        measures the pulls with it).
     **overrides
         Any field of the preset (e.g. ``sg_window=41``, ``pitch_px=8.0``).
         ``direction`` ("down" default: the falling rod moves toward larger
@@ -360,13 +381,16 @@ def track(
     """
     if isinstance(chunk_frames, bool) or not isinstance(chunk_frames, int) or chunk_frames < 1:
         raise ValueError(f"`chunk_frames` must be an integer >= 1, got {chunk_frames!r}")
+    if not isinstance(state_error_model, bool):
+        raise TypeError(f"`state_error_model` must be a bool, got {state_error_model!r}")
     progress = _check_progress(progress)
     source, t_s, roi, settings = _prepare(frames, frame_interval_s, timestamps_s, roi, preset, overrides,
                                           chunk_frames)
     cm_per_px, stripe_pitch_cm = check_calibration(cm_per_px, stripe_pitch_cm)
     if progress is not None:
         progress(0.0)
-    result = measure(source, t_s, roi, settings, progress=progress)
+    result = measure(source, t_s, roi, settings, progress=progress,
+                     fine_map_view_px=FINE_MAP_VIEW_PX if state_error_model else 0)
     t_s = result.t_s
     scale_rel_err = 0.0
     if cm_per_px is None:
@@ -411,7 +435,18 @@ def track(
         settings=_json_safe(used),
         cm_per_px=float(cm_per_px),
         scale_rel_err=float(scale_rel_err),
+        error_model=_error_model(result, cm_per_px) if state_error_model else None,
     )
     if progress is not None:
         progress(1.0)
     return track_result
+
+
+def _error_model(result, cm_per_px: float) -> ErrorModel | None:
+    """The measurement's stated covariance in cm (None when the estimator states no parts)."""
+    if result.white_err_px is None or not result.slow_parts:
+        return None
+    white = np.where(result.valid, result.white_err_px, np.nan) * cm_per_px
+    variances = tuple(var * cm_per_px**2 for var, _ in result.slow_parts)
+    lengths = tuple(length * cm_per_px for _, length in result.slow_parts)
+    return ErrorModel(white, variances, lengths)

@@ -11,16 +11,16 @@ import pytest
 import velocimetry._parallel as parallel
 from tests.stripes import render_stripes
 from velocimetry import track
-from velocimetry._estimate_rodmap import MIN_LEARN_FRAMES, REST_FRAMES, along_the_rod
+from velocimetry._estimate_rodmap import FINE_MAP_VIEW_PX, MIN_LEARN_FRAMES, REST_FRAMES, along_the_rod
 from velocimetry._measure import _origin
 
 ROWS, COLS, ROD = 256, 16, (4, 12)
 SETTINGS = {"sg_order": 2, "sg_window": 21}
 
 
-def _frames(shifts, rng, *, noise=1.0, pitch=9.61, jitter=0.1):
+def _frames(shifts, rng, *, noise=1.0, pitch=9.61, jitter=0.1, rows=ROWS):
     return render_stripes(
-        shifts, rows=ROWS, cols=COLS, rod_cols=ROD, pitch_px=pitch, dark=80, bright=160,
+        shifts, rows=rows, cols=COLS, rod_cols=ROD, pitch_px=pitch, dark=80, bright=160,
         noise_sigma=noise, rng=rng, edge_jitter_px=jitter, edge_sigma_px=0.5, dtype=np.float32,
     )
 
@@ -70,16 +70,22 @@ def test_a_rod_at_rest_still_teaches_the_map_on_frames_spread_in_time():
     assert rest.min() < 1000 and rest.max() > 4500
 
 
-def test_map_resolution_follows_the_travel(rng):
+def test_map_resolution_follows_the_travel_and_the_view(rng):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         travelling = track(_frames(1.3 * np.arange(120), rng), frame_interval_s=5e-5, cm_per_px=1.0,
                            preset="fast")
+        # with the errors stated: 2 knots/px only in a long view (a warp the stretch cannot see)
+        short_view = track(_frames(1.3 * np.arange(120), rng), frame_interval_s=5e-5, cm_per_px=1.0,
+                           preset="fast", state_error_model=True)
+        long_view = track(_frames(1.3 * np.arange(120), rng, rows=FINE_MAP_VIEW_PX), frame_interval_s=5e-5,
+                          cm_per_px=1.0, preset="fast", state_error_model=True)
         creeping = track(_frames(np.linspace(0.0, 2.0, 120), rng), frame_interval_s=5e-5, cm_per_px=1.0,
                          preset="fast")
         fixed = track(_frames(1.3 * np.arange(120), rng), frame_interval_s=5e-5, cm_per_px=1.0,
                       preset="fast", map_knots_per_px=3)
     assert travelling.quality["map_knots_per_px"] == 2
+    assert short_view.quality["map_knots_per_px"] == 1 and long_view.quality["map_knots_per_px"] == 2
     assert creeping.quality["map_knots_per_px"] == 1
     assert fixed.quality["map_knots_per_px"] == 3 and fixed.settings["map_knots_per_px"] == 3
     with pytest.raises(ValueError, match="`map_knots_per_px` must be None or an integer >= 1"):

@@ -1,28 +1,95 @@
-"""Track.error_model: the record of a track's stated position-error covariance.
+"""Track.error_model: the track's stated position-error covariance.
 
-``track`` states none yet (its slow errors' correlation along the rod is not
-measured by the estimator; see ErrorModel), so ``fitting`` falls back to its
-own residual fit; the record checks its arguments and is JSON-safe.
+The rod-map estimator states it (``track(state_error_model=True)``; None by
+default for now): a white part per frame plus slow parts
+correlated along the rod (the print the map does not hold and the map's own
+noise over half the view, the warp correction's walk, the unidentified peak
+locking, the origin). Checked against the truth on the demo's 64x16 px
+drops (acquisition's synthetic camera, bench_fitting table 5's scenes): the
+mean square difference of two frames' errors by the distance the rod moved
+between them, and z_err's honesty. The record checks its arguments and is
+JSON-safe.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import warnings
 
 import numpy as np
 import pytest
 
+import acquisition
+import fitting
 from velocimetry import ErrorModel, track
 
+DEMO_OPTIONS = {"rows": 64, "cols": 16, "rod_width_px": 8.0, "frame_rate_hz": 20_000.0}
 
-def test_track_states_no_error_model_yet():
+
+def test_a_track_states_its_error_model_when_asked():
     d = 0.05 * np.arange(40) ** 2 / 40
     x = np.arange(256)[None, :, None] - d[:, None, None]
     frames = np.broadcast_to(100 + 60 * np.cos(2 * np.pi * x / 7.3), (40, 256, 4))
-    result = track(frames, frame_interval_s=1e-4, cm_per_px=0.01)
-    assert result.error_model is None
-    assert result.to_dict()["error_model"] is None
+    plain = track(frames, frame_interval_s=1e-4, cm_per_px=0.01)
+    assert plain.error_model is None and plain.to_dict()["error_model"] is None  # the default, for now
+    result = track(frames, frame_interval_s=1e-4, cm_per_px=0.01, state_error_model=True)
+    assert result.quality["map_knots_per_px"] == plain.quality["map_knots_per_px"] == 1  # a 40-frame creep
+    np.testing.assert_array_equal(result.z_cm, plain.z_cm)
+    np.testing.assert_array_equal(result.z_err_cm, plain.z_err_cm)
+    model = result.error_model
+    assert isinstance(model, ErrorModel)
+    assert model.white_err_cm.shape == result.z_cm.shape
+    ok = result.valid
+    assert np.all(model.white_err_cm[ok] <= result.z_err_cm[ok] * (1 + 1e-12))
+    assert np.all(np.isnan(model.white_err_cm[~ok]))
+    assert result.to_dict()["error_model"] == json.loads(json.dumps(model.to_dict(), allow_nan=False))
+
+
+def _demo_drop(projectile, free_fall_cm, seed):
+    k, d1 = fitting.predict_drag(projectile, "glass_beads")
+    rec = acquisition.synthetic_recording(projectile, "glass_beads", free_fall_cm=free_fall_cm, seed=seed,
+                                          k=float(k), d1=float(d1), **DEMO_OPTIONS)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = track(rec.frames, timestamps_s=np.asarray(rec.timestamps_s), cm_per_px=rec.meta["cm_per_px"],
+                       state_error_model=True)
+    z_true = np.asarray(rec.meta["truth"]["z_cm"], dtype=float)
+    c = result.cm_per_px
+    ok = result.valid
+    error = (result.z_cm - (z_true - z_true[0]))[ok] / c
+    position = -(z_true - z_true[0])[ok] / c
+    model = result.error_model
+    parts = [(var / c**2, length / c) for var, length in zip(model.corr_var_cm2, model.corr_length_cm)]
+    return error, position, model.white_err_cm[ok] / c, parts, result.z_err_cm[ok] / c
+
+
+def test_stated_slow_errors_match_the_truth_along_the_rod():
+    """Before the print's part was stated (and at 2 knots/px in this 64-row view), the actual
+    differences were 2-6.5x the stated in variance at 10-300 frames (bench_fitting table 5c)."""
+    drops = [_demo_drop("steel_ball_2p54cm", 15.0, 7001), _demo_drop("tungsten_carbide_ball", 3.0, 7010),
+             _demo_drop("steel_ball_1p27cm", 50.0, 7022)]
+    for distance in (30.0, 100.0, 300.0):
+        actual = stated = count = 0.0
+        for error, position, white, parts, _ in drops:
+            moving = np.flatnonzero(np.abs(np.gradient(position)) > 0.2)
+            j = np.searchsorted(position, position[moving] + distance)
+            keep = j < position.size
+            i, j = moving[keep], j[keep]
+            keep = np.abs(position[j] - position[i] - distance) <= 0.2 * distance
+            i, j = i[keep], j[keep]
+            actual += np.sum((error[j] - error[i]) ** 2) / 2
+            stated += np.sum((white[i] ** 2 + white[j] ** 2) / 2) + i.size * sum(
+                var * -math.expm1(-distance / length) for var, length in parts)
+            count += i.size
+        assert 0.6 < actual / stated < 1.7, distance  # measured 1.1-1.35 on these three drops
+    errors = np.concatenate([d[0] for d in drops])
+    z_err = np.concatenate([d[4] for d in drops])
+    # each drop is one draw of its slow errors (the walk's is common to most of its frames), so three
+    # drops bound z_err loosely; over bench_fitting table 5's 2 x 48 drops the RMS ratio is
+    # 0.94 / 1.26 and the coverage 0.57 / 0.53 (z_err leaves the print's part to the error model)
+    assert 0.55 < np.sqrt(np.mean(errors**2) / np.mean(z_err**2)) < 1.3
+    assert 0.55 < np.mean(np.abs(errors) <= z_err) < 0.95
 
 
 def test_error_model_is_json_safe_and_keeps_its_values():
@@ -44,3 +111,9 @@ def test_error_model_is_json_safe_and_keeps_its_values():
 def test_error_model_checks_its_arguments(args, message):
     with pytest.raises(ValueError, match=message):
         ErrorModel(*args)
+
+
+def test_state_error_model_must_be_a_bool():
+    frames = np.broadcast_to(100 + 60 * np.cos(2 * np.pi * np.arange(64)[None, :, None] / 7.3), (8, 64, 4))
+    with pytest.raises(TypeError, match="`state_error_model` must be a bool"):
+        track(frames, frame_interval_s=1e-4, cm_per_px=0.01, state_error_model=1)

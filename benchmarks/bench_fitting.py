@@ -1,6 +1,6 @@
 """Benchmark of the fitting package: depth solver, fits, uncertainty coverage.
 
-Run from the repository root:  python benchmarks/bench_fitting.py [--quick]
+Run from the repository root:  python benchmarks/bench_fitting.py [--quick] [--pipeline-only]
 
 Prints three tables side by side with their baselines:
 1. final depth: evaluations per second (1e6 points, vectorised) and accuracy
@@ -23,7 +23,9 @@ Prints three tables side by side with their baselines:
    each segment's noise, as the api calls it). Two seed sets: 5a the
    table's own (7000+), 5b a check set (9000+) that no choice was made on;
    5c the tracks' actual errors against the truth (by distance moved and by
-   time) beside the stated z_err, and the pulls under one fixed error model.
+   time) beside the stated z_err and the track's stated error model
+   (``Track.error_model``, which the api's fit uses), and the pulls under one
+   fixed error model.
 """
 
 from __future__ import annotations
@@ -242,7 +244,7 @@ def pipeline_drop(projectile, free_fall_cm, seed):
     recording = acquisition.synthetic_recording(projectile, "glass_beads", free_fall_cm=free_fall_cm,
                                                 seed=seed, k=float(k), d1=float(d1), **PIPELINE_OPTIONS)
     result = velocimetry.track(recording.frames, timestamps_s=np.asarray(recording.timestamps_s),
-                               cm_per_px=recording.meta["cm_per_px"])
+                               cm_per_px=recording.meta["cm_per_px"], state_error_model=STATED_ERROR_MODEL[0])
     track = {**track_as_dict(result), "settings": result.settings}
     mass = recording.meta["sample"]["mass_g"]
     propagated, segment, impact = fit_segment(track, mass_g=mass, model="inertial+friction")
@@ -272,6 +274,10 @@ def pipeline_drop(projectile, free_fall_cm, seed):
              segment["noise"])
     return pulls, trial, mass, segment["scale_rel_err"]
 
+
+STATED_ERROR_MODEL = [False]
+"""Whether table 5's tracks state velocimetry's error model (``--stated-error-model``): the api's fit
+then uses it (a fitting.TrackNoise) instead of fitting a noise model to each track's residuals."""
 
 PIPELINE_SEED_SETS = {"table": 7000, "check": 9000}
 """Seed bases of table 5: the table's own drops and a check set no choice was made on."""
@@ -304,8 +310,9 @@ def pipeline_pull_table(n_seeds, seed_set_name="table"):
             groups.append(joint.consistency_pvalue)
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     n = len(pulls["v0"])
+    stated = "the tracks' stated error model" if STATED_ERROR_MODEL[0] else "no stated error model"
     print(f"\n5{'ab'[list(PIPELINE_SEED_SETS).index(seed_set_name)]}. Pulls (estimate - truth)/stderr "
-          f"through camera -> PIV -> fit, {seed_set_name} seeds ({base}+): {n} exact force-law drops"
+          f"through camera -> PIV -> fit ({stated}), {seed_set_name} seeds ({base}+): {n} exact force-law drops"
           f" ({len(PIPELINE_PROJECTILES)} dense balls into glass beads from "
           f"{', '.join(f'{h:g}' for h in PIPELINE_HEIGHTS_CM)} cm, {n_seeds} seed sets; "
           f"{wall:.0f} s wall, {cpu:.0f} CPU-s). Honest errors: std 1 (target 0.8-1.25);"
@@ -352,7 +359,7 @@ def _track_error_drop(projectile, free_fall_cm, seed):
     recording = acquisition.synthetic_recording(projectile, "glass_beads", free_fall_cm=free_fall_cm,
                                                 seed=seed, k=float(k), d1=float(d1), **PIPELINE_OPTIONS)
     result = velocimetry.track(recording.frames, timestamps_s=np.asarray(recording.timestamps_s),
-                               cm_per_px=recording.meta["cm_per_px"])
+                               cm_per_px=recording.meta["cm_per_px"], state_error_model=True)
     truth = recording.meta["truth"]
     z_true = np.asarray(truth["z_cm"], dtype=float)
     valid = np.asarray(result.valid, dtype=bool)
@@ -361,9 +368,26 @@ def _track_error_drop(projectile, free_fall_cm, seed):
     position_px = -(z_true - z_true[0])[valid] / cm_per_px
     third = np.diff(result.z_cm[valid], 3)
     white_cm = float(1.4826 * np.median(np.abs(third - np.median(third))) / math.sqrt(20.0))
+    model = result.error_model
+    stated = None
+    if model is not None:  # velocimetry's stated covariance, in px
+        stated = (model.white_err_cm[valid] / cm_per_px,
+                  [(var / cm_per_px**2, length / cm_per_px)
+                   for var, length in zip(model.corr_var_cm2, model.corr_length_cm)])
     return {"track": {**track_as_dict(result), "settings": result.settings}, "truth": truth,
             "mass_g": recording.meta["sample"]["mass_g"], "error_px": error_px, "position_px": position_px,
-            "z_err_px": result.z_err_cm[valid] / cm_per_px, "white_cm": white_cm, "cm_per_px": cm_per_px}
+            "z_err_px": result.z_err_cm[valid] / cm_per_px, "white_cm": white_cm, "cm_per_px": cm_per_px,
+            "stated": stated}
+
+
+def _stated_difference_var(stated, position_px, i, j):
+    """Sum over the pairs (i, j) of var(e_j - e_i) [px^2] under the track's stated error model."""
+    white, parts = stated
+    out = np.sum(white[i] ** 2 + white[j] ** 2)
+    distance = np.abs(position_px[j] - position_px[i])
+    for var, length in parts:
+        out += np.sum(2.0 * var * -np.expm1(-distance / length))
+    return float(out)
 
 
 def _pairs_at_distance(position_px, mask, distance):
@@ -445,13 +469,19 @@ def track_error_table(n_seeds):
     drops = [d for group in sets.values() for d in group]
     print(f"\n5c. Track position errors against the truth ({len(drops)} drops of 5a and 5b): RMS of "
           "e_j - e_i [mpx] for moving frames, by the distance moved between them (px) and by the time "
-          "between them (frames), beside the stated z_err (independent per frame)")
+          "between them (frames), beside the stated z_err (independent per frame) and the track's "
+          "stated error_model (white plus parts correlated along the rod)")
+    pooled = [(np.mean(d["error_px"] ** 2), np.mean(d["z_err_px"] ** 2),
+               np.mean(np.abs(d["error_px"]) <= d["z_err_px"])) for d in drops]
+    pooled = np.array(pooled)
+    print(f"z_err: RMS(actual) / RMS(z_err) pooled {math.sqrt(pooled[:, 0].sum() / pooled[:, 1].sum()):.2f}, "
+          f"fraction within +-1 z_err {pooled[:, 2].mean():.2f}")
     for axis, steps in (("distance px", TRACK_ERROR_DISTANCES_PX), ("lag frames", TRACK_ERROR_LAGS)):
         print(f"{axis:22s}" + "".join(f"{step:>8d}" for step in steps))
         for label in _speed_classes(np.arange(3.0)):
-            actual, stated = [], []
+            actual, stated, modelled = [], [], []
             for step in steps:
-                num = den = num_stated = 0.0
+                num = den = num_stated = num_model = 0.0
                 for drop in drops:
                     mask = _speed_classes(drop["position_px"])[label]
                     if axis == "distance px":
@@ -462,12 +492,19 @@ def track_error_table(n_seeds):
                     e, z_err = drop["error_px"], drop["z_err_px"]
                     num += np.sum((e[j] - e[i]) ** 2)
                     num_stated += np.sum(z_err[i] ** 2 + z_err[j] ** 2)
+                    if drop["stated"] is None:
+                        num_model = math.nan
+                    else:
+                        num_model += _stated_difference_var(drop["stated"], drop["position_px"], i, j)
                     den += i.size
                 actual.append(1e3 * math.sqrt(num / den) if den else math.nan)
                 stated.append(1e3 * math.sqrt(num_stated / den) if den else math.nan)
+                modelled.append(1e3 * math.sqrt(num_model / den) if den else math.nan)
             print(f"  {label:20s}" + "".join(f"{v:8.1f}" if math.isfinite(v) else f"{'-':>8s}" for v in actual))
             print(f"  {'  stated z_err':20s}" + "".join(f"{v:8.1f}" if math.isfinite(v) else f"{'-':>8s}"
                                                       for v in stated))
+            print(f"  {'  error_model':20s}" + "".join(f"{v:8.1f}" if math.isfinite(v) else f"{'-':>8s}"
+                                                     for v in modelled))
     print("pulls with one fixed error model (white from each track; position parts from the other set):")
     names = list(sets)
     for name, other in zip(names, names[::-1]):
@@ -488,12 +525,19 @@ def track_error_table(n_seeds):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smaller sizes (smoke run)")
+    parser.add_argument("--pipeline-only", action="store_true",
+                        help="only tables 5a-5c (camera -> PIV -> fit pulls and the tracks' errors)")
+    parser.add_argument("--stated-error-model", action="store_true",
+                        help="table 5: velocimetry.track(state_error_model=True), so the api's fit uses the "
+                             "track's stated error model")
     args = parser.parse_args(argv)
-    print(f"light: {', '.join(LIGHT)}; dense: {', '.join(DENSE)}")
-    depth_table(10**5 if args.quick else 10**6)
-    fit_table(5 if args.quick else 30, 5000)
-    coverage_table(30 if args.quick else 300, 1000)
-    stop_time_table(50 if args.quick else 300)
+    STATED_ERROR_MODEL[0] = bool(args.stated_error_model)
+    if not args.pipeline_only:
+        print(f"light: {', '.join(LIGHT)}; dense: {', '.join(DENSE)}")
+        depth_table(10**5 if args.quick else 10**6)
+        fit_table(5 if args.quick else 30, 5000)
+        coverage_table(30 if args.quick else 300, 1000)
+        stop_time_table(50 if args.quick else 300)
     for name in PIPELINE_SEED_SETS:
         pipeline_pull_table(1 if args.quick else 4, name)
     track_error_table(1 if args.quick else 4)

@@ -78,6 +78,16 @@ def test_frame_iterator_equals_in_memory_for_a_given_roi(frames):
     np.testing.assert_array_equal(streamed.t_s, reference.t_s)
 
 
+def test_stated_error_model_of_a_stream_equals_in_memory(frames):
+    roi = (0, ROWS, ROD[0], ROD[1])
+    reference = _track(frames, preset="fast", roi=roi, state_error_model=True)
+    streamed = _track((frame for frame in frames), preset="fast", roi=roi, chunk_frames=7, state_error_model=True)
+    _same(reference, streamed)
+    a, b = reference.error_model, streamed.error_model
+    np.testing.assert_array_equal(a.white_err_cm, b.white_err_cm)
+    assert a.corr_var_cm2 == b.corr_var_cm2 and a.corr_length_cm == b.corr_length_cm  # same pixel-noise frames
+
+
 def test_progress_is_monotonic_and_ends_at_one(frames):
     calls = []
     _track(SliceOnly(frames), preset="balanced", chunk_frames=32, progress=calls.append)

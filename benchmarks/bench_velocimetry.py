@@ -36,6 +36,7 @@ generated recording of that size read in chunks (nothing else runs).
     python benchmarks/bench_velocimetry.py [--quick] [--out DIR] [--frames 2000] [--markdown]
     python benchmarks/bench_velocimetry.py --memory-gb 4 [--memory-preset accurate]
     python benchmarks/bench_velocimetry.py --honesty-seeds 1 2 3 [--scenes ...] [--frames 2000] [--markdown]
+    python benchmarks/bench_velocimetry.py --error-model-seeds 1 2 3 [--scenes ...] [--frames 2000]
     python benchmarks/bench_velocimetry.py --baseline DIR [--repeat 3] ...
 
 ``--baseline DIR`` (a directory with another ``velocimetry/`` package, e.g.
@@ -459,6 +460,67 @@ def realistic_tables(args) -> list:
     return rows
 
 
+ERROR_MODEL_DISTANCES_PX = (1, 3, 10, 30, 100, 300, 1000)
+
+
+def error_model_over_seeds(args) -> None:
+    """The stated error model (``track(state_error_model=True)``) against the truth, per preset.
+
+    For moving frames (> 0.2 px per frame) of every scene whose rod moves
+    one way: the mean of (e_j - e_i)^2 / 2 over frame pairs whose true
+    positions differ by a distance D along the rod (+-20 %), actual against
+    what ``Track.error_model`` states (white parts of the two frames plus
+    ``2 var (1 - exp(-D / length))`` of each part along the rod), pooled
+    over scenes and seeds (mpx^2), with their ratio; and per scene the
+    stated parts' sizes.
+    """
+    from acquisition import SCENES, realistic_scene
+    from velocimetry import track
+
+    names = list(args.scenes or SCENES)
+    sums = {preset: np.zeros((len(ERROR_MODEL_DISTANCES_PX), 3)) for preset in PRESETS}
+    for seed in args.error_model_seeds:
+        for name in names:
+            scene = realistic_scene(name, seed=seed, n_frames=args.frames)
+            rec = scene.recording
+            for preset in PRESETS:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    tr = track(rec.frames, timestamps_s=rec.timestamps_s, cm_per_px=scene.cm_per_px, preset=preset,
+                               state_error_model=True)
+                c = scene.cm_per_px
+                ok = tr.valid & np.isfinite(tr.z_cm)
+                e = (-tr.z_cm / c - scene.shift_px)[ok]
+                pos = scene.shift_px[ok]
+                if not np.all(np.diff(pos) >= -1e-9):  # pairs by distance need a one-way motion
+                    continue
+                white = tr.error_model.white_err_cm[ok] / c
+                parts = [(v / c**2, length / c) for v, length in
+                         zip(tr.error_model.corr_var_cm2, tr.error_model.corr_length_cm)]
+                moving = np.flatnonzero(np.abs(np.gradient(pos)) > 0.2)
+                for k, distance in enumerate(ERROR_MODEL_DISTANCES_PX):
+                    j = np.searchsorted(pos, pos[moving] + distance)
+                    keep = j < pos.size
+                    i, j = moving[keep], j[keep]
+                    keep = np.abs(pos[j] - pos[i] - distance) <= max(0.2 * distance, 0.3)
+                    i, j = i[keep], j[keep]
+                    sums[preset][k] += (np.sum((e[j] - e[i]) ** 2) / 2,
+                                        np.sum((white[i] ** 2 + white[j] ** 2) / 2)
+                                        + i.size * sum(v * -np.expm1(-distance / length) for v, length in parts),
+                                        i.size)
+            print(f"  error-model seeds: {name} seed {seed} done", file=sys.stderr)
+    print(f"\nstated error model over seeds {list(args.error_model_seeds)} ({len(names)} scenes, {args.frames} "
+          "frames, one-way scenes only): mean (e_j - e_i)^2 / 2 [mpx^2] of moving frames a distance D apart "
+          "along the rod, actual and stated (Track.error_model), pooled")
+    print(f"{'preset':10s} {'':8s}" + "".join(f"{d:>8d}" for d in ERROR_MODEL_DISTANCES_PX))
+    for preset, table in sums.items():
+        n = np.maximum(table[:, 2], 1)
+        print(f"{preset:10s} {'actual':8s}" + "".join(f"{1e6 * v:8.2f}" for v in table[:, 0] / n))
+        print(f"{'':10s} {'stated':8s}" + "".join(f"{1e6 * v:8.2f}" for v in table[:, 1] / n))
+        print(f"{'':10s} {'ratio':8s}" + "".join(f"{a / b:8.2f}" if b > 0 else f"{'-':>8s}"
+                                                 for a, b in zip(table[:, 0], table[:, 1])))
+
+
 def honesty_over_seeds(args) -> None:
     """Each preset's honesty on every scene rendered again at other seeds, per scene and pooled.
 
@@ -649,6 +711,9 @@ def main(argv=None) -> int:
     parser.add_argument("--honesty-seeds", nargs="*", type=int, default=None,
                         help="only the honesty of every preset on the scenes rendered at these seeds "
                              "(per scene and pooled per family)")
+    parser.add_argument("--error-model-seeds", nargs="*", type=int, default=None,
+                        help="only the stated error model (track(state_error_model=True)) against the truth on "
+                             "the scenes rendered at these seeds, by the distance along the rod")
     parser.add_argument("--baseline", default=None,
                         help="a directory holding another velocimetry/ package (e.g. git archive HEAD velocimetry "
                              "| tar -x -C DIR): its presets are timed and measured beside these (rows '@base')")
@@ -662,6 +727,9 @@ def main(argv=None) -> int:
         args.frames = 600 if args.quick else 2000
     if args.honesty_seeds:
         honesty_over_seeds(args)
+        return 0
+    if args.error_model_seeds:
+        error_model_over_seeds(args)
         return 0
     if args.openpiv_pairs is None:
         args.openpiv_pairs = 60 if args.quick else 300

@@ -275,9 +275,10 @@ def pipeline_drop(projectile, free_fall_cm, seed):
     return pulls, trial, mass, segment["scale_rel_err"]
 
 
-STATED_ERROR_MODEL = [False]
-"""Whether table 5's tracks state velocimetry's error model (``--stated-error-model``): the api's fit
-then uses it (a fitting.TrackNoise) instead of fitting a noise model to each track's residuals."""
+STATED_ERROR_MODEL = [True]
+"""Whether table 5's tracks state velocimetry's error model, as the api's tracks do
+(api.pipeline.track_recording); ``--without-stated-error-model``: not, so the api's fit fits a noise
+model to each track's residuals instead (what it did before tracks stated their model)."""
 
 PIPELINE_SEED_SETS = {"table": 7000, "check": 9000}
 """Seed bases of table 5: the table's own drops and a check set no choice was made on."""
@@ -527,11 +528,11 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="smaller sizes (smoke run)")
     parser.add_argument("--pipeline-only", action="store_true",
                         help="only tables 5a-5c (camera -> PIV -> fit pulls and the tracks' errors)")
-    parser.add_argument("--stated-error-model", action="store_true",
-                        help="table 5: velocimetry.track(state_error_model=True), so the api's fit uses the "
-                             "track's stated error model")
+    parser.add_argument("--without-stated-error-model", action="store_true",
+                        help="table 5: velocimetry.track(state_error_model=False), so the api's fit fits a "
+                             "noise model to each track's residuals (the api states it, as by default here)")
     args = parser.parse_args(argv)
-    STATED_ERROR_MODEL[0] = bool(args.stated_error_model)
+    STATED_ERROR_MODEL[0] = not args.without_stated_error_model
     if not args.pipeline_only:
         print(f"light: {', '.join(LIGHT)}; dense: {', '.join(DENSE)}")
         depth_table(10**5 if args.quick else 10**6)

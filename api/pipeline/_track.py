@@ -56,6 +56,13 @@ def track_recording(recording, settings: dict | None = None, *,
         recording's own (:func:`recording_calibration`).
     progress : callable(float), optional
         Passed to ``velocimetry.track`` (fraction of frames done).
+
+    The track states its error model (``state_error_model=True``: white
+    plus parts correlated along the rod, each from the run's own
+    estimation), which the fit then uses for the contact's error and its
+    propagation (bench_fitting.py table 5: pulls of v0, k and d1 0.87-1.12
+    over 96 drops, against 0.74-1.32 with a noise model fitted to each
+    track's residuals).
     """
     if calibration is None:
         calibration = recording_calibration(recording, {})
@@ -64,7 +71,7 @@ def track_recording(recording, settings: dict | None = None, *,
         timestamps_s=np.asarray(recording.timestamps_s, dtype=float),
         progress=progress,
         **calibration,
-        **dict(settings or {}),
+        **{"state_error_model": True, **dict(settings or {})},
     )
 
 

@@ -117,8 +117,10 @@ def test_false_alarms_on_constant_groups_over_seeds(tmp_path):
     false_alarms = [v for v in verdicts if v[2] < 0.05]
     assert len(false_alarms) <= 2, verdicts
     # and the p-values look uniform: Fisher's combination (chi2 with 16 dof) above 0.001.
-    # Measured with the position-noise model propagated into the fits (fitting.segment_noise):
-    # 2 false alarms (p 0.021, 0.008; the others 0.46-0.93), Fisher 0.14. With the inflation
+    # Measured with the tracks' stated error model propagated into the fits (velocimetry's
+    # Track.error_model, fitting.TrackNoise): none (p 0.50-0.98), Fisher 0.9997 (conservative).
+    # With a noise model fitted to each track's residuals instead (fitting.segment_noise
+    # before tracks stated theirs): 2 false alarms (p 0.021, 0.008), Fisher 0.14. With the inflation
     # model before it: none (p 0.25-0.98), Fisher 0.93; before the contact's errors included
     # the velocimetry's wandering position error: 2 (p 0.0013, 0.0024), Fisher 0.004
     fisher = -2.0 * sum(math.log(max(v[2], 1e-300)) for v in verdicts)

@@ -463,6 +463,26 @@ def realistic_tables(args) -> list:
 ERROR_MODEL_DISTANCES_PX = (1, 3, 10, 30, 100, 300, 1000)
 
 
+
+def _tracked_over_seeds(names, seeds, n_frames: int, what: str, **options):
+    """(name, seed, scene, preset, track) for every scene rendered at every seed, tracked by
+    every preset (``options`` passed to ``track``); a progress line per scene on stderr."""
+    from acquisition import realistic_scene
+    from velocimetry import track
+
+    for seed in seeds:
+        for name in names:
+            scene = realistic_scene(name, seed=seed, n_frames=n_frames)
+            rec = scene.recording
+            for preset in PRESETS:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    tr = track(rec.frames, timestamps_s=rec.timestamps_s, cm_per_px=scene.cm_per_px,
+                               preset=preset, **options)
+                yield name, seed, scene, preset, tr
+            print(f"  {what}: {name} seed {seed} done", file=sys.stderr)
+
+
 def error_model_over_seeds(args) -> None:
     """The stated error model (``track(state_error_model=True)``) against the truth, per preset.
 
@@ -474,41 +494,32 @@ def error_model_over_seeds(args) -> None:
     over scenes and seeds (mpx^2), with their ratio; and per scene the
     stated parts' sizes.
     """
-    from acquisition import SCENES, realistic_scene
-    from velocimetry import track
+    from acquisition import SCENES
 
     names = list(args.scenes or SCENES)
     sums = {preset: np.zeros((len(ERROR_MODEL_DISTANCES_PX), 3)) for preset in PRESETS}
-    for seed in args.error_model_seeds:
-        for name in names:
-            scene = realistic_scene(name, seed=seed, n_frames=args.frames)
-            rec = scene.recording
-            for preset in PRESETS:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    tr = track(rec.frames, timestamps_s=rec.timestamps_s, cm_per_px=scene.cm_per_px, preset=preset,
-                               state_error_model=True)
-                c = scene.cm_per_px
-                ok = tr.valid & np.isfinite(tr.z_cm)
-                e = (-tr.z_cm / c - scene.shift_px)[ok]
-                pos = scene.shift_px[ok]
-                if not np.all(np.diff(pos) >= -1e-9):  # pairs by distance need a one-way motion
-                    continue
-                white = tr.error_model.white_err_cm[ok] / c
-                parts = [(v / c**2, length / c) for v, length in
-                         zip(tr.error_model.corr_var_cm2, tr.error_model.corr_length_cm)]
-                moving = np.flatnonzero(np.abs(np.gradient(pos)) > 0.2)
-                for k, distance in enumerate(ERROR_MODEL_DISTANCES_PX):
-                    j = np.searchsorted(pos, pos[moving] + distance)
-                    keep = j < pos.size
-                    i, j = moving[keep], j[keep]
-                    keep = np.abs(pos[j] - pos[i] - distance) <= max(0.2 * distance, 0.3)
-                    i, j = i[keep], j[keep]
-                    sums[preset][k] += (np.sum((e[j] - e[i]) ** 2) / 2,
-                                        np.sum((white[i] ** 2 + white[j] ** 2) / 2)
-                                        + i.size * sum(v * -np.expm1(-distance / length) for v, length in parts),
-                                        i.size)
-            print(f"  error-model seeds: {name} seed {seed} done", file=sys.stderr)
+    for name, seed, scene, preset, tr in _tracked_over_seeds(names, args.error_model_seeds, args.frames,
+                                                             "error-model seeds", state_error_model=True):
+        c = scene.cm_per_px
+        ok = tr.valid & np.isfinite(tr.z_cm)
+        e = (-tr.z_cm / c - scene.shift_px)[ok]
+        pos = scene.shift_px[ok]
+        if not np.all(np.diff(pos) >= -1e-9):  # pairs by distance need a one-way motion
+            continue
+        white = tr.error_model.white_err_cm[ok] / c
+        parts = [(v / c**2, length / c) for v, length in
+                 zip(tr.error_model.corr_var_cm2, tr.error_model.corr_length_cm)]
+        moving = np.flatnonzero(np.abs(np.gradient(pos)) > 0.2)
+        for k, distance in enumerate(ERROR_MODEL_DISTANCES_PX):
+            j = np.searchsorted(pos, pos[moving] + distance)
+            keep = j < pos.size
+            i, j = moving[keep], j[keep]
+            keep = np.abs(pos[j] - pos[i] - distance) <= max(0.2 * distance, 0.3)
+            i, j = i[keep], j[keep]
+            sums[preset][k] += (np.sum((e[j] - e[i]) ** 2) / 2,
+                                np.sum((white[i] ** 2 + white[j] ** 2) / 2)
+                                + i.size * sum(v * -np.expm1(-distance / length) for v, length in parts),
+                                i.size)
     print(f"\nstated error model over seeds {list(args.error_model_seeds)} ({len(names)} scenes, {args.frames} "
           "frames, one-way scenes only): mean (e_j - e_i)^2 / 2 [mpx^2] of moving frames a distance D apart "
           "along the rod, actual and stated (Track.error_model), pooled")
@@ -534,25 +545,16 @@ def honesty_over_seeds(args) -> None:
     every frame of every seed and scene of the family (each seed an
     independent draw of the slow errors).
     """
-    from acquisition import SCENES, realistic_scene
-    from velocimetry import track
+    from acquisition import SCENES
 
     names = list(args.scenes or SCENES)
     per = {}  # (preset, family) -> list of (name, seed, error px, z_err px)
-    for seed in args.honesty_seeds:
-        for name in names:
-            scene = realistic_scene(name, seed=seed, n_frames=args.frames)
-            rec = scene.recording
-            for preset in PRESETS:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    tr = track(rec.frames, timestamps_s=rec.timestamps_s, cm_per_px=scene.cm_per_px, preset=preset)
-                e = -tr.z_cm / scene.cm_per_px - scene.shift_px
-                z = tr.z_err_cm / scene.cm_per_px
-                ok = np.isfinite(e) & np.isfinite(z)
-                e, z = e[ok], z[ok]
-                per.setdefault((preset, scene.family), []).append((name, seed, e, z))
-            print(f"  honesty seeds: {name} seed {seed} done", file=sys.stderr)
+    for name, seed, scene, preset, tr in _tracked_over_seeds(names, args.honesty_seeds, args.frames,
+                                                             "honesty seeds"):
+        e = -tr.z_cm / scene.cm_per_px - scene.shift_px
+        z = tr.z_err_cm / scene.cm_per_px
+        ok = np.isfinite(e) & np.isfinite(z)
+        per.setdefault((preset, scene.family), []).append((name, seed, e[ok], z[ok]))
     print(f"\nhonesty over seeds {list(args.honesty_seeds)} ({len(names)} scenes each, {args.frames} frames): "
           "RMS(actual)/RMS(z_err) and the fraction of frames within +-1 z_err, single scenes (range) and "
           "pooled over every frame of the family's scenes and seeds")

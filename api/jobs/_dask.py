@@ -33,7 +33,7 @@ import threading
 from api.store import TrialStore
 
 from ._reprocess import _dask_client
-from ._runner import _claim, _fail, _work
+from ._runner import _claim, _fail_claimed, _work
 
 log = logging.getLogger("impactlab.jobs")
 
@@ -55,11 +55,8 @@ def drain_queue(data_dir: str, worker: str, timeout_s: float, stop_event: str | 
     task while jobs remain).
     """
     store = TrialStore(data_dir)
-    with store.connect() as conn:  # an earlier attempt of this task died with a job
-        left = [r[0] for r in conn.execute(
-            "SELECT job_id FROM jobs WHERE status = 'running' AND worker = ?", (worker,))]
-    for job_id in left:
-        _fail(store, job_id, "worker died (the Dask task ran again)")
+    # an earlier attempt of this task died with a job
+    _fail_claimed(store, worker, "worker died (the Dask task ran again)")
     done = 0
     while done < max_jobs and not _stop_requested(stop_event):
         row = _claim(store, worker)
@@ -108,11 +105,7 @@ class DaskWorkers:
                 error = repr(future.exception(timeout=5))
             except BaseException as why:  # noqa: BLE001 (cancelled, or the client is gone)
                 error = repr(why)
-            with self.store.connect() as conn:
-                ids = [r[0] for r in conn.execute(
-                    "SELECT job_id FROM jobs WHERE status = 'running' AND worker = ?", (name,))]
-            for job_id in ids:
-                _fail(self.store, job_id, f"worker died: {error}")
+            ids = _fail_claimed(self.store, name, f"worker died: {error}")
             log.warning("Dask job task %s failed (%s)%s", name, error,
                         f"; job {ids[0]} failed" if ids else "")
         with self.store.connect() as conn:

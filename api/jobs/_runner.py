@@ -112,6 +112,14 @@ def _fail(store: TrialStore, job_id: str, error: str, *, durable: bool = True) -
         return cursor.rowcount == 1
 
 
+def _fail_claimed(store: TrialStore, worker: str, error: str) -> list[str]:
+    """Fail the jobs ``worker`` had claimed and left running (it died); their ids."""
+    with store.connect() as conn:
+        ids = [r[0] for r in conn.execute(
+            "SELECT job_id FROM jobs WHERE status = 'running' AND worker = ?", (worker,))]
+    return [job_id for job_id in ids if _fail(store, job_id, error)]
+
+
 def _status(store: TrialStore, job_id: str) -> str | None:
     with store.connect() as conn:
         row = conn.execute("SELECT status FROM jobs WHERE job_id = ?", (job_id,)).fetchone()
@@ -419,12 +427,8 @@ class _Workers:
                     worker = self.live.pop(name)
                     lived = time.monotonic() - self.born.pop(name)
                 worker.join()
-                error = f"worker died (exit code {worker.exitcode})"
-                with self.store.transaction() as conn:
-                    ids = [r[0] for r in conn.execute(
-                        "SELECT job_id FROM jobs WHERE status = 'running' AND worker = ?", (name,))]
-                for job_id in ids:
-                    _fail(self.store, job_id, error)
+                ids = _fail_claimed(self.store, name,
+                                    f"worker died (exit code {worker.exitcode})")
                 log.warning("job worker %s died (exit code %s)%s; starting another", name,
                             worker.exitcode, f", failing job {ids[0]}" if ids else "")
                 self.respawn_s = 0.0 if lived > 10.0 else min(_MAX_RESPAWN_S,

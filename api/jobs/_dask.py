@@ -33,7 +33,7 @@ import threading
 from api.store import TrialStore
 
 from ._reprocess import _dask_client
-from ._runner import _claim, _fail_claimed, _work
+from ._runner import _claim, _fail_claimed, _unclaim, _work
 
 log = logging.getLogger("impactlab.jobs")
 
@@ -61,6 +61,9 @@ def drain_queue(data_dir: str, worker: str, timeout_s: float, stop_event: str | 
     while done < max_jobs and not _stop_requested(stop_event):
         row = _claim(store, worker)
         if row is None:
+            break
+        if _stop_requested(stop_event):  # stopped during the claim (after the requeue, maybe)
+            _unclaim(store, row["job_id"], worker)
             break
         _work(store, row, timeout_s)
         done += 1

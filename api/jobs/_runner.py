@@ -250,6 +250,14 @@ def _claim(store: TrialStore, worker: str, job_id: str | None = None):
     return None
 
 
+def _unclaim(store: TrialStore, job_id: str, worker: str) -> None:
+    """Put a job ``worker`` just claimed back in the queue (its runner is going down)."""
+    with store.transaction(durable=False) as conn:
+        conn.execute("UPDATE jobs SET status = 'queued', started = NULL, progress = 0, "
+                     "worker = NULL WHERE job_id = ? AND worker = ? AND status = 'running'",
+                     (job_id, worker))
+
+
 def _work(store: TrialStore, row, timeout_s: float) -> None:
     """Run one claimed job to its end state (written once).
 
@@ -339,6 +347,9 @@ def work_queue(data_dir: str, worker: str, wake, stop, timeout_s: float,
             if row is None:
                 wake.acquire(timeout=IDLE_WAIT_S)
                 continue
+            if stop.value:  # stopped during the claim: the runner's requeue may have come first
+                _unclaim(store, row["job_id"], worker)
+                break
             _pass_on(wake)  # another idle worker looks for the next job
             _work(store, row, timeout_s)
     finally:

@@ -639,3 +639,36 @@ def test_a_loop_batch_whose_workers_cannot_start_is_answered_so_and_the_next_goe
         statuses = conn.execute("SELECT status, COUNT(*) FROM jobs GROUP BY status").fetchall()
     assert [tuple(r) for r in statuses] == [("queued", 3)]
     assert later["status"] == "queued"
+
+
+def test_a_worker_stopped_during_its_claim_puts_the_job_back(store, monkeypatch):
+    """The runner going down while an idle worker claims (its requeue may come first): the
+    worker returns the job to the queue unrun and stops."""
+    import threading
+
+    from api.jobs import _kinds, _runner
+
+    ran = []
+    monkeypatch.setitem(_kinds.KINDS, "fit", lambda *args: ran.append(args) or "/api/v1/x")
+    with store.transaction() as conn:
+        conn.execute("INSERT INTO jobs (job_id, kind, trial_id, status, progress, params,"
+                     " created, owner) VALUES ('00000000000000cc', 'fit', NULL, 'queued', 0, '{}',"
+                     " ?, 'a')", (utc_now(),))
+    stop = _runner._Flag()
+    real_claim = _runner._claim
+
+    def claim_then_stop(store_, worker, job_id=None):
+        row = real_claim(store_, worker, job_id)
+        stop.value = 1  # the runner's shutdown lands between the claim and the work
+        return row
+
+    monkeypatch.setattr(_runner, "_claim", claim_then_stop)
+    worker = threading.Thread(target=_runner.work_queue,
+                              args=(str(store.data_dir), "w-1", threading.BoundedSemaphore(1),
+                                    stop, 60.0))
+    worker.start()
+    worker.join(10)
+    assert not worker.is_alive() and ran == []
+    with store.connect() as conn:
+        row = conn.execute("SELECT status, worker, started FROM jobs").fetchone()
+    assert tuple(row) == ("queued", None, None)

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
 import socket
 import sys
 from pathlib import Path
@@ -172,22 +171,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         choices=["critical", "error", "warning", "info", "debug"])
 
 
-BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-def one_blas_thread(environ) -> None:
-    """One BLAS thread in the processes this server spawns, unless the user chose otherwise.
-
-    Job workers (spawned, so they import numpy afresh from this environment)
-    run ``track``, which has its own small thread pool; a threaded BLAS on
-    top of it oversubscribes 2 cores on small products (``stripe_pitch_px``
-    took 23-80 ms instead of 2 ms while other work ran). Set before any
-    worker starts; a variable already set is kept.
-    """
-    for name in BLAS_THREAD_VARIABLES:
-        environ.setdefault(name, "1")
-
-
 def run(args: argparse.Namespace) -> int:
 
     values = Settings.from_env().model_dump()
@@ -215,7 +198,6 @@ def run(args: argparse.Namespace) -> int:
         log.warning("OPEN MODE: anyone who can reach %s:%d may WRITE without an API key",
                     args.host, args.port)
         log.warning("=" * 72)
-    one_blas_thread(os.environ)  # before any job worker is spawned
     configure_settings(settings)  # no dependency_overrides: the fast path of FastAPI
     app = create_site()
     log.info("serving %s on http://%s:%d (docs at /docs)", settings.data_dir, args.host, args.port)

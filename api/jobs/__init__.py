@@ -6,13 +6,13 @@ May import ``api.core``, ``api.store`` and ``api.pipeline``; knows nothing of
 HTTP or argument parsing.
 """
 
-from ._pool import spawn_pool
+from ._pool import BLAS_THREAD_VARIABLES, one_blas_thread, spawn_pool
 from ._reprocess import (ReprocessReport, TrialOutcome, default_workers, journal_path,
                          read_journal, reprocess_trial, run_reprocess, settings_hash)
 from ._runner import INTERRUPTED, JOB_ID_PATTERN, JobRunner, list_jobs, read_job
 
 __all__ = [
-    "INTERRUPTED", "JOB_ID_PATTERN", "JobRunner", "ReprocessReport", "TrialOutcome",
-    "default_workers", "journal_path", "list_jobs", "read_job", "read_journal",
+    "BLAS_THREAD_VARIABLES", "INTERRUPTED", "JOB_ID_PATTERN", "JobRunner", "ReprocessReport", "TrialOutcome",
+    "default_workers", "journal_path", "list_jobs", "one_blas_thread", "read_job", "read_journal",
     "reprocess_trial", "run_reprocess", "settings_hash", "spawn_pool",
 ]

@@ -44,6 +44,7 @@ from api.core import Conflict, TooManyJobs, public_message
 from api.store import ACTIVE_JOB_STATES, TrialStore
 
 from ._kinds import KINDS
+from ._pool import one_blas_thread
 
 log = logging.getLogger("impactlab.jobs")
 
@@ -414,6 +415,7 @@ class _Workers:
         args = (str(self.store.data_dir), name, self.wake, self.stop,
                 float(self.settings.job_timeout_s))
         if self.processes:
+            one_blas_thread()  # the worker imports numpy afresh from os.environ
             worker = self.context.Process(target=work_queue, name=f"impactlab-job-{self.count}",
                                           args=(*args, os.getpid(), self.settings.job_nice),
                                           daemon=True)

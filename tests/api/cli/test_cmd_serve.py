@@ -144,14 +144,3 @@ def test_serve_answers_the_pages_and_offline_docs(tmp_path):
     assert "/trials" in landing.text
     assert docs.status_code == 200
     assert "cdn." not in docs.text and "/static/" in docs.text
-
-
-def test_the_server_s_workers_get_one_blas_thread_unless_the_user_chose():
-    """serve sets OPENBLAS/OMP/MKL_NUM_THREADS to 1 for the job workers it spawns, keeping a
-    value the user set."""
-    from api.cli._cmd_serve import BLAS_THREAD_VARIABLES, one_blas_thread
-
-    environ = {"OMP_NUM_THREADS": "4", "PATH": "/bin"}
-    one_blas_thread(environ)
-    assert environ == {"PATH": "/bin", "OMP_NUM_THREADS": "4",
-                       **{name: "1" for name in BLAS_THREAD_VARIABLES if name != "OMP_NUM_THREADS"}}

@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from api.jobs import spawn_pool
+from api.jobs import BLAS_THREAD_VARIABLES, one_blas_thread, spawn_pool
 
 
 def test_workers_run_niceness_below_the_parent():
@@ -29,3 +29,23 @@ def test_without_niceness_workers_run_as_the_parent():
 def test_bad_pool_arguments_are_named(workers, niceness, message):
     with pytest.raises(ValueError, match=message):
         spawn_pool(workers, niceness)
+
+
+def test_one_blas_thread_keeps_a_value_the_user_set():
+    environ = {"OMP_NUM_THREADS": "4", "PATH": "/bin"}
+    one_blas_thread(environ)
+    assert environ == {"PATH": "/bin", "OMP_NUM_THREADS": "4",
+                       **{name: "1" for name in BLAS_THREAD_VARIABLES if name != "OMP_NUM_THREADS"}}
+
+
+def test_pool_workers_get_one_blas_thread_unless_the_user_chose(monkeypatch):
+    """The demo's, the joint fits' and reprocess's workers (and the server's job workers,
+    the runner calls it before each spawn: test_runner) import numpy with one BLAS thread: track has its own thread pool."""
+    for name in BLAS_THREAD_VARIABLES:
+        monkeypatch.setenv(name, "unset")  # so that the test's end restores the environment
+        monkeypatch.delenv(name)
+    monkeypatch.setenv("MKL_NUM_THREADS", "3")
+    with spawn_pool(1) as pool:
+        seen = list(pool.map(os.getenv, ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"),
+                             timeout=120))
+    assert seen == ["1", "1", "3"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import signal
 import time
+from pathlib import Path
 
 import pytest
 
@@ -166,7 +167,9 @@ def test_delete_is_409_while_a_job_is_active(client, auth, store):
 
 
 @pytest.mark.slow  # spawns worker processes and kills one (like the killed-server tests)
-def test_process_pool_runs_jobs_in_worker_processes(settings, store, caplog):
+def test_process_pool_runs_jobs_in_worker_processes(settings, store, caplog, monkeypatch):
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "unset")  # restored after the test
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS")
     trial_id = store.create_trial({"projectile": {}, "medium": {}, "camera": {}})
     store.put_recording(trial_id, tiny_recording())
     runner = JobRunner(store, settings.model_copy(update={"job_executor": "process",
@@ -179,6 +182,9 @@ def test_process_pool_runs_jobs_in_worker_processes(settings, store, caplog):
         # a worker that dies is replaced; the next job runs in the new one
         pids = runner.worker_pids()
         assert len(pids) == 1
+        # the worker imported numpy with one BLAS thread (track has its own pool)
+        environ = Path(f"/proc/{next(iter(pids))}/environ").read_bytes().split(b"\0")
+        assert b"OPENBLAS_NUM_THREADS=1" in environ
         for pid in pids:
             os.kill(pid, signal.SIGKILL)
         time.sleep(0.5)

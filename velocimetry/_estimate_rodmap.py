@@ -309,7 +309,9 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
     d = np.asarray(shift[index], dtype=float).copy()
     degree = settings["light_degree"]
     learn = along_the_rod(d, settings["map_frames"], pitch)
-    light = _initial_light(np.asarray(p[evenly(learn, 256)], dtype=float), pitch, degree)
+    # (a first guess, re-fitted after the first registration: fast's 64 template frames are enough)
+    light = _initial_light(np.asarray(p[evenly(learn, min(256, settings["template_frames"]))], dtype=float),
+                           pitch, degree)
     offset = np.zeros(m)
     if means is not None:
         gain = np.array(means, dtype=float)
@@ -338,29 +340,41 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
     steps = settings["gn_steps"]
     iterations = settings["map_iterations"]
     pl = p if learn.size == m else np.asarray(p[learn])
-    start_learn = d[learn].copy()
-    template = combined = None
+    # the iterations before the final map may learn (and register) a subset of these (setting warm_frames)
+    learn_final, pl_final = learn, pl
+    warm = settings["warm_frames"]
+    if iterations > 0 and warm is not None and warm < learn.size:
+        learn_warm = learn[evenly(np.arange(learn.size), warm)]
+        pl_warm = np.asarray(p[learn_warm])
+    else:
+        learn_warm, pl_warm = learn, pl
+    start_learn = d[learn_warm].copy()
+    template = combined = grid = None
     err = np.empty(m)
     noise = np.empty(m)
     share = np.zeros(m)
     for iteration in range(iterations + 1):
         final = iteration == iterations
-        if final and learn.size < m:
+        if final and learn_warm.size < m:
             # carry the learning frames' corrections to the others (smooth in time), then all frames
-            moved = d[learn] - start_learn
-            others = np.setdiff1d(np.arange(m), learn)
-            d[others] += np.interp(others, learn, moved)
-            gain[others] = np.interp(others, learn, gain[learn])
-            offset[others] = np.interp(others, learn, offset[learn])
+            moved = d[learn_warm] - start_learn
+            others = np.setdiff1d(np.arange(m), learn_warm)
+            d[others] += np.interp(others, learn_warm, moved)
+            gain[others] = np.interp(others, learn_warm, gain[learn_warm])
+            offset[others] = np.interp(others, learn_warm, offset[learn_warm])
+        learn, pl = (learn_final, pl_final) if final else (learn_warm, pl_warm)
         dl, al, gl = d[learn], offset[learn], gain[learn]
         origin_c, size_c = _register.map_extent(d, length, coarse)
         origin_f = origin_c
         size_f = (size_c - 4) * fine // coarse + 8
         if template is None or not final:
             template = _periodic_template(pl, dl, al, gl, light, weights, pitch, harmonics, square, settings)
+            grid = None
         u_fine = _register.knot_u(origin_f, fine, size_f)
-        base_values = _template_on_knots(template, u_fine, length)
-        base = _register.spline_map(base_values, origin_f, fine)
+        if grid != (origin_f, size_f):  # the same template on the same knots: the same base map (and its tables)
+            base_values = _template_on_knots(template, u_fine, length)
+            base = _register.spline_map(base_values, origin_f, fine)
+            grid = (origin_f, size_f)
         halves = [np.arange(0, learn.size, 2), np.arange(1, learn.size, 2)]
         if not (final and settings["cross_fit"] and learn.size >= 8):
             halves = [np.arange(learn.size)]

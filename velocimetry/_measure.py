@@ -13,11 +13,12 @@ from ._estimate import evenly
 from ._estimate_phase import estimate_phase
 from ._estimate_rodmap import along_the_rod, estimate_rodmap
 from ._estimate_template import estimate_template
-from ._pitch import stripe_pitch_px
+from ._pitch import refine_pitch_px, stripe_pitch_px
 from ._profiles import flatten
 from ._source import FrameSource
 
 CALIBRATE_WALK = 1.0
+QUICK_PITCH_FRAMES = 16  # setting quick_pitch: frames of the first pitch guess
 _SNR_DEFINITION = "peak-to-peak stripe contrast / per-pixel noise sigma (single frame, before column averaging)"
 
 
@@ -178,10 +179,12 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
     n, length = profiles.shape
     if callable(t_s):
         t_s = t_s(n)
+    quick_pitch = settings["quick_pitch"] and settings["estimator"] == "rodmap"  # (a second estimate follows)
     if settings["pitch_px"] is not None:
         pitch = float(settings["pitch_px"])
     else:
-        picks = evenly(np.arange(n), settings["pitch_frames"])
+        # quick_pitch: a first guess from fewer frames (it only places the frames of the second)
+        picks = evenly(np.arange(n), QUICK_PITCH_FRAMES if quick_pitch else settings["pitch_frames"])
         pitch = stripe_pitch_px(np.asarray(profiles[picks], dtype=float))
 
     saturated = np.zeros(n, dtype=bool)
@@ -221,7 +224,10 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
         # warped by 230 mpx over its travel, of which ~2 mpx survived the warp corrections)
         moving = np.flatnonzero(valid)
         picks = moving[along_the_rod(shift[moving], settings["pitch_frames"], pitch)]
-        again = stripe_pitch_px(np.asarray(profiles[picks], dtype=float))
+        if quick_pitch:  # refined near the first guess, without a periodogram
+            again = refine_pitch_px(np.asarray(profiles[picks], dtype=float), pitch)
+        else:
+            again = stripe_pitch_px(np.asarray(profiles[picks], dtype=float))
         if abs(again / pitch - 1.0) > 1e-7:
             pitch = again
             phasors, _, _ = _phasors(profiles, pitch, settings["flatten"])

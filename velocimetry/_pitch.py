@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy import optimize
 
@@ -38,16 +40,30 @@ def _as_profiles(profile_or_frames, roi) -> np.ndarray:
     return data.astype(float)
 
 
-def _detrended(profiles: np.ndarray, max_px: float) -> np.ndarray:
-    """Remove the slow illumination trend (a low-order polynomial along the rod)."""
+def _detrended(profiles: np.ndarray, max_px: float, *, projector=False) -> np.ndarray:
+    """Remove the slow illumination trend (a low-order polynomial along the rod).
+
+    ``projector``: the least-squares trend from a cached projector of the basis (equal to
+    ``lstsq``'s to rounding, without its SVD per call).
+    """
     length = profiles.shape[1]
     degree = int(np.clip(length / (2.0 * max_px), 1, 6))
-    basis = np.polynomial.legendre.legvander(np.linspace(-1, 1, length), degree)
-    coef, *_ = np.linalg.lstsq(basis, profiles.T, rcond=None)
+    if projector:
+        basis, pinv = _trend_basis(length, degree)
+        coef = pinv @ profiles.T
+    else:
+        basis = np.polynomial.legendre.legvander(np.linspace(-1, 1, length), degree)
+        coef, *_ = np.linalg.lstsq(basis, profiles.T, rcond=None)
     trend = (basis @ coef).T
     if (trend > 0).all():
         return profiles / trend - 1.0
     return profiles - trend
+
+
+@functools.lru_cache(maxsize=8)
+def _trend_basis(length: int, degree: int):
+    basis = np.polynomial.legendre.legvander(np.linspace(-1, 1, length), degree)
+    return basis, np.linalg.pinv(basis)
 
 
 def stripe_power(profiles: np.ndarray, freq: float, window: np.ndarray, x: np.ndarray) -> float:
@@ -119,6 +135,31 @@ def stripe_pitch_px(profile_or_frames, *, roi=None, min_px: float = 2.5, max_px:
     result = optimize.minimize_scalar(
         lambda f: -stripe_power(flat, f, window, x),
         bounds=(freqs[k] - 1.5 * step, freqs[k] + 1.5 * step),
+        method="bounded",
+        options={"xatol": 1e-12},
+    )
+    return float(1.0 / result.x)
+
+
+def refine_pitch_px(profiles: np.ndarray, pitch_px: float, *, max_px: float | None = None) -> float:
+    """The pitch (px) of ``profiles`` near a known ``pitch_px``: :func:`stripe_pitch_px`'s
+    maximisation of the summed fundamental power, bracketed around ``pitch_px`` (within the
+    1.5 bins of the 8x zero-padded periodogram that bracket its peak there), without the
+    periodogram itself (most of its cost). ``profiles`` (n, rows), as checked by it.
+    """
+    profiles = np.asarray(profiles, dtype=float)
+    length = profiles.shape[1]
+    if max_px is None:
+        max_px = length / 4.0
+    flat = _detrended(profiles, max_px, projector=True)
+    flat = flat - flat.mean(axis=1, keepdims=True)
+    x = np.arange(length) - (length - 1) / 2.0
+    window = np.hanning(length)
+    step = 1.0 / (8 * int(2 ** np.ceil(np.log2(length))))
+    centre = 1.0 / pitch_px
+    result = optimize.minimize_scalar(
+        lambda f: -stripe_power(flat, f, window, x),
+        bounds=(centre - 1.5 * step, centre + 1.5 * step),
         method="bounded",
         options={"xatol": 1e-12},
     )

@@ -24,6 +24,8 @@ _COMMON = {
     "light_degree": 8,  # ("rodmap") Legendre degree of the camera-fixed light along the rows
     "calibrate_errors": True,  # ("rodmap") scale the errors to the track's own white noise
     "peak_locking": True,  # ("rodmap") remove the sub-pixel-phase error found from the track's smoothness
+    "quick_pitch": False,  # first pitch guess from 16 frames; the pitch along the rod refined near it
+    "warm_frames": None,  # ("rodmap") frames of the map iterations before the final map; None = map_frames
 }
 
 PRESETS = MappingProxyType(
@@ -43,6 +45,8 @@ PRESETS = MappingProxyType(
                 "cross_fit": False,
                 "sg_window": 15,
                 "sg_order": 2,
+                "quick_pitch": True,
+                "warm_frames": 128,
             }
         ),
         "balanced": MappingProxyType(
@@ -88,6 +92,12 @@ estimator : "rodmap" (every preset: each frame registered to the rod's own
     "phase" (phase of the stripe fundamental, Hann window) or "template"
     (maximum-likelihood fit of a periodic template).
 map_iterations : ("rodmap") map-learning iterations before the final registration.
+warm_frames : ("rodmap") frames (of the ``map_frames``, evenly) that those
+    iterations learn and register (None: all): they only remove most of the
+    first pass's warp before the final map; the final map learns from all
+    ``map_frames``. fast: 128 of 256 (18 seeded realistic scenes: worst
+    RMS/CRLB 1.16 -> 1.14, honesty 0.79-1.19 -> 0.80-1.20; 64: 1.18 and
+    0.78-1.32).
 map_frames : ("rodmap") frames the map is learned and iterated on, spread
     evenly along the rod's travel (a long rest is thinned: it would dominate
     the map at one sub-pixel phase); every frame is registered to it at the end.
@@ -130,6 +140,11 @@ refine_pitch : ("template", "phase") correct the pitch from all frames
     "rodmap" estimator's shifts are in image px whatever the pitch; it
     measures the pitch from the learned map (with its error).
 pitch_px : a fixed pitch in px instead of the estimate (still refined).
+quick_pitch : the first pitch guess (which only places the frames spread
+    along the rod's travel that the pitch is then measured on) from 16
+    frames instead of ``pitch_frames``, and that pitch maximised near the
+    guess without a periodogram of its own ("rodmap"; fast: 2 of its 5 ms
+    at 2,000 frames; the map refines the pitch in any case).
 outlier_sigma, outlier_floor_px : isolated spikes beyond
     outlier_sigma * max(error, outlier_floor_px) are marked invalid.
 blank_fraction : frames whose stripe amplitude is below this fraction of the
@@ -190,9 +205,14 @@ def resolve_settings(preset: str, overrides: dict) -> dict:
     settings["direction_margin"] = float(margin)
     if settings["estimator"] not in ("phase", "template", "rodmap"):
         raise ValueError(f"`estimator` must be 'rodmap', 'phase' or 'template', got {settings['estimator']!r}")
-    for name in ("flatten", "refine_pitch", "cross_fit", "calibrate_errors", "peak_locking"):
+    for name in ("flatten", "refine_pitch", "cross_fit", "calibrate_errors", "peak_locking", "quick_pitch"):
         if not isinstance(settings[name], bool):
             raise TypeError(f"`{name}` must be a bool, got {settings[name]!r}")
+    warm = settings["warm_frames"]
+    if warm is not None:
+        if isinstance(warm, bool) or not isinstance(warm, numbers.Integral) or warm < 8:
+            raise ValueError(f"`warm_frames` must be None or an integer >= 8, got {warm!r}")
+        settings["warm_frames"] = int(warm)
     knots = settings["map_knots_per_px"]
     if knots is not None:
         if isinstance(knots, bool) or not isinstance(knots, numbers.Integral) or knots < 1:

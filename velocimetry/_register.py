@@ -32,9 +32,13 @@ import numpy as np
 from scipy.linalg import solveh_banded
 from scipy.fft import irfft, next_fast_len, rfft
 
-from ._parallel import parallel_map
+from ._parallel import parallel_map, workers
 
-_CHUNK = 512  # frames per block (blocks run on the thread pool)
+_CHUNK = 512  # frames per block of learn_map and update_light
+# frames per block of register (blocks run on the thread pool): its few (frames, rows) float32
+# arrays then stay in a core's cache (2,000 frames, one thread: 22 -> 19 ms CPU); each frame's
+# sums are row-wise, so the results do not depend on it
+_REGISTER_CHUNK = 128
 _LOCAL = threading.local()
 
 
@@ -44,7 +48,7 @@ def _workspace(count: int, frames: int, length: int) -> np.ndarray:
     space = getattr(_LOCAL, "space", None)
     need = count * frames * length
     if space is None or space.size < need:
-        space = _LOCAL.space = np.empty(max(need, count * _CHUNK * length), np.float32)
+        space = _LOCAL.space = np.empty(max(need, count * _REGISTER_CHUNK * length), np.float32)
     return space[:need].reshape(count, frames, length)
 
 
@@ -157,6 +161,25 @@ class RodMap:
             self.cache[key] = _phase_windows(self.confidence.astype(np.float32), k, length)
         return self.cache[key][rows % k, rows // k]
 
+    def confidence_count(self, shift_px: np.ndarray, length: int):
+        """Rows with a nonzero confidence in each frame's window, (n,) int (None without confidence):
+        ``np.count_nonzero(sample_confidence(...), axis=1)`` from a cumulative count per phase."""
+        if self.confidence is None:
+            return None
+        base, _ = self._base(shift_px)
+        k = self.knots_per_px
+        rows = np.clip(base, 0, self.confidence.size - 1 - k * (length - 1))
+        key = ("confidence_count",)
+        if key not in self.cache:  # per phase p, cum[p, j]: nonzero entries of the phase's table before j
+            m = -(-self.confidence.size // k)
+            padded = np.zeros(m * k, dtype=np.float32)  # as _phase_windows: zero beyond the knots
+            padded[: self.confidence.size] = self.confidence
+            nonzero = padded.reshape(m, k).T != 0
+            self.cache[key] = np.concatenate([np.zeros((k, 1), np.int64), np.cumsum(nonzero, axis=1)], axis=1)
+        cum = self.cache[key]
+        phase, at = rows % k, rows // k
+        return cum[phase, at + length] - cum[phase, at]
+
     def evaluate_u(self, u_px: np.ndarray) -> np.ndarray:
         """R at arbitrary rod coordinates (any shape; 0 outside the map's knots)."""
         v = (np.asarray(u_px, dtype=float) - self.origin_px) * self.knots_per_px
@@ -241,8 +264,9 @@ def learn_map(profiles, shift_px, offset, gain, light, origin_px, size, knots_pe
     _deposit(frames_seen, np.rint(full[-1]), lo_knot)
     inside = knot_all.min() - 1 >= 0 and knot_all.max() - 1 + k * (length - 1) <= size - 4
     light32 = light.astype(np.float32)
-    for first in range(0, n, _CHUNK):
-        sl = slice(first, min(first + _CHUNK, n))
+
+    def chunk_rhs(first):  # this block's four histograms (the increments of rhs, in order)
+        sl = slice(first, min(first + block, n))
         knot = knot_all[sl]
         w = w_all[:, sl]
         index = (knot[:, None] - 1 + x_index[None, :]).ravel()
@@ -256,15 +280,24 @@ def learn_map(profiles, shift_px, offset, gain, light, origin_px, size, knots_pe
             resid += model
         resid *= light[None, :]  # I_x (P - a - g I T)
         if inside:  # every sample on the map: one histogram per spline weight, shifted by a
-            for a in range(4):
-                rhs_w = (resid * (w[a] * g)[:, None]).ravel()
-                rhs[a:] += np.bincount(index, weights=rhs_w, minlength=size)[: size - a]
-        else:
-            ok = (index >= 0) & (index <= size - 4)
-            index = np.where(ok, index, 0)
-            for a in range(4):
-                rhs_w = ((w[a] * g)[:, None] * resid).ravel() * ok
-                rhs += np.bincount(index + a, weights=rhs_w, minlength=size + 4)[:size]
+            return [np.bincount(index, weights=(resid * (w[a] * g)[:, None]).ravel(), minlength=size)[: size - a]
+                    for a in range(4)]
+        ok = (index >= 0) & (index <= size - 4)
+        index = np.where(ok, index, 0)
+        return [np.bincount(index + a, weights=((w[a] * g)[:, None] * resid).ravel() * ok,
+                            minlength=size + 4)[:size] for a in range(4)]
+
+    # blocks of _CHUNK frames on the thread pool, their sums added in order (as one thread would);
+    # fewer frames in two blocks, one per worker
+    block = _CHUNK if n > _CHUNK else max(64, -(-n // workers()))
+    if base is not None:
+        base._tables(length)  # built once, before the threads
+    for parts in parallel_map(chunk_rhs, range(0, n, block)):
+        for a, part in enumerate(parts):
+            if inside:
+                rhs[a:] += part
+            else:
+                rhs += part
     lam = ridge * max(float(bands[3].max()), 1e-300)
     # second-difference penalty D^T D, stored by row i for columns i, i+1, i+2
     diag = np.full(size, 6.0)
@@ -296,6 +329,38 @@ class Registered:
     frame_stretch: np.ndarray  # (n,) each frame's own stretch against the map
     map_share: np.ndarray | None = None  # (n,) variance of the shift from the map's noise / shift_err^2
     stretch_var: np.ndarray | None = None  # (n,) variance of frame_stretch from the frame's residual noise
+
+
+def _solve3(normal, grad):
+    """Every frame's symmetric 3x3 system: (normal with its ridge, solution, (N^-1)[2, 2]).
+
+    ``normal`` is the upper triangle (n00, n01, n02, n11, n12, n22) of (n,) arrays, ``grad`` (n, 3).
+    A frame whose rows the map never saw (zero weights) keeps its start: a ridge of 1e-12 x the
+    largest diagonal entry (plus 1e-30) is added, so no system is singular. Solved by the
+    adjugate, vectorised over frames (numpy's batched LAPACK solve and inverse of 3x3 systems
+    cost 1.4 us a frame, more than the rest of a step's small algebra).
+    """
+    n00, n01, n02, n11, n12, n22 = normal
+    ridge = 1e-12 * np.maximum(np.maximum(np.abs(n00), np.abs(n11)), np.abs(n22)) + 1e-30
+    n00, n11, n22 = n00 + ridge, n11 + ridge, n22 + ridge
+    c00 = n11 * n22 - n12 * n12
+    c01 = n02 * n12 - n01 * n22
+    c02 = n01 * n12 - n02 * n11
+    c11 = n00 * n22 - n02 * n02
+    c12 = n01 * n02 - n00 * n12
+    c22 = n00 * n11 - n01 * n01
+    det = n00 * c00 + n01 * c01 + n02 * c02
+    g0, g1, g2 = grad[:, 0], grad[:, 1], grad[:, 2]
+    delta = np.stack([c00 * g0 + c01 * g1 + c02 * g2, c01 * g0 + c11 * g1 + c12 * g2,
+                      c02 * g0 + c12 * g1 + c22 * g2], axis=1) / det[:, None]
+    return (n00, n01, n02, n11, n12, n22), delta, c22 / det
+
+
+def _quadratic3(normal, delta):
+    """delta^T N delta per frame, N as ``_solve3`` returns it."""
+    n00, n01, n02, n11, n12, n22 = normal
+    d0, d1, d2 = delta[:, 0], delta[:, 1], delta[:, 2]
+    return n00 * d0 * d0 + n11 * d1 * d1 + n22 * d2 * d2 + 2.0 * (n01 * d0 * d1 + n02 * d0 * d2 + n12 * d1 * d2)
 
 
 def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2, weights=None,
@@ -333,7 +398,7 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
         return np.einsum("ij,ij->i", u, v).astype(float)
 
     def one_chunk(first):
-        sl = slice(first, min(first + _CHUNK, n))
+        sl = slice(first, min(first + _REGISTER_CHUNK, n))
         d, a, g = d_out[sl].copy(), a_out[sl].copy(), g_out[sl].copy()
         count = d.size
         # one workspace per chunk: in-place products into it (fresh 1 MB arrays cost their page faults)
@@ -349,7 +414,9 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
                 else:
                     w = conf if w_rows is None else conf * w_rows
                 sum_w = (w @ ones).astype(float)
-                eff = np.count_nonzero(w, axis=1)
+                eff = rodmap.confidence_count(d, length) if conf is not None and w_rows is None else None
+                if eff is None:
+                    eff = np.count_nonzero(w, axis=1)
             np.multiply(vl, (-g).astype(np.float32)[:, None], out=r)
             r += p
             r -= a.astype(np.float32)[:, None]  # residual P - a - g I R
@@ -360,29 +427,19 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
                 dot(wv, sl_), dot(ws, sl_)
             s_r, s_rv, s_rs, s_rr = (wr @ ones).astype(float), dot(wr, vl), dot(wr, sl_), dot(wr, r)
             # the model's derivative wrt the shift is jd = -g I R'
-            normal = np.empty((count, 3, 3))  # float64
-            normal[:, 0, 0] = sum_w
-            normal[:, 0, 1] = normal[:, 1, 0] = s_v
-            normal[:, 0, 2] = normal[:, 2, 0] = -g * s_s
-            normal[:, 1, 1] = s_vv
-            normal[:, 1, 2] = normal[:, 2, 1] = -g * s_vs
-            normal[:, 2, 2] = g * g * s_ss
-            # a frame whose rows the map never saw (zero weights) keeps its start: no singular solve
-            ridge = 1e-12 * np.abs(normal[:, (0, 1, 2), (0, 1, 2)]).max(axis=1) + 1e-30
-            normal[:, (0, 1, 2), (0, 1, 2)] += ridge[:, None]
+            normal = (sum_w, s_v, -g * s_s, s_vv, -g * s_vs, g * g * s_ss)  # float64, upper triangle
             grad = np.stack([s_r, s_rv, -g * s_rs], axis=1)
-            delta = np.linalg.solve(normal, grad[..., None])[..., 0]
+            normal, delta, inv22 = _solve3(normal, grad)
             delta[:, 2] = np.clip(delta[:, 2], -max_step_px, max_step_px)
             g_used = g.copy()
             a += delta[:, 0]
             g += delta[:, 1]
             d += delta[:, 2]
         # the last step's residual, updated to first order: r' = r - B delta (B = [1, I R, jd])
-        quad = np.einsum("ni,nij,nj->n", delta, normal, delta)
+        quad = _quadratic3(normal, delta)
         wr2 = np.maximum(s_rr - 2.0 * np.einsum("ni,ni->n", delta, grad) + quad, 0.0)
         sigma2 = wr2 / np.maximum(eff - 3.0, 1.0)
-        inv = np.linalg.inv(normal)
-        err[sl] = np.where(sum_w > 0, np.sqrt(np.maximum(inv[:, 2, 2] * sigma2, 0.0)), np.inf)  # unseen: no measurement
+        err[sl] = np.where(sum_w > 0, np.sqrt(np.maximum(inv22 * sigma2, 0.0)), np.inf)  # unseen: no measurement
         noise[sl] = np.sqrt(sigma2)
         if conf is not None:
             # the map's own noise at row x has variance ~ sigma^2 / N_x (N_x frames taught it), and the
@@ -404,7 +461,7 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
         d_out[sl], a_out[sl], g_out[sl] = d, a, g
         return float(num_i.sum()), float(den_i.sum())
 
-    sums = parallel_map(one_chunk, range(0, n, _CHUNK))
+    sums = parallel_map(one_chunk, range(0, n, _REGISTER_CHUNK))
     st_num = sum(v[0] for v in sums)
     st_den = sum(v[1] for v in sums)
     stretch = st_num / st_den if st_den > 0 else 0.0

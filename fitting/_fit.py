@@ -49,11 +49,24 @@ def _as_trial(depth_cm, speed_cm_s, speed_err_cm_s, index: int | None,
     if segment_noise is not None and segment_noise.size != depth.size:
         raise ValueError(f"`{name}` describes {segment_noise.size} samples, `depth_cm`{where} has "
                          f"{depth.size}")
+    if segment_noise is not None:
+        # the contact's error is inside the segment noise (its response and the track's model):
+        # the offset's prior is its error relative to the segment, a given depth_err_cm (the
+        # absolute contact error, with the origin's and the walk's parts that cancel in the
+        # depths) is not counted again
+        depth_err_cm = _segment_origin_err(segment_noise, depth)
     moving = speed > STOP_SIGMAS * err
     if moving.sum() < _MIN_MOVING:
         raise ValueError(f"`speed_cm_s`{where} has {int(moving.sum())} samples above {STOP_SIGMAS:g} "
                          f"speed errors; at least {_MIN_MOVING} are needed to fit the force law")
     return Trial(depth, speed, err, given, depth_err=depth_err_cm, noise=segment_noise), moving
+
+
+def _segment_origin_err(noise: SegmentNoise, depth: np.ndarray) -> float:
+    """The depth offset's prior width [cm] from a segment's noise (floored: a prior, not a constraint)."""
+    err = noise.depth_origin_err_cm
+    floor = 1e-9 * max(float(np.ptp(depth)), 1e-6)
+    return float(err) if math.isfinite(err) and err > floor else floor
 
 
 def _with_offsets(trials: list[Trial]) -> bool:
@@ -395,7 +408,8 @@ def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=G
         that Gaussian prior, so the contact's error reaches k, d1 and v0 (an
         origin offset shifts the whole v(depth) curve: through the camera
         pipeline, ignoring it made joint (k, 1/d1) tests fail for ~40% of
-        exact force-law drops).
+        exact force-law drops). Not used with ``segment_noise``, which holds
+        the contact's error already (see there).
     scale_rel_err : float, optional
         Relative 1-sigma uncertainty of the length scale of the data
         (``Track.scale_rel_err``): the true lengths are the measured ones
@@ -417,6 +431,17 @@ def fit_trial(depth_cm, speed_cm_s, *, m, speed_err_cm_s=None, model="auto", g=G
         which a white or tau-inflated model overstates 1.4-1.6x for k, d1
         and v0 through the camera pipeline, and the contact shares its
         error with the nearby depths. Without it, the inflation model.
+        With it a depth offset is always fitted, its prior's width
+        ``segment_noise.depth_origin_err_cm`` (the contact's error relative
+        to the segment's positions) and ``depth_err_cm`` is not used: the
+        contact's error is counted once, through its response in the noise
+        (the prior row's error is ``-a.dz``, correlated with every depth's
+        ``a.dz - dz[i]``), and the parts of the track's error common to the
+        contact and the depths (the origin's, the slow walk's) cancel as
+        they do in the depths. An absolute contact error as the prior's
+        width (``Impact.z_contact_err_cm`` holds the origin's error) only
+        weighted the fit worse: on seeded stated-noise drops a 10x too wide
+        prior made the k errors 3.7x larger, honest but wasted.
 
     Returns
     -------

@@ -21,7 +21,9 @@ position error that cancels in ``z_contact - z``) are both in it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -83,6 +85,30 @@ class SegmentNoise:
     def size(self) -> int:
         """Number of segment samples."""
         return int(self.indices.size)
+
+    @cached_property
+    def depth_origin_err_cm(self) -> float:
+        """1-sigma error [cm] of the depths' common origin: the contact relative to the segment.
+
+        ``sqrt(w' Sigma w)`` with ``w = a - mean_i e_i`` (``a`` the contact's
+        response, ``e_i`` the segment sample of depth i): the error of
+        ``z_contact - mean(z[indices])``, the part of the depth errors
+        ``a.dz - dz[i]`` common to the whole segment. A shift of the whole
+        track (the origin's error) and the slow walk of the track's error
+        over the segment cancel in it, as they do in the depths; the
+        absolute ``Impact.z_contact_err_cm`` holds them. The fits use it as
+        the width of the depth offset's prior when this noise is given
+        (``fit_trial(segment_noise=...)``): a prior's width only weights
+        the fit, its error is propagated through ``a`` either way.
+        """
+        contact = self.contact
+        lo = int(min(contact.start, self.indices.min()))
+        hi = int(max(contact.start + contact.weights.size, self.indices.max() + 1))
+        w = np.zeros((hi - lo, 1))
+        w[contact.start - lo:contact.start - lo + contact.weights.size, 0] += contact.weights
+        np.add.at(w[:, 0], self.indices - lo, -1.0 / self.indices.size)
+        var = float((w.T @ contact.model.times(w, lo))[0, 0])
+        return math.sqrt(max(var, 0.0))
 
 
 def _derivative_rows(t: np.ndarray, weight: np.ndarray, rows: np.ndarray, window: int, order: int):

@@ -345,6 +345,15 @@ def load_baseline(directory):
     return module.track
 
 
+def as_uint8(frames, meta):
+    """``frames`` of more than 8 bits shifted down to 8 (the scene's ``bit_depth``, else the
+    dtype's), as a camera's 8-bit mode would deliver them; 8-bit frames unchanged."""
+    if frames.dtype == np.uint8:
+        return frames
+    depth = int(meta.get("bit_depth") or 8 * frames.dtype.itemsize)
+    return np.ascontiguousarray((frames >> max(depth - 8, 0)).astype(np.uint8))
+
+
 def _timed(fn, *args, **kwargs):
     start, cpu = time.perf_counter(), time.process_time()
     result = fn(*args, **kwargs)
@@ -411,12 +420,14 @@ def realistic_tables(args) -> list:
         scene = realistic_scene(scene_name, seed=args.seed, n_frames=n_frames)
         rec = scene.recording
         frames, t_s = rec.frames, rec.timestamps_s
+        if args.uint8:
+            frames = as_uint8(frames, rec.meta)
         truth = scene.shift_px
         family = scene.family if n_frames == args.frames else f"{n_frames:,} frames"
         floor = drift_floor_mpx(scene.crlb_px)
         print(f"  {name}: rendered {len(frames)} frames in {time.perf_counter() - start:.1f} s", file=sys.stderr)
         trackers = [("", track)] + ([("@base", baseline)] if baseline is not None else [])
-        for preset in PRESETS:
+        for preset in args.presets:
             for suffix, tracker in trackers:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
@@ -447,7 +458,8 @@ def realistic_tables(args) -> list:
     header = (f"{'scene':28s} {'method':14s} {'RMS/CRLB':>9s} {'max mpx':>8s} {'drift mpx':>9s} {'floor':>6s} "
               f"{'honesty':>8s} {'within':>7s} {'frames/s':>9s} {'per CPU s':>9s}")
     print(f"realistic printed rods, 512x48, {args.frames} frames per scene (OpenPIV: first "
-          f"{args.openpiv_pairs + 1}), seed {args.seed}; track end to end")
+          f"{args.openpiv_pairs + 1}), seed {args.seed}; track end to end"
+          + ("; frames shifted to uint8" if args.uint8 else "; the scenes' own dtype"))
     print(header)
     print("-" * len(header))
     for r in rows:
@@ -719,6 +731,11 @@ def main(argv=None) -> int:
     parser.add_argument("--baseline", default=None,
                         help="a directory holding another velocimetry/ package (e.g. git archive HEAD velocimetry "
                              "| tar -x -C DIR): its presets are timed and measured beside these (rows '@base')")
+    parser.add_argument("--presets", nargs="*", default=list(PRESETS), choices=list(PRESETS),
+                        help="(realistic tables) the presets run (default: all)")
+    parser.add_argument("--uint8", action="store_true",
+                        help="(realistic tables) track the scenes' frames shifted to 8 bits (the 12-bit "
+                             "scenes >> 4), the fast preset's speed target")
     parser.add_argument("--repeat", type=int, default=1,
                         help="runs of track per preset and scene, the fastest reported (the machine is shared)")
     args = parser.parse_args(argv)

@@ -507,6 +507,67 @@ def _own_dispersion(trials: list[Trial], masks, m: float, g: float):
     return out, out_masks
 
 
+def _score_statistic(sol: _Solution, trials: list[Trial], m: float, g: float, dof: int) -> float:
+    """Consistency statistic ~ chi2(dof) under the trials' stated noise (a score test).
+
+    The per-trial model adds, for each trial, its own (ln kappa, c) columns
+    (the shared ones restricted to its rows); ``Q`` spans the ``dof``
+    directions of those that the shared model's columns do not. To first
+    order the shared fit's weighted residuals there, ``z = Q' r``, are the
+    noise's projection (the shared fit removes only its own column
+    space), so ``z' Cov(z)^-1 z`` is chi2(dof) with ``Cov(z)`` the noise
+    propagated into ``z``: through each trial's ``SegmentNoise`` (filter,
+    depths, contact, as the covariances) or, for a trial without, its
+    rows' white information scaled by the noise inflation. Fitted speeds
+    are filtered positions: their noise is anti-correlated over the
+    filter, and the smooth directions a change of k or d1 makes hold far
+    less of it than the residuals' overall level (the likelihood ratio
+    ``chi2(shared) - sum chi2(per trial)`` scaled by redchi x tau):
+    measured on seeded groups of stated-noise drops, that statistic
+    averaged 0.18 for 4 degrees of freedom (p-values mean 0.995).
+    """
+    problem = sol.problem
+    jac, res = sol.result.jac, sol.result.fun
+    sizes = [int(mk.sum()) for mk in sol.masks]
+    edges = np.concatenate([[0], np.cumsum(sizes)])
+    own = [0, 1] if problem.inertial else [0]
+    extra = np.zeros((jac.shape[0], len(own) * problem.n_trials))
+    for i in range(problem.n_trials):
+        rows = slice(edges[i], edges[i + 1])
+        for j, col in enumerate(own):
+            extra[rows, len(own) * i + j] = jac[rows, col]
+    norms = np.linalg.norm(jac, axis=0)
+    norms[norms == 0] = 1.0
+    u, sv, _ = np.linalg.svd(jac / norms, full_matrices=False)
+    u = u[:, sv > sv[0] * 1e-10] if sv.size and sv[0] > 0 else u[:, :0]
+    extra -= u @ (u.T @ extra)
+    lengths = np.linalg.norm(extra, axis=0)
+    lengths[lengths == 0] = 1.0
+    q = np.linalg.svd(extra / lengths, full_matrices=False)[0][:, :dof]
+    z = q.T @ res
+    ln_kappa, c, f0, ps = problem.unpack(sol.x)
+    kappa, grav = math.exp(ln_kappa), g - f0 / m
+    deltas = problem.depth_offsets(sol.x)
+    cov = np.zeros((q.shape[1], q.shape[1]))
+    for i, (trial, mask) in enumerate(zip(trials, sol.masks)):
+        rows = q[edges[i]:edges[i + 1]]
+        prior = q[edges[-1] + i:edges[-1] + i + 1] if problem.offsets else None
+        if trial.noise is None:
+            cov += sol.inflation * rows.T @ rows
+            if prior is not None:
+                cov += prior.T @ prior
+            continue
+        slope = model_slope(trial.depth[mask] + deltas[i], ps[i], kappa, c, grav, m)
+        cov += propagated_meat(trial.noise, mask, rows, trial.err[mask], prior,
+                               trial.depth_err if problem.offsets else None, slope)
+    values, vectors = np.linalg.eigh(0.5 * (cov + cov.T))
+    keep = values > max(values.max(), 0.0) * 1e-12
+    if not keep.any():
+        return 0.0
+    proj = vectors[:, keep].T @ z
+    return float(np.sum(proj * proj / values[keep]))
+
+
 def fit_trials(trials, *, m, model="auto", g=G_CM_S2, scale_rel_err=0.0) -> JointDragFit:
     """Joint fit over trials of one projectile and medium: k, d1 shared, v0 per trial.
 
@@ -515,10 +576,12 @@ def fit_trials(trials, *, m, model="auto", g=G_CM_S2, scale_rel_err=0.0) -> Join
     trials : sequence of (depth_cm, speed_cm_s, speed_err_cm_s or None[, depth_err_cm[, segment_noise]])
         Each as in :func:`fit_trial` (cm, cm/s, cm/s; the optional fourth
         element is the depth origin's 1-sigma error [cm] or None, used when
-        every trial has it; the optional fifth a :class:`SegmentNoise` or
+        every trial has it (not for a trial with a segment noise, whose
+        own contact error is the prior's width); the optional fifth a :class:`SegmentNoise` or
         None, whose trial's noise is then propagated into the covariances
-        as in ``fit_trial(segment_noise=...)``; the consistency test stays
-        the likelihood ratio on the inflation scale). Each trial's errors are first scaled by its own noise
+        as in ``fit_trial(segment_noise=...)`` and into the consistency
+        test, then a score test whitened by that noise: see
+        :class:`JointDragFit`). Each trial's errors are first scaled by its own noise
         inflation (a fit of that trial alone), so trials of different noise
         level and correlation are weighted and tested on one scale.
     m : float, g
@@ -615,11 +678,14 @@ def fit_trials(trials, *, m, model="auto", g=G_CM_S2, scale_rel_err=0.0) -> Join
         used = full.masks[i]
         per_trial.append(DragFit(**fit_info, n_excluded=int(used.size - used.sum()),
                                  speed_err_estimated=not trial.err_given, used=used))
-    # likelihood ratio: shared (chosen) model against independent per-trial fits
+    # shared (chosen) model against independent per-trial fits
     dof = max(n_per_trial_params - sol.nvarys, 0)
-    # F-test style: the noise scale comes from the unrestricted (per-trial) fits
-    alt_inflation = float(np.average([a for a, _ in inflations], weights=[max(b, 1) for _, b in inflations]))
-    stat = max(sol.chisqr - chi_sum, 0.0) / alt_inflation
+    if dof > 0 and any(t.noise is not None for t in parsed):
+        stat = _score_statistic(sol, parsed, m, g, dof)
+    else:
+        # likelihood ratio, F-test style: the noise scale from the unrestricted (per-trial) fits
+        alt_inflation = float(np.average([a for a, _ in inflations], weights=[max(b, 1) for _, b in inflations]))
+        stat = max(sol.chisqr - chi_sum, 0.0) / alt_inflation
     pvalue = float(chi2_dist.sf(stat, dof)) if dof > 0 else 1.0
     info["v0"] = tuple(info["v0"])
     info["stderr"]["v0"] = tuple(info["stderr"]["v0"])

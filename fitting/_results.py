@@ -210,11 +210,15 @@ class JointDragFit(_FitResult):
     per_trial : list of DragFit
         Each trial fitted alone (same variant without f0).
     consistent : bool
-        Per-trial k, d1 agree with the shared ones: likelihood-ratio test
-        ``consistency_chisqr = chi2(shared) - sum chi2(per trial)`` on the
-        same samples, ~ chi2 with ``consistency_dof`` = (per-trial parameters)
-        - (joint parameters) under the null; consistent when ``consistency_pvalue >= 0.05`` (the paper's
-        Fig. 2 circles versus crosses).
+        Per-trial k, d1 agree with the shared ones, consistent when
+        ``consistency_pvalue >= 0.05`` (the paper's Fig. 2 circles versus
+        crosses). ``consistency_chisqr`` ~ chi2 with ``consistency_dof`` =
+        (per-trial parameters) - (joint parameters) under the null: when a
+        trial states its noise (a ``SegmentNoise``), a score statistic, the
+        shared fit's residuals along the per-trial (k, d1) directions
+        whitened by their covariance under that noise; otherwise the
+        likelihood ratio ``chi2(shared) - sum chi2(per trial)`` on the same
+        samples over the per-trial fits' noise inflation.
     """
 
     v0: tuple

@@ -55,7 +55,7 @@ import numpy as np
 
 from . import _register, _square, _template
 from ._estimate import Estimate, evenly, normalised
-from ._parallel import parallel_map
+from ._parallel import background, parallel_map
 from ._peaklock import peak_locking
 from ._profiles import envelope
 
@@ -384,12 +384,14 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
                                             frames=half)
             # at a (near) integer pitch even the coarse map could take part in peak locking
             # (the frames sample a few phases of the period): the square wave alone is fitted
-            values = base_values if square else base_values + irregular.evaluate_u(u_fine)
+            values = base_values if square else base_values + irregular.evaluate_refined(fine // coarse, size_f)
             seen = np.interp(u_fine, _register.knot_u(origin_c, coarse, size_c), irregular.seen)
             return _register.RodMap(origin_f, fine, _register.spline_map(values, origin_f, fine).coef, seen,
                                     seen / (seen + 1.0))
 
         maps = parallel_map(half_map, halves)  # the halves' maps are independent
+        if final:  # the pitch from the map (maps[0], below), on the second core during the registration
+            pitch_job = background(map_pitch, maps[0], maps[0].seen, pitch)
         if not final:
             targets, rodmaps = [learn], maps
         elif len(maps) == 1:
@@ -443,7 +445,7 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
     if iterations == 0:
         slow = np.zeros(m)
     map_err = err * np.sqrt(share)
-    refined, scale_err = map_pitch(combined, combined.seen, pitch)
+    refined, scale_err = pitch_job.result()
     contrast = np.abs(gain) * template.peak_to_peak() * light.mean()
     return Estimate(
         shift_px=d, shift_err_px=err, contrast=contrast, noise=noise, pitch_px=refined,

@@ -13,6 +13,7 @@ from ._estimate import evenly
 from ._estimate_phase import estimate_phase
 from ._estimate_rodmap import along_the_rod, estimate_rodmap
 from ._estimate_template import estimate_template
+from ._parallel import background
 from ._pitch import refine_pitch_px, stripe_pitch_px
 from ._profiles import flatten
 from ._source import FrameSource
@@ -175,6 +176,8 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
     notes: list[str] = []
     roi = source.find_roi(roi, settings["rod_threshold"])
     ncols = roi[3] - roi[2]
+    # the pixel noise of the first frames (see below) needs only them: on the second core meanwhile
+    head_noise = background(_pixel_noise, source, roi) if not source.streamed else None
     profiles = source.profiles(roi, progress, share=0.3)
     n, length = profiles.shape
     if callable(t_s):
@@ -281,18 +284,16 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
     if result.slow_err_px is not None:
         lock_err[index] = result.slow_err_px
     frames_used = index[result.frames_used]
-    sigma_pixel = _pixel_noise(source, roi, evenly(frames_used, 16))
+    sigma_pixel_job = background(_pixel_noise, source, roi, evenly(frames_used, 16))  # needed last
     print_var = 0.0
     if estimator.startswith("rodmap"):
         # the pixel noise of the first frames: the same frames whatever the source's chunking
         # (the learning frames of a stream are not all at hand), so the errors are identical
-        head_noise = _pixel_noise(source, roi)
+        # (a stream's first frames are complete only once read)
+        head_noise = _pixel_noise(source, roi) if head_noise is None else head_noise.result()
         if np.isfinite(head_noise) and head_noise > 0:
             print_var = print_error_var(raw_err[index], result.noise, head_noise**2 / ncols)
-    if not np.isfinite(sigma_pixel) or sigma_pixel <= 0:
-        sigma_pixel = float(np.median(result.noise)) * np.sqrt(ncols)
     err[index] = np.hypot(np.hypot(np.hypot(err[index], walk_err[index]), lock_err[index]), map_err[index])
-    snr_frames = result.contrast / sigma_pixel
 
     # isolated spikes (glitches, gross errors) become invalid
     index = np.flatnonzero(valid)
@@ -324,6 +325,10 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
             f"{motion['direction_violations']} step(s) against direction={settings['direction']!r} "
             f"beyond the noise (frames {motion['direction_violation_indices'][:10]})"
         )
+    sigma_pixel = sigma_pixel_job.result()
+    if not np.isfinite(sigma_pixel) or sigma_pixel <= 0:
+        sigma_pixel = float(np.median(result.noise)) * np.sqrt(ncols)
+    snr_frames = result.contrast / sigma_pixel
     snr = float(np.median(snr_frames)) if np.size(snr_frames) else float("nan")
     low_snr = not snr >= settings["low_snr"]
     if low_snr:

@@ -36,3 +36,24 @@ def parallel_map(function, items) -> list:
     if len(items) < 2 or workers() < 2 or threading.current_thread().name.startswith("velocimetry"):
         return [function(item) for item in items]
     return list(_pool().map(function, items))
+
+
+class _Done:
+    """A result computed at once (the ``concurrent.futures.Future`` interface that ``background`` uses)."""
+
+    def __init__(self, function, args):
+        self._value = function(*args)
+
+    def result(self):
+        return self._value
+
+
+def background(function, *args):
+    """Start ``function(*args)`` on the pool and return its future (``.result()`` waits for it).
+
+    For independent work that would otherwise wait its turn on the calling thread: it runs on the
+    second core meanwhile. With one worker, or from a pool thread, it runs at once.
+    """
+    if workers() < 2 or threading.current_thread().name.startswith("velocimetry"):
+        return _Done(function, args)
+    return _pool().submit(function, *args)

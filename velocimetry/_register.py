@@ -180,6 +180,16 @@ class RodMap:
         phase, at = rows % k, rows // k
         return cum[phase, at + length] - cum[phase, at]
 
+    def evaluate_refined(self, factor: int, count: int) -> np.ndarray:
+        """R at ``count`` knots ``factor`` times finer from the same origin (u = origin + j / (K factor)):
+        ``evaluate_u`` of those points, each a fixed phase s / factor of a knot interval (weights
+        computed once per phase, not per point; equal to rounding)."""
+        j = np.arange(count)
+        knot, phase = j // factor, j % factor
+        w, _ = _weights(np.arange(factor) / factor)  # (4, factor)
+        idx = np.clip(knot - 1, 0, self.coef.size - 4)
+        return sum(w[a][phase] * self.coef[idx + a] for a in range(4))
+
     def evaluate_u(self, u_px: np.ndarray) -> np.ndarray:
         """R at arbitrary rod coordinates (any shape; 0 outside the map's knots)."""
         v = (np.asarray(u_px, dtype=float) - self.origin_px) * self.knots_per_px

@@ -488,7 +488,7 @@ def update_light(profiles, shift_px, offset, gain, maps, halves, *, degree=8):
     for rodmap, idx in zip(maps, halves):
         for first in range(0, idx.size, _CHUNK):
             sel = idx[first : first + _CHUNK]
-            value, _ = rodmap.sample(shift_px[sel], length)
+            value = rodmap.sample(shift_px[sel], length, value_only=True)
             gv = gain[sel][:, None] * value
             num += np.sum(gv * (profiles[sel] - offset[sel][:, None]), axis=0)
             den += np.sum(gv * gv, axis=0)

@@ -154,3 +154,10 @@ def test_fast_stream_equals_in_memory(rng):
     for name in ("z_cm", "z_err_cm", "v_cm_s", "valid"):
         np.testing.assert_array_equal(getattr(reference, name), getattr(streamed, name), err_msg=name)
     assert reference.quality["pitch_px"] == streamed.quality["pitch_px"]
+
+
+def test_background_work_gives_the_same_result_on_any_number_of_workers(monkeypatch):
+    job = _parallel.background(np.add, 2, 3)
+    assert job.result() == 5
+    monkeypatch.setattr(_parallel, "workers", lambda: 1)
+    assert _parallel.background(np.add, 2, 3).result() == 5  # run at once, same answer

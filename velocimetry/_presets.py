@@ -143,8 +143,8 @@ pitch_px : a fixed pitch in px instead of the estimate (still refined).
 quick_pitch : the first pitch guess (which only places the frames spread
     along the rod's travel that the pitch is then measured on) from 16
     frames instead of ``pitch_frames``, and that pitch maximised near the
-    guess without a periodogram of its own ("rodmap"; fast: 2 of its 5 ms
-    at 2,000 frames; the map refines the pitch in any case).
+    guess without a periodogram of its own ("rodmap"; the two estimates
+    ~5 -> ~3 ms CPU; the map refines the pitch in any case).
 outlier_sigma, outlier_floor_px : isolated spikes beyond
     outlier_sigma * max(error, outlier_floor_px) are marked invalid.
 blank_fraction : frames whose stripe amplitude is below this fraction of the

@@ -139,9 +139,13 @@ def _motion_checks(shift_px, err_px, t_s, valid, pitch, settings) -> dict:
     return out
 
 
-def _phasors(profiles: np.ndarray, pitch: float, flat: bool):
+def _phasors(profiles: np.ndarray, pitch: float, flat: bool, *, near=False):
     """The fundamental's phasor of every profile, whether it was measurable, and each profile's
-    mean (chunked: no full-size temporaries; one product per chunk gives phasor and mean)."""
+    mean (chunked: no full-size temporaries; one product per chunk gives phasor and mean).
+
+    ``near`` (not ``flat``): also the sums that give the phasors at a nearby pitch without
+    reading the profiles again (see ``_phasors_near``), as a fourth result.
+    """
     n, length = profiles.shape
     phasors = np.empty(n, dtype=complex)
     means = np.empty(n)
@@ -150,7 +154,12 @@ def _phasors(profiles: np.ndarray, pitch: float, flat: bool):
     leak = _phase.fundamental(np.ones((1, length)), pitch, window)[0]  # a constant's phasor
     x = np.arange(length) - (length - 1) / 2.0
     theta = 2.0 * np.pi * x / pitch
-    basis = np.stack([window * np.cos(theta), window * np.sin(theta), np.full(length, 1.0 / length)], axis=1)
+    columns = [window * np.cos(theta), window * np.sin(theta), np.full(length, 1.0 / length)]
+    near = near and not flat
+    if near:  # the window's cosine and sine times x and x^2: the phasor's first two frequency derivatives
+        columns += [x * columns[0], x * columns[1], x * x * columns[0], x * x * columns[1]]
+        moments = np.empty((n, 4))
+    basis = np.stack(columns, axis=1)
     for first in range(0, n, 4096):
         block = profiles[first : first + 4096]
         sl = slice(first, first + block.shape[0])
@@ -162,7 +171,30 @@ def _phasors(profiles: np.ndarray, pitch: float, flat: bool):
             parts = block @ basis.astype(block.dtype, copy=False)
             means[sl] = parts[:, 2]
             phasors[sl] = (parts[:, 0] - 1j * parts[:, 1]) - parts[:, 2] * leak
+            if near:
+                moments[sl] = parts[:, 3:]
+    if near:
+        return phasors, ok, means, (pitch, phasors + means * leak, moments)
     return phasors, ok, means
+
+
+NEAR_PHASE = 0.05  # rad: the largest phase change across the half window that _phasors_near takes
+
+
+def _phasors_near(sums, means, pitch: float, length: int):
+    """The phasors at ``pitch`` from ``_phasors(..., near=True)``'s sums at a nearby pitch (second-order
+    Taylor in the frequency: with the phase change across the half window dw L / 2 <= NEAR_PHASE,
+    the neglected third-order term is below 2e-5 rad), or None when the pitch is not near enough."""
+    old_pitch, raw, moments = sums
+    dw = 2.0 * np.pi * (1.0 / pitch - 1.0 / old_pitch)
+    if abs(dw) * length / 2.0 > NEAR_PHASE:
+        return None
+    xc, xs, x2c, x2s = moments.T
+    # sum w cos(w' x) P = C - dw XS - dw^2 X2C / 2; sum w sin(w' x) P = S + dw XC - dw^2 X2S / 2
+    c = raw.real - dw * xs - 0.5 * dw * dw * x2c
+    s = -raw.imag + dw * xc - 0.5 * dw * dw * x2s
+    leak = _phase.fundamental(np.ones((1, length)), pitch, np.hanning(length))[0]
+    return (c - 1j * s) - means * leak
 
 
 def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fine_map_view_px=0) -> Measurement:
@@ -196,7 +228,10 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
         for first in range(0, n, 4096):
             block = profiles[first : first + 4096]
             saturated[first : first + block.shape[0]] = np.count_nonzero(block >= top, axis=1) > 0.5 * length
-    phasors, ok, means = _phasors(profiles, pitch, settings["flatten"])
+    if quick_pitch and settings["pitch_px"] is None:  # (the pitch changes a little below: see _phasors_near)
+        phasors, ok, means, sums = _phasors(profiles, pitch, settings["flatten"], near=True)
+    else:
+        (phasors, ok, means), sums = _phasors(profiles, pitch, settings["flatten"]), None
     data = None
     if settings["estimator"] == "phase":
         data = np.asarray(profiles, dtype=float) - np.asarray(profiles, dtype=float).mean(axis=1, keepdims=True)
@@ -233,7 +268,9 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
             again = stripe_pitch_px(np.asarray(profiles[picks], dtype=float))
         if abs(again / pitch - 1.0) > 1e-7:
             pitch = again
-            phasors, _, _ = _phasors(profiles, pitch, settings["flatten"])
+            phasors = None if sums is None else _phasors_near(sums, means, pitch, length)
+            if phasors is None:
+                phasors, _, _ = _phasors(profiles, pitch, settings["flatten"])
             shift = first_pass(phasors, pitch)
 
     harmonics = min(int(np.floor(settings["harmonic_cutoff"] * pitch)), resolvable_harmonics(length, pitch))

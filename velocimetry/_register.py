@@ -404,8 +404,14 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
 
     ones = np.ones(length, np.float32)
 
+    # row sums and dot products without BLAS: the blocks run on the pool's threads, and a threaded
+    # BLAS's matrix-vector products (these are above OpenBLAS's threading threshold) would put
+    # its own threads beside them (per CPU-second at 2,000 frames: 26k -> 14k with 2 BLAS threads)
     def dot(u, v):
         return np.einsum("ij,ij->i", u, v).astype(float)
+
+    def total(u):
+        return u.sum(axis=1).astype(float)
 
     def one_chunk(first):
         sl = slice(first, min(first + _REGISTER_CHUNK, n))
@@ -423,7 +429,7 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
                     w = np.broadcast_to(ones if w_rows is None else w_rows, p.shape)
                 else:
                     w = conf if w_rows is None else conf * w_rows
-                sum_w = (w @ ones).astype(float)
+                sum_w = total(w)
                 eff = rodmap.confidence_count(d, length) if conf is not None and w_rows is None else None
                 if eff is None:
                     eff = np.count_nonzero(w, axis=1)
@@ -433,9 +439,9 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
             np.multiply(vl, w, out=wv)
             np.multiply(sl_, w, out=ws)
             np.multiply(r, w, out=wr)
-            s_v, s_vv, s_s, s_vs, s_ss = (wv @ ones).astype(float), dot(wv, vl), (ws @ ones).astype(float), \
+            s_v, s_vv, s_s, s_vs, s_ss = total(wv), dot(wv, vl), total(ws), \
                 dot(wv, sl_), dot(ws, sl_)
-            s_r, s_rv, s_rs, s_rr = (wr @ ones).astype(float), dot(wr, vl), dot(wr, sl_), dot(wr, r)
+            s_r, s_rv, s_rs, s_rr = total(wr), dot(wr, vl), dot(wr, sl_), dot(wr, r)
             # the model's derivative wrt the shift is jd = -g I R'
             normal = (sum_w, s_v, -g * s_s, s_vv, -g * s_vs, g * g * s_ss)  # float64, upper triangle
             grad = np.stack([s_r, s_rv, -g * s_rs], axis=1)
@@ -461,7 +467,7 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
         # wsx = w x I R' (jd = -g I R'): sum w x jd r' = -g (wsx.r - da sum wsx - dg wsx.IR - dd wsx.jd)
         wsx = np.multiply(ws, x, out=wv)
         xs = np.multiply(sl_, x, out=wr)
-        s_xr, s_x, s_xv, s_xs, s_xx = dot(wsx, r), (ws @ x).astype(float), dot(wsx, vl), dot(wsx, sl_), \
+        s_xr, s_x, s_xv, s_xs, s_xx = dot(wsx, r), np.einsum("ij,j->i", ws, x).astype(float), dot(wsx, vl), dot(wsx, sl_), \
             dot(wsx, xs)
         num_i = -g_used * (s_xr - delta[:, 0] * s_x - delta[:, 1] * s_xv + delta[:, 2] * g_used * s_xs)
         den_i = g_used * g_used * s_xx

@@ -209,7 +209,9 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
     roi = source.find_roi(roi, settings["rod_threshold"])
     ncols = roi[3] - roi[2]
     # the pixel noise of the first frames (see below) needs only them: on the second core meanwhile
-    head_noise = background(_pixel_noise, source, roi) if not source.streamed else None
+    # (frames in memory only: an array-like's reads stay on this thread, one at a time)
+    in_memory = isinstance(source.frames, np.ndarray)
+    head_noise = background(_pixel_noise, source, roi) if in_memory else None  # (a stream's: once read)
     profiles = source.profiles(roi, progress, share=0.3)
     n, length = profiles.shape
     if callable(t_s):
@@ -321,7 +323,8 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
     if result.slow_err_px is not None:
         lock_err[index] = result.slow_err_px
     frames_used = index[result.frames_used]
-    sigma_pixel_job = background(_pixel_noise, source, roi, evenly(frames_used, 16))  # needed last
+    picks = evenly(frames_used, 16)
+    sigma_pixel_job = background(_pixel_noise, source, roi, picks, here=not in_memory)  # needed last
     print_var = 0.0
     if estimator.startswith("rodmap"):
         # the pixel noise of the first frames: the same frames whatever the source's chunking

@@ -41,19 +41,19 @@ def parallel_map(function, items) -> list:
 class _Done:
     """A result computed at once (the ``concurrent.futures.Future`` interface that ``background`` uses)."""
 
-    def __init__(self, function, args):
+    def __init__(self, function, *args):
         self._value = function(*args)
 
     def result(self):
         return self._value
 
 
-def background(function, *args):
+def background(function, *args, here: bool = False):
     """Start ``function(*args)`` on the pool and return its future (``.result()`` waits for it).
 
     For independent work that would otherwise wait its turn on the calling thread: it runs on the
-    second core meanwhile. With one worker, or from a pool thread, it runs at once.
+    second core meanwhile. With one worker, from a pool thread, or ``here``, it runs at once.
     """
-    if workers() < 2 or threading.current_thread().name.startswith("velocimetry"):
-        return _Done(function, args)
+    if here or workers() < 2 or threading.current_thread().name.startswith("velocimetry"):
+        return _Done(function, *args)
     return _pool().submit(function, *args)

@@ -1,8 +1,9 @@
 """Benchmark of the fitting package: depth solver, fits, uncertainty coverage.
 
 Run from the repository root:  python benchmarks/bench_fitting.py [--quick] [--pipeline-only]
+[--stated-noise-only]
 
-Prints three tables side by side with their baselines:
+Prints these tables side by side with their baselines:
 1. final depth: evaluations per second (1e6 points, vectorised) and accuracy
    against the 50-digit mpmath table of the tests, for fitting.final_depth and
    a literal scipy.special.lambertw transcription of Eq. 3;
@@ -26,6 +27,15 @@ Prints three tables side by side with their baselines:
    time) beside the stated z_err and the track's stated error model
    (``Track.error_model``, which the api's fit uses), and the pulls under one
    fixed error model.
+6. fitting-level drops whose track errors are drawn from a stated
+   ``TrackNoise`` (tests/fitting/synth.py: stated_noise_drop, no camera):
+   6a pulls with ``depth_err_cm`` and ``segment_noise`` both given and the
+   errors' change with a 10x ``depth_err_cm``; 6b the joint consistency
+   test's p-values over seeded groups of one (k, d1) (mean, KS against
+   uniform, fractions below 0.05 and 0.01), the score test (today) beside
+   the likelihood ratio on the inflation scale (before); 6c its power on
+   groups whose k changes with the impact speed
+   (``--stated-noise-only``, ``--consistency-groups``).
 """
 
 from __future__ import annotations
@@ -40,13 +50,16 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import curve_fit
 from scipy.special import lambertw
+from scipy.stats import chi2 as chi2_dist
+from scipy.stats import kstest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from fitting import MEDIA, PROJECTILES, final_depth, fit_trial, predict_drag  # noqa: E402
 from fitting import speed_at_depth, time_to_stop  # noqa: E402
 from tests.fitting.conftest import load_reference  # noqa: E402
-from tests.fitting.synth import DENSE, LIGHT, random_case, synthetic_trial  # noqa: E402
+from tests.fitting.synth import DENSE, LIGHT, STATED_PARTS, random_case, stated_noise_drop  # noqa: E402
+from tests.fitting.synth import synthetic_trial  # noqa: E402
 
 G = 980.0
 
@@ -342,7 +355,8 @@ def pipeline_pull_table(n_seeds, seed_set_name="table"):
     p = np.array(groups)
     print(f"consistency test on the {p.size} constant groups (3 drops each, fit_trials as the api calls it): "
           f"{int((p < 0.05).sum())} with p < 0.05 (nominal {0.05 * p.size:.1f}), "
-          f"{int((p < 0.01).sum())} with p < 0.01 (nominal {0.01 * p.size:.1f})")
+          f"{int((p < 0.01).sum())} with p < 0.01 (nominal {0.01 * p.size:.1f}); p mean {p.mean():.2f} "
+          f"(uniform 0.50), KS against uniform p {kstest(p, 'uniform').pvalue:.2f}")
 
 
 TRACK_ERROR_DISTANCES_PX = (1, 3, 10, 30, 100, 300)
@@ -523,6 +537,75 @@ def track_error_table(n_seeds):
     print(f"({wall:.0f} s wall, {cpu:.0f} CPU-s)")
 
 
+STATED_PROJECTILE = "steel_ball_2p54cm"
+STATED_SPEEDS_CM_S = tuple(math.sqrt(2.0 * G * h) for h in PIPELINE_HEIGHTS_CM)
+STATED_K_SLOPE = 3e-4
+"""Table 6c's speed-dependent k: k (1 + slope (v0 - v_mid) / v_mid), v_mid the 15 cm drop's speed."""
+
+
+def _lr_statistic(joint):
+    """The consistency statistic before the score test: the likelihood ratio on the inflation scale."""
+    chi_sum = sum(f.chisqr for f in joint.per_trial)
+    scale = np.average([f.noise_inflation for f in joint.per_trial], weights=[f.ndata for f in joint.per_trial])
+    return max(joint.chisqr - chi_sum, 0.0) / scale
+
+
+def stated_noise_table(n_groups):
+    """Fitting-level drops whose track errors are drawn from a stated TrackNoise: 6a pulls with
+    depth_err_cm and segment_noise both given, 6b the consistency test under the null, 6c its power."""
+    import fitting
+
+    m = PROJECTILES[STATED_PROJECTILE].mass_g
+    k, d1 = (float(x) for x in predict_drag(STATED_PROJECTILE, "glass_beads"))
+    wall, cpu = time.perf_counter(), time.process_time()
+    rng = np.random.default_rng(20261215)
+    pulls, ratios = [], []
+    for i in range(3 * max(n_groups // 7, 10)):
+        drop = stated_noise_drop(rng, STATED_SPEEDS_CM_S[i % 3], m=m, k=k, d1=d1)
+        depth, speed, speed_err, depth_err, noise = drop["trial"]
+        fits = [fitting.fit_trial(depth, speed, m=m, speed_err_cm_s=speed_err, model="inertial+friction",
+                                  depth_err_cm=err, segment_noise=noise) for err in (depth_err, 10.0 * depth_err)]
+        pulls.append([(fits[0].v0 - drop["v0"]) / fits[0].stderr["v0"], (fits[0].k - k) / fits[0].stderr["k"],
+                      (fits[0].d1 - d1) / fits[0].stderr["d1"]])
+        ratios.append([fits[1].stderr[name] / fits[0].stderr[name] for name in ("v0", "k", "d1")])
+    pulls, ratios = np.array(pulls), np.array(ratios)
+    print(f"\n6. Seeded drops whose track errors are drawn from a stated TrackNoise (white 1e-4 cm plus "
+          f"{len(STATED_PARTS)} parts along the rod: print, walk, origin), a linear contact, cubic speeds "
+          f"(tests/fitting/synth.py: stated_noise_drop; {STATED_PROJECTILE} into glass beads from "
+          f"{', '.join(f'{h:g}' for h in PIPELINE_HEIGHTS_CM)} cm)")
+    print(f"6a. {len(pulls)} drops, depth_err_cm and segment_noise both given: pull std v0 {pulls[:, 0].std():.2f}, "
+          f"k {pulls[:, 1].std():.2f}, d1 {pulls[:, 2].std():.2f} (target 0.8-1.25, +/- "
+          f"{1 / math.sqrt(2 * len(pulls)):.2f}); stderr with a 10x depth_err_cm over with it: max "
+          f"{np.abs(ratios - 1).max():.1e} from 1")
+    rows = {}
+    for name, slope in (("null", 0.0), ("power", STATED_K_SLOPE)):
+        def k_at_speed(v0, slope=slope):
+            return k * (1.0 + slope * (v0 - STATED_SPEEDS_CM_S[1]) / STATED_SPEEDS_CM_S[1])
+        n = n_groups if name == "null" else max(n_groups // 5, 20)
+        score, ratio, dof, errs = [], [], 0, []
+        for _ in range(n):
+            trials = [stated_noise_drop(rng, v0, m=m, k=k, d1=d1, k_at_speed=k_at_speed)["trial"]
+                      for v0 in STATED_SPEEDS_CM_S]
+            joint = fitting.fit_trials(trials, m=m, model="inertial+friction")
+            dof = joint.consistency_dof
+            score.append(joint.consistency_pvalue)
+            ratio.append(float(chi2_dist.sf(_lr_statistic(joint), dof)))
+            errs += [f.stderr["k"] for f in joint.per_trial]
+        change = (k_at_speed(STATED_SPEEDS_CM_S[2]) - k_at_speed(STATED_SPEEDS_CM_S[0])) / np.median(errs)
+        rows[name] = (n, np.array(score), np.array(ratio), dof, change)
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    print(f"6b/6c. Consistency test of groups of 3 (fit_trials with each trial's segment noise), "
+          f"p-values: score test (today) beside the likelihood ratio on the inflation scale (before); "
+          f"{wall:.0f} s wall, {cpu:.0f} CPU-s")
+    print(f"{'':40s} {'groups':>6s} {'dof':>4s} {'p mean':>7s} {'KS p':>8s} {'p<0.05':>7s} {'p<0.01':>7s}")
+    for name, (n, score, ratio, dof, change) in rows.items():
+        label = ("6b null (one k, d1)" if name == "null" else
+                 f"6c k slope {STATED_K_SLOPE:g} ({change:.1f} k errors)")
+        for method, p in (("score", score), ("LR", ratio)):
+            print(f"{label + ', ' + method:40s} {n:6d} {dof:4d} {p.mean():7.3f} {kstest(p, 'uniform').pvalue:8.2g}"
+                  f" {np.mean(p < 0.05):7.3f} {np.mean(p < 0.01):7.3f}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smaller sizes (smoke run)")
@@ -531,8 +614,16 @@ def main(argv=None):
     parser.add_argument("--without-stated-error-model", action="store_true",
                         help="table 5: velocimetry.track(state_error_model=False), so the api's fit fits a "
                              "noise model to each track's residuals (the api states it, as by default here)")
+    parser.add_argument("--stated-noise-only", action="store_true",
+                        help="only table 6 (fitting-level drops of stated noise: pulls with depth_err_cm and "
+                             "segment_noise, the consistency test's p-values under the null and its power)")
+    parser.add_argument("--consistency-groups", type=int, default=200,
+                        help="table 6b's groups under the null (6c: a fifth of them, at least 20)")
     args = parser.parse_args(argv)
     STATED_ERROR_MODEL[0] = not args.without_stated_error_model
+    if args.stated_noise_only:
+        stated_noise_table(40 if args.quick else args.consistency_groups)
+        return
     if not args.pipeline_only:
         print(f"light: {', '.join(LIGHT)}; dense: {', '.join(DENSE)}")
         depth_table(10**5 if args.quick else 10**6)
@@ -542,6 +633,8 @@ def main(argv=None):
     for name in PIPELINE_SEED_SETS:
         pipeline_pull_table(1 if args.quick else 4, name)
     track_error_table(1 if args.quick else 4)
+    if not args.pipeline_only:
+        stated_noise_table(40 if args.quick else args.consistency_groups)
 
 
 if __name__ == "__main__":

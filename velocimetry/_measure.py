@@ -208,11 +208,11 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
     notes: list[str] = []
     roi = source.find_roi(roi, settings["rod_threshold"])
     ncols = roi[3] - roi[2]
+    profiles = source.profiles(roi, progress, share=0.3)  # (on both cores)
     # the pixel noise of the first frames (see below) needs only them: on the second core meanwhile
     # (frames in memory only: an array-like's reads stay on this thread, one at a time)
     in_memory = isinstance(source.frames, np.ndarray)
     head_noise = background(_pixel_noise, source, roi) if in_memory else None  # (a stream's: once read)
-    profiles = source.profiles(roi, progress, share=0.3)
     n, length = profiles.shape
     if callable(t_s):
         t_s = t_s(n)

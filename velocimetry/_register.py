@@ -413,8 +413,10 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
     def total(u):
         return u.sum(axis=1).astype(float)
 
+    chunk = min(_REGISTER_CHUNK, max(64, -(-n // workers())))  # a few frames: still one block per worker
+
     def one_chunk(first):
-        sl = slice(first, min(first + _REGISTER_CHUNK, n))
+        sl = slice(first, min(first + chunk, n))
         d, a, g = d_out[sl].copy(), a_out[sl].copy(), g_out[sl].copy()
         count = d.size
         # one workspace per chunk: in-place products into it (fresh 1 MB arrays cost their page faults)
@@ -477,7 +479,7 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
         d_out[sl], a_out[sl], g_out[sl] = d, a, g
         return float(num_i.sum()), float(den_i.sum())
 
-    sums = parallel_map(one_chunk, range(0, n, _REGISTER_CHUNK))
+    sums = parallel_map(one_chunk, range(0, n, chunk))
     st_num = sum(v[0] for v in sums)
     st_den = sum(v[1] for v in sums)
     stretch = st_num / st_den if st_den > 0 else 0.0

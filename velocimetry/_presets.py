@@ -95,8 +95,9 @@ map_iterations : ("rodmap") map-learning iterations before the final registratio
 warm_frames : ("rodmap") frames (of the ``map_frames``, evenly) that those
     iterations learn and register (None: all): they only remove most of the
     first pass's warp before the final map; the final map learns from all
-    ``map_frames``. fast: 128 of 256 (18 seeded realistic scenes: worst
-    RMS/CRLB 1.16 -> 1.14, honesty 0.79-1.19 -> 0.80-1.20; 64: 1.18 and
+    ``map_frames``. fast: 128 of 256 (with quick_pitch, on the 9 realistic
+    scenes at seeds 20261215, 0 and 1, 2,000 frames: worst RMS/CRLB 1.16 ->
+    1.14, honesty 0.79-1.19 -> 0.80-1.20; 64 frames, two seeds: 1.18 and
     0.78-1.32).
 map_frames : ("rodmap") frames the map is learned and iterated on, spread
     evenly along the rod's travel (a long rest is thinned: it would dominate

@@ -218,7 +218,10 @@ class JointDragFit(_FitResult):
         shared fit's residuals along the per-trial (k, d1) directions
         whitened by their covariance under that noise; otherwise the
         likelihood ratio ``chi2(shared) - sum chi2(per trial)`` on the same
-        samples over the per-trial fits' noise inflation.
+        samples over the per-trial fits' noise inflation. The score test
+        is as honest as the stated noise: per-trial errors stated 1.2x too
+        small scale the statistic by 1.44, which puts 16% of constant
+        groups of three below p = 0.05.
     """
 
     v0: tuple

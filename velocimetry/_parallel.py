@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
+
+from threadpoolctl import threadpool_limits
 
 _LOCK = threading.Lock()
 _POOL: list = []
@@ -57,3 +60,18 @@ def background(function, *args, here: bool = False):
     if here or workers() < 2 or threading.current_thread().name.startswith("velocimetry"):
         return _Done(function, *args)
     return _pool().submit(function, *args)
+
+
+@contextlib.contextmanager
+def one_blas_thread():
+    """Run the block with BLAS (OpenBLAS, MKL, ...) on one thread, then restore its threads.
+
+    ``track`` parallelises its own chunks on the pool above; a threaded BLAS
+    under it oversubscribes the cores on small products (steel-40cm, 2,000
+    frames, 2 cores at a load of 3: fast 123-177 ms wall and 128-140 ms
+    CPU with OpenBLAS's default threads, 80-84 ms and 79-83 ms with one;
+    accurate 283-287 ms against 171-204 ms). The limit is process-wide
+    while the block runs (threadpoolctl: ~0.1 ms).
+    """
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield

@@ -11,6 +11,7 @@ from ._checks import check_calibration, check_roi, check_times
 from ._derivatives import local_polynomial
 from ._estimate_rodmap import FINE_MAP_VIEW_PX
 from ._measure import measure
+from ._parallel import one_blas_thread
 from ._presets import resolve_settings
 from ._source import CHUNK_FRAMES, FrameSource
 
@@ -256,7 +257,8 @@ def displacements_px(
     True
     """
     source, t_s, roi, settings = _prepare(frames, frame_interval_s, timestamps_s, roi, preset, overrides)
-    result = measure(source, t_s, roi, settings)
+    with one_blas_thread():
+        result = measure(source, t_s, roi, settings)
     shift, err = result.shift_px, result.shift_err_px
     if pairwise:
         return np.diff(shift), np.hypot(err[1:], err[:-1])
@@ -389,8 +391,9 @@ def track(
     cm_per_px, stripe_pitch_cm = check_calibration(cm_per_px, stripe_pitch_cm)
     if progress is not None:
         progress(0.0)
-    result = measure(source, t_s, roi, settings, progress=progress,
-                     fine_map_view_px=FINE_MAP_VIEW_PX if state_error_model else 0)
+    with one_blas_thread():
+        result = measure(source, t_s, roi, settings, progress=progress,
+                         fine_map_view_px=FINE_MAP_VIEW_PX if state_error_model else 0)
     t_s = result.t_s
     scale_rel_err = 0.0
     if cm_per_px is None:

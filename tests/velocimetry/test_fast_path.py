@@ -161,3 +161,27 @@ def test_background_work_gives_the_same_result_on_any_number_of_workers(monkeypa
     assert job.result() == 5
     monkeypatch.setattr(_parallel, "workers", lambda: 1)
     assert _parallel.background(np.add, 2, 3).result() == 5  # run at once, same answer
+
+
+def test_track_runs_its_pipeline_on_one_blas_thread(monkeypatch):
+    """track's own pool plus a threaded BLAS oversubscribes the cores: inside the pipeline
+    every BLAS has one thread, and its threads are back afterwards."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    import velocimetry._track as track_module
+
+    seen = []
+    real = track_module.measure
+
+    def spy(*args, **kwargs):
+        seen.extend(lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(track_module, "measure", spy)
+    x = np.arange(256)[None, :, None] - 0.3 * np.arange(8)[:, None, None]
+    frames = np.broadcast_to(100 + 60 * np.cos(2 * np.pi * x / 7.3), (8, 256, 4))
+    with threadpool_limits(limits=2, user_api="blas"):
+        track_module.track(frames, frame_interval_s=1e-4, cm_per_px=0.01, preset="fast")
+        after = [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
+    assert seen and set(seen) == {1}  # numpy's wheels bring OpenBLAS
+    assert set(after) == {2}

@@ -227,17 +227,21 @@ def _spring_depth(vv: np.ndarray, kk: np.ndarray, cc: np.ndarray, gg: np.ndarray
     r = gg / q
     h = np.hypot(r, vv)
     up = gg > 0
-    # q ell = r + h (G > 0) or v0^2/(h - r) (G <= 0), both cancellation-free
-    q_ell = np.where(up, r + h, vv * (vv / np.where(up, 1.0, h - r)))
-    ell = q_ell / q
-    beta = r / q_ell
-    alpha = 0.5 * (vv / q_ell) ** 2
-    with np.errstate(over="ignore"):  # inf only means "strongly damped"
-        x_h = 2.0 * cc * ell
+    # q ell = r + h (G > 0) or v0^2/(h - r) (G <= 0), both cancellation-free; ell is inf
+    # when the harmonic depth exceeds the float range (kappa subnormal: q down to 2e-162)
+    with np.errstate(over="ignore", invalid="ignore"):
+        q_ell = np.where(up, r + h, vv * (vv / np.where(up, 1.0, h - r)))
+        ell = q_ell / q
+        beta = r / q_ell
+        alpha = 0.5 * (vv / q_ell) ** 2
+        x_h = np.where(cc > 0, 2.0 * cc * ell, 0.0)  # inf only means "strongly damped"
     out = np.empty_like(vv)
-    near = x_h < 1.0
+    # without drag the depth is the harmonic one: beyond the float range, inf
+    beyond = np.isinf(ell) & (cc == 0)
+    out[beyond] = np.inf
+    near = (x_h < 1.0) & ~beyond
     out[near] = ell[near] * _solve_near_harmonic(x_h[near], beta[near], alpha[near])
-    far = ~near
+    far = ~near & ~beyond
     if far.any():
         vf, kf, cf, gf = vv[far], kk[far], cc[far], gg[far]
         with np.errstate(divide="ignore"):

@@ -154,3 +154,37 @@ def test_trajectory_sweep(v0, m, k, d1, f0_frac):
     if math.isfinite(depth):
         assert d_t[-1] == depth and u_t[-1] == 0.0
         assert np.all(d_t <= depth)
+
+
+@pytest.mark.parametrize("kappa", [1e-300, 1e-310, 5e-324])
+@pytest.mark.parametrize("v0", [0.0, 1e-200, 100.0, 1e200])
+@pytest.mark.parametrize("g", [980.0, -980.0])
+def test_a_subnormal_spring_without_drag_gives_the_harmonic_depth(kappa, v0, g):
+    """k/m down to the smallest float, d1 = inf: (G + sqrt(G^2 + kappa v0^2)) / kappa, inf
+    beyond the float range (the solver once failed there: 0 x inf in its branch choice)."""
+    import mpmath
+
+    with mpmath.workdps(50):
+        kk, vv, gg = mpmath.mpf(kappa), mpmath.mpf(v0), mpmath.mpf(g)
+        root = mpmath.sqrt(gg**2 + kk * vv**2)
+        exact = (gg + root) / kk if gg > 0 else vv**2 / (root - gg)  # no cancellation for G < 0
+    expected = float(exact) if exact < mpmath.mpf(1.7976931348623157e308) else math.inf
+    depth = final_depth(v0, m=1.0, k=kappa, d1=math.inf, g=g)
+    assert depth == pytest.approx(expected, rel=1e-13, abs=0.0) or depth == expected
+
+
+@pytest.mark.parametrize("kappa", [1e-300, 1e-310, 5e-324])
+@pytest.mark.parametrize("v0", [1e-200, 100.0, 1e200])
+@pytest.mark.parametrize("d1", [1e-3, 10.0, 1e300])
+def test_a_subnormal_spring_with_drag_is_bounded_by_the_harmonic_depth(kappa, v0, d1):
+    """With drag the depth is at most the harmonic one and at least the braking-only one's
+    lower bound: finite where that bound is, warning-free (autouse fixture)."""
+    for g in (980.0, -980.0):
+        depth = final_depth(v0, m=1.0, k=kappa, d1=d1, g=g)
+        harmonic = final_depth(v0, m=1.0, k=kappa, d1=math.inf, g=g)
+        assert 0.0 <= depth <= harmonic * (1 + 1e-12)
+        if g < 0:  # gravity against the motion: drag and g alone stop it, the spring only helps
+            braking = final_depth(v0, m=1.0, k=0.0, d1=d1, g=g)
+            assert math.isfinite(depth) and depth <= braking * (1 + 1e-12)
+        else:  # quasi-static end: the spring balances gravity at G/kappa
+            assert depth >= 980.0 / kappa * (1 - 1e-12)

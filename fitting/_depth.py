@@ -319,14 +319,20 @@ def final_depth(v0, *, m, k, d1, g=G_CM_S2, f0=0.0):
 def _speed_sq(depth: np.ndarray, v0, kappa, c, grav) -> np.ndarray:
     """w(s)/S^2 of Eq. 2 in the cancellation-free form (module docstring) and the scale S.
 
-    ``S = max(v0, sqrt(|G| s), sqrt(kappa) s)`` keeps every term of order 1.
+    ``S = max(v0 e^(-y/2), sqrt(|G| s), sqrt(kappa) s)``, ``y = 2 c s``, keeps
+    every term of order 1: with ``v0`` instead of its decayed value a huge
+    ``v0`` far into its drag decay gave 0 (``v0`` 1e200, ``d1`` 10 cm: e^-y
+    underflows while the speed is still ~1e4 cm/s).
     """
     with np.errstate(over="ignore"):  # y = inf is the limit e^-y = 0
         y = 2.0 * c * depth
-    scale = np.maximum.reduce([v0, np.sqrt(np.abs(grav)) * np.sqrt(depth), np.sqrt(kappa) * depth])
+    decayed = v0 * np.exp(-0.5 * y)
+    lost = (decayed < 1e-290) & (v0 > 0) & np.isfinite(y)  # e^(-y/2) underflowed before v0 scaled it
+    decayed[lost] = np.exp(np.log(v0[lost]) - 0.5 * y[lost])
+    scale = np.maximum.reduce([decayed, np.sqrt(np.abs(grav)) * np.sqrt(depth), np.sqrt(kappa) * depth])
     scale = np.where(scale > 0, scale, 1.0)
     w = (
-        (v0 / scale) ** 2 * np.exp(-y)
+        (decayed / scale) ** 2
         + 2.0 * np.sign(grav) * (np.sqrt(np.abs(grav)) * np.sqrt(depth) / scale) ** 2 * one_minus_exp_over(y)
         - 2.0 * (np.sqrt(kappa) * depth / scale) ** 2 * decay_gap_over_sq(y)
     )

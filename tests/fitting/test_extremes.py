@@ -188,3 +188,19 @@ def test_a_subnormal_spring_with_drag_is_bounded_by_the_harmonic_depth(kappa, v0
             assert math.isfinite(depth) and depth <= braking * (1 + 1e-12)
         else:  # quasi-static end: the spring balances gravity at G/kappa
             assert depth >= 980.0 / kappa * (1 - 1e-12)
+
+
+@pytest.mark.parametrize("v0", [1e100, 1e200, 1e300])
+@pytest.mark.parametrize("d1", [1e-3, 10.0])
+@pytest.mark.parametrize("fraction", [0.5, 0.9, 0.99, 0.999])
+def test_a_huge_speed_far_into_its_drag_decay_keeps_its_speed(v0, d1, fraction):
+    """k = 0, G < 0: v^2 = (v0^2 + |G| d1) e^(-2z/d1) - |G| d1 exactly; the speed there is
+    ordinary even when e^(-2z/d1) underflows (it once came out 0 past ~0.9 of the depth)."""
+    import mpmath
+
+    depth = final_depth(v0, m=1.0, k=0.0, d1=d1, g=-980.0)
+    z = fraction * depth
+    with mpmath.workdps(60):
+        brake = mpmath.mpf(980.0) * mpmath.mpf(d1)
+        exact = mpmath.sqrt((mpmath.mpf(v0) ** 2 + brake) * mpmath.exp(-2 * mpmath.mpf(z) / mpmath.mpf(d1)) - brake)
+    assert float(speed_at_depth(z, v0, m=1.0, k=0.0, d1=d1, g=-980.0)) == pytest.approx(float(exact), rel=1e-9)

@@ -17,7 +17,6 @@ from ._pitch import stripe_pitch_px
 from ._profiles import flatten
 from ._source import FrameSource
 
-CALIBRATE_WALK = 1.0
 _SNR_DEFINITION = "peak-to-peak stripe contrast / per-pixel noise sigma (single frame, before column averaging)"
 
 
@@ -38,6 +37,8 @@ class Measurement:
     t_s: np.ndarray | None = None  # the frames' times (a stream's are known only once read)
     white_err_px: np.ndarray | None = None  # the part of shift_err_px independent from frame to frame
     slow_parts: tuple = ()  # ((variance px^2, correlation length along the rod px), ...): see _slow_parts
+    print_err_px: np.ndarray | None = None  # each frame's error from the print the map misses, relative
+    # to the origin's (see measure; not in shift_err_px: common to frames whose views overlap)
 
 
 def _pixel_noise(source, roi, picks=None) -> float:
@@ -268,9 +269,17 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
     map_err = np.zeros(n)
     if result.map_err_px is not None:
         map_err[index] = calibration * result.map_err_px
-    walk_err = np.zeros(n)
-    if result.walk_err_px is not None:
-        walk_err[index] = CALIBRATE_WALK * calibration * result.walk_err_px
+    # The last warp correction's noise (``result.walk_err_px``: the frames' stretch noise taken as
+    # independent and integrated along the rod) is not stated: it is not what the correction does.
+    # A frame's own pixel noise is also in the map that other frames are registered to (the other
+    # half's, cross-fitted; or its own, learned from), and their stretches answer it with the
+    # opposite sign, so the integral does not walk. Over 8 noise replicates of one scene
+    # (steel-40cm, same print and motion, other pixel noise) the correction at the far frames
+    # varied by 0.04-0.06 mpx^2 (accurate, balanced) where the walk stated 0.68, and the errors
+    # left around their common offset varied by 0.02-0.05 mpx^2 past the first 500 frames; over
+    # 6 seeds of the fall and SNR families the error of frames 1,400 frames apart differed by
+    # 0.07-0.08 (0.45-0.51) mpx^2 where the walk stated 0.11-0.15 (2.0-3.0). Stating it made the
+    # falls' errors ~10 % too large (0.71-0.75 of the frames within +-1 z_err).
     lock_err = np.zeros(n)
     if result.slow_err_px is not None:
         lock_err[index] = result.slow_err_px
@@ -285,7 +294,7 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
             print_var = print_error_var(raw_err[index], result.noise, head_noise**2 / ncols)
     if not np.isfinite(sigma_pixel) or sigma_pixel <= 0:
         sigma_pixel = float(np.median(result.noise)) * np.sqrt(ncols)
-    err[index] = np.hypot(np.hypot(np.hypot(err[index], walk_err[index]), lock_err[index]), map_err[index])
+    err[index] = np.hypot(np.hypot(err[index], lock_err[index]), map_err[index])
     snr_frames = result.contrast / sigma_pixel
 
     # isolated spikes (glitches, gross errors) become invalid
@@ -304,7 +313,14 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
     first = np.flatnonzero(valid)[: settings["sg_window"]]
     origin_err = float(np.hypot(origin_err, np.mean(map_err[first])))
     shift = shift - origin
-    slow_parts = _slow_parts(shift, valid, length, print_var, map_err, walk_err, lock_err, origin_err)
+    slow_parts = _slow_parts(shift, valid, length, print_var, map_err, lock_err, origin_err)
+    # the print the map misses, as the error model states it (variance print_var, an exponential of
+    # length view_length in the rod's position), relative to the first frames that set the origin:
+    # frames that still see their part of the rod share its error with the origin (a rest: none),
+    # frames far from it carry their own (the origin's own share is averaged over the views its
+    # window spans, and not added)
+    with np.errstate(invalid="ignore"):
+        print_err = np.sqrt(print_var * -np.expm1(-np.abs(shift) / view_length(length)))
 
     motion = _motion_checks(shift, err, t_s, valid, pitch, settings)
     if motion["aliasing_risk"]:
@@ -352,7 +368,7 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
         progress(0.95)
     return Measurement(shift, err, valid, pitch, tuple(int(v) for v in roi), harmonics, reference, quality,
                        scale_rel_err=float(result.scale_rel_err), origin_err_px=origin_err, t_s=t_s,
-                       white_err_px=white_err, slow_parts=slow_parts)
+                       white_err_px=white_err, slow_parts=slow_parts, print_err_px=print_err)
 
 
 def _origin(shift_px, err_px, t_s, valid, settings, *, longest=401, extra_orders=2):
@@ -423,13 +439,35 @@ def calibrate_errors(shift_px, err_px, t_s):
     Third differences of a smooth track are noise (motion contributes
     ``jerk * dt^3``, negligible); divided by the error they predict from the
     frames' errors, their robust spread (1.4826 MAD) is the factor by which
-    the errors are off. Returns 1.0 for fewer than 16 frames.
+    the errors are off. Four samples across a gap in the times (a dropped
+    frame) take the third divided difference on their times instead, which
+    a quadratic motion also leaves at 0: the plain difference there is
+    ``~velocity x gap``, an outlier that shifts the median (3 % dropped
+    frames put ~9 % of the windows across a gap; their share raised the
+    factor ~10 %, so the dropped-frames scenes stated ~10 % too much white
+    error and 0.73-0.75 of the frames fell within +-1 z_err). Returns 1.0
+    for fewer than 16 frames.
     """
     if shift_px.size < 16:
         return 1.0
     d3 = shift_px[3:] - 3 * shift_px[2:-1] + 3 * shift_px[1:-2] - shift_px[:-3]
     e2 = err_px**2
     predicted = np.sqrt(e2[3:] + 9 * e2[2:-1] + 9 * e2[1:-2] + e2[:-3])
+    t = np.asarray(t_s, dtype=float)
+    dt = np.diff(t)
+    step = float(np.median(dt))
+    uneven = np.abs(dt - step) > 1e-6 * abs(step)
+    across = np.flatnonzero(uneven[2:] | uneven[1:-1] | uneven[:-2])  # windows across a gap
+    if across.size and step > 0:
+        tau = (t - t[0]) / step
+        window = across[:, None] + np.arange(4)[None, :]
+        gaps = tau[window][:, :, None] - tau[window][:, None, :]  # tau_k - tau_j
+        gaps[:, np.arange(4), np.arange(4)] = 1.0
+        # the third divided difference's weights 1 / prod_{j != k} (tau_k - tau_j), times -6
+        # (-> 1, -3, 3, -1 on even times, the plain difference's)
+        weights = -6.0 / np.prod(gaps, axis=2)
+        d3[across] = np.sum(weights * shift_px[window], axis=1)
+        predicted[across] = np.sqrt(np.sum(weights**2 * e2[window], axis=1))
     z = d3 / predicted
     z = z[np.isfinite(z)]
     if z.size < 12:
@@ -476,7 +514,7 @@ def view_length(length) -> float:
 LOCK_TRAVEL_PX = 64.0  # peak_locking's step_travel_px: the locking changes as the rod travels this far
 
 
-def _slow_parts(shift_px, valid, length, print_var, map_err, walk_err, lock_err, origin_err):
+def _slow_parts(shift_px, valid, length, print_var, map_err, lock_err, origin_err):
     """The slow errors as ((variance px^2, correlation length along the rod px), ...).
 
     Each is stated as a stationary exponential in the rod's position (the
@@ -487,13 +525,11 @@ def _slow_parts(shift_px, valid, length, print_var, map_err, walk_err, lock_err,
       two frames share the part of their views that overlaps (a triangle
       of half-width ``length`` in the distance moved; the exponential of
       equal integral has length ``length / 2``);
-    - the warp correction's uncertainty, a random walk along the rod from
-      the first frame (variance ``rate * distance``): an exponential whose
-      variance of differences grows at that rate for distances below the
-      travel (``var = rate * travel``, ``length = 2 * travel``);
     - the peak locking the motion did not identify (its coefficients walk
       with the travel over ``LOCK_TRAVEL_PX``);
     - the origin's error, common to every frame.
+
+    (The last warp correction's noise is not among them: see ``measure``.)
     """
     index = np.flatnonzero(valid)
     if index.size == 0:
@@ -505,12 +541,6 @@ def _slow_parts(shift_px, valid, length, print_var, map_err, walk_err, lock_err,
     local = float(print_var + np.mean(map_err[index] ** 2))
     if local > 0:
         parts.append((local, view))
-    walk2 = walk_err[index] ** 2
-    distance = np.abs(d - d[0])
-    if travel > 0 and np.max(walk2) > 0:
-        far = distance > 0.5 * np.max(distance)
-        rate = float(np.mean(walk2[far] / distance[far]))
-        parts.append((rate * travel, 2.0 * travel))
     lock2 = float(np.mean(lock_err[index] ** 2))
     if lock2 > 0:
         parts.append((lock2, LOCK_TRAVEL_PX))

@@ -84,13 +84,10 @@ class Track:
     z_err_cm, v_err_cm_s, a_err_cm_s2 : (n,) ndarray
         1-sigma errors propagated from the per-frame position noise; z_err
         also holds the slow errors common to neighbouring frames (the
-        learned map's own noise, the uncertainty of its warp correction)
-        and the origin's error (the local polynomial's at the first valid
-        frame). They do not include the scale error (see
-        ``scale_rel_err``), nor the part of the print the map does not hold
-        (in ``error_model`` only: correlated over half the view, it is no
-        white error; on the demo's 64-row drops RMS(actual) / RMS(z_err)
-        is 1.09 without it, 0.94 with it).
+        learned map's own noise, the part of the print the map does not
+        hold, the peak locking the motion did not identify) and the
+        origin's error (the local polynomial's at the first valid frame).
+        They do not include the scale error (see ``scale_rel_err``).
     valid : (n,) ndarray of bool
         Frames that were measured (not blank, saturated or outliers).
     quality : dict
@@ -124,9 +121,8 @@ class Track:
         calibrated on the track's third differences; the slow parts (see
         ``velocimetry._measure._slow_parts``) are the print the map does
         not hold and the map's own noise (shared by frames whose views
-        overlap: length half the view), the warp correction's random walk,
-        the unidentified peak locking and the origin's error
-        (``z_err_cm`` holds the same parts but the print's).
+        overlap: length half the view), the unidentified peak locking and
+        the origin's error (``z_err_cm`` holds the same parts).
     """
 
     t_s: np.ndarray
@@ -410,7 +406,10 @@ def track(
     )
     v[index], a[index] = dz * cm_per_px, d2z * cm_per_px
     v_err[index], a_err[index] = dz_err * cm_per_px, d2z_err * cm_per_px
-    z_err_px = np.hypot(err_px, result.origin_err_px)
+    # the print the map misses is common to frames whose views overlap (no white error: not in
+    # v_err, a_err), but each frame far from the origin's has its own share (see _measure.measure)
+    print_err = 0.0 if result.print_err_px is None else result.print_err_px
+    z_err_px = np.sqrt(err_px**2 + result.origin_err_px**2 + print_err**2)
     quality = dict(result.quality)
     quality["dropped_frames"] = _dropped_frames(t_s)
     used = dict(settings)

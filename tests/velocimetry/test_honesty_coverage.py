@@ -48,7 +48,7 @@ def test_error_calibration_on_even_times_is_the_plain_third_difference(rng):
     assert calibrate_errors(shift, err, t) == pytest.approx(1.4826 * np.median(np.abs(z - np.median(z))), rel=1e-12)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _scene(name, seed, n_frames):
     """Rendered once per module run (every preset tracks the same frames)."""
     return realistic_scene(name, seed=seed, n_frames=n_frames)

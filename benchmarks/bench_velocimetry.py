@@ -46,7 +46,7 @@ on a shared machine only a comparison within one run means anything.
 ``--repeat N`` reports the fastest of N runs of each.
 
 Honesty: a scene is one draw of the errors common to many frames (origin,
-the warp correction's walk, the locking at a rest, the map's noise), so a
+the locking at a rest, the map's noise, the print it misses), so a
 single scene's RMS ratio and fraction within +-1 z_err scatter around 1 and
 68 % even when the stated errors are right; ``--honesty-seeds`` prints them
 per scene and pooled per preset and family over the seeds (independent
@@ -536,7 +536,7 @@ def honesty_over_seeds(args) -> None:
     """Each preset's honesty on every scene rendered again at other seeds, per scene and pooled.
 
     One scene is one draw of the errors common to many frames (the origin,
-    the warp correction's random walk, the peak locking at a rest, the map's
+    the print the map misses, the peak locking at a rest, the map's
     noise): with honest errors a single scene's fraction within +-1 z_err
     and its RMS ratio still scatter from scene to scene (a rest that happens
     to sit where the locking is small shows less error than its stated sd),

@@ -41,10 +41,11 @@ class Estimate:
         it, so it is common to the frames that fix the origin), in the
         units of ``shift_err_px`` before calibration.
     walk_err_px : (m,) ndarray or None, px
-        A third slow error: the warp correction's own noise, accumulated
-        along the track from the first frame (a random walk of the frames'
-        stretch noise, which comes from the same residual noise as
-        ``shift_err_px``), before calibration.
+        The warp correction's noise as a random walk of the frames' stretch
+        noise along the track from the first frame, before calibration
+        (``measure`` states it only in views shorter than
+        ``FINE_MAP_VIEW_PX``: in a long view the stretches are not
+        independent of the map, and the correction does not walk).
     """
 
     shift_px: np.ndarray

@@ -27,11 +27,11 @@ coordinates and every frame registered to its slice of it (see
    against its own noise (honest residuals and errors). The last warp
    correction, from the stretch of the final (cross-fitted) registration of
    all frames, removes the warp the last map kept (surface release: drift
-   1.7 -> 0.7 mpx, RMS/CRLB 1.20 -> 1.10); its own uncertainty, the
-   frames' stretch noise (from the same residual noise as the shifts'
-   errors, so calibrated with them) averaged in each bin and accumulated
-   along the rod from the first frame as a random walk, is
-   ``walk_err_px``;
+   1.7 -> 0.7 mpx, RMS/CRLB 1.20 -> 1.10); ``walk_err_px`` is the random
+   walk its bins' stretch noise would make if the frames' stretches were
+   independent of the map (in a long view they are not: a frame's noise is
+   also in the map others are registered to; ``measure`` states it only in
+   views shorter than ``FINE_MAP_VIEW_PX``);
 8. peak locking removed (setting ``peak_locking``): the frames and the map
    cannot tell a one-pixel-periodic error of the shifts from a matching
    warp of the map, but the smooth motion can (see :mod:`._peaklock`);
@@ -39,11 +39,9 @@ coordinates and every frame registered to its slice of it (see
    measured where the rod moved, net of the fit's own noise, is the slow
    error ``slow_err_px``.
 
-On 30 seeded realistic scenes (7 seeds) the slow errors are honest as an
-ensemble (errors of 100-frame means far from the first frame over their
-stated sd: RMS 0.96 for the walk and locking alone, 0.88 with the origin),
-but each scene is one draw of them, common to hundreds of frames, so the
-fraction of a scene's frames within +-1 z_err scatters around 68 %.
+Each scene is one draw of the slow errors, common to hundreds of frames,
+so the fraction of a scene's frames within +-1 z_err scatters around
+68 %; pooled over seeds it is 68 % (``bench_velocimetry --honesty-seeds``).
 
 The pitch (and its error, the scale uncertainty) comes from the learned map:
 the stripes' phases along the whole seen rod, fitted by a straight line.

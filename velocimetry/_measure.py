@@ -11,7 +11,7 @@ from . import _phase, _template
 from ._errors import NoStripes
 from ._estimate import evenly
 from ._estimate_phase import estimate_phase
-from ._estimate_rodmap import along_the_rod, estimate_rodmap
+from ._estimate_rodmap import FINE_MAP_VIEW_PX, along_the_rod, estimate_rodmap
 from ._estimate_template import estimate_template
 from ._pitch import stripe_pitch_px
 from ._profiles import flatten
@@ -270,16 +270,23 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
     if result.map_err_px is not None:
         map_err[index] = calibration * result.map_err_px
     # The last warp correction's noise (``result.walk_err_px``: the frames' stretch noise taken as
-    # independent and integrated along the rod) is not stated: it is not what the correction does.
-    # A frame's own pixel noise is also in the map that other frames are registered to (the other
-    # half's, cross-fitted; or its own, learned from), and their stretches answer it with the
-    # opposite sign, so the integral does not walk. Over 8 noise replicates of one scene
+    # independent and integrated along the rod) is stated only in views shorter than
+    # FINE_MAP_VIEW_PX rows. In a long view it is not what the correction does: a frame's own pixel
+    # noise is also in the map that other frames are registered to (the other half's,
+    # cross-fitted; or its own, learned from), and their stretches answer it with the opposite
+    # sign, so the integral does not walk. Over 8 noise replicates of one 512-row scene
     # (steel-40cm, same print and motion, other pixel noise) the correction at the far frames
     # varied by 0.04-0.06 mpx^2 (accurate, balanced) where the walk stated 0.68, and the errors
     # left around their common offset varied by 0.02-0.05 mpx^2 past the first 500 frames; over
-    # 6 seeds of the fall and SNR families the error of frames 1,400 frames apart differed by
-    # 0.07-0.08 (0.45-0.51) mpx^2 where the walk stated 0.11-0.15 (2.0-3.0). Stating it made the
-    # falls' errors ~10 % too large (0.71-0.75 of the frames within +-1 z_err).
+    # 6 seeds of the fall and SNR families the errors of frames 1,400 frames apart differed by
+    # 0.07-0.08 (0.45-0.51) mpx^2 where the walk stated 0.11-0.15 (2.0-3.0): stating it made the
+    # falls' errors ~10 % too large (0.71-0.75 of the frames within +-1 z_err). In a short view
+    # (the demo's 64 rows, 1 knot/px) the map holds a slow warp that no residual shows, and the
+    # walk is what states it: without it bench_fitting's pulls through camera -> PIV -> fit widen
+    # from 1.00 / 1.00 / 0.92 (v0, k, d1) to 1.23 / 1.59 / 1.27.
+    walk_err = np.zeros(n)
+    if result.walk_err_px is not None and length < FINE_MAP_VIEW_PX:
+        walk_err[index] = calibration * result.walk_err_px
     lock_err = np.zeros(n)
     if result.slow_err_px is not None:
         lock_err[index] = result.slow_err_px
@@ -294,7 +301,7 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
             print_var = print_error_var(raw_err[index], result.noise, head_noise**2 / ncols)
     if not np.isfinite(sigma_pixel) or sigma_pixel <= 0:
         sigma_pixel = float(np.median(result.noise)) * np.sqrt(ncols)
-    err[index] = np.hypot(np.hypot(err[index], lock_err[index]), map_err[index])
+    err[index] = np.hypot(np.hypot(np.hypot(err[index], walk_err[index]), lock_err[index]), map_err[index])
     snr_frames = result.contrast / sigma_pixel
 
     # isolated spikes (glitches, gross errors) become invalid
@@ -313,7 +320,7 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
     first = np.flatnonzero(valid)[: settings["sg_window"]]
     origin_err = float(np.hypot(origin_err, np.mean(map_err[first])))
     shift = shift - origin
-    slow_parts = _slow_parts(shift, valid, length, print_var, map_err, lock_err, origin_err)
+    slow_parts = _slow_parts(shift, valid, length, print_var, map_err, walk_err, lock_err, origin_err)
     # the print the map misses, as the error model states it (variance print_var, an exponential of
     # length view_length in the rod's position), relative to the first frames that set the origin:
     # frames that still see their part of the rod share its error with the origin (a rest: none),
@@ -514,7 +521,7 @@ def view_length(length) -> float:
 LOCK_TRAVEL_PX = 64.0  # peak_locking's step_travel_px: the locking changes as the rod travels this far
 
 
-def _slow_parts(shift_px, valid, length, print_var, map_err, lock_err, origin_err):
+def _slow_parts(shift_px, valid, length, print_var, map_err, walk_err, lock_err, origin_err):
     """The slow errors as ((variance px^2, correlation length along the rod px), ...).
 
     Each is stated as a stationary exponential in the rod's position (the
@@ -525,11 +532,14 @@ def _slow_parts(shift_px, valid, length, print_var, map_err, lock_err, origin_er
       two frames share the part of their views that overlaps (a triangle
       of half-width ``length`` in the distance moved; the exponential of
       equal integral has length ``length / 2``);
+    - in a view shorter than ``FINE_MAP_VIEW_PX`` rows (see ``measure``),
+      the warp correction's uncertainty, a random walk along the rod from
+      the first frame (variance ``rate * distance``): an exponential whose
+      variance of differences grows at that rate for distances below the
+      travel (``var = rate * travel``, ``length = 2 * travel``);
     - the peak locking the motion did not identify (its coefficients walk
       with the travel over ``LOCK_TRAVEL_PX``);
     - the origin's error, common to every frame.
-
-    (The last warp correction's noise is not among them: see ``measure``.)
     """
     index = np.flatnonzero(valid)
     if index.size == 0:
@@ -541,6 +551,12 @@ def _slow_parts(shift_px, valid, length, print_var, map_err, lock_err, origin_er
     local = float(print_var + np.mean(map_err[index] ** 2))
     if local > 0:
         parts.append((local, view))
+    walk2 = walk_err[index] ** 2
+    distance = np.abs(d - d[0])
+    if travel > 0 and np.max(walk2) > 0:
+        far = distance > 0.5 * np.max(distance)
+        rate = float(np.mean(walk2[far] / distance[far]))
+        parts.append((rate * travel, 2.0 * travel))
     lock2 = float(np.mean(lock_err[index] ** 2))
     if lock2 > 0:
         parts.append((lock2, LOCK_TRAVEL_PX))

@@ -3,7 +3,7 @@
 The rod-map estimator states it (``track(state_error_model=True)``; None by
 default for now): a white part per frame plus slow parts
 correlated along the rod (the print the map does not hold and the map's own
-noise over half the view, the warp correction's walk, the unidentified peak
+noise over half the view, the warp correction's walk in this short view, the unidentified peak
 locking, the origin). Checked against the truth on the demo's 64x16 px
 drops (acquisition's synthetic camera, bench_fitting table 5's scenes): the
 mean square difference of two frames' errors by the distance the rod moved

@@ -86,8 +86,8 @@ def test_stated_slow_errors_match_the_truth_along_the_rod():
     errors = np.concatenate([d[0] for d in drops])
     z_err = np.concatenate([d[4] for d in drops])
     # each drop is one draw of its slow errors (the walk's is common to most of its frames), so three
-    # drops bound z_err loosely; over bench_fitting table 5's 2 x 48 drops the RMS ratio is
-    # 0.94 / 1.26 and the coverage 0.57 / 0.53 (z_err leaves the print's part to the error model)
+    # drops bound z_err loosely; over bench_fitting table 5's 96 drops the RMS ratio is 1.01 and the
+    # coverage 0.62 (0.55 when z_err left the print's part to the error model)
     assert 0.55 < np.sqrt(np.mean(errors**2) / np.mean(z_err**2)) < 1.3
     assert 0.55 < np.mean(np.abs(errors) <= z_err) < 0.95
 

@@ -85,9 +85,11 @@ class Track:
         1-sigma errors propagated from the per-frame position noise; z_err
         also holds the slow errors common to neighbouring frames (the
         learned map's own noise, the part of the print the map does not
-        hold, the peak locking the motion did not identify) and the
-        origin's error (the local polynomial's at the first valid frame).
-        They do not include the scale error (see ``scale_rel_err``).
+        hold, relative to the first frames' view, the peak locking the
+        motion did not identify, in views shorter than 512 rows the warp
+        correction's random walk) and the origin's error (the local
+        polynomial's at the first valid frame). They do not include the
+        scale error (see ``scale_rel_err``).
     valid : (n,) ndarray of bool
         Frames that were measured (not blank, saturated or outliers).
     quality : dict
@@ -121,7 +123,8 @@ class Track:
         calibrated on the track's third differences; the slow parts (see
         ``velocimetry._measure._slow_parts``) are the print the map does
         not hold and the map's own noise (shared by frames whose views
-        overlap: length half the view), the unidentified peak locking and
+        overlap: length half the view), in views shorter than 512 rows the
+        warp correction's random walk, the unidentified peak locking and
         the origin's error (``z_err_cm`` holds the same parts).
     """
 

@@ -9,7 +9,12 @@ constant groups are fitted with power laws against rho_p/rho_g and mu (the
 paper's Figs. 3 and 4, expected exponents 1, -1/2, -1, +1; like the paper,
 "we restrict attention to conditions where the deduced k and d1 values do
 not depend on impact speed"). Each trial's segment is cut with the impact
-its fit stored (:func:`api.pipeline.cut_segment`).
+its fit stored (:func:`api.pipeline.cut_segment`), or, with
+``stated_noise``, by :func:`api.pipeline.impact_segment` with the
+track's stated error model, whose ``fitting.SegmentNoise`` and scale error
+the joint fits then carry (their consistency test is then the score test
+whitened by that noise; see :data:`STATED_NOISE` for why the demo does not
+use it yet).
 
 Which fit of a trial is taken is the store's rule
 (:meth:`api.store.TrialStore.usable_fit`): the newest fit of the trial's
@@ -75,6 +80,10 @@ class TrialResult:
     synthetic: bool = False
     """Whether the recording comes from the synthetic camera (not a measurement)."""
     meta_version: int = 1
+    segment_noise: fitting.SegmentNoise | None = None
+    """How the segment derives from the track's stated position noise (``stated_noise`` only)."""
+    scale_rel_err: float = 0.0
+    """The track's relative length-scale error (``stated_noise`` only; else 0)."""
 
     @property
     def shallow(self) -> bool | None:
@@ -257,14 +266,31 @@ def _region(meta: dict, materials: dict, truth: dict | None) -> str | None:
     return None
 
 
-def trial_result(store, trial_id: str) -> TrialResult | str | None:
+STATED_NOISE = False
+"""Whether :func:`analyse_store` gives the joint fits the tracks' stated noise by default.
+
+Not yet: on the demo's 64-row scenes velocimetry's stated error model
+misses most of the print error at the scale of the view (measured against
+the truth on seed 0's 27 constant-coefficient drops: the RMS difference of
+two positions 64 px of travel apart is 1.65x the stated one pooled, up to
+3.7x for the 1.27 cm steel ball from 3 cm; 0.96-0.98x below 4 px), which
+widens the per-trial pulls (k 1.30, 1/d1 1.33, v0 1.92) and would make the
+score test reject constant groups (seed 0: 2 of 9 at p < 1e-3). The old
+statistic (inflation-scale likelihood ratio) is conservative there.
+"""
+
+
+def trial_result(store, trial_id: str, *, stated_noise: bool = False) -> TrialResult | str | None:
     """The usable fit of a stored trial and the segment it was made from.
 
     The fit is :meth:`api.store.TrialStore.usable_fit`'s; returns None for a
     trial without fits and the reason (``"failed"``, ``"stale"``, ``"older
     track"``) for one whose fits are all unusable. The segment is cut with
     the fit's stored ``impact``; fits stored without its sample indices get
-    the impact located again.
+    the impact located again. With ``stated_noise`` the segment is
+    :func:`api.pipeline.impact_segment`'s (the impact located again with the
+    track's stated error model, as the fit was made), and the result
+    carries its ``segment_noise`` and ``scale_rel_err``.
     """
 
     trial = store.read_trial(trial_id)
@@ -278,7 +304,10 @@ def trial_result(store, trial_id: str) -> TrialResult | str | None:
     track_version = fit.get("track_version")
     track = store.read_track(trial_id, track_version)
     impact = fit.get("impact") or {}
-    if impact.get("contact_index") is not None and impact.get("stop_index") is not None:
+    if stated_noise:
+        segment, located = impact_segment(track, g=materials["g_cm_s2"])
+        impact = impact if impact.get("depth_cm") is not None else located
+    elif impact.get("contact_index") is not None and impact.get("stop_index") is not None:
         segment = cut_segment(track, impact)
     else:
         segment, impact = impact_segment(track, g=materials["g_cm_s2"])
@@ -311,6 +340,8 @@ def trial_result(store, trial_id: str) -> TrialResult | str | None:
         region=_region(trial["meta"], materials, truth),
         synthetic=bool(trial.get("synthetic")),
         meta_version=int(trial.get("meta_version", 1)),
+        segment_noise=segment.get("noise") if stated_noise else None,
+        scale_rel_err=float(segment.get("scale_rel_err", 0.0)) if stated_noise else 0.0,
     )
 
 
@@ -355,29 +386,30 @@ LEFT_OUT_REASONS = ("failed", "stale", "older track")
 """Why a fitted trial's fits are not used (:meth:`api.store.TrialStore.usable_fit`)."""
 
 
-def _trial_result_or_reason(data_dir: str, trial_id: str):
+def _trial_result_or_reason(data_dir: str, trial_id: str, stated_noise: bool = False):
     """Worker: the TrialResult, None (not fitted), a left-out reason or why it cannot be shown."""
 
     try:
-        return trial_result(TrialStore(data_dir), trial_id)
+        return trial_result(TrialStore(data_dir), trial_id, stated_noise=stated_noise)
     except ValueError as error:
         return f"{type(error).__name__}: {error}"
 
 
-def _trial_results(store, trial_ids: list[str], progress: bool = False):
+def _trial_results(store, trial_ids: list[str], progress: bool = False, stated_noise: bool = False):
     """(trial_id, result) for each trial, read in this process (~15 CPU-ms each)."""
 
     data_dir = str(store.data_dir)
     results = []
     with tqdm(total=len(trial_ids), desc="analyse", unit="trial", disable=not progress) as bar:
         for tid in trial_ids:
-            results.append((tid, _trial_result_or_reason(data_dir, tid)))
+            results.append((tid, _trial_result_or_reason(data_dir, tid, stated_noise)))
             bar.update(1)
     return results
 
 
 def analyse_store(store, *, trial_ids=None, model: str = "auto", n_workers: int = 1,
-                  progress: bool = False, cache: bool = False) -> CampaignAnalysis:
+                  progress: bool = False, cache: bool = False,
+                  stated_noise: bool | None = None) -> CampaignAnalysis:
     """Read every fitted trial of ``store`` and build the campaign analysis.
 
     Trials whose stored track cannot be segmented again, and groups whose
@@ -389,13 +421,15 @@ def analyse_store(store, *, trial_ids=None, model: str = "auto", n_workers: int 
     read. With ``cache``, each joint fit is kept in
     ``<data>/campaign/joint-<hash>.json`` (named by the group's trial ids and
     fit versions, the model and the software version) and reused while
-    those are unchanged.
+    those are unchanged. ``stated_noise`` (default :data:`STATED_NOISE`)
+    gives the joint fits each track's stated noise (:func:`trial_result`).
     """
+    stated_noise = STATED_NOISE if stated_noise is None else bool(stated_noise)
     if trial_ids is None:
 
         trial_ids = select_trials(store)
     trials, skipped, left_out = [], [], []
-    for trial_id, result in _trial_results(store, list(trial_ids), progress):
+    for trial_id, result in _trial_results(store, list(trial_ids), progress, stated_noise):
         if result in LEFT_OUT_REASONS:
             left_out.append((trial_id, result))
         elif isinstance(result, str):  # no segment to show (InvalidInput, ImpactNotFound)

@@ -382,20 +382,24 @@ def scene_metrics(estimate_px, truth_px, crlb_px, z_err_px=None):
     return out
 
 
-def drift_floor_mpx(crlb_px, *, draws=200, seed=0):
-    """Median drift (largest |running mean over 101 frames|, offset removed) of white noise at the bound.
+def noise_floors_mpx(crlb_px, *, draws=200, seed=0):
+    """Median drift and median max |error| of white noise at the bound (offset removed).
 
-    What an ideal estimator at the CRLB shows as "drift" on that scene: at
-    SNR 5-6 it is ~1.3 mpx, so the drift target of 1 mpx is below the noise there.
+    What an ideal estimator at the CRLB shows on that scene. Drift: the
+    largest |running mean over 101 frames|, ~1.5-1.9 mpx at SNR 5-6, so a
+    1 mpx drift is below the noise there. Max: the largest |error| over the
+    scene's frames, ~20-24 mpx at SNR 5-6 (2,000 frames), so a 10 mpx max
+    is out of any estimator's reach there.
     """
     rng = np.random.default_rng(seed)
-    out = []
+    drifts, maxima = [], []
     for _ in range(draws):
         e = rng.normal(0.0, crlb_px)
         e -= e.mean()
         run = np.convolve(e, np.ones(101) / 101, mode="valid") if e.size > 101 else e
-        out.append(np.max(np.abs(run)))
-    return float(np.median(out) * 1e3)
+        drifts.append(np.max(np.abs(run)))
+        maxima.append(np.max(np.abs(e)))
+    return float(np.median(drifts) * 1e3), float(np.median(maxima) * 1e3)
 
 
 def realistic_tables(args) -> list:
@@ -424,7 +428,7 @@ def realistic_tables(args) -> list:
             frames = as_uint8(frames, rec.meta)
         truth = scene.shift_px
         family = scene.family if n_frames == args.frames else f"{n_frames:,} frames"
-        floor = drift_floor_mpx(scene.crlb_px)
+        floor, max_floor = noise_floors_mpx(scene.crlb_px)
         print(f"  {name}: rendered {len(frames)} frames in {time.perf_counter() - start:.1f} s", file=sys.stderr)
         trackers = [("", track)] + ([("@base", baseline)] if baseline is not None else [])
         for preset in args.presets:
@@ -440,22 +444,22 @@ def realistic_tables(args) -> list:
                     wall, cpu = best
                 estimate = -tr.z_cm / scene.cm_per_px
                 metrics = scene_metrics(estimate, truth, scene.crlb_px, tr.z_err_cm / scene.cm_per_px)
-                rows.append(dict(scene=name, family=family, method=preset + suffix, n=len(frames), floor=floor,
+                rows.append(dict(scene=name, family=family, method=preset + suffix, n=len(frames), floor=floor, max_floor=max_floor,
                                  fps=len(frames) / wall, cpu_fps=len(frames) / max(cpu, 1e-9), **metrics))
         roi = find_rod(frames[:: max(1, len(frames) // 16)])
         pitch = stripe_pitch_px(frames[:64], roi=roi)
         positions, wall, cpu = _timed(fft_positions, frames, roi, pitch)
-        rows.append(dict(scene=name, family=family, method="fft-xcorr", n=len(frames), floor=floor,
+        rows.append(dict(scene=name, family=family, method="fft-xcorr", n=len(frames), floor=floor, max_floor=max_floor,
                          fps=len(frames) / wall,
                          cpu_fps=len(frames) / max(cpu, 1e-9), **scene_metrics(positions, truth, scene.crlb_px)))
         if have_openpiv:
             count = min(len(frames), args.openpiv_pairs + 1)
             positions, wall, cpu = _timed(openpiv_positions, frames[:count], roi)
-            rows.append(dict(scene=name, family=family, method="openpiv", n=count, floor=floor, fps=count / wall,
+            rows.append(dict(scene=name, family=family, method="openpiv", n=count, floor=floor, max_floor=max_floor, fps=count / wall,
                              cpu_fps=count / max(cpu, 1e-9),
                              **scene_metrics(positions, truth[:count], scene.crlb_px[:count])))
         print(f"  {name}: done in {time.perf_counter() - start:.1f} s", file=sys.stderr)
-    header = (f"{'scene':28s} {'method':14s} {'RMS/CRLB':>9s} {'max mpx':>8s} {'drift mpx':>9s} {'floor':>6s} "
+    header = (f"{'scene':28s} {'method':14s} {'RMS/CRLB':>9s} {'max mpx':>8s} {'floor':>6s} {'drift mpx':>9s} {'floor':>6s} "
               f"{'honesty':>8s} {'within':>7s} {'frames/s':>9s} {'per CPU s':>9s}")
     print(f"realistic printed rods, 512x48, {args.frames} frames per scene (OpenPIV: first "
           f"{args.openpiv_pairs + 1}), seed {args.seed}; track end to end"
@@ -464,10 +468,11 @@ def realistic_tables(args) -> list:
     print("-" * len(header))
     for r in rows:
         hon = "" if not np.isfinite(r["honesty"]) else f"{r['honesty']:8.2f} {r['within']:7.2f}"
-        print(f"{r['scene']:28s} {r['method']:14s} {r['rms_crlb']:9.2f} {r['max_mpx']:8.1f} {r['drift_mpx']:9.2f} "
+        print(f"{r['scene']:28s} {r['method']:14s} {r['rms_crlb']:9.2f} {r['max_mpx']:8.1f} {r['max_floor']:6.1f} "
+              f"{r['drift_mpx']:9.2f} "
               f"{r['floor']:6.2f} {hon:>16s} {r['fps']:9.0f} {r['cpu_fps']:9.0f}")
     print("RMS/CRLB, max, drift: position error with the common offset removed (drift: largest |running mean "
-          "over 101 frames|; floor: the median drift of white noise at the scene's CRLB). honesty: RMS(actual)/RMS(z_err), within: fraction of frames with |error| <= z_err "
+          "over 101 frames|; floors: the median max |error| and drift of white noise at the scene's CRLB). honesty: RMS(actual)/RMS(z_err), within: fraction of frames with |error| <= z_err "
           "(origin included). frames/s: wall clock; per CPU s: frames per second of this process's CPU time.")
     return rows
 
@@ -629,7 +634,8 @@ def frontier_png(rows, out: Path) -> Path:
 
 def markdown_table(rows) -> str:
     """The README's table: per method, the range over scenes."""
-    lines = ["| method | RMS/CRLB (median, worst) | max error, mpx (worst) | drift, mpx (worst; white-noise floor there) | "
+    lines = ["| method | RMS/CRLB (median, worst) | max error, mpx (worst; white-noise floor there) | "
+             "drift, mpx (worst; white-noise floor there) | "
              "honesty RMS ratio (range) | within +-1 z_err (range) | frames/s wall (median) | "
              "frames per CPU-s (median) |", "|---|---|---|---|---|---|---|---|"]
     for method in dict.fromkeys(r["method"] for r in rows):
@@ -640,8 +646,10 @@ def markdown_table(rows) -> str:
         hon_txt = f"{min(hon):.2f}-{max(hon):.2f}" if hon else "n/a"
         within_txt = f"{min(within):.2f}-{max(within):.2f}" if within else "n/a"
         worst_drift = max(sel, key=lambda r: r["drift_mpx"])
+        worst_max = max(sel, key=lambda r: r["max_mpx"])
         lines.append(
-            f"| {method} | {np.median(ratio):.2f}, {max(ratio):.2f} | {max(r['max_mpx'] for r in sel):.1f} | "
+            f"| {method} | {np.median(ratio):.2f}, {max(ratio):.2f} | {worst_max['max_mpx']:.1f} "
+            f"({worst_max['max_floor']:.1f}) | "
             f"{worst_drift['drift_mpx']:.2f} ({worst_drift['floor']:.2f}) | {hon_txt} | {within_txt} | "
             f"{np.median([r['fps'] for r in sel]):,.0f} | {np.median([r['cpu_fps'] for r in sel]):,.0f} |")
     return "\n".join(lines)

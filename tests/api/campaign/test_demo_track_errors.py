@@ -1,0 +1,103 @@
+"""The demo's tracks against their truth: is the stated error model honest at the scales the fits use?
+
+The joint consistency test with the stated noise (``analyse_store(stated_noise=True)``)
+is only as honest as that noise. Measured on the demo's 27 constant-coefficient
+drops of seed 0 (64x16 px, 20 kHz), the RMS difference of two positions a
+distance ``lag`` of rod travel apart, actual over stated:
+
+====================  ====  ====  ====  ====  ====  ====  ====
+lag (px)              1     4     8     16    32    64    128
+====================  ====  ====  ====  ====  ====  ====  ====
+pooled over 27        0.97  0.96  0.82  0.93  1.24  1.65  1.02
+1.27 cm steel, 3 cm   1.02  1.12  1.30  1.77  2.72  3.68  2.47
+====================  ====  ====  ====  ====  ====  ====  ====
+
+(seeds 1-4 pooled: 1.49-1.70 at 64 px). The white part is honest; the part
+of the print that the 64-row view sees (``velocimetry._measure._slow_parts``'
+first part, ``print_error_var`` plus the map's noise, an exponential of
+length view/2) is stated 1.1-25x (median 3.1x) too small in variance, and
+its exponential has no dip after one view (the actual differences fall again
+at 128 px). That is what widens the single-trial pulls (k 1.30, 1/d1 1.33,
+v0 1.92 at seed 0) and would make the score test reject constant groups.
+The second test is expected to fail until velocimetry states that part;
+when it passes, switch ``api.campaign._analysis.STATED_NOISE`` on.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from api.campaign import campaign_specs, run_campaign
+from api.pipeline._segment import track_noise_model
+from api.store import TrialStore, select_trials
+
+CM_PER_PX = 0.0035  # the demo camera's (acquisition.Optics default)
+SCENES = (("steel_ball_1p27cm", "glass_beads", 3.0), ("steel_ball_2p54cm", "beach_sand", 3.0),
+          ("aluminum_cylinder_1p27x5p08cm", "glass_beads", 15.0))
+"""Three of seed 0's constant-coefficient drops (two of them the groups that the
+stated noise would reject: 1.27 cm steel in glass beads, 2.54 cm steel in sand)."""
+
+
+def variogram(z_cm, err_cm, white_cm, noise, lag_cm):
+    """(actual, stated) mean squared difference of two positions ``lag_cm`` of travel apart."""
+    order = np.argsort(z_cm)
+    z, e, w2 = z_cm[order], err_cm[order], white_cm[order] ** 2
+    j = np.searchsorted(z, z + lag_cm)
+    i = np.flatnonzero(j < z.size)
+    j = j[i]
+    d = z[j] - z[i]
+    stated = w2[i] + w2[j] + sum(2.0 * var * (1.0 - np.exp(-d / length))
+                                 for var, length in zip(noise.corr_var, noise.corr_length))
+    return float(np.mean((e[j] - e[i]) ** 2)), float(np.mean(stated))
+
+
+@pytest.fixture(scope="module")
+def demo_tracks(tmp_path_factory):
+    """(track, truth) of the demo's SCENES, recorded, tracked and fitted as the demo does."""
+    specs = [s for s in campaign_specs(seed=0)
+             if (s.projectile, s.medium, s.free_fall_cm) in SCENES]
+    assert len(specs) == len(SCENES) and not any(s.shallow for s in specs)
+    data_dir = tmp_path_factory.mktemp("demo-track-errors")
+    run_campaign(data_dir, specs=specs, n_workers=1, progress=False, figures=False)
+    store = TrialStore(data_dir)
+    out = []
+    for trial_id in select_trials(store):
+        truth = store.read_recording(trial_id).meta["truth"]
+        out.append((store.read_track(trial_id), truth))
+    assert len(out) == len(SCENES)
+    return out
+
+
+def _ratios(demo_tracks, lag_px):
+    """Pooled sqrt(actual / stated) variogram at ``lag_px`` over the scenes' falls (contact..stop)."""
+    actual = stated = 0.0
+    for track, truth in demo_tracks:
+        noise = track_noise_model(track)
+        valid = np.asarray(track["valid"], bool)
+        t = np.asarray(track["t_s"], float)[valid]
+        z = np.asarray(track["z_cm"], float)[valid]
+        err = z - np.interp(t, truth["t_s"], truth["z_cm"])
+        moving = slice(0, int(truth["stop_index"]))
+        a, s = variogram(z[moving], err[moving], noise.err_cm[moving], noise, lag_px * CM_PER_PX)
+        actual, stated = actual + a, stated + s
+    return math.sqrt(actual / stated)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lag_px", [1.0, 4.0])
+def test_demo_tracks_state_their_white_error(demo_tracks, lag_px):
+    # measured 0.97 and 1.00 on these three (0.97 and 0.96 pooled over seed 0's 27)
+    assert 0.85 <= _ratios(demo_tracks, lag_px) <= 1.15
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="velocimetry states the 64-row view's print error 1.1-25x "
+                   "too small in variance (module docstring); when this passes, switch "
+                   "api.campaign._analysis.STATED_NOISE on")
+def test_demo_tracks_state_their_error_at_the_views_scale(demo_tracks):
+    # measured 1.96 and 2.64 on these three (1.24 and 1.65 pooled over seed 0's 27)
+    for lag_px in (32.0, 64.0):
+        assert 0.8 <= _ratios(demo_tracks, lag_px) <= 1.25, lag_px

@@ -270,14 +270,20 @@ STATED_NOISE = False
 """Whether :func:`analyse_store` gives the joint fits the tracks' stated noise by default.
 
 Not yet: on the demo's 64-row scenes velocimetry's stated error model
-misses most of the print error at the scale of the view (measured against
-the truth on seed 0's 27 constant-coefficient drops: the RMS difference of
-two positions 64 px of travel apart is 1.65x the stated one pooled, up to
-3.7x for the 1.27 cm steel ball from 3 cm; 0.96-0.98x below 4 px), which
-widens the per-trial pulls (k 1.30, 1/d1 1.33, v0 1.92) and would make the
-score test reject constant groups (seed 0: 2 of 9 at p < 1e-3). The old
-statistic (inflation-scale likelihood ratio) is conservative there.
-"""
+misses most of the print's edge irregularity that the view's map does not
+hold. Measured against the truth on the 135 constant-coefficient drops of
+seeds 0-4: the RMS difference of two positions 64 px of travel apart is
+1.49-1.70x the stated one (pooled per seed; up to 3.7x for the 1.27 cm
+steel ball from 3 cm), 32 px 1.13-1.28x, while below 4 px it is 0.95-1.06x
+and the contact's error is overstated (0.74x); with a perfectly periodic
+print (``print_jitter_px=0``) every scale is honest
+(tests/api/campaign/test_demo_track_errors.py). It widens the single-trial
+pulls (k 1.13, 1/d1 1.19, v0 1.52) and, with it, the score test rejects 5 of
+the 45 constant groups at p < 0.05 (seed 0: 1.27 cm steel in glass beads
+p 4e-9 and 2.54 cm steel in sand 3e-4; p mean 0.35). The old statistic
+(inflation-scale likelihood ratio) is conservative there: 65 of 65 verdicts
+right over seeds 0-4, constant groups' p mean 0.76.
+""""""
 
 
 def trial_result(store, trial_id: str, *, stated_noise: bool = False) -> TrialResult | str | None:

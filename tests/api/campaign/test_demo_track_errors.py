@@ -19,8 +19,12 @@ length view/2) is stated 1.1-25x (median 3.1x) too small in variance, and
 its exponential has no dip after one view (the actual differences fall again
 at 128 px). That is what widens the single-trial pulls (k 1.30, 1/d1 1.33,
 v0 1.92 at seed 0) and would make the score test reject constant groups.
-The second test is expected to fail until velocimetry states that part;
-when it passes, switch ``api.campaign._analysis.STATED_NOISE`` on.
+The same scenes with a perfectly periodic print (``print_jitter_px=0``,
+everything else unchanged) are honest at every scale (0.96-1.04): what is
+understated is the printed stripes' edge irregularity (0.12 px per edge,
+acquisition's default) that the map of a 64-row view does not hold. The
+xfail test is expected to fail until velocimetry states that part; when it
+passes, switch ``api.campaign._analysis.STATED_NOISE`` on.
 """
 
 from __future__ import annotations
@@ -54,14 +58,14 @@ def variogram(z_cm, err_cm, white_cm, noise, lag_cm):
     return float(np.mean((e[j] - e[i]) ** 2)), float(np.mean(stated))
 
 
-@pytest.fixture(scope="module")
-def demo_tracks(tmp_path_factory):
-    """(track, truth) of the demo's SCENES, recorded, tracked and fitted as the demo does."""
+def _tracks(data_dir, **recording_options):
+    """(track, truth) of the SCENES, recorded (with ``recording_options``), tracked and fitted as
+    the demo does."""
     specs = [s for s in campaign_specs(seed=0)
              if (s.projectile, s.medium, s.free_fall_cm) in SCENES]
     assert len(specs) == len(SCENES) and not any(s.shallow for s in specs)
-    data_dir = tmp_path_factory.mktemp("demo-track-errors")
-    run_campaign(data_dir, specs=specs, n_workers=1, progress=False, figures=False)
+    run_campaign(data_dir, specs=specs, n_workers=1, progress=False, figures=False,
+                 recording_options=recording_options)
     store = TrialStore(data_dir)
     out = []
     for trial_id in select_trials(store):
@@ -69,6 +73,12 @@ def demo_tracks(tmp_path_factory):
         out.append((store.read_track(trial_id), truth))
     assert len(out) == len(SCENES)
     return out
+
+
+@pytest.fixture(scope="module")
+def demo_tracks(tmp_path_factory):
+    """The demo's SCENES as the demo records them."""
+    return _tracks(tmp_path_factory.mktemp("demo-track-errors"))
 
 
 def _ratios(demo_tracks, lag_px):
@@ -101,3 +111,11 @@ def test_demo_tracks_state_their_error_at_the_views_scale(demo_tracks):
     # measured 1.96 and 2.64 on these three (1.24 and 1.65 pooled over seed 0's 27)
     for lag_px in (32.0, 64.0):
         assert 0.8 <= _ratios(demo_tracks, lag_px) <= 1.25, lag_px
+
+
+@pytest.mark.slow
+def test_with_a_periodic_print_the_views_scale_is_honest(tmp_path):
+    # the cause of the xfail above: measured 0.98, 0.99, 0.97, 0.97 at 16-128 px
+    tracks = _tracks(tmp_path, print_jitter_px=0.0)
+    for lag_px in (16.0, 32.0, 64.0, 128.0):
+        assert 0.85 <= _ratios(tracks, lag_px) <= 1.15, lag_px

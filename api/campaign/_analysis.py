@@ -275,10 +275,10 @@ hold. Measured against the truth on the 135 constant-coefficient drops of
 seeds 0-4: the RMS difference of two positions 64 px of travel apart is
 1.49-1.70x the stated one (pooled per seed; up to 3.7x for the 1.27 cm
 steel ball from 3 cm), 32 px 1.13-1.28x, while below 4 px it is 0.95-1.06x
-and the contact's error is overstated (0.74x); with a perfectly periodic
+and the contact's error is honest (0.74-1.02x per seed); with a periodic
 print (``print_jitter_px=0``) every scale is honest
 (tests/api/campaign/test_demo_track_errors.py). It widens the single-trial
-pulls (k 1.13, 1/d1 1.19, v0 1.52) and, with it, the score test rejects 5 of
+pulls (k 1.11, 1/d1 1.18, v0 1.53) and, with it, the score test rejects 5 of
 the 45 constant groups at p < 0.05 (seed 0: 1.27 cm steel in glass beads
 p 4e-9 and 2.54 cm steel in sand 3e-4; p mean 0.35). The old statistic
 (inflation-scale likelihood ratio) is conservative there: 65 of 65 verdicts

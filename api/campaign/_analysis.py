@@ -283,7 +283,7 @@ the 45 constant groups at p < 0.05 (seed 0: 1.27 cm steel in glass beads
 p 4e-9 and 2.54 cm steel in sand 3e-4; p mean 0.35). The old statistic
 (inflation-scale likelihood ratio) is conservative there: 65 of 65 verdicts
 right over seeds 0-4, constant groups' p mean 0.76.
-""""""
+"""
 
 
 def trial_result(store, trial_id: str, *, stated_noise: bool = False) -> TrialResult | str | None:

@@ -159,20 +159,34 @@ def _propagated_covariance(sol: "_Solution", trials: list[Trial], m: float, g: f
     scaled by the noise inflation (as :func:`_covariance`).
     """
     jac = sol.result.jac
-    problem = sol.problem
     norms = np.linalg.norm(jac, axis=0)
     norms[norms == 0] = 1.0
     scaled = jac / norms
     bread = np.linalg.pinv(scaled.T @ scaled)
+    sizes = [int(mk.sum()) for mk in sol.masks]
+    edges = np.concatenate([[0], np.cumsum(sizes)])
+    meat = _noise_meat(sol, trials, scaled, edges, m, g)
+    return (bread @ meat @ bread) / np.outer(norms, norms)
+
+
+def _noise_meat(sol: "_Solution", trials: list[Trial], matrix: np.ndarray, edges, m: float,
+                g: float) -> np.ndarray:
+    """``sum_i M_i``: the covariance of ``matrix' r`` over the trials' noises.
+
+    ``matrix`` has one row per residual (the speeds of trial i at
+    ``edges[i]:edges[i + 1]``, then one depth-prior row per trial when the
+    fit has offsets). A trial with a ``SegmentNoise`` contributes
+    :func:`fitting._segment_noise.propagated_meat`; one without, its rows'
+    white information scaled by the noise inflation.
+    """
+    problem = sol.problem
     ln_kappa, c, f0, ps = problem.unpack(sol.x)
     kappa, grav = math.exp(ln_kappa), g - f0 / m
     deltas = problem.depth_offsets(sol.x)
-    sizes = [int(mk.sum()) for mk in sol.masks]
-    edges = np.concatenate([[0], np.cumsum(sizes)])
-    meat = np.zeros((jac.shape[1], jac.shape[1]))
+    meat = np.zeros((matrix.shape[1], matrix.shape[1]))
     for i, (trial, mask) in enumerate(zip(trials, sol.masks)):
-        rows = scaled[edges[i]:edges[i + 1]]
-        prior = scaled[edges[-1] + i:edges[-1] + i + 1] if problem.offsets else None
+        rows = matrix[edges[i]:edges[i + 1]]
+        prior = matrix[edges[-1] + i:edges[-1] + i + 1] if problem.offsets else None
         if trial.noise is None:
             meat += sol.inflation * rows.T @ rows
             if prior is not None:
@@ -181,7 +195,7 @@ def _propagated_covariance(sol: "_Solution", trials: list[Trial], m: float, g: f
         slope = model_slope(trial.depth[mask] + deltas[i], ps[i], kappa, c, grav, m)
         meat += propagated_meat(trial.noise, mask, rows, trial.err[mask], prior,
                                 trial.depth_err if problem.offsets else None, slope)
-    return (bread @ meat @ bread) / np.outer(norms, norms)
+    return meat
 
 
 def _covariance(jac: np.ndarray, n_speed: int, inflation: float) -> np.ndarray:
@@ -545,21 +559,7 @@ def _score_statistic(sol: _Solution, trials: list[Trial], m: float, g: float, do
     lengths[lengths == 0] = 1.0
     q = np.linalg.svd(extra / lengths, full_matrices=False)[0][:, :dof]
     z = q.T @ res
-    ln_kappa, c, f0, ps = problem.unpack(sol.x)
-    kappa, grav = math.exp(ln_kappa), g - f0 / m
-    deltas = problem.depth_offsets(sol.x)
-    cov = np.zeros((q.shape[1], q.shape[1]))
-    for i, (trial, mask) in enumerate(zip(trials, sol.masks)):
-        rows = q[edges[i]:edges[i + 1]]
-        prior = q[edges[-1] + i:edges[-1] + i + 1] if problem.offsets else None
-        if trial.noise is None:
-            cov += sol.inflation * rows.T @ rows
-            if prior is not None:
-                cov += prior.T @ prior
-            continue
-        slope = model_slope(trial.depth[mask] + deltas[i], ps[i], kappa, c, grav, m)
-        cov += propagated_meat(trial.noise, mask, rows, trial.err[mask], prior,
-                               trial.depth_err if problem.offsets else None, slope)
+    cov = _noise_meat(sol, trials, q, edges, m, g)
     values, vectors = np.linalg.eigh(0.5 * (cov + cov.T))
     keep = values > max(values.max(), 0.0) * 1e-12
     if not keep.any():

@@ -149,15 +149,9 @@ def _even_windows(t, y, weight, start_all, rows, window, order, h):
     rhs = [sum(comb(i, l) * power[i - l] * sums[l] for l in range(i + 1)) * h**i for i in range(q)]
     ridge = 1e-12 * sum(shifted[2 * i] for i in range(q))
     if q == 3:
-        a00, a01, a02 = shifted[0] + ridge, shifted[1], shifted[2]
-        a11, a12, a22 = shifted[2] + ridge, shifted[3], shifted[4] + ridge
-        c00 = a11 * a22 - a12 * a12
-        c01 = a02 * a12 - a01 * a22
-        c02 = a01 * a12 - a02 * a11
-        c11 = a00 * a22 - a02 * a02
-        c12 = a01 * a02 - a00 * a12
-        c22 = a00 * a11 - a01 * a01
-        inv_det = 1.0 / (a00 * c00 + a01 * c01 + a02 * c02)
+        (c00, c01, c02, c11, c12, c22), det = symmetric_adjugate3(
+            shifted[0] + ridge, shifted[1], shifted[2], shifted[2] + ridge, shifted[3], shifted[4] + ridge)
+        inv_det = 1.0 / det
         cof = ((c00, c01, c02), (c01, c11, c12), (c02, c12, c22))
         coef = np.stack([(cof[i][0] * rhs[0] + cof[i][1] * rhs[1] + cof[i][2] * rhs[2]) * inv_det
                          for i in range(3)])
@@ -169,3 +163,19 @@ def _even_windows(t, y, weight, start_all, rows, window, order, h):
     inverse = np.linalg.inv(normal)
     coef = np.einsum("nqp,pn->qn", inverse, np.stack(rhs))
     return coef, np.diagonal(inverse, axis1=1, axis2=2).T
+
+
+def symmetric_adjugate3(a00, a01, a02, a11, a12, a22):
+    """Cofactors ``(c00, c01, c02, c11, c12, c22)`` and determinant of symmetric 3x3 matrices.
+
+    The arguments are the upper triangle, as arrays (one matrix per entry):
+    ``inverse = cofactors / det``, vectorised where numpy's batched LAPACK
+    calls cost more than the algebra (registration, local polynomials).
+    """
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    return (c00, c01, c02, c11, c12, c22), a00 * c00 + a01 * c01 + a02 * c02

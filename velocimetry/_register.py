@@ -32,6 +32,7 @@ import numpy as np
 from scipy.linalg import solveh_banded
 from scipy.fft import irfft, next_fast_len, rfft
 
+from ._derivatives import symmetric_adjugate3
 from ._parallel import parallel_map, workers
 
 _CHUNK = 512  # frames per block of learn_map and update_light
@@ -353,13 +354,7 @@ def _solve3(normal, grad):
     n00, n01, n02, n11, n12, n22 = normal
     ridge = 1e-12 * np.maximum(np.maximum(np.abs(n00), np.abs(n11)), np.abs(n22)) + 1e-30
     n00, n11, n22 = n00 + ridge, n11 + ridge, n22 + ridge
-    c00 = n11 * n22 - n12 * n12
-    c01 = n02 * n12 - n01 * n22
-    c02 = n01 * n12 - n02 * n11
-    c11 = n00 * n22 - n02 * n02
-    c12 = n01 * n02 - n00 * n12
-    c22 = n00 * n11 - n01 * n01
-    det = n00 * c00 + n01 * c01 + n02 * c02
+    (c00, c01, c02, c11, c12, c22), det = symmetric_adjugate3(n00, n01, n02, n11, n12, n22)
     g0, g1, g2 = grad[:, 0], grad[:, 1], grad[:, 2]
     delta = np.stack([c00 * g0 + c01 * g1 + c02 * g2, c01 * g0 + c11 * g1 + c12 * g2,
                       c02 * g0 + c12 * g1 + c22 * g2], axis=1) / det[:, None]

@@ -29,7 +29,7 @@ def run_demo(seed: int, data_dir: Path) -> tuple[dict, float]:
     start = time.perf_counter()
     out = subprocess.run([sys.executable, "-m", "api.cli._main", "demo", "--data-dir", str(data_dir),
                           "--seed", str(seed), "--no-figures", "--no-progress", "--json"],
-                         check=True, capture_output=True, text=True)
+                         check=True, capture_output=True, text=True, timeout=3600)
     return json.loads(out.stdout), time.perf_counter() - start
 
 

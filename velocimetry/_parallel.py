@@ -7,10 +7,11 @@ import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 _LOCK = threading.Lock()
 _POOL: list = []
+_CONTROLLER: list = []
 
 
 def workers() -> int:
@@ -71,7 +72,14 @@ def one_blas_thread():
     frames, 2 cores at a load of 3: fast 123-177 ms wall and 128-140 ms
     CPU with OpenBLAS's default threads, 80-84 ms and 79-83 ms with one;
     accurate 283-287 ms against 171-204 ms). The limit is process-wide
-    while the block runs (threadpoolctl: ~0.1 ms).
+    while the block runs. The libraries are found once per process (a
+    ``ThreadpoolController``: finding them reads the process's loaded
+    libraries, ~1.5 ms, 3 % of a 1,000-frame fast track); a BLAS first
+    loaded after the first call is not limited.
     """
-    with threadpool_limits(limits=1, user_api="blas"):
+    with _LOCK:
+        if not _CONTROLLER:
+            _CONTROLLER.append(ThreadpoolController())
+        controller = _CONTROLLER[0]
+    with controller.limit(limits=1, user_api="blas"):
         yield

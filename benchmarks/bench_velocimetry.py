@@ -195,7 +195,8 @@ def grating_tables(args) -> None:
     try:
         import openpiv  # noqa: F401
 
-        methods["openpiv esa-piv"] = (openpiv_pairs, "pairs")
+        if args.openpiv_pairs > 0:
+            methods["openpiv esa-piv"] = (openpiv_pairs, "pairs")
     except ImportError:
         print("note: openpiv not installed (optional 'bench' extra): its rows are skipped")
 
@@ -452,7 +453,7 @@ def realistic_tables(args) -> list:
         rows.append(dict(scene=name, family=family, method="fft-xcorr", n=len(frames), floor=floor, max_floor=max_floor,
                          fps=len(frames) / wall,
                          cpu_fps=len(frames) / max(cpu, 1e-9), **scene_metrics(positions, truth, scene.crlb_px)))
-        if have_openpiv:
+        if have_openpiv and args.openpiv_pairs > 0:
             count = min(len(frames), args.openpiv_pairs + 1)
             positions, wall, cpu = _timed(openpiv_positions, frames[:count], roi)
             rows.append(dict(scene=name, family=family, method="openpiv", n=count, floor=floor, max_floor=max_floor, fps=count / wall,
@@ -461,8 +462,10 @@ def realistic_tables(args) -> list:
         print(f"  {name}: done in {time.perf_counter() - start:.1f} s", file=sys.stderr)
     header = (f"{'scene':28s} {'method':14s} {'RMS/CRLB':>9s} {'max mpx':>8s} {'floor':>6s} {'drift mpx':>9s} {'floor':>6s} "
               f"{'honesty':>8s} {'within':>7s} {'frames/s':>9s} {'per CPU s':>9s}")
-    print(f"realistic printed rods, 512x48, {args.frames} frames per scene (OpenPIV: first "
-          f"{args.openpiv_pairs + 1}), seed {args.seed}; track end to end"
+    piv = (f"OpenPIV: first {args.openpiv_pairs + 1}" if have_openpiv and args.openpiv_pairs > 0
+           else "no OpenPIV")
+    print(f"realistic printed rods, 512x48, {args.frames} frames per scene ({piv}), seed {args.seed}; "
+          "track end to end"
           + ("; frames shifted to uint8" if args.uint8 else "; the scenes' own dtype"))
     print(header)
     print("-" * len(header))
@@ -720,7 +723,7 @@ def main(argv=None) -> int:
     parser.add_argument("--long-frames", type=int, default=0,
                         help=f"also {LONG_SCENE} at this many frames (e.g. 20000; its own family in the table)")
     parser.add_argument("--seed", type=int, default=20261215)
-    parser.add_argument("--openpiv-pairs", type=int, default=None, help="pairs for OpenPIV (slow; default 300, quick 60)")
+    parser.add_argument("--openpiv-pairs", type=int, default=None, help="pairs for OpenPIV (slow; default 300, quick 60; 0: no OpenPIV rows)")
     parser.add_argument("--markdown", action="store_true", help="also print the README table")
     parser.add_argument("--grating", action="store_true", help="also the perfect-grating tables (pairs, drift, aliasing)")
     parser.add_argument("--pairs", type=int, default=1000, help="(--grating) frames of the accuracy set")
@@ -747,6 +750,8 @@ def main(argv=None) -> int:
     parser.add_argument("--repeat", type=int, default=1,
                         help="runs of track per preset and scene, the fastest reported (the machine is shared)")
     args = parser.parse_args(argv)
+    if args.openpiv_pairs is not None and args.openpiv_pairs < 0:
+        parser.error(f"--openpiv-pairs must be >= 0 (0: no OpenPIV rows), got {args.openpiv_pairs}")
     if args.memory_gb:
         memory_run(args.memory_gb, args.memory_preset)
         return 0

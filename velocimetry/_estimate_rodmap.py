@@ -20,7 +20,9 @@ coordinates and every frame registered to its slice of it (see
 5. the map learns a slowly varying error of the first pass along with the
    print (the rod is only seen through a window); each frame's stretch
    against the map measures its derivative, and the stretch integrated along
-   the rod is removed from the shifts;
+   the rod is removed from the shifts (in bins of at most a quarter of the
+   view, ``warp_bin``: the first pass's print-induced error varies over one
+   view, and so does the warp the map learns from it);
 6. the light is re-fitted, and steps 2-6 repeated ``map_iterations`` times;
 7. the final shifts cross-fitted: the frames in two interleaved halves, each
    registered to the map learned from the other, so no frame is measured
@@ -61,6 +63,25 @@ FINE_KNOTS = 8
 FINE_MAP_TRAVEL_PX = 64.0  # travel from which the irregularity map has 2 knots per px ...
 FINE_MAP_VIEW_PX = 512  # ... in a view of at least this many rows when the errors are stated (estimate_rodmap)
 MODEL_STRETCH = True
+WARP_BINS_PER_VIEW = 4  # the warp correction's shift bins are at most the view's length over this
+
+
+def warp_bin(bin_px: float, length: int) -> float:
+    """The warp correction's shift bin (px): ``bin_px`` (setting ``warp_bin_px``), at most a
+    quarter of the view of ``length`` rows.
+
+    A frame's stretch measures the warp across its view, so the correction
+    can follow warps down to wavelengths of about one view; bins of half a
+    wavelength or more cannot (the stretch is averaged in bins and
+    interpolated between their centres). With the default 64 px bins in the
+    demo's 64-row views (64x16 px, 20 kHz, 27 drops of seed 0) the frames
+    kept a warp of wavelengths 85-170 px (the map learns the print at the
+    first pass's positions, whose print-induced error varies over one view),
+    and the errors of positions 64 px apart differed by 22 mpx^2 (half
+    variogram; white 2.7): bins of 16 px left 3.5, of 32 px the same, of
+    8 px the same. Views of 256 rows or more keep the 64 px bins.
+    """
+    return float(min(bin_px, length / WARP_BINS_PER_VIEW))
 
 
 REST_WEIGHT = 0.001  # a frame at rest counts this fraction of a moving frame in the choice of learning frames
@@ -293,7 +314,8 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
         Resolved settings: map_iterations, map_frames (the map is learned
         and iterated on up to this many frames, spread along the rod's travel; all frames
         are registered at the end), gn_steps, template_frames, cross_fit,
-        map_knots_per_px, warp_bin_px, light_degree.
+        map_knots_per_px, warp_bin_px (at most a quarter of the view:
+        ``warp_bin``), light_degree.
     means : (m,) ndarray, optional
         The measured frames' profile means (computed here if not given).
     progress : callable(fraction), optional
@@ -428,11 +450,12 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
             if iterations > 0:
                 # the final (cross-fitted) registration's stretch: the warp the map kept
                 correction, slow = _register.warp_correction(
-                    d, stretch, 0, bin_px=settings["warp_bin_px"], with_error=True,
+                    d, stretch, 0, bin_px=warp_bin(settings["warp_bin_px"], length), with_error=True,
                     stretch_var=stretch_var if MODEL_STRETCH else None)
                 d += correction
             break
-        correction = _register.warp_correction(d[learn], stretch[learn], 0, bin_px=settings["warp_bin_px"])
+        correction = _register.warp_correction(d[learn], stretch[learn], 0,
+                                               bin_px=warp_bin(settings["warp_bin_px"], length))
         d[learn] += correction
         light = _register.update_light(pl, d[learn], offset[learn], gain[learn], [combined],
                                        [np.arange(learn.size)], degree=degree)

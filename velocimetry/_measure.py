@@ -342,7 +342,9 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
     picks = evenly(frames_used, 16)
     sigma_pixel_job = background(_pixel_noise, source, roi, picks, here=not in_memory)  # needed last
     print_var = 0.0
-    if estimator.startswith("rodmap"):
+    if estimator.startswith("rodmap") and settings["map_iterations"] == 0:
+        # without a warp correction the print the map misses stays in the shifts (print_error_var;
+        # with one it is removed, and what the correction leaves is its walk)
         # the pixel noise of the first frames: the same frames whatever the source's chunking
         # (the learning frames of a stream are not all at hand), so the errors are identical
         # (a stream's first frames are complete only once read)
@@ -547,11 +549,24 @@ def print_error_var(raw_err_px, noise, floor):
     averaged) is the print's share, and the registration's error with the
     residual taken as white (``raw_err_px``) scaled by that share is its
     error. Returns the mean over the frames (the print's irregularity is
-    the same along the rod). On the demo's 64x16 px drops (view 64 px) its
-    square root is 1.8-3.4 mpx, the size of the independent error (actual
-    errors there, bench_fitting table 5c: without it the differences of
-    frames 30-300 px apart were 2.5-3.5x the stated variance); on the
-    realistic scenes (512 rows) 0.2-1.3 mpx, below a tenth of it in variance.
+    the same along the rod).
+
+    ``measure`` states it only without a warp correction (setting
+    ``map_iterations`` 0). The map learns the print at the frames'
+    positions, so a frame's print error is also a warp of the map: at
+    wavelengths below one view the frames see the map differently and it
+    learns the print, at one view and longer the frames' stretch shows it
+    and the warp correction removes it (bins of at most a quarter of the
+    view, ``_estimate_rodmap.warp_bin``); what is left is the correction's
+    own noise (its walk). Measured on the demo's 27 drops of seed 0
+    (64x16 px, 20 kHz, 0.12 px edge jitter; half variograms of the errors
+    against the truth, mean over the drops): with 64 px bins the errors of
+    positions 64 px apart differed by 22 mpx^2 (white 2.7, this variance
+    stated 5.9 over an exponential of 32 px, which gave no dip after two
+    views where the actual fell to 10); with the view's bins by 3.5, the
+    white error, the walk and the map's noise stating 3.5 (32 px: 2.7
+    against 3.2). On the realistic scenes (512 rows) it is 0.2-1.3 mpx,
+    below a tenth of the white error in variance.
     """
     raw = np.asarray(raw_err_px, dtype=float)
     noise2 = np.asarray(noise, dtype=float) ** 2
@@ -578,7 +593,8 @@ def _slow_parts(shift_px, valid, length, print_var, map_err, walk_err, lock_err,
     Each is stated as a stationary exponential in the rod's position (the
     form of ``ErrorModel``): ``var * exp(-|d_i - d_j| / length)``.
 
-    - the print the map misses (``print_error_var``) and the map's own
+    - the print the map misses (``print_error_var``, only without a warp
+      correction) and the map's own
       noise: each frame sees them through its view of ``length`` rows, so
       two frames share the part of their views that overlaps (a triangle
       of half-width ``length`` in the distance moved; the exponential of

@@ -5,26 +5,27 @@ is only as honest as that noise. Measured on the demo's 27 constant-coefficient
 drops of seed 0 (64x16 px, 20 kHz), the RMS difference of two positions a
 distance ``lag`` of rod travel apart, actual over stated:
 
-====================  ====  ====  ====  ====  ====  ====  ====
-lag (px)              1     4     8     16    32    64    128
-====================  ====  ====  ====  ====  ====  ====  ====
-pooled over 27        0.97  0.96  0.82  0.93  1.24  1.65  1.02
-1.27 cm steel, 3 cm   1.02  1.12  1.30  1.77  2.72  3.68  2.47
-====================  ====  ====  ====  ====  ====  ====  ====
+====================  ====  ====  ====  ====  ====  ====  ====  ====
+lag (px)              1     4     8     16    32    64    128   256
+====================  ====  ====  ====  ====  ====  ====  ====  ====
+pooled over 27        1.03  1.06  0.89  0.90  0.92  1.00  0.92  0.98
+before                0.97  0.96  0.83  0.95  1.27  1.60  1.00  1.19
+====================  ====  ====  ====  ====  ====  ====  ====  ====
 
-(seeds 1-4 pooled: 1.49-1.70 at 64 px). The white part is honest; the part
-of the print that the 64-row view sees (``velocimetry._measure._slow_parts``'
-first part, ``print_error_var`` plus the map's noise, an exponential of
-length view/2) is stated 1.1-25x (median 3.1x) too small in variance, and
-its exponential has no dip after one view (the actual differences fall again
-at 128 px). That is what widens the single-trial pulls (k 1.30, 1/d1 1.33,
-v0 1.92 at seed 0) and would make the score test reject constant groups.
-The same scenes with a perfectly periodic print (``print_jitter_px=0``,
-everything else unchanged) are honest at every scale (0.96-1.04): what is
-understated is the printed stripes' edge irregularity (0.12 px per edge,
-acquisition's default) that the map of a 64-row view does not hold. The
-xfail test is expected to fail until velocimetry states that part; when it
-passes, switch ``api.campaign._analysis.STATED_NOISE`` on.
+"before": the warp correction's shift bins were 64 px, as long as the view.
+The map learns the print at the first pass's positions, whose print-induced
+error (the stripes' edge irregularity, 0.12 px per edge, averaged over one
+view) varies over one view; the frames' stretch shows that warp, but 64 px
+bins, interpolated between their centres, cannot follow wavelengths of two
+views: the errors kept a band of wavelengths 85-170 px (the variance of
+differences rose to 64 px and fell again at 128), 1.1-25x (median 3.1x)
+the stated variance at the view's scale, which the print's stated part
+(an exponential of half the view) neither held nor shaped. With bins of a
+quarter of the view (``velocimetry._estimate_rodmap.warp_bin``) the band is
+gone (half variogram at 64 px 22 -> 3.5 mpx^2, white 2.7), and the print's
+part is no longer stated where the correction runs (what it leaves is its
+walk). With a perfectly periodic print (``print_jitter_px=0``, everything
+else unchanged) every scale was honest before and is now.
 """
 
 from __future__ import annotations
@@ -104,11 +105,9 @@ def test_demo_tracks_state_their_white_error(demo_tracks, lag_px):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="velocimetry states the 64-row view's print error 1.1-25x "
-                   "too small in variance (module docstring); when this passes, switch "
-                   "api.campaign._analysis.STATED_NOISE on")
 def test_demo_tracks_state_their_error_at_the_views_scale(demo_tracks):
-    # measured 1.96 and 2.64 on these three (1.24 and 1.65 pooled over seed 0's 27)
+    # measured 0.99 and 0.98 on these three (0.87 and 0.94 pooled over seed 0's 27); 1.96 and 2.64
+    # before the warp correction's bins followed the view (module docstring)
     for lag_px in (32.0, 64.0):
         assert 0.8 <= _ratios(demo_tracks, lag_px) <= 1.25, lag_px
 

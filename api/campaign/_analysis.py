@@ -269,20 +269,26 @@ def _region(meta: dict, materials: dict, truth: dict | None) -> str | None:
 STATED_NOISE = False
 """Whether :func:`analyse_store` gives the joint fits the tracks' stated noise by default.
 
-Not yet: on the demo's 64-row scenes velocimetry's stated error model
-misses most of the print's edge irregularity that the view's map does not
-hold. Measured against the truth on the 135 constant-coefficient drops of
-seeds 0-4: the RMS difference of two positions 64 px of travel apart is
-1.49-1.70x the stated one (pooled per seed; up to 3.7x for the 1.27 cm
-steel ball from 3 cm), 32 px 1.13-1.28x, while below 4 px it is 0.95-1.06x
-and the contact's error is honest (0.74-1.02x per seed); with a periodic
-print (``print_jitter_px=0``) every scale is honest
-(tests/api/campaign/test_demo_track_errors.py). It widens the single-trial
-pulls (k 1.11, 1/d1 1.18, v0 1.53) and, with it, the score test rejects 5 of
-the 45 constant groups at p < 0.05 (seed 0: 1.27 cm steel in glass beads
-p 4e-9 and 2.54 cm steel in sand 3e-4; p mean 0.35). The old statistic
-(inflation-scale likelihood ratio) is conservative there: 65 of 65 verdicts
-right over seeds 0-4, constant groups' p mean 0.76.
+Not yet. The print's part is now honest at the view's scale (the warp
+correction's bins follow the view; tests/api/campaign/test_demo_track_errors.py:
+pooled actual/stated RMS differences of positions 1-256 px apart 0.89-1.09
+on seeds 0 and 1, where at 64 px they were 1.52-1.60), but over seeds 0-4
+the score test on the stated noise still rejects 5 of the 45 constant
+groups at p < 0.05 (p mean 0.44; bench_demo.py --stated-noise), and the
+single-trial pulls are ~1.02 (k), 1.12 (1/d1) and 1.22 (v0) (1.06, 1.24
+and 1.33 on seeds 0-2). What remains is not the print: a perfect scene (no
+edge jitter, no motion blur, no flicker, flat light) still gives seed 0
+pulls of 1.31 (1/d1) and 1.24 (v0), while noise drawn from the stated
+model itself gives 0.90-1.03 through the same fits. Fits of the truth plus
+the actual errors in one region and stated white noise elsewhere put it in
+the fastest frames, the free fall's end and the first third of the
+penetration (1/d1 1.20 and v0 1.09 from those frames' errors, 0.29 and
+0.44 from stated white noise there), at frame-to-frame scales: 719 of the
+34,807 frames of seed 0's 27 drops err frame to frame by more than 4 stated
+sigma, most of them in the free fall before contact. The old statistic
+(inflation-scale likelihood ratio) stays the demo's: 64 of 65 verdicts
+right over seeds 0-4 (the miss: seed 0's tungsten carbide group, p 0.045),
+constant groups' p mean 0.57.
 """
 
 

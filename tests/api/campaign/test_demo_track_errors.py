@@ -25,7 +25,10 @@ quarter of the view (``velocimetry._estimate_rodmap.warp_bin``) the band is
 gone (half variogram at 64 px 22 -> 3.5 mpx^2, white 2.7), and the print's
 part is no longer stated where the correction runs (what it leaves is its
 walk). With a perfectly periodic print (``print_jitter_px=0``, everything
-else unchanged) every scale was honest before and is now.
+else unchanged) every scale was honest before and is now. The demo's
+stated-noise consistency test still rejects more constant groups than
+chance, for errors of the fastest frames that are not the print's (see
+``api.campaign._analysis.STATED_NOISE``).
 """
 
 from __future__ import annotations

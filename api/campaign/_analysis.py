@@ -279,13 +279,16 @@ single-trial pulls are ~1.02 (k), 1.12 (1/d1) and 1.22 (v0) (1.06, 1.24
 and 1.33 on seeds 0-2). What remains is not the print: a perfect scene (no
 edge jitter, no motion blur, no flicker, flat light) still gives seed 0
 pulls of 1.31 (1/d1) and 1.24 (v0), while noise drawn from the stated
-model itself gives 0.90-1.03 through the same fits. Fits of the truth plus
-the actual errors in one region and stated white noise elsewhere put it in
-the fastest frames, the free fall's end and the first third of the
-penetration (1/d1 1.20 and v0 1.09 from those frames' errors, 0.29 and
-0.44 from stated white noise there), at frame-to-frame scales: 719 of the
-34,807 frames of seed 0's 27 drops err frame to frame by more than 4 stated
-sigma, most of them in the free fall before contact. The old statistic
+model itself gives 0.90-1.03 through the same fits. It is at scales of a
+few frames: the truth plus the actual errors less their mean over +-4.3 px
+of travel gives 1/d1 1.35 and v0 1.34 (stated white noise: 0.29 and 0.44,
+the actual errors' smooth part with it: 0.26-0.37); with those errors
+only in the first third of the penetration (stated white noise elsewhere)
+1.20 and 1.09, only in the free fall 0.46 and 0.78, only later 0.36 and
+0.42. 719 of
+the 34,807 frames of seed 0's 27 drops err so by more than 4 stated sigma,
+most of them in the free fall before contact, but clipped at 3 sigma they
+still give 1.24 and 1.14: not known yet. The old statistic
 (inflation-scale likelihood ratio) stays the demo's: 64 of 65 verdicts
 right over seeds 0-4 (the miss: seed 0's tungsten carbide group, p 0.045),
 constant groups' p mean 0.57.

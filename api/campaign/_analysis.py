@@ -279,16 +279,14 @@ single-trial pulls are ~1.02 (k), 1.12 (1/d1) and 1.22 (v0) (1.06, 1.24
 and 1.33 on seeds 0-2). What remains is not the print: a perfect scene (no
 edge jitter, no motion blur, no flicker, flat light) still gives seed 0
 pulls of 1.31 (1/d1) and 1.24 (v0), while noise drawn from the stated
-model itself gives 0.90-1.03 through the same fits. It is at scales of a
-few frames: the truth plus the actual errors less their mean over +-4.3 px
-of travel gives 1/d1 1.35 and v0 1.34 (stated white noise: 0.29 and 0.44,
-the actual errors' smooth part with it: 0.26-0.37); with those errors
-only in the first third of the penetration (stated white noise elsewhere)
-1.20 and 1.09, only in the free fall 0.46 and 0.78, only later 0.36 and
-0.42. 719 of
-the 34,807 frames of seed 0's 27 drops err so by more than 4 stated sigma,
-most of them in the free fall before contact, but clipped at 3 sigma they
-still give 1.24 and 1.14: not known yet. The old statistic
+model itself gives 0.90-1.03 through the same fits. Fits of the truth
+plus the actual errors in one region (stated white noise elsewhere) put it
+in the first third of the penetration (1/d1 1.10-1.20 and v0 1.08-1.10;
+the free fall 0.44-0.46 and 0.78-1.11, later 0.36-0.46 and 0.41-0.53;
+stated white noise everywhere 0.29 and 0.44), and in the order of those
+frames' errors: shuffled in time they give 0.54 and 0.59. Yet their
+variograms are honest there (perfect scene: 0.94-0.98 of the stated at
+2-128 px in that region), so the cause is not known yet. The old statistic
 (inflation-scale likelihood ratio) stays the demo's: 64 of 65 verdicts
 right over seeds 0-4 (the miss: seed 0's tungsten carbide group, p 0.045),
 constant groups' p mean 0.57.

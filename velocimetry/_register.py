@@ -36,11 +36,24 @@ from ._derivatives import symmetric_adjugate3
 from ._parallel import parallel_map, workers
 
 _CHUNK = 512  # frames per block of learn_map and update_light
-# frames per block of register (blocks run on the thread pool): its few (frames, rows) float32
-# arrays then stay in a core's cache (2,000 frames, one thread: 22 -> 19 ms CPU); each frame's
-# sums are row-wise, so the results do not depend on it
-_REGISTER_CHUNK = 128
+# Frames per block of register (each frame's sums are row-wise: the results do not depend on
+# it). One thread: blocks whose few (frames, rows) float32 arrays stay in a core's cache. On the
+# pool, blocks of up to _REGISTER_CHUNK_POOL frames: each numpy call on a block releases and takes
+# the GIL back, and two threads doing many short calls wait on each other's hand-over. Measured
+# on 2 quiet cores (steel-40cm, 512 rows, register of the final 20,000 frames): one thread,
+# blocks of 128 / 256 / 1,024: 127 / 111 / 134 ms; two threads, 128 / 256 / 512 / 1,024 / 2,048:
+# 149 / 109 / 87 / 72 / 78 ms (2,000 frames: 18.5 ms in blocks of 128, 8.2 in two of 1,000)
+_REGISTER_CHUNK = 256
+_REGISTER_CHUNK_POOL = 1024
 _LOCAL = threading.local()
+
+
+def register_chunk(n: int) -> int:
+    """Frames per block of ``register`` for ``n`` frames (see ``_REGISTER_CHUNK``)."""
+    threads = workers()
+    if threads < 2:
+        return _REGISTER_CHUNK
+    return min(_REGISTER_CHUNK_POOL, max(64, -(-n // threads)))  # a few frames: one block per worker
 
 
 def _workspace(count: int, frames: int, length: int) -> np.ndarray:
@@ -408,7 +421,7 @@ def register(profiles, shift_px, offset, gain, light, rodmap: RodMap, *, steps=2
     def total(u):
         return u.sum(axis=1).astype(float)
 
-    chunk = min(_REGISTER_CHUNK, max(64, -(-n // workers())))  # a few frames: still one block per worker
+    chunk = register_chunk(n)
 
     def one_chunk(first):
         sl = slice(first, min(first + chunk, n))

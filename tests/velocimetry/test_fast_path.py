@@ -185,3 +185,28 @@ def test_track_runs_its_pipeline_on_one_blas_thread(monkeypatch):
         after = [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
     assert seen and set(seen) == {1}  # numpy's wheels bring OpenBLAS
     assert set(after) == {2}
+
+
+@pytest.mark.parametrize("n", [90, 700, 2500])
+def test_register_blocks_do_not_change_the_answer(rng, monkeypatch, n):
+    """register's blocks (small on one thread, up to 1,024 frames on the pool: register_chunk) hold
+    whole frames: every per-frame result is the same whatever the blocks, the pooled stretch too
+    (to rounding: its per-block sums are added in another grouping)."""
+    profiles, shift, offset, gain, light, origin, size = _learn_inputs(rng, n)
+    rodmap = _register.learn_map(profiles, shift, offset, gain, light, origin, size, 2)
+    start = shift + rng.normal(0.0, 0.05, n)
+
+    def run(threads):
+        monkeypatch.setattr(_register, "workers", lambda: threads)
+        monkeypatch.setattr(_parallel, "workers", lambda: threads)
+        return _register.register(profiles, start, offset, gain, light, rodmap, steps=2)
+
+    pooled, single = run(2), run(1)
+    assert _register.register_chunk(n) == 256  # (workers still patched to 1)
+    monkeypatch.setattr(_register, "workers", lambda: 2)
+    assert _register.register_chunk(n) == min(1024, max(64, -(-n // 2)))
+    for name in ("shift_px", "shift_err_px", "offset", "gain", "noise", "frame_stretch", "map_share", "stretch_var"):
+        np.testing.assert_array_equal(getattr(pooled, name), getattr(single, name), err_msg=name)
+    assert pooled.stretch == pytest.approx(single.stretch, rel=1e-12, abs=1e-15)
+    # and it registered: from 0.05 px off to within the stated errors (twice: the map's own noise)
+    assert np.sqrt(np.mean((pooled.shift_px - shift) ** 2)) < 2.0 * np.median(pooled.shift_err_px)

@@ -82,7 +82,9 @@ def test_stated_slow_errors_match_the_truth_along_the_rod():
             stated += np.sum((white[i] ** 2 + white[j] ** 2) / 2) + i.size * sum(
                 var * -math.expm1(-distance / length) for var, length in parts)
             count += i.size
-        assert 0.6 < actual / stated < 1.7, distance  # measured 1.1-1.35 on these three drops
+        # measured 0.99 / 0.77 / 0.72 at 30 / 100 / 300 px on these three drops (1.1-1.35 before the
+        # warp correction's bins followed the view: _estimate_rodmap.warp_bin)
+        assert 0.6 < actual / stated < 1.7, distance
     errors = np.concatenate([d[0] for d in drops])
     z_err = np.concatenate([d[4] for d in drops])
     # each drop is one draw of its slow errors (the walk's is common to most of its frames), so three

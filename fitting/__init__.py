@@ -5,7 +5,7 @@ The public names are listed in ``__all__``; code lives in private modules.
 """
 
 from ._budget import time_budget
-from ._constants import G_CM_S2
+from ._constants import CONSISTENCY_LEVEL, G_CM_S2
 from ._depth import final_depth, speed_at_depth
 from ._errors import ImpactNotFound, NoRealDepth, SolverBudgetExceeded
 from ._fit import fit_trial, fit_trials
@@ -34,6 +34,7 @@ from ._trajectory import impact_trajectory, stop_trajectory, time_to_stop
 __all__ = [
     "json_safe",
     "G_CM_S2",
+    "CONSISTENCY_LEVEL",
     "EMPIRICAL_DEPTH_PREFACTOR",
     "D1_PREFACTOR",
     "K_PREFACTOR",

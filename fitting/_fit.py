@@ -7,7 +7,7 @@ import math
 import numpy as np
 from scipy.stats import chi2 as chi2_dist
 
-from ._constants import G_CM_S2
+from ._constants import CONSISTENCY_LEVEL, G_CM_S2
 from ._checks import check_finite, check_positive
 from ._fit_core import STOP_SIGMAS, Problem, Trial, noise_estimate, solve_problem
 from ._fit_scale import add_scale_covariance, check_scale_err, scale_errs_per_trial
@@ -690,7 +690,7 @@ def fit_trials(trials, *, m, model="auto", g=G_CM_S2, scale_rel_err=0.0) -> Join
     info["v0"] = tuple(info["v0"])
     info["stderr"]["v0"] = tuple(info["stderr"]["v0"])
     info["stderr"]["v0_sq"] = tuple(info["stderr"]["v0_sq"])
-    return JointDragFit(**info, per_trial=per_trial, consistent=bool(pvalue >= 0.05),
+    return JointDragFit(**info, per_trial=per_trial, consistent=bool(pvalue >= CONSISTENCY_LEVEL),
                         consistency_chisqr=float(stat), consistency_dof=int(dof),
                         consistency_pvalue=pvalue,
                         candidates={key: s.bic for key, s in solutions.items()})

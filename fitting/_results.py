@@ -211,7 +211,7 @@ class JointDragFit(_FitResult):
         Each trial fitted alone (same variant without f0).
     consistent : bool
         Per-trial k, d1 agree with the shared ones, consistent when
-        ``consistency_pvalue >= 0.05`` (the paper's Fig. 2 circles versus
+        ``consistency_pvalue >= CONSISTENCY_LEVEL`` (0.05; the paper's Fig. 2 circles versus
         crosses). ``consistency_chisqr`` ~ chi2 with ``consistency_dof`` =
         (per-trial parameters) - (joint parameters) under the null: when a
         trial states its noise (a ``SegmentNoise``), a score statistic, the

@@ -20,6 +20,8 @@ import math
 import time
 from pathlib import Path
 
+import fitting
+
 from api.campaign import COVERAGE, PAPER_EXPONENTS, SCALING_LABELS, SHALLOW_MODES, run_campaign
 from api.core import Settings
 
@@ -129,6 +131,25 @@ def left_out_rows(analysis) -> list[dict]:
             + [{"trial_id": t, "reason": r} for t, r in analysis.skipped])
 
 
+def verdict_summary(groups) -> str:
+    """How many verdicts agree with the truth, beside the false alarms chance alone gives.
+
+    The consistency test calls a constant group not constant with probability
+    ``fitting.CONSISTENCY_LEVEL`` when the errors are honest, so over many
+    constant groups about that share disagree (the demo, seeds 0-4: 1 of 45).
+    """
+    known = [g for g in groups if g["verdict_agrees"] is not None]
+    agree = sum(1 for g in known if g["verdict_agrees"])
+    constant = sum(1 for g in known if g["expected_consistent"])
+    text = f"verdicts agreeing with the truth: {agree} of {len(known)}"
+    if constant:
+        level = fitting.CONSISTENCY_LEVEL
+        text += (f" (at the {100 * level:g} % level, honest errors call a constant group not "
+                 f"constant 1 time in {round(1 / level):d}: ~{level * constant:.1f} of these {constant} "
+                 "by chance)")
+    return text
+
+
 def _text(groups, exponents, report, paths, data_dir, elapsed_s, left_out=()) -> str:
 
     table = format_table(
@@ -168,8 +189,6 @@ def _text(groups, exponents, report, paths, data_dir, elapsed_s, left_out=()) ->
         ["power law", "fitted exponent", "99.7% interval", "drawn truths", "paper",
          "in interval", "groups"],
     )
-    n_agree = sum(1 for g in groups if g["verdict_agrees"])
-    n_known = sum(1 for g in groups if g["verdict_agrees"] is not None)
     lines = [
         "Joint fits (k, d1 shared per projectile+medium; v0 per trial; truth drawn about the "
         "scaling laws):",
@@ -177,9 +196,9 @@ def _text(groups, exponents, report, paths, data_dir, elapsed_s, left_out=()) ->
         "",
         "Are k and d1 constant over impact speeds? (Fig. 2's circles and crosses; the paper's "
         "shape-effect region is rho_p < 2 rho_g or d < Dp/2; p of the joint fit's consistency "
-        "test, 'not constant' below 0.05):",
+        f"test, 'not constant' below {fitting.CONSISTENCY_LEVEL:g}):",
         verdicts,
-        f"verdicts agreeing with the truth: {n_agree} of {n_known}",
+        verdict_summary(groups),
         "",
         "Scaling exponents of the constant groups (Figs. 3-4; paper Eqs. 9-10; unweighted, "
         "errors from the groups' scatter, interval from Student's t; in interval: the drawn "

@@ -149,3 +149,17 @@ def test_within_tolerance_helper():
     assert not within(1.2, 1.0, 0.01)
     assert within(1.2, 1.0, 0.1)
     assert not within(math.inf, 1.0, 0.1)
+
+
+def test_the_verdict_summary_sets_the_agreements_beside_chance():
+    from api.cli._cmd_demo import verdict_summary
+
+    def group(expected, agrees):
+        return {"expected_consistent": expected, "verdict_agrees": agrees}
+
+    groups = [group(False, True)] * 4 + [group(True, True)] * 8 + [group(True, False), group(None, None)]
+    assert verdict_summary(groups) == (
+        "verdicts agreeing with the truth: 12 of 13 (at the 5 % level, honest errors call a constant "
+        "group not constant 1 time in 20: ~0.5 of these 9 by chance)")
+    assert verdict_summary([group(False, True)]) == "verdicts agreeing with the truth: 1 of 1"
+    assert verdict_summary([]) == "verdicts agreeing with the truth: 0 of 0"

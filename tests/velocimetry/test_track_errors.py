@@ -15,16 +15,12 @@ from __future__ import annotations
 
 import json
 import math
-import warnings
 
 import numpy as np
 import pytest
 
-import acquisition
-import fitting
+from tests.velocimetry.demo_drops import track_demo_drop
 from velocimetry import ErrorModel, track
-
-DEMO_OPTIONS = {"rows": 64, "cols": 16, "rod_width_px": 8.0, "frame_rate_hz": 20_000.0}
 
 
 def test_a_track_states_its_error_model_when_asked():
@@ -47,13 +43,7 @@ def test_a_track_states_its_error_model_when_asked():
 
 
 def _demo_drop(projectile, free_fall_cm, seed):
-    k, d1 = fitting.predict_drag(projectile, "glass_beads")
-    rec = acquisition.synthetic_recording(projectile, "glass_beads", free_fall_cm=free_fall_cm, seed=seed,
-                                          k=float(k), d1=float(d1), **DEMO_OPTIONS)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        result = track(rec.frames, timestamps_s=np.asarray(rec.timestamps_s), cm_per_px=rec.meta["cm_per_px"],
-                       state_error_model=True)
+    rec, result = track_demo_drop(projectile, free_fall_cm, seed)
     z_true = np.asarray(rec.meta["truth"]["z_cm"], dtype=float)
     c = result.cm_per_px
     ok = result.valid

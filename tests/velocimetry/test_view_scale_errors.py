@@ -14,17 +14,13 @@ synthetic camera (the demo's), against the truth.
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 import pytest
 
-import acquisition
-import fitting
-from velocimetry import track
+from tests.velocimetry.demo_drops import track_demo_drop
 from velocimetry._estimate_rodmap import warp_bin
 
-DEMO_OPTIONS = {"rows": 64, "cols": 16, "rod_width_px": 8.0, "frame_rate_hz": 20_000.0}
 
 
 def test_warp_bins_are_at_most_a_quarter_of_the_view():
@@ -38,13 +34,7 @@ def test_warp_bins_are_at_most_a_quarter_of_the_view():
 def _drop(projectile, free_fall_cm, seed, **settings):
     """(error px, rod position px, white px, slow parts (var px^2, length px)) of a tracked demo drop,
     over the frames before the stop."""
-    k, d1 = fitting.predict_drag(projectile, "glass_beads")
-    rec = acquisition.synthetic_recording(projectile, "glass_beads", free_fall_cm=free_fall_cm, seed=seed,
-                                          k=float(k), d1=float(d1), **DEMO_OPTIONS)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        result = track(rec.frames, timestamps_s=np.asarray(rec.timestamps_s), cm_per_px=rec.meta["cm_per_px"],
-                       state_error_model=True, **settings)
+    rec, result = track_demo_drop(projectile, free_fall_cm, seed, **settings)
     truth = rec.meta["truth"]
     c = result.cm_per_px
     ok = np.flatnonzero(result.valid)

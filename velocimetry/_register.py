@@ -42,7 +42,7 @@ _CHUNK = 512  # frames per block of learn_map and update_light
 # the GIL back, and two threads doing many short calls wait on each other's hand-over. Measured
 # on 2 quiet cores (steel-40cm, 512 rows, register of the final 20,000 frames): one thread,
 # blocks of 128 / 256 / 1,024: 127 / 111 / 134 ms; two threads, 128 / 256 / 512 / 1,024 / 2,048:
-# 149 / 109 / 87 / 72 / 78 ms (2,000 frames: 18.5 ms in blocks of 128, 8.2 in two of 1,000)
+# 149 / 109 / 87 / 72 / 78 ms (2,000 frames: 15-18.5 ms in blocks of 128, 8.2 in two of 1,000)
 _REGISTER_CHUNK = 256
 _REGISTER_CHUNK_POOL = 1024
 _LOCAL = threading.local()

@@ -210,10 +210,12 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
     roi = source.find_roi(roi, settings["rod_threshold"])
     ncols = roi[3] - roi[2]
     profiles = source.profiles(roi, progress, share=0.3)  # (on both cores)
-    # the pixel noise of the first frames (see below) needs only them: on the second core meanwhile
-    # (frames in memory only: an array-like's reads stay on this thread, one at a time)
+    # the pixel noise of the first frames (see below: the print's error part, stated only without a
+    # warp correction) needs only them: on the second core meanwhile (frames in memory only: an
+    # array-like's reads stay on this thread, one at a time; a stream's first frames: once read)
     in_memory = isinstance(source.frames, np.ndarray)
-    head_noise = background(_pixel_noise, source, roi) if in_memory else None  # (a stream's: once read)
+    states_print = settings["estimator"] == "rodmap" and settings["map_iterations"] == 0
+    head_noise = background(_pixel_noise, source, roi) if in_memory and states_print else None
     n, length = profiles.shape
     if callable(t_s):
         t_s = t_s(n)
@@ -342,7 +344,7 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
     picks = evenly(frames_used, 16)
     sigma_pixel_job = background(_pixel_noise, source, roi, picks, here=not in_memory)  # needed last
     print_var = 0.0
-    if estimator.startswith("rodmap") and settings["map_iterations"] == 0:
+    if estimator.startswith("rodmap") and states_print:
         # without a warp correction the print the map misses stays in the shifts (print_error_var;
         # with one it is removed, and what the correction leaves is its walk)
         # the pixel noise of the first frames: the same frames whatever the source's chunking

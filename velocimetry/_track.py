@@ -85,8 +85,10 @@ class Track:
     z_err_cm, v_err_cm_s, a_err_cm_s2 : (n,) ndarray
         1-sigma errors propagated from the per-frame position noise; z_err
         also holds the slow errors common to neighbouring frames (the
-        learned map's own noise, the part of the print the map does not
-        hold, relative to the first frames' view, the peak locking the
+        learned map's own noise, with ``map_iterations`` 0 the part of the
+        print the map does not hold, relative to the first frames' view
+        (with a warp correction, every preset, the correction removes it
+        and its walk stands for what is left), the peak locking the
         motion did not identify, in views shorter than 512 rows the warp
         correction's random walk) and the origin's error (the local
         polynomial's at the first valid frame). They do not include the
@@ -123,7 +125,7 @@ class Track:
         white part is the registration's error
         calibrated on the track's third differences; the slow parts (see
         ``velocimetry._measure._slow_parts``) are the print the map does
-        not hold and the map's own noise (shared by frames whose views
+        not hold (with ``map_iterations`` 0 only) and the map's own noise (shared by frames whose views
         overlap: length half the view), in views shorter than 512 rows the
         warp correction's random walk, the unidentified peak locking and
         the origin's error (``z_err_cm`` holds the same parts).

@@ -106,8 +106,8 @@ cross_fit : ("rodmap") register two interleaved halves of the frames each to
     the map learned from the other (no frame measured against its own noise).
 map_knots_per_px, warp_bin_px, light_degree : ("rodmap") resolution of the
     irregularity map (knots per px; None: 2 when the rod travels at least
-    ``FINE_MAP_TRAVEL_PX`` (64 px), ``peak_locking`` is on and, with
-    ``track(state_error_model=True)``, the view has at least
+    ``FINE_MAP_TRAVEL_PX`` (64 px), ``peak_locking`` is on and, unless
+    ``track(state_error_model=False)``, the view has at least
     ``FINE_MAP_VIEW_PX`` (512) rows; else 1. Two
     knots per px follow printed edges of 0.3 px blur (30 seeded realistic
     scenes: worst RMS/CRLB 1.27 -> 1.15) but can carry a one-pixel-periodic

@@ -120,9 +120,8 @@ class Track:
         The covariance of the position errors with their correlation along
         the rod, when the estimator states it; None when it does not (then
         ``fitting`` fits a noise model to its own residuals). With
-        ``track(state_error_model=True)`` the rod-map estimator states it
-        (default None for now: the api's pipeline tests expect None): the
-        white part is the registration's error
+        ``track(state_error_model=True)`` (the default) the rod-map
+        estimator states it: the white part is the registration's error
         calibrated on the track's third differences; the slow parts (see
         ``velocimetry._measure._slow_parts``) are the print the map does
         not hold (with ``map_iterations`` 0 only) and the map's own noise (shared by frames whose views
@@ -277,7 +276,7 @@ def track(
     roi=None,
     progress=None,
     chunk_frames=CHUNK_FRAMES,
-    state_error_model=False,
+    state_error_model=True,
     **overrides,
 ) -> Track:
     """Track the striped rod: z(t), v(t), a(t) with per-sample errors.
@@ -333,10 +332,11 @@ def track(
         fewer than ``FINE_MAP_VIEW_PX`` (512) rows the irregularity map
         keeps 1 knot/px (2 knots/px there hold a warp of the first pass
         that no residual shows: on the demo's 64-row drops RMS error 26 ->
-        6.5 mpx). Default False: None, and ``fitting`` fits its own noise
-        model to the residuals (the api's pipeline and its tests still
-        expect that; ``benchmarks/bench_fitting.py --stated-error-model``
-        measures the pulls with it).
+        6.5 mpx). Default True (the api's pipeline fits with it: through
+        camera -> PIV -> fit, bench_fitting table 5's pulls of v0, k, d1
+        are ~1.0 with it and 1.3-2.0 on the per-sample errors alone).
+        False: ``error_model`` None and, in a short view, the finer map of
+        a long one.
     **overrides
         Any field of the preset (e.g. ``sg_window=41``, ``pitch_px=8.0``).
         ``direction`` ("down" default: the falling rod moves toward larger

@@ -74,14 +74,15 @@ def test_map_resolution_follows_the_travel_and_the_view(rng):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         travelling = track(_frames(1.3 * np.arange(120), rng), frame_interval_s=5e-5, cm_per_px=1.0,
-                           preset="fast")
-        # with the errors stated: 2 knots/px only in a long view (a warp the stretch cannot see)
+                           preset="fast", state_error_model=False)
+        # with the errors stated (the default): 2 knots/px only in a long view (a warp the stretch
+        # cannot see)
         short_view = track(_frames(1.3 * np.arange(120), rng), frame_interval_s=5e-5, cm_per_px=1.0,
                            preset="fast", state_error_model=True)
         long_view = track(_frames(1.3 * np.arange(120), rng, rows=FINE_MAP_VIEW_PX), frame_interval_s=5e-5,
                           cm_per_px=1.0, preset="fast", state_error_model=True)
         creeping = track(_frames(np.linspace(0.0, 2.0, 120), rng), frame_interval_s=5e-5, cm_per_px=1.0,
-                         preset="fast")
+                         preset="fast", state_error_model=False)
         fixed = track(_frames(1.3 * np.arange(120), rng), frame_interval_s=5e-5, cm_per_px=1.0,
                       preset="fast", map_knots_per_px=3)
     assert travelling.quality["map_knots_per_px"] == 2

@@ -1,7 +1,7 @@
 """Track.error_model: the track's stated position-error covariance.
 
-The rod-map estimator states it (``track(state_error_model=True)``; None by
-default for now): a white part per frame plus slow parts
+The rod-map estimator states it (``track(state_error_model=True)``, the
+default; None with ``state_error_model=False``): a white part per frame plus slow parts
 correlated along the rod (the print the map does not hold and the map's own
 noise over half the view, the warp correction's walk in this short view, the unidentified peak
 locking, the origin). Checked against the truth on the demo's 64x16 px
@@ -23,13 +23,13 @@ from tests.velocimetry.demo_drops import track_demo_drop
 from velocimetry import ErrorModel, track
 
 
-def test_a_track_states_its_error_model_when_asked():
+def test_a_track_states_its_error_model_unless_told_not_to():
     d = 0.05 * np.arange(40) ** 2 / 40
     x = np.arange(256)[None, :, None] - d[:, None, None]
     frames = np.broadcast_to(100 + 60 * np.cos(2 * np.pi * x / 7.3), (40, 256, 4))
-    plain = track(frames, frame_interval_s=1e-4, cm_per_px=0.01)
-    assert plain.error_model is None and plain.to_dict()["error_model"] is None  # the default, for now
-    result = track(frames, frame_interval_s=1e-4, cm_per_px=0.01, state_error_model=True)
+    plain = track(frames, frame_interval_s=1e-4, cm_per_px=0.01, state_error_model=False)
+    assert plain.error_model is None and plain.to_dict()["error_model"] is None
+    result = track(frames, frame_interval_s=1e-4, cm_per_px=0.01)  # the default states it
     assert result.quality["map_knots_per_px"] == plain.quality["map_knots_per_px"] == 1  # a 40-frame creep
     np.testing.assert_array_equal(result.z_cm, plain.z_cm)
     np.testing.assert_array_equal(result.z_err_cm, plain.z_err_cm)

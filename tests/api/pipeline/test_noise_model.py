@@ -93,5 +93,6 @@ def test_a_velocimetry_track_without_an_error_model_falls_back():
     d = 0.05 * np.arange(40) ** 2 / 40
     x = np.arange(256)[None, :, None] - d[:, None, None]
     frames = np.broadcast_to(100 + 60 * np.cos(2 * np.pi * x / 7.3), (40, 256, 4))
-    arrays = track_as_dict(velocimetry.track(frames, frame_interval_s=1e-4, cm_per_px=0.01))
+    arrays = track_as_dict(velocimetry.track(frames, frame_interval_s=1e-4, cm_per_px=0.01,
+                                             state_error_model=False))
     assert arrays["error_model"] is None and track_noise_model(arrays) is None

@@ -352,8 +352,8 @@ def estimate_rodmap(profiles, index, shift, weights, pitch, harmonics, square, s
         # no residual shows (RMS error 26 mpx, 1 knot/px: 6.5); in views of 64/128/256 rows of
         # the synthetic camera 2 knots/px gave RMS 9.3/2.6/0.8 mpx, 1 knot/px 4.5/1.4/0.7; on
         # the realistic scenes (512 rows) 2 knots/px is the better (worst RMS/CRLB 1.27 -> 1.15).
-        # Not yet the default: without a stated error model the api's residual-fitted noise then
-        # misjudges the demo's hollow PP ball group as constant (p 0.19)
+        # (track's default, state_error_model=True; without it, and so without this limit, the
+        # api's residual-fitted noise misjudged the demo's hollow PP ball group as constant, p 0.19)
         travel = float(np.max(d) - np.min(d)) if m else 0.0
         coarse = 2 if (locking and travel >= FINE_MAP_TRAVEL_PX and length >= fine_map_view_px) else 1
     fine = 32 if square else FINE_KNOTS  # knots/px of the sampled map (kinks of sharp square waves: finer)

@@ -41,6 +41,9 @@ class Measurement:
     slow_parts: tuple = ()  # ((variance px^2, correlation length along the rod px), ...): see _slow_parts
     print_err_px: np.ndarray | None = None  # each frame's error from the print the map misses, relative
     # to the origin's (see measure; not in shift_err_px: common to frames whose views overlap)
+    offset_err_px: np.ndarray | None = None  # each frame's offset from the first frames by the warp
+    # correction's walk in a long view (see walk_offset_err; not in shift_err_px: slow, and kept out
+    # of the outliers' and the origin's weights)
 
 
 def _pixel_noise(source, roi, picks=None) -> float:
@@ -320,23 +323,21 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
     if result.map_err_px is not None:
         map_err[index] = calibration * result.map_err_px
     # The last warp correction's noise (``result.walk_err_px``: the frames' stretch noise taken as
-    # independent and integrated along the rod) is stated only in views shorter than
-    # FINE_MAP_VIEW_PX rows. In a long view it is not what the correction does: a frame's own pixel
-    # noise is also in the map that other frames are registered to (the other half's,
-    # cross-fitted; or its own, learned from), and their stretches answer it with the opposite
-    # sign, so the integral does not walk. Over 8 noise replicates of one 512-row scene
-    # (steel-40cm, same print and motion, other pixel noise) the correction at the far frames
-    # varied by 0.04-0.06 mpx^2 (accurate, balanced) where the walk stated 0.68, and the errors
-    # left around their common offset varied by 0.02-0.05 mpx^2 past the first 500 frames; over
-    # 6 seeds of the fall and SNR families the errors of frames 1,400 frames apart differed by
-    # 0.07-0.08 (0.45-0.51) mpx^2 where the walk stated 0.11-0.15 (2.0-3.0): stating it made the
-    # falls' errors ~10 % too large (0.71-0.75 of the frames within +-1 z_err). In a short view
-    # (the demo's 64 rows, 1 knot/px) the map holds a slow warp that no residual shows, and the
-    # walk is what states it: without it bench_fitting's pulls through camera -> PIV -> fit widen
-    # from 1.00 / 1.00 / 0.92 (v0, k, d1) to 1.23 / 1.59 / 1.27.
+    # independent and integrated along the rod from the first frame) goes into the per-frame error
+    # (which sets the outliers and the origin's weights) only in views shorter than
+    # FINE_MAP_VIEW_PX rows: in a short view (the demo's 64 rows, 1 knot/px) the map holds a slow
+    # warp that no residual shows, and without the walk bench_fitting's pulls through camera ->
+    # PIV -> fit widen from 1.00 / 1.00 / 0.92 (v0, k, d1) to 1.23 / 1.59 / 1.27.
     walk_err = np.zeros(n)
     if result.walk_err_px is not None and length < FINE_MAP_VIEW_PX:
         walk_err[index] = calibration * result.walk_err_px
+    # --- error statement (issue 16): the walk in a long view, stated in z_err and the error model ---
+    # In a long view it is stated beside the per-frame error (``offset_err``: in z_err and the
+    # error model's parts, not in shift_err_px, so the positions, outliers and origin are those of
+    # a track that does not state it). It is an offset of the later frames from the first ones
+    # that grows with the travel and is one draw for a whole rest: see ``walk_offset_err``.
+    offset_err = walk_offset_err(result.walk_err_px, index, n, calibration, length)
+    # --- end of the error statement's part ---
     lock_err = np.zeros(n)
     if result.slow_err_px is not None:
         lock_err[index] = result.slow_err_px
@@ -371,7 +372,9 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
     first = np.flatnonzero(valid)[: settings["sg_window"]]
     origin_err = float(np.hypot(origin_err, np.mean(map_err[first])))
     shift = shift - origin
-    slow_parts = _slow_parts(shift, valid, length, print_var, map_err, walk_err, lock_err, origin_err)
+    offset_err[~valid] = np.nan  # (the walk of a long view: see walk_offset_err)
+    slow_parts = _slow_parts(shift, valid, length, print_var, map_err, np.hypot(walk_err, offset_err), lock_err,
+                             origin_err)
     # the print the map misses, as the error model states it (variance print_var, an exponential of
     # length view_length in the rod's position), relative to the first frames that set the origin:
     # frames that still see their part of the rod share its error with the origin (a rest: none),
@@ -430,7 +433,8 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
         progress(0.95)
     return Measurement(shift, err, valid, pitch, tuple(int(v) for v in roi), harmonics, reference, quality,
                        scale_rel_err=float(result.scale_rel_err), origin_err_px=origin_err, t_s=t_s,
-                       white_err_px=white_err, slow_parts=slow_parts, print_err_px=print_err)
+                       white_err_px=white_err, slow_parts=slow_parts, print_err_px=print_err,
+                       offset_err_px=offset_err)
 
 
 def _origin(shift_px, err_px, t_s, valid, settings, *, longest=401, extra_orders=2):
@@ -579,6 +583,47 @@ def print_error_var(raw_err_px, noise, floor):
     return float(np.mean(raw[ok] ** 2 * share))
 
 
+def walk_offset_err(walk_err_px, index, n, calibration, length) -> np.ndarray:
+    """Each frame's 1-sigma offset (px) from the first frames by the last warp correction's walk
+    in a view of at least ``FINE_MAP_VIEW_PX`` rows (zeros in a shorter view, where the walk is in
+    the per-frame error, and without a warp correction).
+
+    The correction integrates the frames' stretch along the rod from the first frame, so its noise
+    (the bins' stretch means, ``walk_err_px``, times the error ``calibration``) moves every later
+    frame by one draw that grows with the distance travelled, and a rest at the end of a fall
+    holds it for all its frames (hundreds). Only a share of its variance, ``WALK_OFFSET_SHARE``,
+    is an error of the later frames from the truth: the frames' own pixel noise is also in the map
+    that others are registered to, and the origin's polynomial is fitted over the first (up to 401)
+    frames, over which a fall's walk builds up most of its variance (51-77 % on the 2,000-frame
+    falls at seed 1; a fall moves fastest first, so its first bins hold the fewest frames): the
+    origin's stated error and this part overlap.
+
+    Measured (``benchmarks/bench_velocimetry.py`` scenes, 2,000 frames, every preset; the
+    square-template tracks of pp-20cm at seed 102 left out, their white error is uncalibrated):
+
+    - the stage: without the last warp correction the last 400 frames sit 0.2-13 mpx^2 (mean
+      square over seeds 1-6, balanced; fast up to 735) off the first 100; with it 0.03-10 mpx^2,
+      of the walk's size: over
+      seeds 100-105 the mean square offset of the last 400 frames from the first 100, less its
+      other stated parts, is 0.93x the walk (pooled; fall 0.7-1.1x, SNR 0.8-1.0x);
+    - noise-driven: the same print rendered again with other pixel noise (8 replicates each of
+      steel-20cm-snr5 seed 2, steel-40cm seed 2, steel-40cm-snr6 seed 1) moves that offset by
+      0.57-1.05 / 0.48-0.74 / 0.62-0.85x the walk's variance (over the presets);
+    - its share in z_err: the last 400 frames' mean error against the truth, over seeds 100-105,
+      squared and pooled, was 1.33x what z_err stated without the walk; the share that makes it
+      1.0 is 0.24 (fall 0.10-0.25, SNR -0.03-0.42, rest-release 1.5-2.8 on walks of < 0.05
+      mpx^2).
+      On seeds 1-6 (held out) the same criterion gives 0.45 (stated without the walk: 1.63x).
+    """
+    out = np.zeros(n)
+    if walk_err_px is not None and length >= FINE_MAP_VIEW_PX:
+        out[index] = np.sqrt(WALK_OFFSET_SHARE) * calibration * np.asarray(walk_err_px, dtype=float)
+    return out
+
+
+WALK_OFFSET_SHARE = 0.25  # the share of the warp correction's walk in a long view's z_err (walk_offset_err)
+
+
 def view_length(length) -> float:
     """Correlation length (px along the rod) of an error a frame sees through its view of ``length``
     rows: two frames share the overlap of their views, a triangle of half-width ``length`` in the
@@ -601,9 +646,10 @@ def _slow_parts(shift_px, valid, length, print_var, map_err, walk_err, lock_err,
       two frames share the part of their views that overlaps (a triangle
       of half-width ``length`` in the distance moved; the exponential of
       equal integral has length ``length / 2``);
-    - in a view shorter than ``FINE_MAP_VIEW_PX`` rows (see ``measure``),
-      the warp correction's uncertainty, a random walk along the rod from
-      the first frame (variance ``rate * distance``): an exponential whose
+    - the warp correction's uncertainty, a random walk along the rod from
+      the first frame (variance ``rate * distance``; in a view of at least
+      ``FINE_MAP_VIEW_PX`` rows its share ``WALK_OFFSET_SHARE``, see
+      ``walk_offset_err``): an exponential whose
       variance of differences grows at that rate for distances below the
       travel (``var = rate * travel``, ``length = 2 * travel``);
     - the peak locking the motion did not identify (its coefficients walk

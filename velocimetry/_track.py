@@ -89,9 +89,12 @@ class Track:
         print the map does not hold, relative to the first frames' view
         (with a warp correction, every preset, the correction removes it
         and its walk stands for what is left), the peak locking the
-        motion did not identify, in views shorter than 512 rows the warp
-        correction's random walk) and the origin's error (the local
-        polynomial's at the first valid frame). They do not include the
+        motion did not identify, the warp correction's random walk: in
+        views shorter than 512 rows whole, in longer ones its share
+        ``velocimetry._measure.WALK_OFFSET_SHARE``, an offset of the later
+        frames from the first ones that a rest holds for all its frames)
+        and the origin's error (the local polynomial's at the first valid
+        frame). They do not include the
         scale error (see ``scale_rel_err``).
     valid : (n,) ndarray of bool
         Frames that were measured (not blank, saturated or outliers).
@@ -125,8 +128,9 @@ class Track:
         calibrated on the track's third differences; the slow parts (see
         ``velocimetry._measure._slow_parts``) are the print the map does
         not hold (with ``map_iterations`` 0 only) and the map's own noise (shared by frames whose views
-        overlap: length half the view), in views shorter than 512 rows the
-        warp correction's random walk, the unidentified peak locking and
+        overlap: length half the view), the warp correction's random walk
+        (in views of 512 rows or more its share, as in z_err), the
+        unidentified peak locking and
         the origin's error (``z_err_cm`` holds the same parts).
     """
 
@@ -417,7 +421,10 @@ def track(
     # the print the map misses is common to frames whose views overlap (no white error: not in
     # v_err, a_err), but each frame far from the origin's has its own share (see _measure.measure)
     print_err = 0.0 if result.print_err_px is None else result.print_err_px
-    z_err_px = np.sqrt(err_px**2 + result.origin_err_px**2 + print_err**2)
+    # the warp correction's walk in a long view: an offset of the later frames from the first ones
+    # (slow: not in v_err, a_err; see _measure.walk_offset_err)
+    offset_err = 0.0 if result.offset_err_px is None else result.offset_err_px
+    z_err_px = np.sqrt(err_px**2 + result.origin_err_px**2 + print_err**2 + offset_err**2)
     quality = dict(result.quality)
     quality["dropped_frames"] = _dropped_frames(t_s)
     used = dict(settings)

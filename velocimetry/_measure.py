@@ -591,37 +591,35 @@ def walk_offset_err(walk_err_px, index, n, calibration, length) -> np.ndarray:
     The correction integrates the frames' stretch along the rod from the first frame, so its noise
     (the bins' stretch means, ``walk_err_px``, times the error ``calibration``) moves every later
     frame by one draw that grows with the distance travelled, and a rest at the end of a fall
-    holds it for all its frames (hundreds). Only a share of its variance, ``WALK_OFFSET_SHARE``,
-    is an error of the later frames from the truth: the frames' own pixel noise is also in the map
-    that others are registered to, and the origin's polynomial is fitted over the first (up to 401)
-    frames, over which a fall's walk builds up most of its variance (51-77 % on the 2,000-frame
-    falls at seed 1; a fall moves fastest first, so its first bins hold the fewest frames): the
-    origin's stated error and this part overlap.
+    holds it for all its frames (hundreds). It is stated whole: no constant is fitted to it.
 
-    Measured (``benchmarks/bench_velocimetry.py`` scenes, 2,000 frames, every preset; the
-    square-template tracks of pp-20cm at seed 102 left out, their white error is uncalibrated):
+    Measured (``benchmarks/bench_velocimetry.py`` scenes, every preset; the square-template tracks
+    of pp-20cm at seed 102 left out, their white error is uncalibrated):
 
-    - the stage: without the last warp correction the last 400 frames sit 0.2-13 mpx^2 (mean
-      square over seeds 1-6, balanced; fast up to 735) off the first 100; with it 0.03-10 mpx^2,
-      of the walk's size: over
-      seeds 100-105 the mean square offset of the last 400 frames from the first 100, less its
-      other stated parts, is 0.93x the walk (pooled; fall 0.7-1.1x, SNR 0.8-1.0x);
+    - the stage: without the last warp correction the last 400 of 2,000 frames sit 0.2-13 mpx^2
+      (mean square over seeds 1-6, balanced; fast up to 735) off the first 100; with it
+      0.03-10 mpx^2, the walk's size: over seeds 100-105 (the calibration seeds; 1-6 are the
+      benchmark's) that mean square offset, less its other stated parts, is 0.93x the walk's
+      variance (pooled; fall 0.7-1.1x, SNR 0.8-1.0x);
     - noise-driven: the same print rendered again with other pixel noise (8 replicates each of
       steel-20cm-snr5 seed 2, steel-40cm seed 2, steel-40cm-snr6 seed 1) moves that offset by
       0.57-1.05 / 0.48-0.74 / 0.62-0.85x the walk's variance (over the presets);
-    - its share in z_err: the last 400 frames' mean error against the truth, over seeds 100-105,
-      squared and pooled, was 1.33x what z_err stated without the walk; the share that makes it
-      1.0 is 0.24 (fall 0.10-0.25, SNR -0.03-0.42, rest-release 1.5-2.8 on walks of < 0.05
-      mpx^2).
-      On seeds 1-6 (held out) the same criterion gives 0.45 (stated without the walk: 1.63x).
+    - against the truth: the last frames' mean error, squared and pooled over seeds and scenes,
+      over what z_err states for it, was 1.33 (seeds 100-105) and 1.63 (1-6) at 2,000 frames
+      (the last 400, deep in the rest) without the walk, 0.56 and 0.68 with it; at 1,200 frames
+      (steel-40cm and steel-85cm, seeds 300-311, the last 200, at the stop) 3.57 without, 1.28
+      with it (tests/velocimetry/test_walk_offset.py). A share of the walk fitted to the
+      2,000-frame figure (0.24 on seeds 100-105) would leave the 1,200-frame one at 2.5, so none
+      is: the origin's stated error and the walk overlap somewhat (the origin's polynomial is
+      fitted over the first, up to 401, frames, where a fall's walk builds up 51-77 % of its
+      variance). Pooled over the 2,000-frame scenes of seeds 1-6 the RMS ratio went from
+      1.02-1.08 to 0.93-0.98 (falls and SNR), the fraction within +-1 z_err from 0.64-0.67 to
+      0.69-0.72.
     """
     out = np.zeros(n)
     if walk_err_px is not None and length >= FINE_MAP_VIEW_PX:
-        out[index] = np.sqrt(WALK_OFFSET_SHARE) * calibration * np.asarray(walk_err_px, dtype=float)
+        out[index] = calibration * np.asarray(walk_err_px, dtype=float)
     return out
-
-
-WALK_OFFSET_SHARE = 0.25  # the share of the warp correction's walk in a long view's z_err (walk_offset_err)
 
 
 def view_length(length) -> float:
@@ -648,7 +646,7 @@ def _slow_parts(shift_px, valid, length, print_var, map_err, walk_err, lock_err,
       equal integral has length ``length / 2``);
     - the warp correction's uncertainty, a random walk along the rod from
       the first frame (variance ``rate * distance``; in a view of at least
-      ``FINE_MAP_VIEW_PX`` rows its share ``WALK_OFFSET_SHARE``, see
+      ``FINE_MAP_VIEW_PX`` rows stated beside the per-frame error, see
       ``walk_offset_err``): an exponential whose
       variance of differences grows at that rate for distances below the
       travel (``var = rate * travel``, ``length = 2 * travel``);

@@ -89,10 +89,11 @@ class Track:
         print the map does not hold, relative to the first frames' view
         (with a warp correction, every preset, the correction removes it
         and its walk stands for what is left), the peak locking the
-        motion did not identify, the warp correction's random walk: in
-        views shorter than 512 rows whole, in longer ones its share
-        ``velocimetry._measure.WALK_OFFSET_SHARE``, an offset of the later
-        frames from the first ones that a rest holds for all its frames)
+        motion did not identify, the warp correction's random walk along
+        the rod from the first frame, an offset of the later frames from
+        the first ones that a rest holds for all its frames: in views of
+        512 rows or more beside ``shift_err``, see
+        ``velocimetry._measure.walk_offset_err``)
         and the origin's error (the local polynomial's at the first valid
         frame). They do not include the
         scale error (see ``scale_rel_err``).
@@ -128,9 +129,8 @@ class Track:
         calibrated on the track's third differences; the slow parts (see
         ``velocimetry._measure._slow_parts``) are the print the map does
         not hold (with ``map_iterations`` 0 only) and the map's own noise (shared by frames whose views
-        overlap: length half the view), the warp correction's random walk
-        (in views of 512 rows or more its share, as in z_err), the
-        unidentified peak locking and
+        overlap: length half the view), the warp correction's random walk,
+        the unidentified peak locking and
         the origin's error (``z_err_cm`` holds the same parts).
     """
 

@@ -46,11 +46,15 @@ on a shared machine only a comparison within one run means anything.
 ``--repeat N`` reports the fastest of N runs of each.
 
 Honesty: a scene is one draw of the errors common to many frames (origin,
-the locking at a rest, the map's noise, the print it misses), so a
-single scene's RMS ratio and fraction within +-1 z_err scatter around 1 and
-68 % even when the stated errors are right; ``--honesty-seeds`` prints them
-per scene and pooled per preset and family over the seeds (independent
-draws), the figure the 0.8-1.25 and 68 +- 5 % targets apply to.
+the warp correction's walk that a rest at the end holds, the locking at a
+rest, the map's noise), so a single scene's RMS ratio and fraction within
++-1 z_err scatter around 1 and 68 % even when the stated errors are right;
+``--honesty-seeds`` prints them per scene and pooled per preset and family
+over the seeds (independent draws), the figure the 0.8-1.25 and 68 +- 5 %
+targets apply to, beside what the stated model itself expects of one scene
+(errors drawn from z_err's parts, ``stated_draws``): a fall whose error is
+dominated by one slow draw meets both single-scene targets only ~25-50 % of
+the time even with honest errors.
 """
 
 from __future__ import annotations
@@ -552,50 +556,109 @@ def error_model_over_seeds(args) -> None:
                                                  for a, b in zip(table[:, 0], table[:, 1])))
 
 
+HONESTY_DRAWS = 200  # draws of the stated model per track (the expected spread of one scene's figures)
+
+
+def stated_draws(shift_px, z_err_px, white_px, origin_px, rng, draws=HONESTY_DRAWS):
+    """Errors drawn from a track's stated model (px, (draws, n)): what one scene's error could be.
+
+    The white part (``white_px``, per frame) independent; the origin's error (``origin_px``) one
+    constant; the rest of each frame's stated variance, ``z_err^2 - white^2 - origin^2`` (the
+    warp correction's walk, the map's noise, the locking), as a random walk along the distance from
+    the first frame (variance non-decreasing with it; frames at one position, a rest, share one
+    draw). A slight overstatement of the scatter for the short-range parts (the map's noise and
+    the locking decorrelate over half a view and 64 px), which are < 10 % of the slow variance on
+    the realistic scenes.
+    """
+    n = shift_px.size
+    slow = np.maximum(z_err_px**2 - white_px**2 - origin_px**2, 0.0)
+    order = np.argsort(np.abs(shift_px - shift_px[0]), kind="stable")
+    var = np.maximum.accumulate(slow[order])
+    steps = np.sqrt(np.diff(np.concatenate([[0.0], var])))
+    walk = np.empty((draws, n))
+    walk[:, order] = np.cumsum(steps * rng.standard_normal((draws, n)), axis=1)
+    return white_px * rng.standard_normal((draws, n)) + origin_px * rng.standard_normal((draws, 1)) + walk
+
+
+def _meets(ratio, within):
+    return (ratio >= 0.8) & (ratio <= 1.25) & (within >= 0.63) & (within <= 0.73)
+
+
 def honesty_over_seeds(args) -> None:
     """Each preset's honesty on every scene rendered again at other seeds, per scene and pooled.
 
     One scene is one draw of the errors common to many frames (the origin,
-    the print the map misses, the peak locking at a rest, the map's
-    noise): with honest errors a single scene's fraction within +-1 z_err
-    and its RMS ratio still scatter from scene to scene (a rest that happens
-    to sit where the locking is small shows less error than its stated sd),
+    the warp correction's walk that a rest at the end holds, the locking at
+    a rest, the map's noise): with honest errors a single scene's fraction
+    within +-1 z_err and its RMS ratio still scatter from scene to scene,
     and reach 68 % and 1.0 only over many draws. So this prints, per preset
     and scene family, the single-scene ranges beside the figures pooled over
     every frame of every seed and scene of the family (each seed an
-    independent draw of the slow errors).
+    independent draw of the slow errors), and what the stated model itself
+    expects of one scene (``stated_draws``, ``HONESTY_DRAWS`` draws per
+    track): the 5-95 % range of a single scene's ratio and fraction within
+    (median over the family's tracks), the chance that one scene meets both
+    targets (ratio 0.8-1.25 and 63-73 % within) beside the fraction of the
+    tracks that did, and the mean rank of each track's ratio among its
+    draws (0.5 when the stated model is right, above when it understates).
     """
     from acquisition import SCENES
 
     names = list(args.scenes or SCENES)
-    per = {}  # (preset, family) -> list of (name, seed, error px, z_err px)
+    rng = np.random.default_rng(0)
+    per = {}  # (preset, family) -> list of per-track figures
+    # (state_error_model: its white part and origin; the positions of 512-row views are the same)
     for name, seed, scene, preset, tr in _tracked_over_seeds(names, args.honesty_seeds, args.frames,
-                                                             "honesty seeds"):
-        e = -tr.z_cm / scene.cm_per_px - scene.shift_px
-        z = tr.z_err_cm / scene.cm_per_px
+                                                             "honesty seeds", state_error_model=True):
+        c = scene.cm_per_px
+        e = -tr.z_cm / c - scene.shift_px
+        z = tr.z_err_cm / c
         ok = np.isfinite(e) & np.isfinite(z)
-        per.setdefault((preset, scene.family), []).append((name, seed, e[ok], z[ok]))
+        model = tr.error_model
+        white = model.white_err_cm[ok] / c
+        # the origin's part: the longest (1e3 x the travel; see velocimetry._measure._slow_parts)
+        origin = float(np.sqrt(model.corr_var_cm2[int(np.argmax(model.corr_length_cm))])) / c if model.corr_var_cm2 else 0.0
+        sim = stated_draws(-tr.z_cm[ok] / c, z[ok], white, origin, rng)
+        ratio_sim = np.sqrt(np.mean(sim**2, axis=1) / np.mean(z[ok] ** 2))
+        within_sim = np.mean(np.abs(sim) <= z[ok], axis=1)
+        ratio = float(np.sqrt(np.mean(e[ok] ** 2) / np.mean(z[ok] ** 2)))
+        within = float(np.mean(np.abs(e[ok]) <= z[ok]))
+        per.setdefault((preset, scene.family), []).append(dict(
+            e=e[ok], z=z[ok], ratio=ratio, within=within, meets=bool(_meets(ratio, within)),
+            p_meets=float(np.mean(_meets(ratio_sim, within_sim))), rank=float(np.mean(ratio_sim < ratio)),
+            r5=np.percentile(ratio_sim, 5), r95=np.percentile(ratio_sim, 95),
+            w5=np.percentile(within_sim, 5), w95=np.percentile(within_sim, 95)))
     print(f"\nhonesty over seeds {list(args.honesty_seeds)} ({len(names)} scenes each, {args.frames} frames): "
           "RMS(actual)/RMS(z_err) and the fraction of frames within +-1 z_err, single scenes (range) and "
-          "pooled over every frame of the family's scenes and seeds")
+          "pooled over every frame of the family's scenes and seeds; 'stated model': what z_err's own parts "
+          "expect of one scene (5-95 %), P(one scene meets both targets) expected and seen, mean rank of "
+          "the ratio among the model's draws (0.5 if honest)")
     header = (f"{'preset':10s} {'family':14s} {'scenes':>6s} {'ratio range':>12s} {'pooled':>7s} "
-              f"{'within range':>12s} {'pooled':>7s}")
+              f"{'within range':>12s} {'pooled':>7s} | {'model ratio':>11s} {'within':>9s} {'P(meets)':>9s} "
+              f"{'seen':>5s} {'rank':>5s}")
     print(header)
     print("-" * len(header))
     lines = ["| preset | family | scenes | RMS ratio, single scenes | RMS ratio, pooled | within +-1 z_err, "
-             "single scenes | within, pooled |",
-             "|---|---|---|---|---|---|---|"]
+             "single scenes | within, pooled | stated model: one scene's ratio, within (5-95 %) | "
+             "P(one scene meets both), expected / seen |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for (preset, family), items in sorted(per.items(), key=lambda kv: (list(PRESETS).index(kv[0][0]), kv[0][1])):
-        ratios = [np.sqrt(np.mean(e**2) / np.mean(z**2)) for _, _, e, z in items]
-        withins = [np.mean(np.abs(e) <= z) for _, _, e, z in items]
-        e_all = np.concatenate([e for _, _, e, _ in items])
-        z_all = np.concatenate([z for _, _, _, z in items])
+        def col(key):
+            return np.array([item[key] for item in items])
+
+        ratios, withins = col("ratio"), col("within")
+        e_all = np.concatenate([item["e"] for item in items])
+        z_all = np.concatenate([item["z"] for item in items])
         pooled_ratio = float(np.sqrt(np.mean(e_all**2) / np.mean(z_all**2)))
         pooled_within = float(np.mean(np.abs(e_all) <= z_all))
-        print(f"{preset:10s} {family:14s} {len(items):6d} {min(ratios):5.2f}-{max(ratios):<6.2f} {pooled_ratio:7.2f} "
-              f"{min(withins):5.2f}-{max(withins):<6.2f} {pooled_within:7.3f}")
-        lines.append(f"| {preset} | {family} | {len(items)} | {min(ratios):.2f}-{max(ratios):.2f} | {pooled_ratio:.2f} | "
-                     f"{min(withins):.2f}-{max(withins):.2f} | {pooled_within:.2f} |")
+        model = (f"{np.median(col('r5')):.2f}-{np.median(col('r95')):.2f}",
+                 f"{np.median(col('w5')):.2f}-{np.median(col('w95')):.2f}")
+        print(f"{preset:10s} {family:14s} {len(items):6d} {ratios.min():5.2f}-{ratios.max():<6.2f} {pooled_ratio:7.2f} "
+              f"{withins.min():5.2f}-{withins.max():<6.2f} {pooled_within:7.3f} | {model[0]:>11s} {model[1]:>9s} "
+              f"{np.mean(col('p_meets')):9.2f} {np.mean(col('meets')):5.2f} {np.mean(col('rank')):5.2f}")
+        lines.append(f"| {preset} | {family} | {len(items)} | {ratios.min():.2f}-{ratios.max():.2f} | {pooled_ratio:.2f} | "
+                     f"{withins.min():.2f}-{withins.max():.2f} | {pooled_within:.2f} | {model[0]}, {model[1]} | "
+                     f"{np.mean(col('p_meets')):.2f} / {np.mean(col('meets')):.2f} |")
     print("targets: ratio 0.8-1.25, within 0.63-0.73 (pooled: each seed an independent draw of the slow errors)")
     if args.markdown:
         print()

@@ -30,10 +30,10 @@ coordinates and every frame registered to its slice of it (see
    correction, from the stretch of the final (cross-fitted) registration of
    all frames, removes the warp the last map kept (surface release: drift
    1.7 -> 0.7 mpx, RMS/CRLB 1.20 -> 1.10); ``walk_err_px`` is the random
-   walk its bins' stretch noise would make if the frames' stretches were
-   independent of the map (in a long view they are not: a frame's noise is
-   also in the map others are registered to; ``measure`` states it only in
-   views shorter than ``FINE_MAP_VIEW_PX``);
+   walk its bins' stretch noise would make, an offset of the later frames
+   from the first ones (``measure`` puts it in the per-frame error in views
+   shorter than ``FINE_MAP_VIEW_PX``, and beside it, in z_err and the error
+   model only, in longer ones: ``walk_offset_err``);
 8. peak locking removed (setting ``peak_locking``): the frames and the map
    cannot tell a one-pixel-periodic error of the shifts from a matching
    warp of the map, but the smooth motion can (see :mod:`._peaklock`);

@@ -22,9 +22,10 @@ _TRACK_FIELDS = ("t_s", "z_cm", "v_cm_s", "a_cm_s2", "z_err_cm", "v_err_cm_s", "
 
 
 def track_as_dict(track) -> dict:
-    """The arrays of a ``velocimetry.Track`` in the store's ``read_track`` layout (and its error model)."""
+    """The arrays of a ``velocimetry.Track`` in the store's ``read_track`` layout (and its error model and scale)."""
     return {**{name: np.asarray(getattr(track, name, np.nan)) for name in _TRACK_FIELDS},
-            "error_model": getattr(track, "error_model", None)}
+            "error_model": getattr(track, "error_model", None),
+            "cm_per_px": getattr(track, "cm_per_px", None)}
 
 
 def recording_mass_g(recording) -> float | None:

@@ -11,6 +11,8 @@ import fitting
 import velocimetry
 from api.core import InvalidInput, json_safe
 
+from ._white_speed import white_by_speed
+
 _SPEED_ORDER = 3
 """Local-polynomial order of the fit's speeds. On a symmetric window the
 derivative of a cubic equals the quartic's, whose curvature bias is far below
@@ -69,12 +71,32 @@ def track_scale_error(track: Mapping) -> float:
     return value if math.isfinite(value) and value > 0 else 0.0
 
 
+def _track_cm_per_px(track: Mapping) -> float | None:
+    """The track's scale [cm/px] (``cm_per_px``, else its settings'), None when not known."""
+    settings = track.get("settings") if isinstance(track, Mapping) else None
+    for value in (track.get("cm_per_px") if isinstance(track, Mapping) else None,
+                  settings.get("cm_per_px") if isinstance(settings, Mapping) else None):
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            continue
+        if math.isfinite(value) and value > 0:
+            return value
+    return None
+
+
 def track_noise_model(track: Mapping) -> fitting.TrackNoise | None:
     """The track's stated position-error model (``Track.error_model``) as a ``fitting.TrackNoise``.
 
     Over the track's valid samples, the parts correlated along the rod on
     its positions ``z_cm``; None when the track states none (older track
-    files, user-supplied tracks, velocimetry today).
+    files, user-supplied tracks, velocimetry today). When the track's scale
+    is known (``cm_per_px``, or its settings'), the white part of the
+    samples moving faster than 1 px per frame is scaled to the track's own
+    third differences at that speed (:func:`white_by_speed`: velocimetry's
+    one calibration factor per track understated the fast frames' white
+    error up to 2x in rms with the demo's irregular print, the frames the
+    fits take v0 and d1 from).
     """
     model = track.get("error_model") if isinstance(track, Mapping) else None
     if model is None:
@@ -87,6 +109,11 @@ def track_noise_model(track: Mapping) -> fitting.TrackNoise | None:
     white = white[valid]
     if not np.all(np.isfinite(white)):
         raise InvalidInput("the track's error model has no white error for some valid samples")
+    cm_per_px = _track_cm_per_px(track)
+    if cm_per_px is not None and np.all(white > 0):
+        # the fast frames' white part, checked against the track's own third differences
+        white = white * white_by_speed(np.asarray(track["z_cm"], dtype=float)[valid] / cm_per_px,
+                                       white / cm_per_px, np.asarray(track["t_s"], dtype=float)[valid])
     variances = tuple(float(v) for v in get("corr_var_cm2") or ())
     lengths = tuple(float(v) for v in get("corr_length_cm") or ())
     try:

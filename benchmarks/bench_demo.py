@@ -7,8 +7,12 @@ stderr of k, 1/d1 and v0 (spread: standard deviation, 1 when the errors are
 honest), the verdicts that agree with the truth, and the constant groups'
 consistency p-values: with the demo's test (``api.campaign.STATED_NOISE``)
 and, with ``--stated-noise``, the score test on each track's stated noise.
+``--white-by-speed`` adds a table of the stated white part against the truth
+over the same trials: the variance of the actual errors' third differences
+over the stated, by the frames' speed, as velocimetry states it and as the
+fits take it (``api.pipeline._white_speed.white_by_speed``).
 
-    python benchmarks/bench_demo.py --seeds 0 1 2 3 4 --stated-noise
+    python benchmarks/bench_demo.py --seeds 0 1 2 3 4 --stated-noise --white-by-speed
 """
 
 from __future__ import annotations
@@ -67,6 +71,60 @@ def stated_noise_pvalues(data_dir: Path) -> list[float]:
             if g.expected_consistent is True and g.consistency_pvalue is not None]
 
 
+SPEED_EDGES_PX = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0)
+
+
+def white_by_speed_sums(report: dict, data_dir: Path) -> np.ndarray:
+    """(3, classes) sums over the constant groups' trials: actual third differences squared, and
+    their stated variance as velocimetry's white part and as the fits' (track_noise_model), by the
+    true speed (px per frame, classes SPEED_EDGES_PX; 6 frames at the contact left out)."""
+    from api.pipeline._segment import track_noise_model
+    from api.store import TrialStore
+
+    store = TrialStore(data_dir)
+    edges = np.asarray(SPEED_EDGES_PX)
+    sums = np.zeros((3, edges.size))
+    for group in report["groups"]:
+        if group.get("expected_consistent") is not True:
+            continue
+        for trial in group["trials"]:
+            track = store.read_track(trial["trial_id"])
+            model = track.get("error_model")
+            if model is None:
+                continue
+            truth = store.read_recording(trial["trial_id"]).meta["truth"]
+            cm_per_px = float(track["cm_per_px"])
+            ok = np.flatnonzero(np.asarray(track["valid"], bool))
+            t = np.asarray(track["t_s"], float)[ok]
+            frame_s = float(np.median(np.diff(t)))
+            error = (np.asarray(track["z_cm"], float)[ok] - np.interp(t, truth["t_s"], truth["z_cm"])) / cm_per_px
+            speed = np.abs(np.interp(t, truth["t_s"], truth["v_cm_s"])) / cm_per_px * frame_s
+            stated = [np.asarray([np.nan if v is None else v for v in model["white_err_cm"]], float)[ok],
+                      track_noise_model(track).err_cm]
+            i = np.flatnonzero(ok[3:] - ok[:-3] == 3)
+            i = i[np.abs(ok[i + 1] - int(truth["contact_index"])) > 6]
+            d3 = error[i + 3] - 3 * error[i + 2] + 3 * error[i + 1] - error[i]
+            cls = np.digitize(speed[i + 1], edges) - 1
+            for row, values in enumerate([None] + stated):
+                if values is None:
+                    part = d3**2
+                else:
+                    w2 = (values / cm_per_px) ** 2
+                    part = w2[i + 3] + 9 * w2[i + 2] + 9 * w2[i + 1] + w2[i]
+                np.add.at(sums[row], cls, part)
+    return sums
+
+
+def print_white_by_speed(sums: np.ndarray) -> None:
+    edges = SPEED_EDGES_PX
+    labels = [f"{a:g}-{b:g}" for a, b in zip(edges[:-1], edges[1:])] + [f">{edges[-1]:g}"]
+    print("\nthird differences of the actual errors over the stated white part, by speed (px/frame)")
+    print(f"{'':24s}" + "".join(f"{label:>8s}" for label in labels))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for row, name in ((1, "velocimetry's white"), (2, "the fits' (by speed)")):
+            print(f"{name:24s}" + "".join(f"{v:8.2f}" for v in sums[0] / sums[row]))
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
@@ -74,6 +132,8 @@ def main(argv=None) -> int:
                         help="stores go to DATA_ROOT/seed-N (reused when finished)")
     parser.add_argument("--stated-noise", action="store_true",
                         help="also the score test on the tracks' stated noise")
+    parser.add_argument("--white-by-speed", action="store_true",
+                        help="also the stated white part against the truth by the frames' speed")
     args = parser.parse_args(argv)
     header = (f"{'seed':>6s} {'trials':>6s} {'k':>5s} {'1/d1':>5s} {'v0':>5s} {'verdicts':>9s} "
               f"{'p mean':>7s} {'p<0.05':>7s}" + (f" {'stated p mean':>13s} {'p<0.05':>7s}" if args.stated_noise else "")
@@ -83,6 +143,7 @@ def main(argv=None) -> int:
     print("-" * len(header))
     pooled = {"k": [], "c": [], "v0": []}
     p_all, stated_all, right, total = [], [], 0, 0
+    white_sums = 0.0
     for seed in args.seeds:
         data_dir = args.data_root / f"seed-{seed}"
         report, wall = run_demo(seed, data_dir)
@@ -101,6 +162,8 @@ def main(argv=None) -> int:
             stated_all.extend(stated)
             line += f" {np.mean(stated):13.2f} {sum(v < 0.05 for v in stated):3d}/{len(stated):<3d}"
         print(line + f" {wall:7.1f}")
+        if args.white_by_speed:
+            white_sums = white_sums + white_by_speed_sums(report, data_dir)
     line = (f"{'all':>6s} {len(pooled['k']):6d} {np.std(pooled['k']):5.2f} {np.std(pooled['c']):5.2f} "
             f"{np.std(pooled['v0']):5.2f} {right:4d}/{total:<4d} {np.mean(p_all):7.2f} "
             f"{sum(v < 0.05 for v in p_all):3d}/{len(p_all):<3d}")
@@ -109,6 +172,8 @@ def main(argv=None) -> int:
     print(line)
     print(f"(+-{1 / math.sqrt(2 * max(1, len(pooled['k']) - 1)):.2f} on a spread of Gaussian pulls; "
           "p-values of honest errors average 0.5, 5 % below 0.05)")
+    if args.white_by_speed:
+        print_white_by_speed(white_sums)
     return 0
 
 

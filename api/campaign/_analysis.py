@@ -14,7 +14,7 @@ its fit stored (:func:`api.pipeline.cut_segment`), or, with
 track's stated error model, whose ``fitting.SegmentNoise`` and scale error
 the joint fits then carry (their consistency test is then the score test
 whitened by that noise; see :data:`STATED_NOISE` for why the demo does not
-use it yet).
+use it by default).
 
 Which fit of a trial is taken is the store's rule
 (:meth:`api.store.TrialStore.usable_fit`): the newest fit of the trial's
@@ -269,27 +269,61 @@ def _region(meta: dict, materials: dict, truth: dict | None) -> str | None:
 STATED_NOISE = False
 """Whether :func:`analyse_store` gives the joint fits the tracks' stated noise by default.
 
-Not yet. The print's part is now honest at the view's scale (the warp
-correction's bins follow the view; tests/api/campaign/test_demo_track_errors.py:
-pooled actual/stated RMS differences of positions 1-256 px apart 0.89-1.09
-on seeds 0 and 1, where at 64 px they were 1.52-1.60), but over seeds 0-4
-the score test on the stated noise still rejects 5 of the 45 constant
-groups at p < 0.05 (p mean 0.44; bench_demo.py --stated-noise), and the
-single-trial pulls are ~1.02 (k), 1.12 (1/d1) and 1.22 (v0) (1.06, 1.24
-and 1.33 on seeds 0-2). What remains is not the print: a perfect scene (no
-edge jitter, no motion blur, no flicker, flat light) still gives seed 0
-pulls of 1.31 (1/d1) and 1.24 (v0), while noise drawn from the stated
-model itself gives 0.90-1.03 through the same fits. Fits of the truth
-plus the actual errors in one region (stated white noise elsewhere) put it
-in the first third of the penetration (1/d1 1.10-1.20 and v0 1.08-1.10;
-the free fall 0.44-0.46 and 0.78-1.11, later 0.36-0.46 and 0.41-0.53;
-stated white noise everywhere 0.29 and 0.44), and in the order of those
-frames' errors: shuffled in time they give 0.54 and 0.59. Yet their
-variograms are honest there (perfect scene: 0.94-0.98 of the stated at
-2-128 px in that region), so the cause is not known yet. The old statistic
-(inflation-scale likelihood ratio) stays the demo's: 64 of 65 verdicts
-right over seeds 0-4 (the miss: seed 0's tungsten carbide group, p 0.045),
-constant groups' p mean 0.57.
+Not by default, though the stated noise is now honest enough by its own
+measures since the fast frames' white part is stated (bench_demo.py --seeds
+0 1 2 3 4 --stated-noise --white-by-speed, 135 constant-coefficient trials,
+45 constant groups): single-trial pull spreads of k, 1/d1 and v0 1.01, 1.09
+and 1.15 (1.03, 1.12, 1.22 before), and the score test on the stated noise
+rejects 4 of the 45 constant groups at p < 0.05 (chance 2.25, P(>= 4) =
+0.19; p mean 0.46; 5 of 45, p mean 0.44 before). What holds it back is the
+demo's verdicts: with ``STATED_NOISE = True`` 61 of 65 are right (all 20
+non-constant groups found; the 4 misses are those false alarms: seed 0's
+0.635 cm steel, tungsten carbide and 2.54 cm steel into sand, p 0.022,
+0.012, 0.030, and seed 3's 2.54 cm steel into rice, 0.017), seed 0, the
+demo's default, 10 of 13; the old statistic (inflation-scale likelihood
+ratio) gives 64 of 65 (1 of 45 false alarms, p mean 0.57; seed 0 12 of
+13). A test of honest size misses ~2 of 45 by design; whether the demo
+should show that is a choice, and flipping this constant is all it takes.
+
+What it was. The excess sat in the first third of the penetration and in
+the order of those frames' errors, not in their variograms along the rod
+(pooled, 0.94-0.98 of the stated at 2-128 px). The fits' parameter errors
+are linear in the track's position errors (``dx = -G e``; G reproduced the
+actual fits' errors to 1e-3 of their stderr), so ``(G e)^2`` against ``G
+Sigma G'`` splits exactly by pairs of samples: the excess was in pairs
+8-255 frames apart in the free fall before the contact and the early
+penetration, where the variance of differences was 1.4-1.7x the stated at
+16-300 frames (1.0-1.1 in the perfect scene). Then the actual errors'
+third differences over the stated white part by the frames' speed, against
+the truth (seeds 0-4): 0.70, 0.92, 1.37, 1.88 and 4.09 at 0-1, 1-2, 2-3,
+3-4 and 4-5 px per frame, with velocimetry's one calibration factor per
+track (set by the slow frames).
+Scene by scene (seed 0): without motion blur, flicker or the light's
+shading the same; with a perfectly periodic print (``print_jitter_px=0``)
+0.9-1.1 at every speed. So: a frame moving a few px sees a part of the
+irregular print its neighbours do not, and what the rod map and its warp
+correction leave of the print changes from frame to frame; the fastest
+frames are those before and after the contact, from which v0 and d1 come.
+Not peak locking (sub-pixel-phase harmonics explain 2 % of the fast
+frames' error; ``peak_locking=False`` changes nothing), nor a bias with the
+speed or the deceleration, nor the contact (no transient in the error
+aligned at the contact over 27 drops). The fix
+(:func:`api.pipeline._white_speed.white_by_speed`, in
+:func:`api.pipeline._segment.track_noise_model`) scales the fast samples'
+white part to the track's own third differences at their speed: against the
+truth then 0.70, 0.83, 0.92, 0.96 and 0.98 (bench_demo.py --white-by-speed).
+velocimetry's own error model and ``z_err_cm`` still carry the one factor.
+
+What remains: v0 1.15 and 1/d1 1.09. With the perfect scene (no print
+jitter, blur, flicker, flat light) the RMS pulls of inertial+friction fits
+(``api.pipeline.fit_segment``) of the seeds' 135 drops are 0.94, 1.03,
+1.10 (seed 0's 27 alone: 0.85, 1.32, 1.28, that seed's draw). A part of
+the print's residual correlated over a few px along the rod, larger where
+the rod passed fast (not a stationary part: the variograms along the rod
+are honest), would hold the rest: from the truth, 4x the white excess as a
+part of 16 px overshoots (0.84-0.89 on those fits, 1.03/1.12/1.22 before,
+1.02/1.10/1.17 with the white part alone); ``fitting.TrackNoise`` has no
+part of varying variance yet, and velocimetry would have to state it.
 """
 
 

@@ -25,9 +25,11 @@ quarter of the view (``velocimetry._estimate_rodmap.warp_bin``) the band is
 gone (half variogram at 64 px 22 -> 3.5 mpx^2, white 2.7), and the print's
 part is no longer stated where the correction runs (what it leaves is its
 walk). With a perfectly periodic print (``print_jitter_px=0``, everything
-else unchanged) every scale was honest before and is now. The demo's
-stated-noise consistency test still rejects more constant groups than
-chance, for errors of the fastest frames that are not the print's (see
+else unchanged) every scale was honest before and is now. What the
+stated noise still missed was the print at speed: a frame moving a few px
+sees a part of the print its neighbours do not, and its frame-to-frame
+error exceeded velocimetry's white part 1.3-4x in variance at 2-5 px per
+frame (tests/api/pipeline/test_stated_white_by_speed.py; see
 ``api.campaign._analysis.STATED_NOISE``).
 """
 

@@ -90,7 +90,7 @@ def track_noise_model(track: Mapping) -> fitting.TrackNoise | None:
 
     Over the track's valid samples, the parts correlated along the rod on
     its positions ``z_cm``; None when the track states none (older track
-    files, user-supplied tracks, velocimetry today). When the track's scale
+    files, user-supplied tracks, ``track(state_error_model=False)``). When the track's scale
     is known (``cm_per_px``, or its settings'), the white part of the
     samples moving faster than 1 px per frame is scaled to the track's own
     third differences at that speed (:func:`white_by_speed`: velocimetry's

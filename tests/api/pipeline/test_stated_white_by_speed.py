@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from api.pipeline import track_as_dict
 from api.pipeline._segment import track_noise_model
@@ -50,6 +52,22 @@ def test_fast_samples_get_their_own_white_error(rng):
     factor = white_by_speed(z, np.full(z.size, 1e-3), t)
     assert np.median(factor[speed > 3.6]) == pytest.approx(2.0, rel=0.12)
     assert np.all(factor[speed < 0.9] == 1.0)  # below 1 px/frame: the track's calibration
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), excess=st.floats(1.0, 4.0), offset_px=st.floats(-1e4, 1e4),
+       start_s=st.floats(0.0, 10.0), down=st.booleans())
+def test_the_factor_is_at_least_one_and_blind_to_origin_and_direction(seed, excess, offset_px, start_s, down):
+    """Properties: >= 1 and finite everywhere; 1 below 1 px per frame; the same for a rod moving
+    the other way, for another position origin and another clock start."""
+    rng = np.random.default_rng(seed)
+    t, z, speed = _fall(3000, rng, 1e-3, excess * 1e-3)
+    white = np.full(z.size, 1e-3)
+    factor = white_by_speed(z, white, t)
+    assert np.all(np.isfinite(factor)) and np.all(factor >= 1.0)
+    assert np.all(factor[speed < 0.9] == 1.0)
+    moved = (-z if down else z) + offset_px
+    np.testing.assert_allclose(white_by_speed(moved, white, t + start_s), factor, rtol=1e-6)
 
 
 def test_gaps_and_short_or_bad_input_leave_the_white_part(rng):

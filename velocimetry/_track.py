@@ -337,8 +337,9 @@ def track(
         keeps 1 knot/px (2 knots/px there hold a warp of the first pass
         that no residual shows: on the demo's 64-row drops RMS error 26 ->
         6.5 mpx). Default True (the api's pipeline fits with it: through
-        camera -> PIV -> fit, bench_fitting table 5's pulls of v0, k, d1
-        are ~1.0 with it and 1.3-2.0 on the per-sample errors alone).
+        camera -> PIV -> fit the pulls of v0, k, d1 are ~1.0 with it,
+        bench_fitting table 5, and their RMS 1.3-2.0 on the per-sample
+        errors alone, tests/api/pipeline/test_honesty.py's measurement).
         False: ``error_model`` None and, in a short view, the finer map of
         a long one.
     **overrides

@@ -92,11 +92,12 @@ def test_segment_leaves_out_the_filter_window_at_contact(drops):
 UNDERSTATED = 1.5
 """How much too small the single-trial errors may be and still pass below: they are not yet fully
 honest. Over seeds 200-215 the pulls' RMS (k, 1/d1, v0) was 0.82 / 1.04 / 0.84 on the 10 cm delrin
-drops and 1.03 / 1.28 / 1.41 on the 2.54 cm steel ones; the six drops here give 1.56 pooled (v0 of
-the 10 cm delrin drop -3.2). On seeds 200-215 the same fits gave 1.66-3.62 before the warp
-correction's bins followed the view (velocimetry._estimate_rodmap.warp_bin); on the six drops here
-that passed this bound, and the 12 drops of the unit-spread test below failed. What remains sits in
-the first third of the penetration (see ``api.campaign._analysis.STATED_NOISE``)."""
+drops and 1.03 / 1.28 / 1.41 on the 2.54 cm steel ones; the six drops here give 1.46 pooled (v0 of
+the 10 cm delrin drop -2.75; 1.56 and -3.2 before the fast frames' white error was checked against
+their third differences, ``api.pipeline._white_speed``). On seeds 200-215 the same fits gave
+1.66-3.62 before the warp correction's bins followed the view (velocimetry._estimate_rodmap.warp_bin);
+on the six drops here that passed this bound, and the 12 drops of the unit-spread test below failed.
+What remains is described in ``api.campaign._analysis.STATED_NOISE``."""
 
 
 @pytest.mark.slow  # statistical, six drops through camera -> PIV -> fit

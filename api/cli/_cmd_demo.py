@@ -131,22 +131,50 @@ def left_out_rows(analysis) -> list[dict]:
             + [{"trial_id": t, "reason": r} for t, r in analysis.skipped])
 
 
+def holm_not_constant(pvalues, level: float) -> list[bool]:
+    """Holm's step-down test of a family of consistency p-values: which groups are not constant.
+
+    The smallest p is tested at ``level / m``, the next at ``level / (m - 1)``
+    and so on, stopping at the first that passes: the chance of calling any
+    constant group of the family not constant stays below ``level`` (each
+    group's own test at ``level`` calls ~``level`` of the constant ones so).
+    """
+    p = [float(v) for v in pvalues]
+    out = [False] * len(p)
+    for rank, i in enumerate(sorted(range(len(p)), key=p.__getitem__)):
+        if not p[i] < level / (len(p) - rank):
+            break
+        out[i] = True
+    return out
+
+
 def verdict_summary(groups) -> str:
     """How many verdicts agree with the truth, beside the false alarms chance alone gives.
 
     The consistency test calls a constant group not constant with probability
     ``fitting.CONSISTENCY_LEVEL`` when the errors are honest, so over many
     constant groups about that share disagree (the demo, seeds 0-4: 1 of 45).
+    Beside it, with two or more groups of known truth and p-value, the
+    agreement of Holm's family-wise test at the same level over those
+    groups (:func:`holm_not_constant`), which a campaign's one verdict on
+    all its groups would take.
     """
     known = [g for g in groups if g["verdict_agrees"] is not None]
     agree = sum(1 for g in known if g["verdict_agrees"])
     constant = sum(1 for g in known if g["expected_consistent"])
     text = f"verdicts agreeing with the truth: {agree} of {len(known)}"
+    level = fitting.CONSISTENCY_LEVEL
     if constant:
-        level = fitting.CONSISTENCY_LEVEL
         text += (f" (at the {100 * level:g} % level, honest errors call a constant group not "
                  f"constant 1 time in {round(1 / level):d}: ~{level * constant:.1f} of these {constant} "
                  "by chance)")
+    tested = [g for g in known if g.get("consistency_pvalue") is not None
+              and math.isfinite(float(g["consistency_pvalue"]))]
+    if len(tested) >= 2:
+        flagged = holm_not_constant([g["consistency_pvalue"] for g in tested], level)
+        family = sum(1 for g, no in zip(tested, flagged) if no != bool(g["expected_consistent"]))
+        text += (f"; family-wise (Holm, {100 * level:g} % over the {len(tested)} groups): "
+                 f"{family} of {len(tested)}")
     return text
 
 

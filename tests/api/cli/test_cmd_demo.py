@@ -7,6 +7,7 @@ import math
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import fitting
@@ -163,3 +164,32 @@ def test_the_verdict_summary_sets_the_agreements_beside_chance():
         "group not constant 1 time in 20: ~0.5 of these 9 by chance)")
     assert verdict_summary([group(False, True)]) == "verdicts agreeing with the truth: 1 of 1"
     assert verdict_summary([]) == "verdicts agreeing with the truth: 0 of 0"
+
+
+def test_holm_controls_the_family_and_the_summary_reports_it():
+    from api.cli._cmd_demo import holm_not_constant, verdict_summary
+
+    # known answers: m = 4 at 5 %: 0.001 < 0.0125, 0.012 < 0.0167, 0.03 > 0.025 stops (0.04 too)
+    assert holm_not_constant([0.03, 0.001, 0.04, 0.012], 0.05) == [False, True, False, True]
+    assert holm_not_constant([0.2, 0.5], 0.05) == [False, False]
+    assert holm_not_constant([], 0.05) == []
+    # one p at the family's first threshold is not below it
+    assert holm_not_constant([0.025, 0.9], 0.05) == [False, False]
+    # the family-wise false alarms of constant groups stay below the level (seeded uniform p-values)
+    rng = np.random.default_rng(7)
+    alarms = np.mean([any(holm_not_constant(rng.uniform(size=9), 0.05)) for _ in range(4000)])
+    assert 0.03 < alarms < 0.05 + 3 * np.sqrt(0.05 * 0.95 / 4000)
+
+    def group(expected, p):
+        consistent = p >= 0.05
+        return {"expected_consistent": expected, "verdict_agrees": consistent == expected,
+                "consistency_pvalue": p}
+
+    # the demo's seed 0: four light groups far below, one constant group's false alarm at 0.045
+    groups = ([group(False, p) for p in (6e-68, 4e-50, 3.5e-6, 1.4e-10)]
+              + [group(True, p) for p in (0.36, 0.37, 0.61, 0.096, 0.045, 0.97, 0.83, 0.19, 0.33)])
+    assert verdict_summary(groups).endswith(
+        "~0.5 of these 9 by chance); family-wise (Holm, 5 % over the 13 groups): 13 of 13")
+    # a light group Holm cannot tell from constant counts against it
+    weak = groups[:3] + [group(False, 0.01)] + groups[4:]
+    assert verdict_summary(weak).endswith("family-wise (Holm, 5 % over the 13 groups): 12 of 13")

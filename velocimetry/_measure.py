@@ -610,9 +610,11 @@ def walk_offset_err(walk_err_px, index, n, calibration, length) -> np.ndarray:
       (steel-40cm and steel-85cm, seeds 300-311, the last 200, at the stop) 3.57 without, 1.28
       with it (tests/velocimetry/test_walk_offset.py). A share of the walk fitted to the
       2,000-frame figure (0.24 on seeds 100-105) would leave the 1,200-frame one at 2.5, so none
-      is: the origin's stated error and the walk overlap somewhat (the origin's polynomial is
-      fitted over the first, up to 401, frames, where a fall's walk builds up 51-77 % of its
-      variance). Pooled over the 2,000-frame scenes of seeds 1-6 the RMS ratio went from
+      is. Why a long rest holds less than the walk is not known: not the origin, which is fitted
+      over the first (up to 401) frames, where a fall's walk builds up 51-77 % of its variance;
+      the walk taken relative to the origin's own estimate (its polynomial's weights on those
+      frames, the walk's covariance the smaller variance) left every figure on seeds 101-102 the
+      same to two decimals. Pooled over the 2,000-frame scenes of seeds 1-6 the RMS ratio went from
       1.02-1.08 to 0.93-0.98 (falls and SNR), the fraction within +-1 z_err from 0.64-0.67 to
       0.69-0.72.
     """

@@ -331,13 +331,9 @@ def measure(source: FrameSource, t_s, roi, settings: dict, progress=None, *, fin
     walk_err = np.zeros(n)
     if result.walk_err_px is not None and length < FINE_MAP_VIEW_PX:
         walk_err[index] = calibration * result.walk_err_px
-    # --- error statement (issue 16): the walk in a long view, stated in z_err and the error model ---
-    # In a long view it is stated beside the per-frame error (``offset_err``: in z_err and the
-    # error model's parts, not in shift_err_px, so the positions, outliers and origin are those of
-    # a track that does not state it). It is an offset of the later frames from the first ones
-    # that grows with the travel and is one draw for a whole rest: see ``walk_offset_err``.
+    # in a long view beside it (z_err and the error model only, so the positions, outliers and
+    # origin are unchanged): an offset of the later frames from the first ones, see walk_offset_err
     offset_err = walk_offset_err(result.walk_err_px, index, n, calibration, length)
-    # --- end of the error statement's part ---
     lock_err = np.zeros(n)
     if result.slow_err_px is not None:
         lock_err[index] = result.slow_err_px
